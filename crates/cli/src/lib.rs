@@ -1,0 +1,65 @@
+//! The `servo` command line. The only crate that knows clap: it parses, calls
+//! the library crates, prints, and maps outcomes to exit codes.
+//!
+//! Exit codes: 0 success (a run converged), 1 a run that did not converge or
+//! faulted, 2 bad input (the message names the file, the element and the fix),
+//! 130 interrupted by SIGINT.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod exit;
+
+pub use exit::{BadInput, Outcome};
+
+/// Robust 2.5D visual servoing test bench.
+#[derive(Debug, Parser)]
+#[command(name = "servo", version, about, long_about = None)]
+struct Cli {
+    /// Log filter (tracing `EnvFilter` syntax), e.g. `info` or `servo_sim=debug`.
+    /// Falls back to the `RUST_LOG` environment variable, then `warn`.
+    #[arg(long, global = true, value_name = "FILTER")]
+    log: Option<String>,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {}
+
+/// Entry point of the `servo` binary.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(err) => {
+            // clap prints help/version on stdout and usage errors on stderr.
+            let _ = err.print();
+            return if err.use_stderr() {
+                ExitCode::from(exit::BAD_INPUT)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    init_logging(cli.log.as_deref());
+    exit::finish(dispatch(cli.command))
+}
+
+fn dispatch(command: Command) -> anyhow::Result<Outcome> {
+    match command {}
+}
+
+fn init_logging(filter: Option<&str>) {
+    use tracing_subscriber::EnvFilter;
+    let filter = filter
+        .map(EnvFilter::new)
+        .or_else(|| EnvFilter::try_from_default_env().ok())
+        .unwrap_or_else(|| EnvFilter::new("warn"));
+    // Logs go to stderr so that `--json` output on stdout stays machine-readable.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
