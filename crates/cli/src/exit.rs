@@ -52,7 +52,11 @@ pub(crate) fn finish(result: anyhow::Result<Outcome>) -> ExitCode {
         Ok(Outcome::Interrupted) => ExitCode::from(INTERRUPTED),
         Err(error) => {
             eprintln!("error: {error:#}");
-            ExitCode::from(if is_bad_input(&error) { BAD_INPUT } else { FAILURE })
+            ExitCode::from(if is_bad_input(&error) {
+                BAD_INPUT
+            } else {
+                FAILURE
+            })
         }
     }
 }
