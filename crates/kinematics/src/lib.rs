@@ -1,0 +1,14 @@
+//! Kinematics of serial chains: the chain type, forward kinematics, the
+//! geometric Jacobian, damped resolved-rate IK with uniform limit scaling, and
+//! pose IK.
+//!
+//! Pure f64 mathematics on nalgebra: no I/O. The `robot` crate builds a
+//! [`SerialChain`] from URDF files; [`dh`] builds one from a DH table.
+//!
+//! Conventions: SI units (rad, m), every pose and twist in the chain's base
+//! frame, twists stacked linear then angular, `[v; w]`.
+
+mod chain;
+pub mod dh;
+
+pub use chain::{ChainError, Joint, JointKind, JointLimits, SerialChain};
