@@ -1,0 +1,843 @@
+//! Scenarios: the TOML description of one run, its validation, and `--set` overrides.
+//!
+//! A scenario file is strict: every table denies unknown keys, every number is
+//! range-checked by [`Scenario::validate`] with an error naming the dotted key
+//! and the allowed range. Relative paths inside a file (the robot file, package
+//! roots) are relative to the directory of the scenario file.
+//!
+//! Units are in the key names (`_m`, `_deg`, `_rad`, `_s`, `_hz`, `_px`);
+//! degrees appear only here, at the user-facing edge.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Errors of loading, overriding and validating a scenario. Each names the
+/// file or the dotted key and what is allowed.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{path}: cannot read the scenario file: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(
+        "unknown scenario `{name}`: not a shipped scenario ({shipped}) and no file of that name"
+    )]
+    UnknownName { name: String, shipped: String },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("--set {assignment}: {message}")]
+    Override { assignment: String, message: String },
+    #[error("{key}: {message}")]
+    Invalid { key: String, message: String },
+}
+
+fn invalid(key: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.to_owned(),
+        message: message.into(),
+    }
+}
+
+/// Whether the arm's dynamics are simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Rapier multibody, joint servos, gravity.
+    #[default]
+    Dynamic,
+    /// The control crate's ideal kinematic loop: the commanded twist integrated
+    /// exactly, no arm (DESIGN.md, "Simulation model").
+    Kinematic,
+}
+
+/// One run, as written in `assets/scenarios/*.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Seeds every random draw (noise, drops, outliers).
+    pub seed: u64,
+    /// Servo time budget from t = 0; reaching it is a timeout.
+    pub duration_s: f64,
+    /// Frames averaged into the desired image p*.
+    #[serde(default = "default_teach_frames")]
+    pub teach_frames: usize,
+    #[serde(default)]
+    pub mode: Mode,
+    pub robot: RobotSpec,
+    pub camera: CameraSpec,
+    pub mount: MountSpec,
+    pub target: TargetSpec,
+    /// Where the image is taught.
+    pub desired: Placement,
+    /// Where servoing starts.
+    pub initial: Placement,
+    pub controller: ControllerSpec,
+    #[serde(default)]
+    pub physics: PhysicsSpec,
+    pub servo: ServoSpec,
+    #[serde(default)]
+    pub ik: IkSpec,
+    #[serde(default)]
+    pub vision: VisionSpec,
+    pub stop: StopSpec,
+}
+
+fn default_teach_frames() -> usize {
+    300
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// URDF file, relative to the scenario file's directory.
+    pub file: PathBuf,
+    pub base_link: String,
+    pub tip_link: String,
+    /// Roots for `package://` URIs, relative to the scenario file's directory.
+    #[serde(default)]
+    pub package_paths: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub fx_px: f64,
+    pub fy_px: f64,
+    pub cx_px: f64,
+    pub cy_px: f64,
+    pub width_px: u32,
+    pub height_px: u32,
+    /// Must divide the physics rate into a whole number of steps.
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub latency_frames: usize,
+    /// Probability that a frame is lost (the controller's last twist is held).
+    #[serde(default)]
+    pub drop_probability: f64,
+    /// Standard deviation of Gaussian pixel noise, per coordinate.
+    #[serde(default)]
+    pub noise_px: f64,
+    /// Round measured pixel coordinates to whole pixels.
+    #[serde(default)]
+    pub quantize: bool,
+    /// Probability that a visible feature is replaced by an outlier.
+    #[serde(default)]
+    pub outlier_probability: f64,
+    /// Outliers are displaced uniformly within this radius.
+    #[serde(default = "default_outlier_px")]
+    pub outlier_px: f64,
+}
+
+fn default_outlier_px() -> f64 {
+    20.0
+}
+
+/// The camera pose in the flange frame, known only to the simulator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MountSpec {
+    /// Axis of R_off in the flange frame (any non-zero length).
+    pub axis: [f64; 3],
+    pub angle_deg: f64,
+    /// t_off: camera centre in the flange frame.
+    pub translation_m: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// Origin of the target frame (centre of the marker face) in the world.
+    pub position_m: [f64; 3],
+    /// Orientation, URDF fixed-axis roll-pitch-yaw.
+    pub rpy_deg: [f64; 3],
+    /// Side of the square plate.
+    pub size_m: f64,
+    pub thickness_m: f64,
+    /// Features on the marker face (z = 0 of the target frame), in order of their IDs.
+    pub features_m: Vec<[f64; 2]>,
+}
+
+/// A configuration given either as joint values or as a camera pose relative
+/// to the target (solved by pose IK with the true mount).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints_rad: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraPlacement>,
+    /// Seed of the pose IK when `camera` is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ik_seed_rad: Option<Vec<f64>>,
+}
+
+/// A camera pose in the target frame. The orientation is a rotation about
+/// `axis` (camera frame) applied to the facing orientation, in which the
+/// optical axis points along -z of the target (at the marker face), camera x
+/// along target x and camera y along -target y.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPlacement {
+    pub position_m: [f64; 3],
+    #[serde(default = "default_axis")]
+    pub axis: [f64; 3],
+    #[serde(default)]
+    pub angle_deg: f64,
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// One of [`CONTROLLERS`].
+    pub name: String,
+    pub k_v: f64,
+    pub k_w: f64,
+    /// The robust law's damping gain; `None` is refused for `robust`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_n1: Option<f64>,
+    /// Bound on the unknown mount rotation angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_0_max_deg: Option<f64>,
+    /// Upper bound on z1*, the reference feature's desired depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_max_m: Option<f64>,
+    /// Bound on the camera offset ||t_off||.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_max_m: Option<f64>,
+    /// The classic law's guess of z1*.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_guess_m: Option<f64>,
+    /// Index of the reference feature; default: nearest the desired principal point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_feature: Option<usize>,
+}
+
+/// Controller names a scenario may use.
+pub const CONTROLLERS: [&str; 4] = ["robust", "classic", "ibvs", "pbvs"];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsSpec {
+    pub rate_hz: f64,
+    pub solver_iterations: usize,
+    pub gravity_m_s2: f64,
+}
+
+impl Default for PhysicsSpec {
+    fn default() -> Self {
+        // DESIGN.md, Rapier notes: 1 kHz, one solver iteration tracks as well as 4 at a third of the cost.
+        Self {
+            rate_hz: 1000.0,
+            solver_iterations: 1,
+            gravity_m_s2: 9.81,
+        }
+    }
+}
+
+/// The joint servos of DESIGN.md's simulation model. Arrays are per joint of
+/// the chain, base to tip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoSpec {
+    pub stiffness_nm_per_rad: Vec<f64>,
+    pub damping_nms_per_rad: Vec<f64>,
+    pub max_acceleration_rad_s2: Vec<f64>,
+    /// |q_ref - q| above this is a `following_error` fault.
+    pub following_error_rad: f64,
+    /// Settling time at the desired and at the initial configuration.
+    #[serde(default = "default_settle_s")]
+    pub settle_s: f64,
+}
+
+fn default_settle_s() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkSpec {
+    /// Damping starts when sigma_min falls below this.
+    pub damping_threshold: f64,
+    /// Damping at sigma_min = 0.
+    pub max_damping: f64,
+}
+
+impl Default for IkSpec {
+    fn default() -> Self {
+        Self {
+            damping_threshold: 0.05,
+            max_damping: 0.05,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionSpec {
+    /// Half-angle of the cone around the taught normal prior that selects the
+    /// decomposition branch on the first frame.
+    pub normal_cone_deg: f64,
+}
+
+impl Default for VisionSpec {
+    fn default() -> Self {
+        Self {
+            normal_cone_deg: 30.0,
+        }
+    }
+}
+
+/// Convergence and fault thresholds, on measured quantities only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopSpec {
+    /// Converged when ||e_v|| (dimensionless, eqs. 21-24) stays below this ...
+    pub image_error: f64,
+    /// ... and the measured rotation angle theta stays below this ...
+    pub rotation_deg: f64,
+    /// ... for this long.
+    #[serde(default = "default_hold_s")]
+    pub hold_s: f64,
+    /// `singularity` fault when sigma_min stays below this ...
+    pub sigma_min: f64,
+    /// ... for longer than this.
+    pub singular_for_s: f64,
+}
+
+fn default_hold_s() -> f64 {
+    1.0
+}
+
+/// Where a scenario came from, for resolving relative paths and for the summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedScenario {
+    pub scenario: Scenario,
+    /// Directory relative paths are resolved against.
+    pub base_dir: PathBuf,
+    /// `--set` overrides applied, key -> value, in the order given.
+    pub overrides: BTreeMap<String, toml::Value>,
+}
+
+/// Directory of the shipped scenarios (`assets/scenarios` of this repository).
+pub fn shipped_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenarios")
+}
+
+/// Names of the shipped scenarios, sorted.
+pub fn shipped_names() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(shipped_dir())
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|entry| {
+            let path = entry.path();
+            (path.extension()? == "toml").then(|| path.file_stem()?.to_str().map(str::to_owned))?
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+/// Resolves `SCENARIO` as the CLI takes it: a path to an existing file, or a shipped name.
+pub fn resolve(name_or_path: &str) -> Result<PathBuf, ScenarioError> {
+    let as_path = Path::new(name_or_path);
+    if as_path.is_file() {
+        return Ok(as_path.to_path_buf());
+    }
+    let shipped = shipped_dir().join(format!("{name_or_path}.toml"));
+    if !name_or_path.contains(['/', '\\']) && shipped.is_file() {
+        return Ok(shipped);
+    }
+    Err(ScenarioError::UnknownName {
+        name: name_or_path.to_owned(),
+        shipped: shipped_names().join(", "),
+    })
+}
+
+/// Loads a scenario by name or path, applies `--set` overrides (`key.path=value`,
+/// value in TOML syntax) and validates the result.
+pub fn load(name_or_path: &str, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+    let path = resolve(name_or_path)?;
+    let text = std::fs::read_to_string(&path).map_err(|source| ScenarioError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let base_dir = path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    from_toml_str(&text, &path.display().to_string(), base_dir, overrides)
+}
+
+/// Parses scenario text (`origin` names it in errors), applies overrides and validates.
+pub fn from_toml_str(
+    text: &str,
+    origin: &str,
+    base_dir: PathBuf,
+    overrides: &[String],
+) -> Result<LoadedScenario, ScenarioError> {
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        path: origin.to_owned(),
+        message: e.to_string().trim_end().to_owned(),
+    })?;
+    // The file alone must be well-formed, so that an error after an override is that override's.
+    let mut scenario: Scenario =
+        table
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                path: origin.to_owned(),
+                message: e.message().to_owned(),
+            })?;
+    let mut applied = BTreeMap::new();
+    for assignment in overrides {
+        let (key, value) = parse_assignment(assignment)?;
+        set_path(&mut table, &key, value.clone()).map_err(|message| ScenarioError::Override {
+            assignment: assignment.clone(),
+            message,
+        })?;
+        scenario =
+            table
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| ScenarioError::Override {
+                    assignment: assignment.clone(),
+                    message: format!("`{key}`: {}", e.message()),
+                })?;
+        applied.insert(key, value);
+    }
+    scenario.validate()?;
+    Ok(LoadedScenario {
+        scenario,
+        base_dir,
+        overrides: applied,
+    })
+}
+
+/// Splits `key.path=value` and parses the value as TOML.
+fn parse_assignment(assignment: &str) -> Result<(String, toml::Value), ScenarioError> {
+    let fail = |message: String| ScenarioError::Override {
+        assignment: assignment.to_owned(),
+        message,
+    };
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| fail("expected key.path=value".into()))?;
+    let key = key.trim();
+    if key.is_empty()
+        || key.split('.').any(|part| {
+            part.is_empty() || !part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        })
+    {
+        return Err(fail(format!(
+            "`{key}` is not a dotted key (letters, digits and `_` separated by `.`)"
+        )));
+    }
+    let document: toml::Table = toml::from_str(&format!("value = {value}")).map_err(|_| {
+        fail(format!(
+            "`{value}` is not a TOML value (strings need quotes, e.g. {key}='\"robust\"'; arrays: [1.0, 2.0])"
+        ))
+    })?;
+    let value = document
+        .get("value")
+        .cloned()
+        .ok_or_else(|| fail("missing value".into()))?;
+    Ok((key.to_owned(), value))
+}
+
+/// Sets a dotted path in a TOML table, creating intermediate tables; refuses
+/// to descend into a non-table.
+fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let mut parts: Vec<&str> = key.split('.').collect();
+    let last = parts.pop().expect("non-empty key");
+    let mut current = table;
+    let mut walked = String::new();
+    for part in parts {
+        if !walked.is_empty() {
+            walked.push('.');
+        }
+        walked.push_str(part);
+        let entry = current
+            .entry(part.to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("`{walked}` is a value, not a table"))?;
+    }
+    current.insert(last.to_owned(), value);
+    Ok(())
+}
+
+fn check(key: &str, ok: bool, message: impl FnOnce() -> String) -> Result<(), ScenarioError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(invalid(key, message()))
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, value.is_finite() && value > 0.0, || {
+        format!("{value} is out of range; allowed: a finite number > 0")
+    })
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, value.is_finite() && value >= 0.0, || {
+        format!("{value} is out of range; allowed: a finite number >= 0")
+    })
+}
+
+fn probability(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, (0.0..1.0).contains(&value), || {
+        format!("{value} is out of range; allowed: 0 <= p < 1")
+    })
+}
+
+fn finite_all(key: &str, values: &[f64]) -> Result<(), ScenarioError> {
+    check(key, values.iter().all(|v| v.is_finite()), || {
+        format!("{values:?} contains a non-finite number; allowed: finite numbers")
+    })
+}
+
+fn nonzero_axis(key: &str, axis: &[f64; 3]) -> Result<(), ScenarioError> {
+    finite_all(key, axis)?;
+    let norm = axis.iter().map(|a| a * a).sum::<f64>().sqrt();
+    check(key, norm > 1e-9, || {
+        format!("{axis:?} has zero length; allowed: any non-zero direction")
+    })
+}
+
+impl Placement {
+    fn validate(&self, key: &str) -> Result<(), ScenarioError> {
+        match (&self.joints_rad, &self.camera) {
+            (Some(q), None) => finite_all(&format!("{key}.joints_rad"), q),
+            (None, Some(camera)) => {
+                finite_all(&format!("{key}.camera.position_m"), &camera.position_m)?;
+                nonzero_axis(&format!("{key}.camera.axis"), &camera.axis)?;
+                check(
+                    &format!("{key}.camera.angle_deg"),
+                    camera.angle_deg.is_finite() && camera.angle_deg.abs() <= 180.0,
+                    || {
+                        format!(
+                            "{} is out of range; allowed: -180 ..= 180",
+                            camera.angle_deg
+                        )
+                    },
+                )?;
+                check(
+                    &format!("{key}.camera.position_m"),
+                    camera.position_m[2] > 0.0,
+                    || {
+                        format!(
+                            "z = {} puts the camera behind the marker face; allowed: z > 0",
+                            camera.position_m[2]
+                        )
+                    },
+                )?;
+                if let Some(seed) = &self.ik_seed_rad {
+                    finite_all(&format!("{key}.ik_seed_rad"), seed)?;
+                }
+                Ok(())
+            }
+            (Some(_), Some(_)) => Err(invalid(
+                key,
+                "gives both `joints_rad` and `camera`; allowed: exactly one of them",
+            )),
+            (None, None) => Err(invalid(
+                key,
+                "gives neither `joints_rad` nor `camera`; allowed: exactly one of them",
+            )),
+        }
+    }
+}
+
+impl Scenario {
+    /// Checks every range that does not need the robot file (joint counts and
+    /// limits are checked when the world is built).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        check("name", !self.name.trim().is_empty(), || {
+            "is empty; allowed: a non-empty name".into()
+        })?;
+        positive("duration_s", self.duration_s)?;
+        check("teach_frames", self.teach_frames >= 1, || {
+            "0 is out of range; allowed: >= 1 (300 or more averages the noise out)".into()
+        })?;
+
+        let c = &self.camera;
+        positive("camera.fx_px", c.fx_px)?;
+        positive("camera.fy_px", c.fy_px)?;
+        check("camera.width_px", c.width_px >= 2, || {
+            format!("{} is out of range; allowed: >= 2", c.width_px)
+        })?;
+        check("camera.height_px", c.height_px >= 2, || {
+            format!("{} is out of range; allowed: >= 2", c.height_px)
+        })?;
+        let (w, h) = (f64::from(c.width_px), f64::from(c.height_px));
+        check(
+            "camera.cx_px",
+            c.cx_px.is_finite() && c.cx_px >= 0.0 && c.cx_px <= w - 1.0,
+            || {
+                format!(
+                    "{} is out of range; allowed: 0 ..= width_px - 1 = {}",
+                    c.cx_px,
+                    w - 1.0
+                )
+            },
+        )?;
+        check(
+            "camera.cy_px",
+            c.cy_px.is_finite() && c.cy_px >= 0.0 && c.cy_px <= h - 1.0,
+            || {
+                format!(
+                    "{} is out of range; allowed: 0 ..= height_px - 1 = {}",
+                    c.cy_px,
+                    h - 1.0
+                )
+            },
+        )?;
+        positive("camera.rate_hz", c.rate_hz)?;
+        check("camera.latency_frames", c.latency_frames <= 30, || {
+            format!("{} is out of range; allowed: 0 ..= 30", c.latency_frames)
+        })?;
+        probability("camera.drop_probability", c.drop_probability)?;
+        non_negative("camera.noise_px", c.noise_px)?;
+        probability("camera.outlier_probability", c.outlier_probability)?;
+        positive("camera.outlier_px", c.outlier_px)?;
+
+        nonzero_axis("mount.axis", &self.mount.axis)?;
+        check(
+            "mount.angle_deg",
+            self.mount.angle_deg.is_finite() && self.mount.angle_deg.abs() <= 180.0,
+            || {
+                format!(
+                    "{} is out of range; allowed: -180 ..= 180",
+                    self.mount.angle_deg
+                )
+            },
+        )?;
+        finite_all("mount.translation_m", &self.mount.translation_m)?;
+
+        let t = &self.target;
+        finite_all("target.position_m", &t.position_m)?;
+        finite_all("target.rpy_deg", &t.rpy_deg)?;
+        positive("target.size_m", t.size_m)?;
+        positive("target.thickness_m", t.thickness_m)?;
+        check("target.features_m", t.features_m.len() >= 4, || {
+            format!(
+                "has {} features; allowed: >= 4 coplanar features",
+                t.features_m.len()
+            )
+        })?;
+        for (i, f) in t.features_m.iter().enumerate() {
+            let half = t.size_m / 2.0;
+            check(
+                &format!("target.features_m[{i}]"),
+                f.iter().all(|v| v.is_finite() && v.abs() <= half),
+                || format!("{f:?} lies off the plate; allowed: |x|, |y| <= size_m / 2 = {half}"),
+            )?;
+        }
+        for i in 0..t.features_m.len() {
+            for j in 0..i {
+                let (a, b) = (t.features_m[i], t.features_m[j]);
+                check(
+                    &format!("target.features_m[{i}]"),
+                    (a[0] - b[0]).hypot(a[1] - b[1]) > 1e-6,
+                    || format!("coincides with features_m[{j}]; allowed: distinct features"),
+                )?;
+            }
+        }
+        check("target.features_m", !collinear(&t.features_m), || {
+            "all features lie on one line; allowed: features spanning the plate, not all on one line".into()
+        })?;
+
+        self.desired.validate("desired")?;
+        self.initial.validate("initial")?;
+
+        let k = &self.controller;
+        check(
+            "controller.name",
+            CONTROLLERS.contains(&k.name.as_str()),
+            || {
+                format!(
+                    "`{}` is unknown; allowed: {}",
+                    k.name,
+                    CONTROLLERS.join(", ")
+                )
+            },
+        )?;
+        positive("controller.k_v", k.k_v)?;
+        positive("controller.k_w", k.k_w)?;
+        if let Some(v) = k.k_n1 {
+            positive("controller.k_n1", v)?;
+        }
+        if let Some(v) = k.theta_0_max_deg {
+            check(
+                "controller.theta_0_max_deg",
+                v.is_finite() && (0.0..90.0).contains(&v),
+                || format!("{v} is out of range; allowed: 0 <= theta_0_max_deg < 90"),
+            )?;
+        }
+        if let Some(v) = k.z_max_m {
+            positive("controller.z_max_m", v)?;
+        }
+        if let Some(v) = k.t_max_m {
+            non_negative("controller.t_max_m", v)?;
+        }
+        if let Some(v) = k.z_guess_m {
+            positive("controller.z_guess_m", v)?;
+        }
+        if let Some(i) = k.reference_feature {
+            check(
+                "controller.reference_feature",
+                i < t.features_m.len(),
+                || {
+                    format!(
+                        "{i} is out of range; allowed: 0 ..= {}",
+                        t.features_m.len() - 1
+                    )
+                },
+            )?;
+        }
+        if k.name == "robust" {
+            for (key, given) in [
+                ("controller.k_n1", k.k_n1.is_some()),
+                ("controller.theta_0_max_deg", k.theta_0_max_deg.is_some()),
+                ("controller.z_max_m", k.z_max_m.is_some()),
+            ] {
+                check(key, given, || {
+                    "is required by the robust law; allowed: see the bounds in DESIGN.md".into()
+                })?;
+            }
+        }
+
+        let p = &self.physics;
+        check(
+            "physics.rate_hz",
+            p.rate_hz.is_finite() && (100.0..=20_000.0).contains(&p.rate_hz),
+            || format!("{} is out of range; allowed: 100 ..= 20000", p.rate_hz),
+        )?;
+        check(
+            "physics.solver_iterations",
+            (1..=16).contains(&p.solver_iterations),
+            || format!("{} is out of range; allowed: 1 ..= 16", p.solver_iterations),
+        )?;
+        non_negative("physics.gravity_m_s2", p.gravity_m_s2)?;
+        let steps = p.rate_hz / c.rate_hz;
+        check(
+            "camera.rate_hz",
+            steps >= 1.0 && (steps - steps.round()).abs() < 1e-9,
+            || {
+                format!(
+                    "{} Hz is not a whole number of physics steps at physics.rate_hz = {}; allowed: physics.rate_hz / n for a whole n >= 1 (e.g. {}, {}, {})",
+                    c.rate_hz,
+                    p.rate_hz,
+                    p.rate_hz / 10.0,
+                    p.rate_hz / 20.0,
+                    p.rate_hz / 40.0
+                )
+            },
+        )?;
+
+        let s = &self.servo;
+        for (key, values) in [
+            ("servo.stiffness_nm_per_rad", &s.stiffness_nm_per_rad),
+            ("servo.damping_nms_per_rad", &s.damping_nms_per_rad),
+            ("servo.max_acceleration_rad_s2", &s.max_acceleration_rad_s2),
+        ] {
+            check(
+                key,
+                values.iter().all(|v| v.is_finite() && *v > 0.0),
+                || format!("{values:?} is out of range; allowed: one finite number > 0 per joint"),
+            )?;
+        }
+        positive("servo.following_error_rad", s.following_error_rad)?;
+        check(
+            "servo.settle_s",
+            s.settle_s.is_finite() && s.settle_s >= 1.0,
+            || format!("{} is out of range; allowed: >= 1 s", s.settle_s),
+        )?;
+
+        positive("ik.damping_threshold", self.ik.damping_threshold)?;
+        positive("ik.max_damping", self.ik.max_damping)?;
+        check(
+            "vision.normal_cone_deg",
+            self.vision.normal_cone_deg > 0.0 && self.vision.normal_cone_deg < 90.0,
+            || {
+                format!(
+                    "{} is out of range; allowed: 0 < cone < 90",
+                    self.vision.normal_cone_deg
+                )
+            },
+        )?;
+
+        let st = &self.stop;
+        positive("stop.image_error", st.image_error)?;
+        positive("stop.rotation_deg", st.rotation_deg)?;
+        positive("stop.hold_s", st.hold_s)?;
+        non_negative("stop.sigma_min", st.sigma_min)?;
+        positive("stop.singular_for_s", st.singular_for_s)?;
+        Ok(())
+    }
+
+    /// Physics steps per camera frame (validated to be whole).
+    pub fn steps_per_frame(&self) -> usize {
+        (self.physics.rate_hz / self.camera.rate_hz).round() as usize
+    }
+
+    /// The fully resolved scenario as TOML (what `servo scenario print` shows).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a scenario always serializes")
+    }
+}
+
+fn collinear(points: &[[f64; 2]]) -> bool {
+    let Some(a) = points.first() else { return true };
+    let far = points
+        .iter()
+        .max_by(|p, q| {
+            let d = |r: &[f64; 2]| (r[0] - a[0]).hypot(r[1] - a[1]);
+            d(p).total_cmp(&d(q))
+        })
+        .expect("non-empty");
+    let (dx, dy) = (far[0] - a[0], far[1] - a[1]);
+    let length = dx.hypot(dy);
+    length < 1e-9
+        || points
+            .iter()
+            .all(|p| ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / length < 1e-6)
+}
+
+impl LoadedScenario {
+    /// A path from the scenario file, resolved against its directory.
+    pub fn resolve_path(&self, path: &Path) -> PathBuf {
+        if path.is_absolute() {
+            path.to_path_buf()
+        } else {
+            self.base_dir.join(path)
+        }
+    }
+
+    /// The overrides as JSON, for the summary.
+    pub fn overrides_json(&self) -> serde_json::Map<String, serde_json::Value> {
+        self.overrides
+            .iter()
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    serde_json::to_value(v).unwrap_or(serde_json::Value::Null),
+                )
+            })
+            .collect()
+    }
+}

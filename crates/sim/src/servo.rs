@@ -1,0 +1,248 @@
+//! Joint servos: the velocity interface of a real arm (DESIGN.md, "Simulation model").
+//!
+//! Each physics step the commanded joint velocity is rate-limited (an
+//! acceleration limit), integrated into a reference position clamped to the
+//! joint limits, and tracked by a stiff PD through the joint's Rapier motor
+//! (`ForceBased`, max force = URDF effort). The motor receives the reference
+//! from the start of the step: Rapier's motor aims at `target + dt * velocity`,
+//! so passing the advanced reference would put the joint a step ahead.
+//! While a joint's estimated PD force saturates in the direction the
+//! reference is running, the reference stops integrating (anti-windup), so the
+//! arm never jumps when the load comes off. A safe stop holds the measured q.
+
+/// Per-joint servo parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoParams {
+    pub stiffness: Vec<f64>,
+    pub damping: Vec<f64>,
+    pub max_acceleration: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub effort: Vec<f64>,
+    pub following_error: f64,
+}
+
+/// A motor command for one joint: `(target position, target velocity, stiffness, damping)`.
+pub type MotorCommand = (f64, f64, f64, f64);
+
+/// A following error: the joint, and |q_ref - q|.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowingError {
+    pub joint: usize,
+    pub error_rad: f64,
+}
+
+/// The servo state of all joints.
+#[derive(Debug, Clone)]
+pub struct JointServos {
+    params: ServoParams,
+    reference: Vec<f64>,
+    reference_velocity: Vec<f64>,
+    holding: bool,
+}
+
+impl JointServos {
+    /// Servos holding `q` (the reference starts at the measured position).
+    pub fn new(params: ServoParams, q: &[f64]) -> Self {
+        let n = q.len();
+        Self {
+            params,
+            reference: q.to_vec(),
+            reference_velocity: vec![0.0; n],
+            holding: true,
+        }
+    }
+
+    /// Restarts the reference at the measured `q`, at rest.
+    pub fn restart(&mut self, q: &[f64]) {
+        self.reference.copy_from_slice(q);
+        self.reference_velocity.fill(0.0);
+        self.holding = false;
+    }
+
+    /// Safe stop: hold the measured `q` from now on; later commands are ignored.
+    pub fn hold(&mut self, q: &[f64]) {
+        self.reference.copy_from_slice(q);
+        self.reference_velocity.fill(0.0);
+        self.holding = true;
+    }
+
+    /// Whether the servos are in a safe stop (or have not started).
+    pub fn is_holding(&self) -> bool {
+        self.holding
+    }
+
+    /// The reference position q_ref.
+    pub fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    /// The rate-limited reference velocity.
+    pub fn reference_velocity(&self) -> &[f64] {
+        &self.reference_velocity
+    }
+
+    /// One physics step of `dt`: returns the motor commands for this step
+    /// (the reference at its start) and advances the reference. `qdot_cmd` is
+    /// ignored while holding. A following error is reported, not acted on:
+    /// the caller decides (it is a fault).
+    pub fn step(
+        &mut self,
+        qdot_cmd: &[f64],
+        q: &[f64],
+        qdot: &[f64],
+        dt: f64,
+        commands: &mut Vec<MotorCommand>,
+    ) -> Option<FollowingError> {
+        commands.clear();
+        let p = &self.params;
+        let mut worst: Option<FollowingError> = None;
+        for i in 0..self.reference.len() {
+            let desired = if self.holding { 0.0 } else { qdot_cmd[i] };
+            let step = p.max_acceleration[i] * dt;
+            let mut velocity = self.reference_velocity[i]
+                + (desired - self.reference_velocity[i]).clamp(-step, step);
+            // Anti-windup: the PD force the motor is asked for, estimated from the state.
+            let force =
+                p.stiffness[i] * (self.reference[i] - q[i]) + p.damping[i] * (velocity - qdot[i]);
+            let saturated = force.abs() >= p.effort[i] && force * velocity > 0.0;
+            if saturated {
+                velocity = 0.0;
+            }
+            // Clamp the reference to the limits over this step.
+            let next = self.reference[i] + velocity * dt;
+            let clamped = next.clamp(p.lower[i], p.upper[i]);
+            if clamped != next {
+                velocity = (clamped - self.reference[i]) / dt;
+            }
+            commands.push((self.reference[i], velocity, p.stiffness[i], p.damping[i]));
+            self.reference_velocity[i] = velocity;
+            self.reference[i] = clamped;
+
+            let error = (self.reference[i] - q[i]).abs();
+            if error > p.following_error && worst.is_none_or(|w| error > w.error_rad) {
+                worst = Some(FollowingError {
+                    joint: i,
+                    error_rad: error,
+                });
+            }
+        }
+        worst
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> ServoParams {
+        ServoParams {
+            stiffness: vec![1e5, 1e5],
+            damping: vec![2e3, 2e3],
+            max_acceleration: vec![10.0, 10.0],
+            lower: vec![-1.0, -1.0],
+            upper: vec![1.0, 0.5],
+            effort: vec![150.0, 28.0],
+            following_error: 0.05,
+        }
+    }
+
+    #[test]
+    fn reference_starts_at_measured_q_and_is_rate_limited() {
+        let q = [0.3, -0.2];
+        let mut servos = JointServos::new(params(), &q);
+        servos.restart(&q);
+        let mut commands = Vec::new();
+        servos.step(&[1.0, -1.0], &q, &[0.0, 0.0], 1e-3, &mut commands);
+        // The motor gets the reference at the start of the step: the measured q.
+        assert_eq!(commands[0].0, 0.3);
+        assert_eq!(commands[1].0, -0.2);
+        // One step of acceleration 10 rad/s^2 over 1 ms: 0.01 rad/s, not the commanded 1 rad/s.
+        assert!((commands[0].1 - 0.01).abs() < 1e-15);
+        assert!((commands[1].1 + 0.01).abs() < 1e-15);
+        assert!((servos.reference()[0] - (0.3 + 0.01e-3)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn reference_never_leaves_the_limits() {
+        let q = [0.99, 0.49];
+        let mut servos = JointServos::new(params(), &q);
+        servos.restart(&q);
+        let mut commands = Vec::new();
+        let mut qm = q;
+        for _ in 0..2000 {
+            servos.step(&[1.0, 1.0], &qm, &[0.0, 0.0], 1e-3, &mut commands);
+            // Track perfectly so that anti-windup does not intervene.
+            qm = [servos.reference()[0], servos.reference()[1]];
+            assert!(servos.reference()[0] <= 1.0 && servos.reference()[1] <= 0.5);
+        }
+        assert_eq!(servos.reference(), &[1.0, 0.5]);
+        assert_eq!(servos.reference_velocity(), &[0.0, 0.0]);
+    }
+
+    #[test]
+    fn saturated_joint_stops_integrating() {
+        let q = [0.0, 0.0];
+        let mut servos = JointServos::new(params(), &q);
+        servos.restart(&q);
+        let mut commands = Vec::new();
+        // The joint does not move at all: the reference runs ahead until the
+        // PD force would exceed the effort, then freezes.
+        for _ in 0..5000 {
+            servos.step(&[0.5, 0.5], &q, &[0.0, 0.0], 1e-3, &mut commands);
+        }
+        // The estimated PD force k (q_ref - q) + d (qdot_ref - qdot) reaches the effort within
+        // a few steps (the damping term alone is 20 N m at 0.01 rad/s); from then on the
+        // reference is frozen: it integrated at first, but never beyond effort / k.
+        for (i, effort) in [(0, 150.0), (1, 28.0)] {
+            let reference = servos.reference()[i];
+            assert!(
+                reference > 0.0 && reference <= effort / 1e5,
+                "joint {i}: {reference}"
+            );
+        }
+        // ... and its velocity never builds up past one acceleration step (10 rad/s^2 * 1 ms).
+        assert!(servos
+            .reference_velocity()
+            .iter()
+            .all(|v| *v <= 0.01 + 1e-15));
+    }
+
+    #[test]
+    fn following_error_is_reported_for_the_worst_joint() {
+        let mut servos = JointServos::new(params(), &[0.0, 0.0]);
+        servos.restart(&[0.0, 0.0]);
+        let mut commands = Vec::new();
+        let fault = servos.step(&[0.0, 0.0], &[0.06, -0.2], &[0.0, 0.0], 1e-3, &mut commands);
+        assert_eq!(
+            fault,
+            Some(FollowingError {
+                joint: 1,
+                error_rad: 0.2
+            })
+        );
+        assert_eq!(
+            servos.step(
+                &[0.0, 0.0],
+                &[0.01, -0.01],
+                &[0.0, 0.0],
+                1e-3,
+                &mut commands
+            ),
+            None
+        );
+    }
+
+    #[test]
+    fn holding_ignores_commands_and_keeps_the_measured_q() {
+        let mut servos = JointServos::new(params(), &[0.0, 0.0]);
+        servos.restart(&[0.0, 0.0]);
+        servos.hold(&[0.2, 0.1]);
+        let mut commands = Vec::new();
+        for _ in 0..100 {
+            servos.step(&[1.0, 1.0], &[0.2, 0.1], &[0.0, 0.0], 1e-3, &mut commands);
+        }
+        assert_eq!(servos.reference(), &[0.2, 0.1]);
+        assert_eq!(commands[0], (0.2, 0.0, 1e5, 2e3));
+    }
+}
