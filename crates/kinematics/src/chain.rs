@@ -74,14 +74,13 @@ impl JointLimits {
                 expected,
             })
         };
-        // NaN fails every comparison below, so each check is written to reject it.
-        if !(self.lower < f64::INFINITY) {
+        if self.lower.is_nan() || self.lower == f64::INFINITY {
             return bad("lower", self.lower, "a finite number or -inf");
         }
-        if !(self.upper > f64::NEG_INFINITY) {
+        if self.upper.is_nan() || self.upper == f64::NEG_INFINITY {
             return bad("upper", self.upper, "a finite number or +inf");
         }
-        if !(self.velocity > 0.0) {
+        if self.velocity.is_nan() || self.velocity <= 0.0 {
             return bad(
                 "velocity",
                 self.velocity,

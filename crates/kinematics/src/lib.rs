@@ -10,5 +10,8 @@
 
 mod chain;
 pub mod dh;
+mod error;
+mod fk;
 
 pub use chain::{ChainError, Joint, JointKind, JointLimits, SerialChain};
+pub use error::KinematicsError;

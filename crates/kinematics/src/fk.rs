@@ -1,0 +1,125 @@
+//! Forward kinematics and the geometric Jacobian.
+//!
+//! Both walk the chain once, `F_i = F_(i-1) * origin_i * motion_i(q_i)`, and
+//! allocate nothing when the caller's buffers already have the chain's size.
+
+use crate::error::KinematicsError;
+use crate::{JointKind, SerialChain};
+use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
+
+impl SerialChain {
+    /// The tip frame's pose in the base frame at `q`.
+    pub fn tip_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, KinematicsError> {
+        self.walk(q, |_, _| ())
+    }
+
+    /// Every joint's moving frame `F_1 .. F_n` (the frame of the link each joint
+    /// moves), then the tip frame, all in the base frame. `frames` is cleared and
+    /// refilled with `dof() + 1` poses; it allocates only if its capacity is short.
+    pub fn link_frames(
+        &self,
+        q: &[f64],
+        frames: &mut Vec<Isometry3<f64>>,
+    ) -> Result<(), KinematicsError> {
+        frames.clear();
+        let tip = self.walk(q, |_, frame| frames.push(*frame))?;
+        frames.push(tip);
+        Ok(())
+    }
+
+    /// The 6 x n geometric Jacobian of the point `point_in_tip` (coordinates in
+    /// the tip frame; zero for the tip origin) in the base frame, rows
+    /// `[v; w]`: `[v; w] = J qdot` with `v` the point's linear velocity and `w`
+    /// the tip's angular velocity. Column `i` is `[z_i x (p - p_i); z_i]` for a
+    /// revolute joint and `[z_i; 0]` for a prismatic one, `z_i` the joint axis
+    /// and `p_i` the joint frame origin in the base frame.
+    ///
+    /// Writes into `jacobian` (reshaped, allocating, only when its column count
+    /// is not `dof()`), and returns the tip pose, which the Jacobian needs anyway.
+    pub fn jacobian(
+        &self,
+        q: &[f64],
+        point_in_tip: &Vector3<f64>,
+        jacobian: &mut Matrix6xX<f64>,
+    ) -> Result<Isometry3<f64>, KinematicsError> {
+        if !point_in_tip.iter().all(|c| c.is_finite()) {
+            return Err(KinematicsError::NonFinite {
+                what: "Jacobian point (tip-frame coordinates)",
+            });
+        }
+        if jacobian.ncols() != self.dof() {
+            *jacobian = Matrix6xX::zeros(self.dof());
+        }
+        // First pass: park each joint's origin and axis in its column; the
+        // lever arm needs the point, known only at the end of the walk.
+        let tip = self.walk(q, |i, frame| {
+            let axis = frame.rotation * self.joints()[i].axis.into_inner();
+            let mut column = jacobian.column_mut(i);
+            column
+                .fixed_rows_mut::<3>(0)
+                .copy_from(&frame.translation.vector);
+            column.fixed_rows_mut::<3>(3).copy_from(&axis);
+        })?;
+        let point = tip * nalgebra::Point3::from(*point_in_tip);
+        for (i, joint) in self.joints().iter().enumerate() {
+            let mut column = jacobian.column_mut(i);
+            let origin: Vector3<f64> = column.fixed_rows::<3>(0).into_owned();
+            let axis: Vector3<f64> = column.fixed_rows::<3>(3).into_owned();
+            match joint.kind {
+                JointKind::Revolute => {
+                    column
+                        .fixed_rows_mut::<3>(0)
+                        .copy_from(&axis.cross(&(point.coords - origin)));
+                }
+                JointKind::Prismatic => {
+                    column.fixed_rows_mut::<3>(0).copy_from(&axis);
+                    column.fixed_rows_mut::<3>(3).fill(0.0);
+                }
+            }
+        }
+        Ok(tip)
+    }
+
+    /// Checks `q` against the chain: one finite value per joint.
+    pub(crate) fn check_positions(&self, q: &[f64]) -> Result<(), KinematicsError> {
+        if q.len() != self.dof() {
+            return Err(KinematicsError::WrongJointCount {
+                expected: self.dof(),
+                got: q.len(),
+            });
+        }
+        match q.iter().position(|v| !v.is_finite()) {
+            Some(i) => Err(KinematicsError::NonFiniteJointPosition {
+                joint: self.joints()[i].name.clone(),
+                value: q[i],
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Walks the chain at `q`, calling `visit(i, F_i)` with each joint's moving
+    /// frame, and returns the tip pose.
+    fn walk(
+        &self,
+        q: &[f64],
+        mut visit: impl FnMut(usize, &Isometry3<f64>),
+    ) -> Result<Isometry3<f64>, KinematicsError> {
+        self.check_positions(q)?;
+        let mut frame = Isometry3::identity();
+        for (i, (joint, &qi)) in self.joints().iter().zip(q).enumerate() {
+            let motion = match joint.kind {
+                JointKind::Revolute => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&joint.axis, qi),
+                ),
+                JointKind::Prismatic => Isometry3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * qi),
+                    UnitQuaternion::identity(),
+                ),
+            };
+            frame = frame * joint.origin * motion;
+            visit(i, &frame);
+        }
+        Ok(frame * self.tip())
+    }
+}
