@@ -5,6 +5,7 @@
 //! flange camera, and runs the teach-and-servo loop of DESIGN.md with any
 //! controller, ending in a [`RunSummary`].
 
+pub mod camera;
 #[allow(dead_code)] // used by the world builder, which lands with the robot crate
 mod convert;
 pub mod scenario;

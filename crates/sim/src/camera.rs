@@ -1,0 +1,312 @@
+//! The flange camera: pinhole projection of the target's features with
+//! visibility (inside the image, in front of the camera, facing the marker
+//! side, not occluded), and the seeded imperfections of a real camera: pixel
+//! noise, quantization, outliers, frame drops and latency.
+//!
+//! Pixel convention (the `vision` crate's): the origin is the centre of the
+//! top-left pixel, so the image covers `[-0.5, width - 0.5) x [-0.5, height - 0.5)`.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+/// Intrinsics and resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinhole {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Pinhole {
+    /// Pixel of a point given in the camera frame (eq. 6), `None` behind the camera.
+    pub fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
+        (p.z > 0.0)
+            .then(|| Vector2::new(self.cx + self.fx * p.x / p.z, self.cy + self.fy * p.y / p.z))
+    }
+
+    /// Is the pixel inside the image?
+    pub fn contains(&self, pixel: &Vector2<f64>) -> bool {
+        pixel.x >= -0.5
+            && pixel.y >= -0.5
+            && pixel.x < f64::from(self.width) - 0.5
+            && pixel.y < f64::from(self.height) - 0.5
+    }
+}
+
+/// Seeded imperfections.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Imperfections {
+    pub noise_px: f64,
+    pub quantize: bool,
+    pub outlier_probability: f64,
+    pub outlier_px: f64,
+    pub drop_probability: f64,
+    pub latency_frames: usize,
+}
+
+impl Imperfections {
+    /// A perfect camera.
+    pub const NONE: Imperfections = Imperfections {
+        noise_px: 0.0,
+        quantize: false,
+        outlier_probability: 0.0,
+        outlier_px: 0.0,
+        drop_probability: 0.0,
+        latency_frames: 0,
+    };
+}
+
+/// One captured frame: per feature ID (index), the measured pixel when seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub pixels: Vec<Option<Vector2<f64>>>,
+}
+
+impl Frame {
+    pub fn visible_count(&self) -> usize {
+        self.pixels.iter().filter(|p| p.is_some()).count()
+    }
+}
+
+/// Why a feature is not seen (for fault details).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unseen {
+    BehindCamera,
+    OutsideImage,
+    BackFacing,
+    Occluded,
+}
+
+/// The camera: model, imperfections, its random stream and latency queue.
+pub struct Camera {
+    pub model: Pinhole,
+    pub imperfections: Imperfections,
+    rng: ChaCha8Rng,
+    noise: Normal<f64>,
+    queue: VecDeque<Option<Frame>>,
+}
+
+impl Camera {
+    pub fn new(model: Pinhole, imperfections: Imperfections, rng: ChaCha8Rng) -> Self {
+        let noise = Normal::new(0.0, imperfections.noise_px.max(0.0))
+            .expect("a finite non-negative standard deviation");
+        Self {
+            model,
+            imperfections,
+            rng,
+            noise,
+            queue: VecDeque::new(),
+        }
+    }
+
+    /// The ideal pixel of each feature and why it is not seen, from the true
+    /// camera pose (world), the features and the marker-face normal (world),
+    /// and an occlusion test on world segments (camera centre to feature).
+    pub fn ideal(
+        &self,
+        camera_pose: &Isometry3<f64>,
+        features_world: &[Vector3<f64>],
+        face_normal_world: &Vector3<f64>,
+        occluded: impl Fn(&Vector3<f64>, &Vector3<f64>) -> bool,
+    ) -> Vec<Result<Vector2<f64>, Unseen>> {
+        let centre = camera_pose.translation.vector;
+        features_world
+            .iter()
+            .map(|f| {
+                let in_camera = camera_pose
+                    .inverse_transform_point(&Point3::from(*f))
+                    .coords;
+                let pixel = self.model.project(&in_camera).ok_or(Unseen::BehindCamera)?;
+                if !self.model.contains(&pixel) {
+                    return Err(Unseen::OutsideImage);
+                }
+                if (centre - f).dot(face_normal_world) <= 0.0 {
+                    return Err(Unseen::BackFacing);
+                }
+                if occluded(&centre, f) {
+                    return Err(Unseen::Occluded);
+                }
+                Ok(pixel)
+            })
+            .collect()
+    }
+
+    /// Applies noise, outliers and quantization to ideal pixels (a feature
+    /// pushed out of the image by noise is not seen).
+    pub fn measure(&mut self, ideal: &[Result<Vector2<f64>, Unseen>]) -> Frame {
+        let imp = self.imperfections;
+        let pixels = ideal
+            .iter()
+            .map(|pixel| {
+                let mut p = *pixel.as_ref().ok()?;
+                if imp.noise_px > 0.0 {
+                    p += Vector2::new(
+                        self.noise.sample(&mut self.rng),
+                        self.noise.sample(&mut self.rng),
+                    );
+                }
+                if imp.outlier_probability > 0.0
+                    && self.rng.random::<f64>() < imp.outlier_probability
+                {
+                    let angle = self.rng.random_range(0.0..std::f64::consts::TAU);
+                    // Uniform in the disc: radius ~ sqrt(u).
+                    let radius = imp.outlier_px * self.rng.random::<f64>().sqrt();
+                    p += Vector2::new(angle.cos(), angle.sin()) * radius;
+                }
+                if imp.quantize {
+                    p = p.map(f64::round);
+                }
+                self.model.contains(&p).then_some(p)
+            })
+            .collect();
+        Frame { pixels }
+    }
+
+    /// Pushes this tick's capture and returns the frame the controller gets
+    /// now: the one captured `latency_frames` ticks ago, or `None` when that
+    /// frame was dropped. Before the queue fills, the oldest frame is repeated
+    /// (a camera that has just started delivers its first image late).
+    pub fn deliver(&mut self, captured: Frame) -> Option<Frame> {
+        let dropped = self.imperfections.drop_probability > 0.0
+            && self.rng.random::<f64>() < self.imperfections.drop_probability;
+        self.queue.push_back((!dropped).then_some(captured));
+        while self.queue.len() > self.imperfections.latency_frames + 1 {
+            self.queue.pop_front();
+        }
+        self.queue.front().cloned().flatten()
+    }
+
+    /// Forgets queued frames (after teaching, before servoing).
+    pub fn reset_queue(&mut self) {
+        self.queue.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn model() -> Pinhole {
+        Pinhole {
+            fx: 800.0,
+            fy: 810.0,
+            cx: 319.5,
+            cy: 239.5,
+            width: 640,
+            height: 480,
+        }
+    }
+
+    fn camera(imperfections: Imperfections) -> Camera {
+        Camera::new(model(), imperfections, ChaCha8Rng::seed_from_u64(7))
+    }
+
+    #[test]
+    fn projection_and_visibility_rules() {
+        // Camera at z = 1 looking down -z of the world (optical axis = world -z).
+        let pose = Isometry3::new(
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(std::f64::consts::PI, 0.0, 0.0),
+        );
+        let up = Vector3::z();
+        let features = [
+            Vector3::new(0.0, 0.0, 0.0),  // centre
+            Vector3::new(0.1, 0.0, 0.0),  // right
+            Vector3::new(0.0, 0.0, 2.0),  // behind the camera
+            Vector3::new(10.0, 0.0, 0.0), // outside the image
+            Vector3::new(0.0, 0.05, 0.0), // occluded by the test's blocker
+        ];
+        let cam = camera(Imperfections::NONE);
+        let blocked = |_: &Vector3<f64>, f: &Vector3<f64>| (f.y - 0.05).abs() < 1e-12;
+        let seen = cam.ideal(&pose, &features, &up, blocked);
+        // Round-off of the rotation by pi (sin(pi) = 1.2e-16) moves pixels by ~1e-13.
+        assert!((seen[0].unwrap() - Vector2::new(319.5, 239.5)).norm() < 1e-12);
+        // x_world = 0.1 -> x_cam = 0.1 (rotation by pi about x keeps x), depth 1.
+        assert!((seen[1].unwrap() - Vector2::new(319.5 + 80.0, 239.5)).norm() < 1e-12);
+        assert_eq!(seen[2], Err(Unseen::BehindCamera));
+        assert_eq!(seen[3], Err(Unseen::OutsideImage));
+        assert_eq!(seen[4], Err(Unseen::Occluded));
+        // The same plate seen from below: back-facing.
+        let below = cam.ideal(&pose, &features[..1], &(-up), |_, _| false);
+        assert_eq!(below[0], Err(Unseen::BackFacing));
+    }
+
+    #[test]
+    fn noise_has_the_stated_standard_deviation_and_is_seeded() {
+        let imperfections = Imperfections {
+            noise_px: 0.3,
+            ..Imperfections::NONE
+        };
+        let ideal = vec![Ok(Vector2::new(300.0, 200.0)); 20_000];
+        let frame = camera(imperfections).measure(&ideal);
+        let again = camera(imperfections).measure(&ideal);
+        assert_eq!(frame, again, "same seed, same noise");
+        let errors: Vec<f64> = frame.pixels.iter().map(|p| p.unwrap().x - 300.0).collect();
+        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        let sd =
+            (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / errors.len() as f64).sqrt();
+        // Standard error of the sd estimate: 0.3 / sqrt(2 n) = 0.0015; allow 4 of them.
+        assert!((sd - 0.3).abs() < 0.006, "sd {sd}");
+        assert!(
+            mean.abs() < 4.0 * 0.3 / (errors.len() as f64).sqrt(),
+            "mean {mean}"
+        );
+    }
+
+    #[test]
+    fn quantization_rounds_and_outliers_stay_within_their_radius() {
+        let imperfections = Imperfections {
+            quantize: true,
+            outlier_probability: 0.5,
+            outlier_px: 20.0,
+            ..Imperfections::NONE
+        };
+        let ideal = vec![Ok(Vector2::new(300.3, 200.6)); 2000];
+        let frame = camera(imperfections).measure(&ideal);
+        let mut outliers = 0;
+        for p in frame.pixels.iter().map(|p| p.unwrap()) {
+            assert_eq!(p, p.map(f64::round));
+            let d = (p - Vector2::new(300.3, 200.6)).norm();
+            // Rounding moves a point by at most sqrt(2)/2 px.
+            assert!(d <= 20.0 + 0.71);
+            if d > 0.71 {
+                outliers += 1;
+            }
+        }
+        // Binomial(2000, 0.5 * P(r > 0.71 px) ~ 0.5): 1000 +- 22 (1 sd); allow 5 sd.
+        assert!((outliers as f64 - 1000.0).abs() < 120.0, "{outliers}");
+    }
+
+    #[test]
+    fn latency_delays_by_whole_frames_and_drops_lose_frames() {
+        let frame = |i: usize| Frame {
+            pixels: vec![Some(Vector2::new(i as f64, 0.0))],
+        };
+        let mut late = camera(Imperfections {
+            latency_frames: 2,
+            ..Imperfections::NONE
+        });
+        let delivered: Vec<f64> = (0..6)
+            .map(|i| late.deliver(frame(i)).unwrap().pixels[0].unwrap().x)
+            .collect();
+        assert_eq!(delivered, [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]);
+
+        let mut lossy = camera(Imperfections {
+            drop_probability: 0.05,
+            ..Imperfections::NONE
+        });
+        let lost = (0..20_000)
+            .filter(|&i| lossy.deliver(frame(i)).is_none())
+            .count();
+        // Binomial(20000, 0.05): 1000 +- 31; allow 5 sd.
+        assert!((lost as f64 - 1000.0).abs() < 155.0, "{lost}");
+    }
+}
