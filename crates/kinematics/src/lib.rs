@@ -10,8 +10,15 @@
 
 mod chain;
 pub mod dh;
+mod dls;
 mod error;
 mod fk;
+mod rate;
 
 pub use chain::{ChainError, Joint, JointKind, JointLimits, SerialChain};
+pub use dls::{
+    damped_least_squares, singularity_measures, Damping, DlsReport, SingularityMeasures,
+    MIN_SIGMA_THRESHOLD,
+};
 pub use error::KinematicsError;
+pub use rate::{LimitedBy, RateSolution, ResolvedRate, LIMIT_MARGIN};

@@ -22,7 +22,7 @@ pub fn ur5_limits() -> [JointLimits; 6] {
         JointLimits {
             lower: -range,
             upper: range,
-            velocity: 3.14,
+            velocity: PI, // "about 3.14 rad/s"
             effort: Some(if i < 3 { 150.0 } else { 28.0 }),
         }
     })

@@ -1,0 +1,336 @@
+//! Resolved-rate IK: exactness away from singularities, the damping bound near
+//! them, and limit enforcement by one uniform scale.
+
+mod common;
+
+use common::*;
+use nalgebra::{DVector, Matrix6xX, Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use servo_kinematics::{
+    damped_least_squares, singularity_measures, Damping, JointLimits, KinematicsError, LimitedBy,
+    ResolvedRate, SerialChain,
+};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+fn random_twist(rng: &mut ChaCha8Rng, v_max: f64, w_max: f64) -> Vector6<f64> {
+    let v = random_unit(rng) * rng.random_range(0.0..v_max);
+    let w = random_unit(rng) * rng.random_range(0.0..w_max);
+    Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
+}
+
+fn jacobian_at(chain: &SerialChain, q: &[f64]) -> Matrix6xX<f64> {
+    let mut jacobian = Matrix6xX::zeros(chain.dof());
+    chain.jacobian(q, &Vector3::zeros(), &mut jacobian).unwrap();
+    jacobian
+}
+
+fn relative_residual(jacobian: &Matrix6xX<f64>, qdot: &[f64], twist: &Vector6<f64>) -> f64 {
+    (jacobian * DVector::from_column_slice(qdot) - twist).norm() / twist.norm()
+}
+
+#[test]
+fn reproduces_the_twist_where_no_damping_or_limit_acts() {
+    let damping = Damping::default();
+    let mut solver = ResolvedRate::new(ur5(), damping, 0.01).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(20);
+    let (mut tested, mut worst) = (0, 0.0f64);
+    for _ in 0..3000 {
+        // Inside the shipped limits, with twists small enough that the largest
+        // DLS gain (20 per unit twist) stays below the 3.14 rad/s speed limit.
+        let q = random_q(&mut rng, 6, FRAC_PI_2);
+        let twist = random_twist(&mut rng, 0.08, 0.08);
+        let solution = solver.solve(&q, &twist).unwrap();
+        if solution.measures.sigma_min < damping.sigma_threshold() {
+            assert!(solution.lambda > 0.0);
+            continue;
+        }
+        assert_eq!(solution.lambda, 0.0);
+        assert_eq!(solution.limited_by, LimitedBy::Nothing);
+        assert_eq!(solution.scale, 1.0);
+        let qdot = solution.qdot.to_vec();
+        let residual = relative_residual(&jacobian_at(solver.chain(), &q), &qdot, &twist);
+        worst = worst.max(residual);
+        tested += 1;
+    }
+    // Normal equations with cond(J J^T) <= (sigma_1 / eps)^2 ~ 1e3: ~1e-13.
+    println!("undamped, unlimited: {tested} samples, worst relative residual {worst:e}");
+    assert!(tested > 1500, "{tested}");
+    assert!(worst <= 1e-9, "{worst:e}");
+}
+
+#[test]
+fn fewer_than_six_joints_give_the_least_squares_solution() {
+    let damping = Damping::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut tested = 0;
+    for _ in 0..500 {
+        let n = rng.random_range(1..6);
+        let chain = random_chain(&mut rng, n);
+        let q = random_q(&mut rng, n, PI);
+        let jacobian = jacobian_at(&chain, &q);
+        let twist = random_twist(&mut rng, 1.0, 1.0);
+        let mut qdot = vec![0.0; n];
+        let report = damped_least_squares(&jacobian, &twist, &damping, &mut qdot).unwrap();
+        // sigma_min is the n-th singular value of J (the padded Gram matrix must
+        // not leak its padding into the measures).
+        let svd = jacobian.clone().svd(false, false);
+        let sigma_min = svd.singular_values.min();
+        let product: f64 = svd.singular_values.iter().product();
+        assert!((report.measures.sigma_min - sigma_min).abs() < 1e-7 * svd.singular_values.max());
+        // Each Gram eigenvalue carries ~1e-16 sigma_1^2 of round-off.
+        let scale = svd.singular_values.max().powi(n as i32);
+        assert!((report.measures.manipulability - product).abs() < 1e-9 * scale);
+        if report.lambda == 0.0 {
+            // Least squares: the residual is orthogonal to the range of J.
+            let residual = &jacobian * DVector::from_column_slice(&qdot) - twist;
+            let normal = jacobian.transpose() * residual;
+            assert!(normal.norm() < 1e-12 * twist.norm() * (1.0 + jacobian.norm().powi(2)));
+            tested += 1;
+        }
+    }
+    assert!(tested > 300, "{tested}");
+}
+
+/// The UR5's three singularity families.
+fn ur5_singular_configurations(rng: &mut ChaCha8Rng) -> Vec<(&'static str, Vec<f64>)> {
+    let mut configurations = Vec::new();
+    for _ in 0..5 {
+        let mut q = random_q(rng, 6, PI);
+        q[4] = 0.0; // axes 4 and 6 aligned
+        configurations.push(("wrist", q));
+        let mut q = random_q(rng, 6, PI);
+        q[2] = 0.0; // upper arm and forearm aligned
+        configurations.push(("elbow", q));
+        // The wrist centre on the shoulder axis: a2 c2 + a3 c23 + d5 s234 = 0,
+        // solved for q2 by bisection with q3, q4 fixed.
+        let mut q = random_q(rng, 6, PI);
+        q[2] = rng.random_range(0.5..2.0);
+        let f = |q2: f64, q: &[f64]| {
+            UR5_A[1] * q2.cos() + UR5_A[2] * (q2 + q[2]).cos() + UR5_D[4] * (q2 + q[2] + q[3]).sin()
+        };
+        let (mut lo, mut hi) = (-PI, PI);
+        let mut samples = (0..64).map(|k| -PI + 2.0 * PI * k as f64 / 63.0);
+        let mut previous = samples.next().unwrap();
+        for next in samples {
+            if f(previous, &q).signum() != f(next, &q).signum() {
+                (lo, hi) = (previous, next);
+                break;
+            }
+            previous = next;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if f(lo, &q).signum() == f(mid, &q).signum() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        q[1] = 0.5 * (lo + hi);
+        configurations.push(("shoulder", q));
+    }
+    configurations
+}
+
+#[test]
+fn near_singularities_the_dls_solution_obeys_the_damping_bound() {
+    let chain = ur5_unlimited();
+    let damping = Damping::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    for (name, singular) in ur5_singular_configurations(&mut rng) {
+        let at = singularity_measures(&jacobian_at(&chain, &singular)).unwrap();
+        // Exactly singular up to the Gram matrix's ~1e-8 resolution.
+        assert!(at.sigma_min < 1e-7, "{name} {singular:?}: {}", at.sigma_min);
+        let mut residuals = Vec::new();
+        let mut ratio_to_bound = 0.0f64;
+        for offset in [0.0, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 0.1] {
+            let mut q = singular.clone();
+            for value in &mut q {
+                *value += offset * rng.random_range(-1.0..1.0);
+            }
+            let jacobian = jacobian_at(&chain, &q);
+            for _ in 0..50 {
+                let twist = random_twist(&mut rng, 0.5, 0.5);
+                let mut qdot = vec![0.0; 6];
+                let report = damped_least_squares(&jacobian, &twist, &damping, &mut qdot).unwrap();
+                let sigma = report.measures.sigma_min;
+                assert_eq!(report.lambda, damping.lambda(sigma));
+                let norm = DVector::from_column_slice(&qdot).norm();
+                let bound = damping.gain_bound(sigma) * twist.norm();
+                // The bound is exact in exact arithmetic; 1e-9 covers the solve's round-off.
+                assert!(
+                    norm <= bound * (1.0 + 1e-9),
+                    "{name} offset {offset}: {norm} > {bound}"
+                );
+                assert!(norm <= damping.worst_case_gain() * twist.norm() * (1.0 + 1e-9));
+                ratio_to_bound = ratio_to_bound.max(norm / bound);
+                if sigma < damping.sigma_threshold() {
+                    residuals.push(relative_residual(&jacobian, &qdot, &twist));
+                }
+            }
+        }
+        residuals.sort_by(f64::total_cmp);
+        println!(
+            "{name}: |qdot| reaches {ratio_to_bound:.3} of the bound; relative residual of the \
+             {} damped solves: median {:.3e}, worst {:.3e}",
+            residuals.len(),
+            residuals[residuals.len() / 2],
+            residuals[residuals.len() - 1]
+        );
+    }
+}
+
+#[test]
+fn damping_schedule_and_its_bounds() {
+    for (eps, lambda_max) in [(0.05, 0.05), (0.05, 0.02), (0.1, 0.3), (0.02, 0.014)] {
+        let damping = Damping::new(eps, lambda_max).unwrap();
+        assert_eq!(damping.lambda(0.0), lambda_max);
+        assert_eq!(damping.lambda(eps), 0.0);
+        assert!(damping.lambda(eps * (1.0 - 1e-12)) < 1e-5 * lambda_max); // continuous at eps
+                                                                          // worst_case_gain is the supremum of gain_bound over sigma_min.
+        let mut sup = 0.0f64;
+        let mut previous = damping.lambda(0.0);
+        for k in 0..=200_000 {
+            let sigma = 2.0 * eps * k as f64 / 200_000.0;
+            let lambda = damping.lambda(sigma);
+            assert!(lambda <= previous); // non-increasing
+            previous = lambda;
+            sup = sup.max(damping.gain_bound(sigma));
+        }
+        let worst = damping.worst_case_gain();
+        assert!(
+            sup <= worst * (1.0 + 1e-12),
+            "{eps} {lambda_max}: {sup} > {worst}"
+        );
+        assert!(
+            sup >= worst * (1.0 - 1e-6),
+            "{eps} {lambda_max}: {sup} < {worst}"
+        );
+    }
+    for (eps, lambda_max) in [
+        (0.0, 0.1),
+        (1e-7, 0.1),
+        (f64::NAN, 0.1),
+        (0.1, 0.0),
+        (0.1, f64::INFINITY),
+    ] {
+        assert!(matches!(
+            Damping::new(eps, lambda_max),
+            Err(KinematicsError::BadParameter { .. })
+        ));
+    }
+}
+
+#[test]
+fn a_random_walk_hits_the_limits_and_never_crosses_them() {
+    const LIMIT: f64 = 0.5;
+    const PERIOD: f64 = 0.01;
+    let limits = JointLimits::new(-LIMIT, LIMIT, PI);
+    let chain = ur5_with_limits([limits; 6]);
+    let damping = Damping::default();
+    let mut solver = ResolvedRate::new(chain.clone(), damping, PERIOD).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut q = vec![0.1, -0.3, 0.35, -0.2, 0.3, 0.1];
+    let mut twist = Vector6::zeros();
+    let (mut position_hits, mut velocity_hits, mut stopped) = (0, 0, 0);
+    let mut joints_hit = [false; 6];
+    for step in 0..10_000 {
+        if step % 25 == 0 {
+            twist = random_twist(&mut rng, 0.6, 1.5);
+        }
+        // The unscaled DLS solution, to check the direction is kept.
+        let mut unscaled = vec![0.0; 6];
+        damped_least_squares(&jacobian_at(&chain, &q), &twist, &damping, &mut unscaled).unwrap();
+        let solution = solver.solve(&q, &twist).unwrap();
+        assert!((0.0..=1.0).contains(&solution.scale));
+        for k in 0..6 {
+            assert_eq!(solution.qdot[k], unscaled[k] * solution.scale);
+            assert!(solution.qdot[k].abs() <= PI, "step {step} joint {k}");
+        }
+        match solution.limited_by {
+            LimitedBy::Nothing => assert_eq!(solution.scale, 1.0),
+            LimitedBy::Velocity { joint } => {
+                velocity_hits += 1;
+                // The binding joint is at its speed limit, less the margin.
+                assert!(solution.qdot[joint].abs() >= PI * (1.0 - 1e-11));
+            }
+            LimitedBy::Position { joint } => {
+                position_hits += 1;
+                joints_hit[joint] = true;
+                if solution.scale == 0.0 {
+                    stopped += 1;
+                }
+            }
+        }
+        for k in 0..6 {
+            q[k] += solution.qdot[k] * PERIOD;
+            assert!(
+                (-LIMIT..=LIMIT).contains(&q[k]),
+                "step {step}: joint {k} at {} crossed its limit",
+                q[k]
+            );
+        }
+    }
+    println!(
+        "10000 steps: {position_hits} limited by position ({stopped} at scale 0), \
+         {velocity_hits} by velocity, joints hit {joints_hit:?}"
+    );
+    // Measured with this seed: 5798 steps limited by position, 427 by velocity.
+    // Half of each still proves the limits bind often, on most joints.
+    assert!(position_hits >= 2500, "{position_hits}");
+    assert!(velocity_hits >= 200, "{velocity_hits}");
+    assert!(
+        joints_hit.iter().filter(|&&hit| hit).count() >= 4,
+        "{joints_hit:?}"
+    );
+}
+
+#[test]
+fn a_joint_past_its_limit_may_only_move_back() {
+    let limits = JointLimits::new(-0.5, 0.5, PI);
+    let mut solver =
+        ResolvedRate::new(ur5_with_limits([limits; 6]), Damping::default(), 0.01).unwrap();
+    let q = [0.1, -0.3, 0.35, -0.2, 0.6, 0.1]; // joint 5 is 0.1 rad past its upper limit
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let (mut blocked, mut free) = (0, 0);
+    for _ in 0..200 {
+        let twist = random_twist(&mut rng, 0.1, 0.1);
+        let solution = solver.solve(&q, &twist).unwrap();
+        // Unscaled, joint 5's rate has the sign of the scaled one (or scale is 0).
+        if solution.scale == 0.0 {
+            assert_eq!(solution.limited_by, LimitedBy::Position { joint: 4 });
+            blocked += 1;
+        } else {
+            assert!(solution.qdot[4] <= 0.0);
+            free += 1;
+        }
+    }
+    assert!(blocked > 20 && free > 20, "{blocked} {free}");
+}
+
+#[test]
+fn bad_inputs_are_typed_errors() {
+    let mut solver = ResolvedRate::new(ur5(), Damping::default(), 0.01).unwrap();
+    let err = solver
+        .solve(&[0.0; 6], &Vector6::new(0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0))
+        .unwrap_err();
+    assert!(
+        matches!(err, KinematicsError::NonFiniteTwist { component: "wy", value } if value.is_nan()),
+        "{err}"
+    );
+    assert!(err.to_string().contains("wy"));
+    assert!(matches!(
+        solver.solve(&[0.0; 7], &Vector6::zeros()),
+        Err(KinematicsError::WrongJointCount {
+            expected: 6,
+            got: 7
+        })
+    ));
+    for period in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            ResolvedRate::new(ur5(), Damping::default(), period),
+            Err(KinematicsError::BadParameter { .. })
+        ));
+    }
+}
