@@ -1,0 +1,109 @@
+//! Control: the 2.5D error system, the robust visual servo law of the paper
+//! (eqs. 17-52, as corrected in DESIGN.md, "The paper, equation by equation"),
+//! a sampling-aware gain check, baseline laws behind the same [`Controller`]
+//! trait, a ground-truth [`evaluator`] that no controller can reach, and an
+//! [`ideal_loop`] (a freely moving flange, exact kinematics) for checking the
+//! theory in isolation from an arm.
+//!
+//! Pure f64 mathematics on nalgebra: no physics, no recording, no I/O.
+//!
+//! Frames: `R` maps F* to F, `e_w = log R`; controllers return the twist of the
+//! flange in the robot base frame (`v_e` the velocity of the flange origin).
+
+pub mod baselines;
+pub mod controller;
+pub mod error_system;
+pub mod evaluator;
+// pub mod ideal_loop;
+pub mod measurement;
+pub mod robust;
+
+pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
+pub use controller::{Controller, Validation};
+pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
+pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
+pub use robust::{
+    check_gains, largest_certified_gains, minimum_k_n1, Certificate, Robust25D, RobustBounds,
+    RobustConfig, RobustGains, SampledLoop, SampledMargins,
+};
+
+/// Everything that can go wrong in configuring or running a law.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// A gain or bound outside its domain.
+    #[error("{name} = {value}: {requirement}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: String,
+    },
+    /// `theta_0_max >= 90 deg`: `(R_off + R_off^T)/2` need not be positive definite (eq. 64).
+    #[error(
+        "theta_0_max = {theta0_max_deg} deg: the mount-rotation bound must be below 90 deg \
+         (eq. 64: lambda_1 = cos(theta_0_max) must be positive); calibrate the mount to within 90 deg"
+    )]
+    MountBoundTooLarge {
+        /// The bound, degrees.
+        theta0_max_deg: f64,
+    },
+    /// `k_n1` at or below the derived minimum `1 / (4 lambda_1^2 k_w)`.
+    #[error(
+        "k_n1 = {k_n1} is not above the derived minimum 1/(4 cos^2(theta_0_max) k_w) = {minimum} \
+         (theta_0_max = {theta0_max_deg} deg, k_w = {k_w}); choose k_n1 > {minimum}"
+    )]
+    DampingGainTooSmall {
+        /// The gain given.
+        k_n1: f64,
+        /// The derived minimum.
+        minimum: f64,
+        /// The rotational gain it was derived for.
+        k_w: f64,
+        /// The mount bound it was derived for, degrees.
+        theta0_max_deg: f64,
+    },
+    /// The sampled-loop condition `g T <= cos(theta_0_max)` fails.
+    #[error(
+        "sampled loop: the {which} loop gain {loop_gain} 1/s times the camera period {camera_period_s} s \
+         is g T = {product}, above the bound cos(theta_0_max) = {limit} (theta_0_max = {theta0_max_deg} deg); \
+         lower the gains or use a camera period of at most {max_period_s} s"
+    )]
+    SampledLoopTooFast {
+        /// "translational" or "rotational".
+        which: &'static str,
+        /// The loop gain, 1/s.
+        loop_gain: f64,
+        /// The camera period, s.
+        camera_period_s: f64,
+        /// `g T`.
+        product: f64,
+        /// `cos(theta_0_max)`.
+        limit: f64,
+        /// The bound, degrees.
+        theta0_max_deg: f64,
+        /// The longest period these gains allow, s.
+        max_period_s: f64,
+    },
+    /// A measurement that a law cannot use.
+    #[error("bad measurement: {0}")]
+    BadMeasurement(String),
+    /// The configured reference feature is not in the measurement.
+    #[error("the reference feature {id} is not in the measurement; choose a tracked feature")]
+    MissingFeature {
+        /// The missing ID.
+        id: u32,
+    },
+    /// The measurement falls outside what the gains were checked for.
+    #[error("outside the validated configuration: {0}")]
+    OutsideValidatedConfiguration(String),
+    /// The IBVS interaction matrix is (nearly) rank deficient.
+    #[error(
+        "interaction matrix is singular (condition number {condition}); the points are degenerate"
+    )]
+    SingularInteraction {
+        /// Largest over smallest singular value.
+        condition: f64,
+    },
+}

@@ -1,0 +1,417 @@
+//! The robust 2.5D law of eqs. (39)-(42) and its gain check (eqs. 49-52, with
+//! the corrections of DESIGN.md, "The paper, equation by equation").
+
+use nalgebra::Vector2;
+
+use crate::controller::{Controller, Validation};
+use crate::error_system::{f_bound, l_v, rho_prime, rotation_error, translation_error};
+use crate::measurement::{EndEffectorTwist, Measurement, ReferenceFeature};
+use crate::ControlError;
+
+/// The gains of (39), (40) and (42).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustGains {
+    /// `k_v` of (39).
+    pub k_v: f64,
+    /// `k_w` of (40).
+    pub k_w: f64,
+    /// `k_n1` of (42), the nonlinear damping gain.
+    pub k_n1: f64,
+}
+
+/// What the user knows about the unknowns the law must be robust to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustBounds {
+    /// `z_max >= z_1*`: a bound on the desired depth of the reference feature, m (eq. 43).
+    pub z_max_m: f64,
+    /// `theta_0_max`: a bound on the mount rotation angle, rad, below `pi/2` (eq. 64).
+    pub theta0_max_rad: f64,
+    /// `t_max >= ||t_off||`: a bound on the camera offset from the flange origin, m
+    /// (0 is the paper's case; `rho'` of DESIGN.md otherwise).
+    pub t_max_m: f64,
+}
+
+/// What the sampled-loop condition needs beyond [`RobustBounds`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampledLoop {
+    /// The camera period `T`, s: the twist is held this long.
+    pub camera_period_s: f64,
+    /// `z_min <= z_1*`: a lower bound on the desired depth, m (the loop gain scales with `1/z_1*`).
+    pub z_min_m: f64,
+    /// A bound on `|m_1*|` (desired normalized coordinates of the reference feature);
+    /// the loop gain grows with it. `compute` refuses a measurement outside it.
+    pub reference_offset_max: f64,
+}
+
+/// The full configuration of [`Robust25D`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustConfig {
+    /// The gains.
+    pub gains: RobustGains,
+    /// The bounds the gains are certified for.
+    pub bounds: RobustBounds,
+    /// The camera sampling the gains are checked against; `None` checks only the
+    /// continuous-time conditions (for a continuous-time study, not for a camera).
+    pub sampled: Option<SampledLoop>,
+    /// The feature playing `O_1`.
+    pub reference: ReferenceFeature,
+}
+
+/// The outcome of the gain check: the certified rates of the proof of Theorem 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Certificate {
+    /// `lambda_1 = cos(theta_0_max)`, the bound on the smallest eigenvalue of `(R_off + R_off^T)/2`.
+    pub lambda_1: f64,
+    /// The derived minimum `1 / (4 lambda_1^2 k_w)` of `k_n1` (replaces the printed (49)).
+    pub k_n1_min: f64,
+    /// `c_w = lambda_1 k_w - 1 / (4 lambda_1 k_n1)`.
+    pub c_w: f64,
+    /// `c_v = lambda_1 k_v`.
+    pub c_v: f64,
+    /// `lambda_4 = max(1/2, z_max/2)` (eq. 51 with the bound `z_max`).
+    pub lambda_4: f64,
+    /// `lambda_0 = min(c_w, c_v) / lambda_4`: `V(t) <= V(0) exp(-lambda_0 t)` (eq. 61).
+    pub lambda_0: f64,
+    /// `ln(1e6) / lambda_0`: the time for the certified envelope of `V` to fall by 1e6
+    /// (the envelope of `||z||` by 1e3, up to the constant `sqrt(lambda_4/lambda_3)`).
+    pub convergence_time_s: f64,
+    /// The sampled-loop margins, when a camera period was given.
+    pub sampled: Option<SampledMargins>,
+    /// Near-limit margins.
+    pub warnings: Vec<String>,
+}
+
+/// The sampled-loop quantities of [`check_gains`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampledMargins {
+    /// `g = (k_v / f + k_n1 k_w^2 rho'^2) / (3 f z_min)` at the worst admissible `m_1*`, 1/s.
+    pub translational_loop_gain: f64,
+    /// `k_w`, the rotational loop gain, 1/s.
+    pub rotational_loop_gain: f64,
+    /// `max(g, k_w) T / lambda_1`: must not exceed 1.
+    pub utilization: f64,
+}
+
+/// Fraction of a limit above which the check warns.
+const WARN_FRACTION: f64 = 0.9;
+
+/// `1 / (4 lambda_1^2 k_w)`: the derived minimum of `k_n1`.
+///
+/// DESIGN.md, "(39)-(42), the law": completing the square in (57) bounds the
+/// cross term by `||e_w||^2 / (4 lambda_1 k_n1)`, so `c_w > 0` iff
+/// `k_n1 > 1/(4 lambda_1^2 k_w)`. The printed (49), `k_n1 > 1/(lambda_1 k_w)`, does not give (59).
+pub fn minimum_k_n1(k_w: f64, lambda_1: f64) -> f64 {
+    1.0 / (4.0 * lambda_1 * lambda_1 * k_w)
+}
+
+/// `c_w, c_v` of `V' <= -c_w ||e_w||^2 - c_v ||e_v||^2` (the corrected (59)).
+pub fn decay_coefficients(gains: &RobustGains, lambda_1: f64) -> (f64, f64) {
+    let c_w = lambda_1 * gains.k_w - 1.0 / (4.0 * lambda_1 * gains.k_n1);
+    (c_w, lambda_1 * gains.k_v)
+}
+
+/// Eq. (52) as corrected: `lambda_0 = min(c_w, c_v) / lambda_4`, `lambda_4 = max(1/2, z1/2)`.
+pub fn lambda_0(gains: &RobustGains, lambda_1: f64, z1: f64) -> f64 {
+    let (c_w, c_v) = decay_coefficients(gains, lambda_1);
+    c_w.min(c_v) / lambda_4(z1)
+}
+
+/// Eq. (51): `lambda_3 = min(1/2, z_1*/2)`.
+pub fn lambda_3(z1_star: f64) -> f64 {
+    (0.5f64).min(0.5 * z1_star)
+}
+
+/// Eq. (51): `lambda_4 = max(1/2, z_1*/2)`.
+pub fn lambda_4(z1_star: f64) -> f64 {
+    (0.5f64).max(0.5 * z1_star)
+}
+
+/// The translational loop gain of the sampled-loop condition, 1/s:
+/// `g = (k_v / f + k_n1 k_w^2 rho'^2) / (3 f z_min)` at `|m_1*| = offset`, `alpha_1 = 1`.
+///
+/// Derivation (the exact form checked by [`check_gains`]). Near the goal freeze
+/// `m_1 = m_1*`, `alpha_1 = 1`, `L = L_v(m_1*)`, and neglect the rotation (it
+/// decays in its own loop, checked below). A zero-order hold keeps the
+/// base-frame `v_e` of (39) constant over a period `T`, so (35) gives
+/// `e_(k+1) = e_k - h L R_off^T L^T e_k` with `h = T G / z_1*` and
+/// `G = k_v/f + k_n1 k_w^2 rho'^2`. With `y = L^T e_k`, (37) and `||L||^2 = 1/(3f)`:
+///
+/// `||e_(k+1)||^2 <= ||e_k||^2 - h (2 lambda_1 - h / (3f)) ||y||^2`.
+///
+/// The guaranteed decrease per sample is positive iff `h / (3f) < 2 lambda_1`, and
+/// is largest at `h / (3f) = lambda_1`; up to there it is at least half the
+/// continuous-time decrease `2 h lambda_1 ||y||^2` over the same interval. The
+/// check therefore requires `g T <= lambda_1` with `g = G / (3 f z_min)`, using
+/// `z_min <= z_1*`. At `m_1* = 0` this is DESIGN.md's `g = (3 k_v + k_n1 k_w^2 rho^2) / z_min`
+/// and `g T < cos(theta_0_max)`; there `L = I` and the eigenvalues of `R_off^T`
+/// include `e^(+-i theta_0)`, so `|1 - g T e^(i theta_0)| < 1` iff `g T < 2 cos(theta_0)`:
+/// `2 lambda_1` is the exact stability limit of the frozen loop, and the factor 2
+/// kept in hand covers the neglected couplings (rotation during the hold, the
+/// change of `L_v`, `alpha_1 != 1`). The rotation loop `e_w' = -k_w L_w R_off^T e_w`
+/// gives the same condition with `G = k_w`, `L = I`: `k_w T <= lambda_1`.
+pub fn translational_loop_gain(
+    gains: &RobustGains,
+    bounds: &RobustBounds,
+    sampled: &SampledLoop,
+) -> f64 {
+    let m = Vector2::new(sampled.reference_offset_max, 0.0);
+    let f = f_bound(&m);
+    let rho = rho_prime(&m, bounds.z_max_m, 1.0, bounds.t_max_m);
+    (gains.k_v / f + gains.k_n1 * gains.k_w * gains.k_w * rho * rho) / (3.0 * f * sampled.z_min_m)
+}
+
+fn positive(name: &'static str, value: f64) -> Result<(), ControlError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::InvalidParameter {
+            name,
+            value,
+            requirement: "must be finite and positive".into(),
+        })
+    }
+}
+
+/// Checks gains and bounds: positive gains, `theta_0_max < 90 deg`,
+/// `k_n1 > 1/(4 lambda_1^2 k_w)`, and with a camera period the sampled-loop condition
+/// `max(g, k_w) T <= cos(theta_0_max)` (see [`translational_loop_gain`]).
+/// Returns the certificate; margins within 10% of a limit are warnings.
+pub fn check_gains(
+    gains: &RobustGains,
+    bounds: &RobustBounds,
+    sampled: Option<&SampledLoop>,
+) -> Result<Certificate, ControlError> {
+    positive("k_v", gains.k_v)?;
+    positive("k_w", gains.k_w)?;
+    positive("k_n1", gains.k_n1)?;
+    positive("z_max_m", bounds.z_max_m)?;
+    if !(bounds.t_max_m.is_finite() && bounds.t_max_m >= 0.0) {
+        return Err(ControlError::InvalidParameter {
+            name: "t_max_m",
+            value: bounds.t_max_m,
+            requirement: "must be finite and non-negative (0 for a camera at the flange origin)"
+                .into(),
+        });
+    }
+    let theta_max = bounds.theta0_max_rad;
+    if !(theta_max.is_finite() && theta_max >= 0.0 && theta_max < std::f64::consts::FRAC_PI_2) {
+        return Err(ControlError::MountBoundTooLarge {
+            theta0_max_deg: theta_max.to_degrees(),
+        });
+    }
+    let lambda_1 = theta_max.cos();
+    let k_n1_min = minimum_k_n1(gains.k_w, lambda_1);
+    if gains.k_n1 <= k_n1_min {
+        return Err(ControlError::DampingGainTooSmall {
+            k_n1: gains.k_n1,
+            minimum: k_n1_min,
+            k_w: gains.k_w,
+            theta0_max_deg: theta_max.to_degrees(),
+        });
+    }
+    let mut warnings = Vec::new();
+    if gains.k_n1 * WARN_FRACTION < k_n1_min {
+        warnings.push(format!(
+            "k_n1 = {:.6} is within 10% of its minimum {:.6}: c_w = lambda_1 k_w (1 - k_n1_min/k_n1) \
+             is small, so the certified rate lambda_0 is small",
+            gains.k_n1, k_n1_min
+        ));
+    }
+    let sampled_margins = match sampled {
+        None => None,
+        Some(s) => {
+            positive("camera_period_s", s.camera_period_s)?;
+            positive("z_min_m", s.z_min_m)?;
+            if s.z_min_m > bounds.z_max_m {
+                return Err(ControlError::InvalidParameter {
+                    name: "z_min_m",
+                    value: s.z_min_m,
+                    requirement: format!("must not exceed z_max_m = {}", bounds.z_max_m),
+                });
+            }
+            if !(s.reference_offset_max.is_finite() && s.reference_offset_max >= 0.0) {
+                return Err(ControlError::InvalidParameter {
+                    name: "reference_offset_max",
+                    value: s.reference_offset_max,
+                    requirement: "must be finite and non-negative".into(),
+                });
+            }
+            let g = translational_loop_gain(gains, bounds, s);
+            let worst = g.max(gains.k_w);
+            let product = worst * s.camera_period_s;
+            if product > lambda_1 {
+                let which = if g >= gains.k_w {
+                    "translational"
+                } else {
+                    "rotational"
+                };
+                return Err(ControlError::SampledLoopTooFast {
+                    which,
+                    loop_gain: worst,
+                    camera_period_s: s.camera_period_s,
+                    product,
+                    limit: lambda_1,
+                    theta0_max_deg: theta_max.to_degrees(),
+                    max_period_s: lambda_1 / worst,
+                });
+            }
+            if product > WARN_FRACTION * lambda_1 {
+                warnings.push(format!(
+                    "sampled loop: g T = {product:.4} is within 10% of its limit cos(theta_0_max) = {lambda_1:.4}"
+                ));
+            }
+            Some(SampledMargins {
+                translational_loop_gain: g,
+                rotational_loop_gain: gains.k_w,
+                utilization: product / lambda_1,
+            })
+        }
+    };
+    let (c_w, c_v) = decay_coefficients(gains, lambda_1);
+    let lambda_4 = lambda_4(bounds.z_max_m);
+    let lambda_0 = c_w.min(c_v) / lambda_4;
+    Ok(Certificate {
+        lambda_1,
+        k_n1_min,
+        c_w,
+        c_v,
+        lambda_4,
+        lambda_0,
+        convergence_time_s: 1e6f64.ln() / lambda_0,
+        sampled: sampled_margins,
+        warnings,
+    })
+}
+
+/// The largest `k = k_v = k_w` (capped at `k_cap`) with `k_n1 = k_n1_factor * 1/(4 lambda_1^2 k)`
+/// that uses at most `fraction` of the sampled-loop limit (`fraction <= 1`).
+///
+/// With `k_n1 k_w^2 = k_n1_factor k / (4 lambda_1^2)` the loop gain is linear in `k`:
+/// `g = k (1/f + k_n1_factor rho'^2 / (4 lambda_1^2)) / (3 f z_min)`, so the answer is closed-form.
+pub fn largest_certified_gains(
+    k_cap: f64,
+    k_n1_factor: f64,
+    fraction: f64,
+    bounds: &RobustBounds,
+    sampled: Option<&SampledLoop>,
+) -> Result<RobustGains, ControlError> {
+    positive("k_cap", k_cap)?;
+    if !(k_n1_factor.is_finite() && k_n1_factor > 1.0) {
+        return Err(ControlError::InvalidParameter {
+            name: "k_n1_factor",
+            value: k_n1_factor,
+            requirement: "must be finite and above 1 (k_n1 must exceed its minimum)".into(),
+        });
+    }
+    let lambda_1 = bounds.theta0_max_rad.cos();
+    let k = match sampled {
+        None => k_cap,
+        Some(s) => {
+            let unit = RobustGains {
+                k_v: 1.0,
+                k_w: 1.0,
+                k_n1: minimum_k_n1(1.0, lambda_1) * k_n1_factor,
+            };
+            let g_per_k = translational_loop_gain(&unit, bounds, s).max(1.0);
+            k_cap.min(fraction * lambda_1 / (g_per_k * s.camera_period_s))
+        }
+    };
+    let gains = RobustGains {
+        k_v: k,
+        k_w: k,
+        k_n1: k_n1_factor * minimum_k_n1(k, lambda_1),
+    };
+    check_gains(&gains, bounds, sampled)?;
+    Ok(gains)
+}
+
+/// The robust 2.5D visual servo law, eqs. (39)-(42):
+///
+/// `v_e = (1/alpha_1) (k_v / f R_0 L_v^T e_v + R_0 v_R)`, `v_R = k_n1 k_w^2 rho'^2 L_v^T e_v`,
+/// `w_e = k_w R_0 e_w`,
+///
+/// with both parts in the base frame (DESIGN.md, the (34) note), `v_R` as printed in
+/// (42) with `k_w^2` (DESIGN.md: (44), (55), (57) show `k_w` where `k_w^2` belongs),
+/// `f` in its stable form, and `rho'` (equal to `rho` of (43) when `t_max = 0`).
+#[derive(Debug, Clone)]
+pub struct Robust25D {
+    config: RobustConfig,
+    certificate: Certificate,
+}
+
+impl Robust25D {
+    /// Checks the configuration ([`check_gains`]) and builds the law.
+    pub fn new(config: RobustConfig) -> Result<Self, ControlError> {
+        let certificate = check_gains(&config.gains, &config.bounds, config.sampled.as_ref())?;
+        Ok(Self {
+            config,
+            certificate,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RobustConfig {
+        &self.config
+    }
+
+    /// The certificate computed at construction.
+    pub fn certificate(&self) -> &Certificate {
+        &self.certificate
+    }
+}
+
+impl Controller for Robust25D {
+    fn name(&self) -> &str {
+        "robust-2.5d"
+    }
+
+    fn validate(&self) -> Result<Validation, ControlError> {
+        let certificate = check_gains(
+            &self.config.gains,
+            &self.config.bounds,
+            self.config.sampled.as_ref(),
+        )?;
+        Ok(Validation {
+            warnings: certificate.warnings.clone(),
+            certificate: Some(certificate),
+        })
+    }
+
+    /// Eqs. (39)-(42).
+    fn compute(&mut self, measurement: &Measurement) -> Result<EndEffectorTwist, ControlError> {
+        measurement.check()?;
+        let reference = self.config.reference.select(measurement)?;
+        if let Some(s) = &self.config.sampled {
+            // The certificate holds for the camera period and reference offset it was checked for.
+            if measurement.camera_period_s > s.camera_period_s * (1.0 + 1e-9) {
+                return Err(ControlError::OutsideValidatedConfiguration(format!(
+                    "camera period {} s exceeds the {} s the gains were checked for",
+                    measurement.camera_period_s, s.camera_period_s
+                )));
+            }
+            let offset = reference.desired_normalized.norm();
+            if offset > s.reference_offset_max * (1.0 + 1e-9) + 1e-12 {
+                return Err(ControlError::OutsideValidatedConfiguration(format!(
+                    "reference feature {} has |m_1*| = {offset} above the bound {} the gains were checked for",
+                    reference.id, s.reference_offset_max
+                )));
+            }
+        }
+        let gains = &self.config.gains;
+        let bounds = &self.config.bounds;
+        let m = &reference.normalized;
+        let alpha = reference.alpha;
+        let e_w = rotation_error(&measurement.motion.rotation); // (17)
+        let e_v = translation_error(m, &reference.desired_normalized, alpha); // (21)-(24)
+        let lvt_ev = l_v(m).transpose() * e_v;
+        let rho = rho_prime(m, bounds.z_max_m, alpha, bounds.t_max_m); // (43), rho'
+        let v_r = gains.k_n1 * gains.k_w * gains.k_w * rho * rho * lvt_ev; // (42)
+        let r0 = &measurement.flange_rotation;
+        let v_e = r0 * ((gains.k_v / f_bound(m)) * lvt_ev + v_r) / alpha; // (39), (41)
+        let w_e = gains.k_w * (r0 * e_w); // (40)
+        Ok(EndEffectorTwist {
+            linear: v_e,
+            angular: w_e,
+        })
+    }
+}
