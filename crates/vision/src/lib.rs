@@ -6,9 +6,51 @@
 //!
 //! Conventions (DESIGN.md, "Frames and conventions"): `R` maps F* coordinates
 //! to F coordinates, `m_bar = R m_bar* + x_f`, `x_h = x_f / d*`, and the plane
-//! normal `n*` is expressed in F* with `n*^T m_i* > 0`.
+//! normal `n*` is expressed in F* with `n*^T m_i* > 0`. Pixels: `(0, 0)` is the
+//! centre of the top-left pixel (see [`camera`]).
+//!
+//! Public API, by layer:
+//! - [`Intrinsics`]: `new` (validating), `matrix`, `pixel_to_normalized`
+//!   (`m = A^-1 p`), `normalized_to_pixel`, `project` (behind the camera is an error).
+//! - [`estimate_homography`] with a [`Method`] (`Exact4`, `Dlt`, `Refined`,
+//!   `Robust`) on 2D points in any one unit (pixels give `G`, normalized
+//!   image-plane points give a projective `H`); [`refine`]; [`reprojection_errors`].
+//! - [`euclidean_homography`] (`H = A^-1 G A`), [`decompose`] (all solutions of
+//!   `H = R + x_h n*^T` with validity), [`depth_ratios`] (`alpha_i`),
+//!   [`select_by_prior`].
+//! - [`HomographyTracker`]: `new(prior, cone)`, `with_intrinsics`, `update(desired,
+//!   current) -> FrameEstimate`, on normalized coordinates `m_i*`, `m_i`;
+//!   [`fit_fixed_normal`] and [`fixed_normal_information`] for the 6-parameter fit.
+//! - [`synthetic`]: random planar scenes with ground truth (tests, benches, tables).
+//! - [`VisionError`]: every failure, typed, with a conditioning figure where the
+//!   geometry is degenerate.
 
-use nalgebra::{Rotation3, Unit, Vector3};
+// Negated comparisons (`!(x > 0.0)`) are deliberate throughout: they reject NaN too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
+
+pub mod camera;
+pub mod decomposition;
+pub mod error;
+pub mod homography;
+mod optimize;
+pub mod synthetic;
+pub mod tracking;
+
+pub use camera::Intrinsics;
+pub use decomposition::{
+    decompose, depth_ratios, euclidean_homography, projective_homography, select_by_prior,
+    Candidate, Decomposition, Selection,
+};
+pub use error::{View, VisionError};
+pub use homography::{
+    estimate_homography, refine, reprojection_errors, transfer, validate_correspondences,
+    HomographyEstimate, Method, Refinement, RobustOptions,
+};
+pub use tracking::{
+    fit_fixed_normal, fixed_normal_information, FixedNormalFit, FrameEstimate, HomographyTracker,
+};
 
 /// One solution of the decomposition `H = R + x_h n*^T` (eq. 13).
 ///
@@ -22,4 +64,29 @@ pub struct PlanarMotion {
     pub x_h: Vector3<f64>,
     /// `n*`: the unit plane normal in F*, oriented so that `n*^T m_i* > 0`.
     pub normal: Unit<Vector3<f64>>,
+}
+
+impl PlanarMotion {
+    /// `H = R + x_h n*^T` (eq. 13), the Euclidean homography of this motion.
+    pub fn homography(&self) -> Matrix3<f64> {
+        self.rotation.matrix() + self.x_h * self.normal.transpose()
+    }
+}
+
+/// Normalized points `m` (third component > 0, usually 1) as image-plane
+/// coordinates `(m_x / m_z, m_y / m_z)`; a non-finite point or `m_z <= 0` is
+/// [`VisionError::NonFinite`].
+pub fn image_plane(view: View, points: &[Vector3<f64>]) -> Result<Vec<Vector2<f64>>, VisionError> {
+    points
+        .iter()
+        .enumerate()
+        .map(|(index, m)| {
+            let p = Vector2::new(m.x / m.z, m.y / m.z);
+            if m.z > 0.0 && p.x.is_finite() && p.y.is_finite() {
+                Ok(p)
+            } else {
+                Err(VisionError::NonFinite { view, index })
+            }
+        })
+        .collect()
 }

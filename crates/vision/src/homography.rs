@@ -1,0 +1,687 @@
+//! The projective homography `p_i ~ G p_i*` (eq. 9) from point correspondences
+//! given in the same order: the exact 4-point solve of eqs. (15)-(16), a
+//! normalized (Hartley) DLT, a Levenberg-Marquardt refinement of the reprojection
+//! error in the destination image, and a seeded RANSAC with an inlier mask.
+//!
+//! The estimators work on 2D points in any one coordinate system: pixels (then
+//! the matrix is `G` and errors are in px) or normalized image-plane coordinates
+//! `(x/z, y/z)` (then the matrix is a projective `H` and errors are normalized).
+//! Internally every solve runs in Hartley-normalized coordinates (centroid at the
+//! origin, mean distance sqrt 2 in each image), where `h33 = 1` is a safe gauge:
+//! `h33 = 0` would send the centroid of the source points to infinity, which
+//! cannot happen when the points are in front of both cameras.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::optimize::{levenberg_marquardt, solve_full_pivot, LeastSquares};
+use crate::{View, VisionError};
+
+/// Points closer than this fraction of the RMS spread are the same point.
+pub const DUPLICATE_SEPARATION: f64 = 1e-9;
+/// A triangle of Hartley-normalized area below this makes three of four points
+/// collinear: the 8x8 system (16) then has rank < 8 to round-off (its pivot ratio
+/// is of the order of this area).
+pub const COLLINEAR_AREA: f64 = 1e-9;
+/// Below this reciprocal condition estimate the linear system is rejected: the
+/// solution would carry a relative error above ~1e-16 / 1e-9 = 1e-7 from
+/// round-off alone, and far more from pixel noise.
+pub const MIN_RCOND: f64 = 1e-9;
+/// Iteration cap of the refinement; Gauss-Newton from the DLT seed needs 2-5.
+const MAX_REFINEMENT_ITERATIONS: usize = 50;
+
+/// Which estimator computes the homography.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Exactly four correspondences: the 8x8 solve of eqs. (15)-(16).
+    Exact4,
+    /// Normalized DLT (normal equations of eq. (16) stacked over all points,
+    /// `h33 = 1` in Hartley coordinates, full-pivot solve).
+    Dlt,
+    /// DLT, then Levenberg-Marquardt on the 8 free entries minimising the
+    /// reprojection error in the destination image. With four points this is
+    /// the exact solve (zero residual).
+    Refined,
+    /// RANSAC over 4-point samples, then the refined fit on the consensus set,
+    /// repeated until the inlier mask is stable.
+    Robust(RobustOptions),
+}
+
+/// Parameters of [`Method::Robust`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustOptions {
+    /// Inlier threshold on the reprojection distance, in the input units (px for `G`).
+    pub threshold: f64,
+    /// Seed of the sampler (ChaCha8): the same seed gives the same result.
+    pub seed: u64,
+    /// Upper bound on the number of 4-point samples.
+    pub max_samples: usize,
+    /// Probability of drawing at least one all-inlier sample, used to stop early.
+    pub confidence: f64,
+}
+
+impl RobustOptions {
+    /// Threshold and seed with at most 2000 samples and 0.9999 confidence.
+    pub fn new(threshold: f64, seed: u64) -> Self {
+        Self {
+            threshold,
+            seed,
+            max_samples: 2000,
+            confidence: 0.9999,
+        }
+    }
+}
+
+/// An estimated homography `dst_i ~ matrix * src_i`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HomographyEstimate {
+    /// Unit Frobenius norm, signed so that `(matrix * src_i)_3 > 0` on the inliers' sum.
+    pub matrix: Matrix3<f64>,
+    /// Which correspondences the estimate used (all `true` except for the robust method).
+    pub inliers: Vec<bool>,
+    /// RMS over the inliers of the reprojection distance `|pi(matrix src_i) - dst_i|`, input units.
+    pub rms: f64,
+    /// Reciprocal condition estimate of the final linear solve (pivot ratio; 1 is perfect).
+    pub rcond: f64,
+    /// Levenberg-Marquardt iterations of the refinement (0 when not refined).
+    pub iterations: usize,
+}
+
+/// Estimates the homography mapping `src` to `dst` (eq. 9: `src = p*`, `dst = p`).
+pub fn estimate_homography(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    method: Method,
+) -> Result<HomographyEstimate, VisionError> {
+    validate_correspondences(src, dst)?;
+    match method {
+        Method::Exact4 => {
+            if src.len() != 4 {
+                return Err(VisionError::InvalidParameter {
+                    name: "method exact4: number of points",
+                    value: src.len() as f64,
+                    requirement: "the exact solve takes exactly 4 correspondences; use dlt, refined or ransac for more",
+                });
+            }
+            let fit = linear_fit(src, dst)?;
+            Ok(finish(fit.matrix, src, dst, vec![true; 4], fit.rcond, 0))
+        }
+        Method::Dlt => {
+            let fit = linear_fit(src, dst)?;
+            Ok(finish(
+                fit.matrix,
+                src,
+                dst,
+                vec![true; src.len()],
+                fit.rcond,
+                0,
+            ))
+        }
+        Method::Refined => {
+            let fit = linear_fit(src, dst)?;
+            let (matrix, iterations) = if src.len() == 4 {
+                (fit.matrix, 0)
+            } else {
+                let refined = refine(&fit.matrix, src, dst);
+                (refined.matrix, refined.iterations)
+            };
+            Ok(finish(
+                matrix,
+                src,
+                dst,
+                vec![true; src.len()],
+                fit.rcond,
+                iterations,
+            ))
+        }
+        Method::Robust(options) => robust(src, dst, &options),
+    }
+}
+
+/// `pi(h [p; 1])`: the point `p` transferred by `h`.
+pub fn transfer(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
+    let q = h * Vector3::new(p.x, p.y, 1.0);
+    Vector2::new(q.x / q.z, q.y / q.z)
+}
+
+/// The reprojection distances `|pi(h src_i) - dst_i|`.
+pub fn reprojection_errors(
+    h: &Matrix3<f64>,
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+) -> Vec<f64> {
+    src.iter()
+        .zip(dst)
+        .map(|(s, d)| (transfer(h, s) - d).norm())
+        .collect()
+}
+
+/// The result of [`refine`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refinement {
+    /// The refined homography (unit Frobenius norm, same sign convention as the input).
+    pub matrix: Matrix3<f64>,
+    /// Sum of squared reprojection distances before and after, input units squared.
+    pub initial_cost: f64,
+    pub cost: f64,
+    pub iterations: usize,
+}
+
+/// Levenberg-Marquardt on the 8 free entries of `h` (gauge `h33 = 1` in
+/// Hartley coordinates) minimising `sum |pi(h src_i) - dst_i|^2`, the reprojection
+/// error in the destination (current) image. Never increases the cost.
+/// The inputs must already be valid correspondences (see [`estimate_homography`]).
+pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Refinement {
+    let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
+    let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
+    let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
+    let hn = nd.matrix() * h * ns.inverse_matrix();
+    let problem = Reprojection {
+        src: &src_n,
+        dst: &dst_n,
+    };
+    // Costs in Hartley units are the input-unit costs times the destination scale squared.
+    let to_input = 1.0 / (nd.scale * nd.scale);
+    let seed = gauge(&hn);
+    let Some(seed) = seed else {
+        let cost = problem.cost_of(&hn) * to_input;
+        return Refinement {
+            matrix: *h / h.norm(),
+            initial_cost: cost,
+            cost,
+            iterations: 0,
+        };
+    };
+    let result = levenberg_marquardt(&problem, seed, MAX_REFINEMENT_ITERATIONS);
+    let refined = ns_denormalize(&nd, &ns, &from_parameters(&result.state));
+    let sign = if (refined.component_mul(h)).sum() < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    Refinement {
+        matrix: refined * (sign / refined.norm()),
+        initial_cost: result.initial_cost * to_input,
+        cost: result.cost * to_input,
+        iterations: result.iterations,
+    }
+}
+
+/// `T_dst^-1 hn T_src`: back from Hartley coordinates.
+fn ns_denormalize(nd: &Normalization, ns: &Normalization, hn: &Matrix3<f64>) -> Matrix3<f64> {
+    nd.inverse_matrix() * hn * ns.matrix()
+}
+
+/// Rejects inputs no estimator can use: mismatched counts, fewer than 4 points,
+/// non-finite coordinates, coincident points in either image.
+pub fn validate_correspondences(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+) -> Result<(), VisionError> {
+    if src.len() != dst.len() {
+        return Err(VisionError::CountMismatch {
+            desired: src.len(),
+            current: dst.len(),
+        });
+    }
+    if src.len() < 4 {
+        return Err(VisionError::TooFewPoints {
+            given: src.len(),
+            required: 4,
+        });
+    }
+    for (view, points) in [(View::Desired, src), (View::Current, dst)] {
+        if let Some(index) = points
+            .iter()
+            .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+        {
+            return Err(VisionError::NonFinite { view, index });
+        }
+    }
+    for (view, points) in [(View::Desired, src), (View::Current, dst)] {
+        let spread = Normalization::of(points).rms_spread;
+        for i in 0..points.len() {
+            for j in i + 1..points.len() {
+                let separation = (points[i] - points[j]).norm() / spread;
+                if !(separation > DUPLICATE_SEPARATION) {
+                    return Err(VisionError::DuplicatePoints {
+                        view,
+                        first: i,
+                        second: j,
+                        separation,
+                    });
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A similarity `T` with `T p` centred at the origin and at mean distance sqrt 2.
+#[derive(Debug, Clone, Copy)]
+struct Normalization {
+    centre: Vector2<f64>,
+    scale: f64,
+    /// RMS distance to the centroid (for the duplicate test).
+    rms_spread: f64,
+}
+
+impl Normalization {
+    fn of(points: &[Vector2<f64>]) -> Self {
+        let n = points.len() as f64;
+        let centre = points.iter().sum::<Vector2<f64>>() / n;
+        let (mut mean, mut square) = (0.0, 0.0);
+        for p in points {
+            let d = (p - centre).norm();
+            mean += d;
+            square += d * d;
+        }
+        mean /= n;
+        Self {
+            centre,
+            scale: std::f64::consts::SQRT_2 / mean,
+            rms_spread: (square / n).sqrt(),
+        }
+    }
+    fn apply(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        (p - self.centre) * self.scale
+    }
+    fn matrix(&self) -> Matrix3<f64> {
+        let s = self.scale;
+        Matrix3::new(
+            s,
+            0.0,
+            -s * self.centre.x,
+            0.0,
+            s,
+            -s * self.centre.y,
+            0.0,
+            0.0,
+            1.0,
+        )
+    }
+    fn inverse_matrix(&self) -> Matrix3<f64> {
+        let s = 1.0 / self.scale;
+        Matrix3::new(s, 0.0, self.centre.x, 0.0, s, self.centre.y, 0.0, 0.0, 1.0)
+    }
+}
+
+/// Twice the signed area of the triangle (a, b, c).
+fn doubled_area(a: &Vector2<f64>, b: &Vector2<f64>, c: &Vector2<f64>) -> f64 {
+    let (u, v) = (b - a, c - a);
+    u.x * v.y - u.y * v.x
+}
+
+/// For four Hartley-normalized points: the smallest triangle and its area.
+fn smallest_triangle(points: &[Vector2<f64>]) -> ([usize; 3], f64) {
+    let mut best = ([0, 1, 2], f64::INFINITY);
+    for triple in [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]] {
+        let area =
+            0.5 * doubled_area(&points[triple[0]], &points[triple[1]], &points[triple[2]]).abs();
+        if area < best.1 {
+            best = (triple, area);
+        }
+    }
+    best
+}
+
+struct LinearFit {
+    matrix: Matrix3<f64>,
+    rcond: f64,
+}
+
+/// The two rows of `Lambda` (eq. 16) of one correspondence, `xi` = the 8 entries
+/// of `G` but `g33 = 1`, row-major: `row . xi = u` and `row' . xi = v`.
+fn lambda_rows(s: &Vector2<f64>, d: &Vector2<f64>) -> ([f64; 8], [f64; 8]) {
+    (
+        [s.x, s.y, 1.0, 0.0, 0.0, 0.0, -d.x * s.x, -d.x * s.y],
+        [0.0, 0.0, 0.0, s.x, s.y, 1.0, -d.y * s.x, -d.y * s.y],
+    )
+}
+
+/// Eqs. (15)-(16) in Hartley coordinates: the 8x8 system for four points, its
+/// normal equations for more (the normalized DLT).
+fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, VisionError> {
+    let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
+    let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
+    let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
+    let (xi, rcond) = if src.len() == 4 {
+        for (view, points, indices) in [
+            (View::Desired, &src_n, [0, 1, 2, 3]),
+            (View::Current, &dst_n, [0, 1, 2, 3]),
+        ] {
+            let (triple, area) = smallest_triangle(points);
+            if !(area > COLLINEAR_AREA) {
+                return Err(VisionError::Collinear {
+                    view,
+                    indices: triple.map(|k| indices[k]),
+                    area,
+                });
+            }
+        }
+        let mut lambda = SMatrix::<f64, 8, 8>::zeros();
+        let mut rhs = SVector::<f64, 8>::zeros();
+        for (i, (s, d)) in src_n.iter().zip(&dst_n).enumerate() {
+            let (ru, rv) = lambda_rows(s, d);
+            for k in 0..8 {
+                lambda[(2 * i, k)] = ru[k];
+                lambda[(2 * i + 1, k)] = rv[k];
+            }
+            rhs[2 * i] = d.x;
+            rhs[2 * i + 1] = d.y;
+        }
+        solve_checked(lambda, rhs, |r| r)?
+    } else {
+        let mut normal = SMatrix::<f64, 8, 8>::zeros();
+        let mut rhs = SVector::<f64, 8>::zeros();
+        for (s, d) in src_n.iter().zip(&dst_n) {
+            let (ru, rv) = lambda_rows(s, d);
+            let (ru, rv) = (SVector::<f64, 8>::from(ru), SVector::<f64, 8>::from(rv));
+            normal += ru * ru.transpose() + rv * rv.transpose();
+            rhs += ru * d.x + rv * d.y;
+        }
+        // The normal equations square the condition number: report that of Lambda.
+        solve_checked(normal, rhs, f64::sqrt)?
+    };
+    Ok(LinearFit {
+        matrix: ns_denormalize(&nd, &ns, &from_parameters(&xi)),
+        rcond,
+    })
+}
+
+fn solve_checked(
+    a: SMatrix<f64, 8, 8>,
+    b: SVector<f64, 8>,
+    to_rcond: impl Fn(f64) -> f64,
+) -> Result<(SVector<f64, 8>, f64), VisionError> {
+    match solve_full_pivot(a, b) {
+        Some((xi, ratio)) if to_rcond(ratio) >= MIN_RCOND && xi.iter().all(|v| v.is_finite()) => {
+            Ok((xi, to_rcond(ratio)))
+        }
+        Some((_, ratio)) => Err(VisionError::IllConditioned {
+            rcond: to_rcond(ratio),
+            threshold: MIN_RCOND,
+        }),
+        None => Err(VisionError::IllConditioned {
+            rcond: 0.0,
+            threshold: MIN_RCOND,
+        }),
+    }
+}
+
+fn from_parameters(xi: &SVector<f64, 8>) -> Matrix3<f64> {
+    Matrix3::new(xi[0], xi[1], xi[2], xi[3], xi[4], xi[5], xi[6], xi[7], 1.0)
+}
+
+/// The 8 parameters of `h` scaled to `h33 = 1`, if that gauge exists.
+fn gauge(h: &Matrix3<f64>) -> Option<SVector<f64, 8>> {
+    let h33 = h[(2, 2)];
+    if !(h33.abs() > 1e-12 * h.norm()) {
+        return None;
+    }
+    let g = h / h33;
+    Some(SVector::<f64, 8>::from([
+        g[(0, 0)],
+        g[(0, 1)],
+        g[(0, 2)],
+        g[(1, 0)],
+        g[(1, 1)],
+        g[(1, 2)],
+        g[(2, 0)],
+        g[(2, 1)],
+    ]))
+}
+
+/// Unit Frobenius norm, `(h src_i)_3 > 0` on the inliers' sum, and the statistics.
+fn finish(
+    h: Matrix3<f64>,
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    inliers: Vec<bool>,
+    rcond: f64,
+    iterations: usize,
+) -> HomographyEstimate {
+    let third: f64 = src
+        .iter()
+        .zip(&inliers)
+        .filter(|(_, &inlier)| inlier)
+        .map(|(s, _)| (h * Vector3::new(s.x, s.y, 1.0)).z)
+        .sum();
+    let matrix = h * (third.signum() / h.norm());
+    let (mut square, mut count) = (0.0, 0usize);
+    for ((s, d), _) in src.iter().zip(dst).zip(&inliers).filter(|(_, &i)| i) {
+        square += (transfer(&matrix, s) - d).norm_squared();
+        count += 1;
+    }
+    HomographyEstimate {
+        matrix,
+        inliers,
+        rms: (square / count as f64).sqrt(),
+        rcond,
+        iterations,
+    }
+}
+
+/// The reprojection problem of [`refine`] in Hartley coordinates.
+struct Reprojection<'a> {
+    src: &'a [Vector2<f64>],
+    dst: &'a [Vector2<f64>],
+}
+
+impl Reprojection<'_> {
+    fn cost_of(&self, h: &Matrix3<f64>) -> f64 {
+        let mut cost = 0.0;
+        for (s, d) in self.src.iter().zip(self.dst) {
+            let q = h * Vector3::new(s.x, s.y, 1.0);
+            let r = Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y);
+            cost += r.norm_squared();
+        }
+        if cost.is_finite() {
+            cost
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+impl LeastSquares<8> for Reprojection<'_> {
+    type State = SVector<f64, 8>;
+
+    fn cost(&self, xi: &Self::State) -> f64 {
+        self.cost_of(&from_parameters(xi))
+    }
+
+    fn linearize(&self, xi: &Self::State) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
+        let h = from_parameters(xi);
+        let (mut cost, mut jtj, mut jtr) = (
+            0.0,
+            SMatrix::<f64, 8, 8>::zeros(),
+            SVector::<f64, 8>::zeros(),
+        );
+        for (s, d) in self.src.iter().zip(self.dst) {
+            let q = h * Vector3::new(s.x, s.y, 1.0);
+            let w = 1.0 / q.z;
+            let (u, v) = (q.x * w, q.y * w);
+            let (ru, rv) = (u - d.x, v - d.y);
+            cost += ru * ru + rv * rv;
+            // d(u, v) / d xi: u = q1 / q3, v = q2 / q3 with q = H [s; 1].
+            let ju = SVector::<f64, 8>::from([
+                s.x * w,
+                s.y * w,
+                w,
+                0.0,
+                0.0,
+                0.0,
+                -u * s.x * w,
+                -u * s.y * w,
+            ]);
+            let jv = SVector::<f64, 8>::from([
+                0.0,
+                0.0,
+                0.0,
+                s.x * w,
+                s.y * w,
+                w,
+                -v * s.x * w,
+                -v * s.y * w,
+            ]);
+            jtj += ju * ju.transpose() + jv * jv.transpose();
+            jtr += ju * ru + jv * rv;
+        }
+        (cost, jtj, jtr)
+    }
+
+    fn retract(&self, xi: &Self::State, delta: &SVector<f64, 8>) -> Self::State {
+        xi + delta
+    }
+}
+
+/// The minimal-sample area (Hartley units) below which a RANSAC sample is skipped:
+/// a near-collinear sample gives a homography dominated by noise.
+const MIN_SAMPLE_AREA: f64 = 1e-3;
+
+/// RANSAC with MSAC scoring (truncated squared error) over 4-point samples, then
+/// the refined fit on the consensus set, repeated until the mask is stable.
+fn robust(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    options: &RobustOptions,
+) -> Result<HomographyEstimate, VisionError> {
+    let threshold = options.threshold;
+    if !(threshold.is_finite() && threshold > 0.0) {
+        return Err(VisionError::InvalidParameter {
+            name: "ransac threshold",
+            value: threshold,
+            requirement:
+                "the inlier threshold must be finite and > 0 (in the points' units, px for pixels)",
+        });
+    }
+    if !(options.confidence > 0.0 && options.confidence < 1.0) {
+        return Err(VisionError::InvalidParameter {
+            name: "ransac confidence",
+            value: options.confidence,
+            requirement: "must lie in (0, 1)",
+        });
+    }
+    let n = src.len();
+    let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
+    let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
+    let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
+    let threshold_squared = threshold * threshold;
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let mut best: Option<(f64, Matrix3<f64>)> = None;
+    let mut best_inliers = 0usize;
+    let mut needed = options.max_samples;
+    let mut drawn = 0;
+    while drawn < needed.min(options.max_samples) {
+        drawn += 1;
+        let sample = draw_four(&mut rng, n);
+        let s4 = sample.map(|k| src[k]);
+        let d4 = sample.map(|k| dst[k]);
+        let degenerate = [&src_n, &dst_n]
+            .iter()
+            .any(|pts| smallest_triangle(&sample.map(|k| pts[k])).1 < MIN_SAMPLE_AREA);
+        if degenerate {
+            continue;
+        }
+        let Ok(fit) = linear_fit(&s4, &d4) else {
+            continue;
+        };
+        let (mut score, mut inliers) = (0.0, 0usize);
+        for (s, d) in src.iter().zip(dst) {
+            let q = fit.matrix * Vector3::new(s.x, s.y, 1.0);
+            let e = Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y).norm_squared();
+            if e < threshold_squared {
+                inliers += 1;
+                score += e;
+            } else {
+                score += threshold_squared;
+            }
+        }
+        if best.as_ref().is_none_or(|(b, _)| score < *b) {
+            best = Some((score, fit.matrix));
+            best_inliers = inliers;
+            let w = inliers as f64 / n as f64;
+            let all_inlier = w.powi(4);
+            needed = if all_inlier >= 1.0 {
+                drawn
+            } else {
+                ((1.0 - options.confidence).ln() / (1.0 - all_inlier).ln()).ceil() as usize
+            };
+        }
+    }
+    let Some((_, mut h)) = best.filter(|_| best_inliers >= 4) else {
+        return Err(VisionError::TooFewInliers {
+            best: best_inliers,
+            required: 4,
+        });
+    };
+    let mut mask: Vec<bool> = mask_of(&h, src, dst, threshold);
+    let mut rcond = 1.0;
+    let mut iterations = 0;
+    // Local optimisation: refit on the consensus set until it stops changing.
+    for _ in 0..10 {
+        let inlier_src: Vec<_> = src
+            .iter()
+            .zip(&mask)
+            .filter(|(_, &m)| m)
+            .map(|(p, _)| *p)
+            .collect();
+        let inlier_dst: Vec<_> = dst
+            .iter()
+            .zip(&mask)
+            .filter(|(_, &m)| m)
+            .map(|(p, _)| *p)
+            .collect();
+        if inlier_src.len() < 4 {
+            break;
+        }
+        let refined = estimate_homography(&inlier_src, &inlier_dst, Method::Refined)?;
+        h = refined.matrix;
+        rcond = refined.rcond;
+        iterations += refined.iterations;
+        let next = mask_of(&h, src, dst, threshold);
+        if next == mask {
+            break;
+        }
+        mask = next;
+    }
+    let count = mask.iter().filter(|&&m| m).count();
+    if count < 4 {
+        return Err(VisionError::TooFewInliers {
+            best: count,
+            required: 4,
+        });
+    }
+    Ok(finish(h, src, dst, mask, rcond, iterations))
+}
+
+fn mask_of(
+    h: &Matrix3<f64>,
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    threshold: f64,
+) -> Vec<bool> {
+    src.iter()
+        .zip(dst)
+        .map(|(s, d)| {
+            let q = h * Vector3::new(s.x, s.y, 1.0);
+            q.z != 0.0 && (transfer(h, s) - d).norm() < threshold
+        })
+        .collect()
+}
+
+/// Four distinct indices in `0..n` (n >= 4).
+fn draw_four(rng: &mut ChaCha8Rng, n: usize) -> [usize; 4] {
+    let mut sample = [0usize; 4];
+    let mut k = 0;
+    while k < 4 {
+        let candidate = rng.random_range(0..n);
+        if !sample[..k].contains(&candidate) {
+            sample[k] = candidate;
+            k += 1;
+        }
+    }
+    sample
+}
