@@ -89,6 +89,15 @@ impl Damping {
         self.lambda_max
     }
 
+    /// The same threshold with `lambda_max` times `factor` in `(0, 1]`.
+    pub(crate) fn with_lambda_max_scaled(&self, factor: f64) -> Damping {
+        debug_assert!(factor > 0.0 && factor <= 1.0);
+        Damping {
+            lambda_max: self.lambda_max * factor,
+            ..*self
+        }
+    }
+
     /// The damping `lambda` for a smallest singular value `sigma_min >= 0`.
     pub fn lambda(&self, sigma_min: f64) -> f64 {
         if sigma_min >= self.sigma_threshold {

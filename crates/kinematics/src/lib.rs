@@ -13,6 +13,7 @@ pub mod dh;
 mod dls;
 mod error;
 mod fk;
+mod pose;
 mod rate;
 
 pub use chain::{ChainError, Joint, JointKind, JointLimits, SerialChain};
@@ -21,4 +22,5 @@ pub use dls::{
     MIN_SIGMA_THRESHOLD,
 };
 pub use error::KinematicsError;
+pub use pose::{PoseIk, PoseIkConfig, PoseIkError, PoseIkSolution, DAMPING_FADE_ERROR};
 pub use rate::{LimitedBy, RateSolution, ResolvedRate, LIMIT_MARGIN};

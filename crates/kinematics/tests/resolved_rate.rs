@@ -244,9 +244,9 @@ fn a_random_walk_hits_the_limits_and_never_crosses_them() {
         damped_least_squares(&jacobian_at(&chain, &q), &twist, &damping, &mut unscaled).unwrap();
         let solution = solver.solve(&q, &twist).unwrap();
         assert!((0.0..=1.0).contains(&solution.scale));
-        for k in 0..6 {
-            assert_eq!(solution.qdot[k], unscaled[k] * solution.scale);
-            assert!(solution.qdot[k].abs() <= PI, "step {step} joint {k}");
+        for (k, (&rate, &free)) in solution.qdot.iter().zip(&unscaled).enumerate() {
+            assert_eq!(rate, free * solution.scale);
+            assert!(rate.abs() <= PI, "step {step} joint {k}");
         }
         match solution.limited_by {
             LimitedBy::Nothing => assert_eq!(solution.scale, 1.0),
@@ -261,14 +261,17 @@ fn a_random_walk_hits_the_limits_and_never_crosses_them() {
                 if solution.scale == 0.0 {
                     stopped += 1;
                 }
+                // The scale is the largest allowed: the binding joint lands on
+                // its limit, short of it by the 1e-12 relative margin only.
+                let landing = q[joint] + solution.qdot[joint] * PERIOD;
+                assert!(LIMIT - landing.abs() <= 1e-12 * (LIMIT + q[joint].abs()) + 1e-16);
             }
         }
-        for k in 0..6 {
-            q[k] += solution.qdot[k] * PERIOD;
+        for (k, (value, rate)) in q.iter_mut().zip(solution.qdot).enumerate() {
+            *value += rate * PERIOD;
             assert!(
-                (-LIMIT..=LIMIT).contains(&q[k]),
-                "step {step}: joint {k} at {} crossed its limit",
-                q[k]
+                (-LIMIT..=LIMIT).contains(value),
+                "step {step}: joint {k} at {value} crossed its limit"
             );
         }
     }

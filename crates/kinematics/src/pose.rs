@@ -1,0 +1,240 @@
+//! Pose IK: joint values that put the tip at a target pose, by iterating the
+//! DLS solver from a seed configuration, within the joint position limits.
+
+use crate::dls::{damped_least_squares, Damping};
+use crate::error::KinematicsError;
+use crate::SerialChain;
+use nalgebra::{Isometry3, Matrix6xX, Vector3, Vector6};
+use servo_geometry::{log_rotation, rotation_angle_between};
+use thiserror::Error;
+
+/// Below this pose error (`|[dp; dtheta]|`, m and rad) the damping fades in
+/// proportion to the error, so the iteration keeps Newton's quadratic
+/// convergence at near-singular targets, where full damping would converge
+/// only linearly (at a rate `lambda^2 / (sigma^2 + lambda^2)` per step).
+pub const DAMPING_FADE_ERROR: f64 = 1e-3;
+
+/// The smallest fraction of `lambda_max` the fade goes down to: keeps
+/// `lambda^2 >= 1e-8 lambda_max^2`, well above the Gram matrix's round-off,
+/// so the solve stays positive definite at exactly singular targets.
+const MIN_DAMPING_FRACTION: f64 = 1e-4;
+
+/// Tolerances and iteration budget of [`PoseIk`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseIkConfig {
+    /// Largest accepted distance between the tip origin and the target's, m.
+    pub position_tolerance_m: f64,
+    /// Largest accepted rotation angle between the tip and target
+    /// orientations (DESIGN.md's atan2 metric), rad.
+    pub angle_tolerance_rad: f64,
+    /// Iterations before giving up.
+    pub max_iterations: usize,
+    /// The largest change of any joint in one iteration (rad or m): keeps each
+    /// step inside the region where the linearisation guides it.
+    pub max_step: f64,
+    /// The DLS damping schedule far from the target (see [`DAMPING_FADE_ERROR`]).
+    pub damping: Damping,
+}
+
+impl Default for PoseIkConfig {
+    /// 1e-9 m and 1e-9 rad, 200 iterations, steps of at most 0.3 rad, the
+    /// default damping.
+    fn default() -> PoseIkConfig {
+        PoseIkConfig {
+            position_tolerance_m: 1e-9,
+            angle_tolerance_rad: 1e-9,
+            max_iterations: 200,
+            max_step: 0.3,
+            damping: Damping::default(),
+        }
+    }
+}
+
+/// A configuration that reaches the target within the tolerances.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseIkSolution {
+    /// The joint values, within the limits.
+    pub q: Vec<f64>,
+    /// Iterations used (0 when the seed already reaches the target).
+    pub iterations: usize,
+    /// Remaining distance to the target, m.
+    pub position_error_m: f64,
+    /// Remaining rotation angle to the target, rad.
+    pub angle_error_rad: f64,
+}
+
+/// Why [`PoseIk::solve`] returned no solution.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PoseIkError {
+    /// A bad seed, target or configuration.
+    #[error(transparent)]
+    Input(#[from] KinematicsError),
+    /// The seed violates a joint's position limits.
+    #[error("seed value {value} of joint `{joint}` is outside its limits [{lower}, {upper}]")]
+    SeedOutsideLimits {
+        joint: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    /// No configuration within the limits was found that reaches the target.
+    #[error(
+        "target not reached within the joint limits after {iterations} iterations: closest \
+         tip pose is {position_error_m:.3e} m and {angle_error_rad:.3e} rad away \
+         (tolerances {position_tolerance_m:.1e} m, {angle_tolerance_rad:.1e} rad); the target \
+         may be out of reach, or need another seed"
+    )]
+    Unreachable {
+        /// The configuration that came closest (in `|[dp; dtheta]|`).
+        closest_q: Vec<f64>,
+        position_error_m: f64,
+        angle_error_rad: f64,
+        position_tolerance_m: f64,
+        angle_tolerance_rad: f64,
+        iterations: usize,
+    },
+}
+
+/// The pose IK solver of one chain, with its buffers.
+#[derive(Debug, Clone)]
+pub struct PoseIk {
+    chain: SerialChain,
+    config: PoseIkConfig,
+    jacobian: Matrix6xX<f64>,
+    step: Vec<f64>,
+}
+
+impl PoseIk {
+    /// A solver for `chain`; the tolerances must be finite and `> 0`,
+    /// `max_step` finite and `> 0`, `max_iterations >= 1`.
+    pub fn new(chain: SerialChain, config: PoseIkConfig) -> Result<PoseIk, KinematicsError> {
+        for (parameter, value) in [
+            ("pose IK position_tolerance_m", config.position_tolerance_m),
+            ("pose IK angle_tolerance_rad", config.angle_tolerance_rad),
+            ("pose IK max_step", config.max_step),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(KinematicsError::BadParameter {
+                    parameter,
+                    value,
+                    expected: "finite and > 0",
+                });
+            }
+        }
+        if config.max_iterations == 0 {
+            return Err(KinematicsError::BadParameter {
+                parameter: "pose IK max_iterations",
+                value: 0.0,
+                expected: ">= 1",
+            });
+        }
+        let n = chain.dof();
+        Ok(PoseIk {
+            chain,
+            config,
+            jacobian: Matrix6xX::zeros(n),
+            step: vec![0.0; n],
+        })
+    }
+
+    pub fn chain(&self) -> &SerialChain {
+        &self.chain
+    }
+
+    pub fn config(&self) -> &PoseIkConfig {
+        &self.config
+    }
+
+    /// Joint values within the limits whose tip pose is `target` (base frame)
+    /// to the configured tolerances, starting from `seed`.
+    ///
+    /// Each iteration solves `J dq = [p* - p; log(R* R^T)]` (the base-frame
+    /// position and rotation-vector errors) by damped least squares (with
+    /// `lambda_max` faded by `min(1, |e| / DAMPING_FADE_ERROR)`), shrinks
+    /// `dq` uniformly so no joint moves more than `max_step`, and clamps the
+    /// result to the position limits. Near the solution the damping is zero and
+    /// the iteration is Newton's method on the pose error: quadratic
+    /// convergence. An unreachable target, or one the limits or the seed's
+    /// basin keep out of reach, is [`PoseIkError::Unreachable`], with the
+    /// closest configuration found and how far it is.
+    pub fn solve(
+        &mut self,
+        target: &Isometry3<f64>,
+        seed: &[f64],
+    ) -> Result<PoseIkSolution, PoseIkError> {
+        if !(target.translation.vector.iter().all(|c| c.is_finite())
+            && target.rotation.coords.iter().all(|c| c.is_finite()))
+        {
+            return Err(KinematicsError::NonFinite {
+                what: "pose IK target",
+            }
+            .into());
+        }
+        self.chain.check_positions(seed)?;
+        for (joint, &value) in self.chain.joints().iter().zip(seed) {
+            if !joint.limits.contains(value) {
+                return Err(PoseIkError::SeedOutsideLimits {
+                    joint: joint.name.clone(),
+                    value,
+                    lower: joint.limits.lower,
+                    upper: joint.limits.upper,
+                });
+            }
+        }
+        let target_rotation = target.rotation.to_rotation_matrix();
+        let mut q = seed.to_vec();
+        let mut closest = (f64::INFINITY, q.clone(), 0.0, 0.0);
+        for iteration in 0..=self.config.max_iterations {
+            let tip = self
+                .chain
+                .jacobian(&q, &Vector3::zeros(), &mut self.jacobian)?;
+            let position_error = target.translation.vector - tip.translation.vector;
+            let tip_rotation = tip.rotation.to_rotation_matrix();
+            let rotation_error = log_rotation(&(target_rotation * tip_rotation.transpose()));
+            let position_error_m = position_error.norm();
+            let angle_error_rad = rotation_angle_between(&tip_rotation, &target_rotation);
+            if position_error_m <= self.config.position_tolerance_m
+                && angle_error_rad <= self.config.angle_tolerance_rad
+            {
+                return Ok(PoseIkSolution {
+                    q,
+                    iterations: iteration,
+                    position_error_m,
+                    angle_error_rad,
+                });
+            }
+            let distance = position_error_m.hypot(angle_error_rad);
+            if distance < closest.0 {
+                closest = (distance, q.clone(), position_error_m, angle_error_rad);
+            }
+            if iteration == self.config.max_iterations {
+                break;
+            }
+            let error = Vector6::new(
+                position_error.x,
+                position_error.y,
+                position_error.z,
+                rotation_error.x,
+                rotation_error.y,
+                rotation_error.z,
+            );
+            let fade = (distance / DAMPING_FADE_ERROR).clamp(MIN_DAMPING_FRACTION, 1.0);
+            let damping = self.config.damping.with_lambda_max_scaled(fade);
+            damped_least_squares(&self.jacobian, &error, &damping, &mut self.step)?;
+            let largest = self.step.iter().fold(0.0f64, |m, s| m.max(s.abs()));
+            let shrink = (self.config.max_step / largest).min(1.0);
+            for ((value, step), joint) in q.iter_mut().zip(&self.step).zip(self.chain.joints()) {
+                *value = (*value + shrink * step).clamp(joint.limits.lower, joint.limits.upper);
+            }
+        }
+        let (_, closest_q, position_error_m, angle_error_rad) = closest;
+        Err(PoseIkError::Unreachable {
+            closest_q,
+            position_error_m,
+            angle_error_rad,
+            position_tolerance_m: self.config.position_tolerance_m,
+            angle_tolerance_rad: self.config.angle_tolerance_rad,
+            iterations: self.config.max_iterations,
+        })
+    }
+}
