@@ -138,3 +138,50 @@ fn runtime_inputs_are_checked() {
         Err(KinematicsError::NonFinite { .. })
     ));
 }
+
+#[test]
+fn random_dh_tables_match_the_closed_form_product() {
+    use servo_kinematics::dh::{chain_from_dh, DhRow};
+    use servo_kinematics::{JointKind, JointLimits};
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut worst = (0.0f64, 0.0f64);
+    for _ in 0..300 {
+        let n = rng.random_range(1..9);
+        let rows: Vec<DhRow> = (0..n)
+            .map(|i| DhRow {
+                name: format!("j{i}"),
+                kind: if rng.random_range(0..3) == 0 {
+                    JointKind::Prismatic
+                } else {
+                    JointKind::Revolute
+                },
+                a: rng.random_range(-0.5..0.5),
+                alpha: rng.random_range(-PI..PI),
+                d: rng.random_range(-0.5..0.5),
+                theta: rng.random_range(-PI..PI),
+                limits: JointLimits::UNLIMITED,
+            })
+            .collect();
+        let chain = chain_from_dh(&rows).unwrap();
+        for _ in 0..10 {
+            let q = random_q(&mut rng, n, PI);
+            let mut reference = nalgebra::Matrix4::identity();
+            for (row, &qi) in rows.iter().zip(&q) {
+                reference *= match row.kind {
+                    JointKind::Revolute => dh_matrix(row.a, row.alpha, row.d, row.theta + qi),
+                    JointKind::Prismatic => dh_matrix(row.a, row.alpha, row.d + qi, row.theta),
+                };
+            }
+            let tip = chain.tip_pose(&q).unwrap();
+            worst.0 = worst
+                .0
+                .max((tip.translation.vector - translation_of(&reference)).norm());
+            worst.1 = worst.1.max(rotation_angle_between(
+                &tip.rotation.to_rotation_matrix(),
+                &rotation_of(&reference),
+            ));
+        }
+    }
+    // Up to 8 products with prismatic travel of up to pi m: still round-off only.
+    assert!(worst.0 < 1e-12 && worst.1 < 1e-12, "{worst:?}");
+}

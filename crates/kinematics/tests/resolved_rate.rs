@@ -92,6 +92,66 @@ fn fewer_than_six_joints_give_the_least_squares_solution() {
     assert!(tested > 300, "{tested}");
 }
 
+#[test]
+fn singularity_measures_match_the_svd() {
+    let mut rng = ChaCha8Rng::seed_from_u64(25);
+    let ur5 = ur5_unlimited();
+    for k in 0..600 {
+        let chain = if k % 2 == 0 {
+            ur5.clone()
+        } else {
+            let n = rng.random_range(6..9);
+            random_chain(&mut rng, n)
+        };
+        let q = random_q(&mut rng, chain.dof(), PI);
+        let jacobian = jacobian_at(&chain, &q);
+        let measures = singularity_measures(&jacobian).unwrap();
+        let svd = jacobian.clone().svd(false, false);
+        let sigma_1 = svd.singular_values.max();
+        // The Gram matrix resolves sigma^2 to ~1e-16 sigma_1^2.
+        let sigma_tolerance = 1e-7 * sigma_1;
+        assert!(
+            (measures.sigma_min - svd.singular_values.min()).abs() < sigma_tolerance,
+            "{} vs {}",
+            measures.sigma_min,
+            svd.singular_values.min()
+        );
+        let det = (&jacobian * jacobian.transpose())
+            .determinant()
+            .max(0.0)
+            .sqrt();
+        assert!((measures.manipulability - det).abs() < 1e-9 * sigma_1.powi(6));
+    }
+}
+
+#[test]
+fn redundant_chains_get_the_minimum_norm_exact_solution() {
+    let damping = Damping::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(26);
+    let mut tested = 0;
+    for _ in 0..500 {
+        let n = rng.random_range(7..10);
+        let chain = random_chain(&mut rng, n);
+        let q = random_q(&mut rng, n, PI);
+        let jacobian = jacobian_at(&chain, &q);
+        let twist = random_twist(&mut rng, 1.0, 1.0);
+        let mut qdot = vec![0.0; n];
+        let report = damped_least_squares(&jacobian, &twist, &damping, &mut qdot).unwrap();
+        if report.lambda > 0.0 {
+            continue;
+        }
+        assert!(relative_residual(&jacobian, &qdot, &twist) <= 1e-9);
+        // Minimum norm: qdot lies in the row space of J, i.e. equals its
+        // projection J^+ J qdot (pseudo-inverse by SVD, independent of the solver).
+        let qdot = DVector::from_column_slice(&qdot);
+        let pinv = jacobian.clone().pseudo_inverse(1e-12).unwrap();
+        let projected = &pinv * (&jacobian * &qdot);
+        assert!((&projected - &qdot).norm() <= 1e-9 * qdot.norm());
+        tested += 1;
+    }
+    assert!(tested > 300, "{tested}");
+}
+
 /// The UR5's three singularity families.
 fn ur5_singular_configurations(rng: &mut ChaCha8Rng) -> Vec<(&'static str, Vec<f64>)> {
     let mut configurations = Vec::new();
