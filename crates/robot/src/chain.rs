@@ -117,6 +117,14 @@ impl Robot {
                     tip: tip_name,
                 });
             }
+            if joint.limits.is_some_and(|l| l.velocity == Some(0.0)) {
+                return Err(RobotErrorKind::BadLimit {
+                    joint: joint.name.clone(),
+                    field: "velocity",
+                    value: 0.0,
+                    expected: "> 0 for a joint of a chain (velocity=\"0\" freezes the joint); give its real speed limit",
+                });
+            }
             let limits = joint.limits.unwrap_or(crate::JointLimits {
                 lower: None,
                 upper: None,

@@ -389,3 +389,25 @@ impl Joint {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    #[test]
+    fn origin_is_translation_then_fixed_axis_roll_pitch_yaw() {
+        let origin = Origin {
+            xyz: [0.1, -0.2, 0.3],
+            rpy: [0.4, -1.1, 2.5],
+        };
+        let [r, p, y] = origin.rpy;
+        let expected = Rotation3::from_axis_angle(&Vector3::z_axis(), y)
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), p)
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), r);
+        let iso = origin.isometry();
+        // Two evaluations of the same product of three rotations: a few ulp apart.
+        assert!((iso.rotation.to_rotation_matrix().matrix() - expected.matrix()).norm() < 1e-15);
+        assert_eq!(iso.translation.vector, Vector3::new(0.1, -0.2, 0.3));
+    }
+}

@@ -1,0 +1,284 @@
+//! Every broken fixture gives its own error, and the message names the file and
+//! the element at fault.
+
+use std::path::{Path, PathBuf};
+
+use servo_robot::{LoadOptions, MeshLoading, Robot, RobotError, RobotErrorKind};
+
+fn broken(file: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/broken")
+        .join(file)
+}
+
+/// Loading then extracting the default chain, the way `servo urdf FILE` does.
+fn load_and_chain(file: &str) -> RobotError {
+    let options = LoadOptions::default().with_meshes(MeshLoading::Skip);
+    match Robot::from_urdf_file(broken(file), &options) {
+        Err(err) => err,
+        Ok(robot) => robot
+            .chain(None, None)
+            .expect_err("a broken fixture fails to load or to give a chain"),
+    }
+}
+
+fn check(file: &str, is_kind: fn(&RobotErrorKind) -> bool, names: &[&str]) {
+    let err = load_and_chain(file);
+    let message = err.to_string();
+    assert!(is_kind(&err.kind), "{file}: unexpected error {message}");
+    assert!(
+        message.contains(file),
+        "{file}: the message does not name the file: {message}"
+    );
+    for name in names {
+        assert!(
+            message.contains(name),
+            "{file}: the message does not name {name}: {message}"
+        );
+    }
+}
+
+#[test]
+fn undefined_link() {
+    check(
+        "undefined_link.urdf",
+        |k| matches!(k, RobotErrorKind::UndefinedLink { role: "child", .. }),
+        &["`elbow_joint`", "`forearm`"],
+    );
+}
+
+#[test]
+fn zero_axis() {
+    check(
+        "zero_axis.urdf",
+        |k| matches!(k, RobotErrorKind::BadAxis { .. }),
+        &["`elbow_joint`", "[0.0, 0.0, 0.0]"],
+    );
+}
+
+#[test]
+fn non_finite_axis() {
+    check(
+        "nan_axis.urdf",
+        |k| {
+            matches!(
+                k,
+                RobotErrorKind::BadAxis {
+                    joint_type: "continuous",
+                    ..
+                }
+            )
+        },
+        &["`elbow_joint`", "NaN"],
+    );
+}
+
+#[test]
+fn floating_joint_in_the_chain() {
+    check(
+        "floating_in_chain.urdf",
+        |k| {
+            matches!(
+                k,
+                RobotErrorKind::UnsupportedJointInChain {
+                    joint_type: "floating",
+                    ..
+                }
+            )
+        },
+        &["`free_joint`", "floating"],
+    );
+}
+
+#[test]
+fn planar_joint_in_the_chain() {
+    check(
+        "planar_in_chain.urdf",
+        |k| {
+            matches!(
+                k,
+                RobotErrorKind::UnsupportedJointInChain {
+                    joint_type: "planar",
+                    ..
+                }
+            )
+        },
+        &["`slide_joint`", "planar"],
+    );
+}
+
+#[test]
+fn mimic_joint_in_the_chain() {
+    check(
+        "mimic_in_chain.urdf",
+        |k| matches!(k, RobotErrorKind::MimicInChain { .. }),
+        &["`coupled_joint`", "`shoulder_joint`"],
+    );
+}
+
+#[test]
+fn two_parents() {
+    check(
+        "two_parents.urdf",
+        |k| matches!(k, RobotErrorKind::TwoParents { .. }),
+        &["`forearm`", "`elbow_joint`", "`shortcut_joint`"],
+    );
+}
+
+#[test]
+fn cycle() {
+    check(
+        "cycle.urdf",
+        |k| matches!(k, RobotErrorKind::Cycle { .. }),
+        &["loop_a", "loop_b", "`base_link`"],
+    );
+}
+
+#[test]
+fn two_roots() {
+    check(
+        "two_roots.urdf",
+        |k| matches!(k, RobotErrorKind::Roots { .. }),
+        &["base_link", "spare_link"],
+    );
+}
+
+#[test]
+fn missing_limit() {
+    check(
+        "missing_limit.urdf",
+        |k| matches!(k, RobotErrorKind::MissingLimit { .. }),
+        &["`elbow_joint`", "<limit"],
+    );
+}
+
+#[test]
+fn inverted_limits() {
+    check(
+        "inverted_limits.urdf",
+        |k| matches!(k, RobotErrorKind::InvertedLimits { .. }),
+        &["`elbow_joint`", "swap"],
+    );
+}
+
+#[test]
+fn zero_velocity_limit_in_the_chain() {
+    // The model keeps `velocity="0"` (a frozen joint is legal URDF); the chain refuses it.
+    let robot =
+        Robot::from_urdf_file(broken("zero_velocity.urdf"), &LoadOptions::default()).unwrap();
+    assert_eq!(
+        robot.joint("elbow_joint").unwrap().limits.unwrap().velocity,
+        Some(0.0)
+    );
+    check(
+        "zero_velocity.urdf",
+        |k| {
+            matches!(
+                k,
+                RobotErrorKind::BadLimit {
+                    field: "velocity",
+                    ..
+                }
+            )
+        },
+        &["`elbow_joint`", "velocity", "= 0"],
+    );
+}
+
+#[test]
+fn undefined_mimic_target() {
+    check(
+        "undefined_mimic_target.urdf",
+        |k| matches!(k, RobotErrorKind::UndefinedMimicTarget { .. }),
+        &["`finger_joint`", "`gripper_drive`"],
+    );
+}
+
+#[test]
+fn duplicate_link() {
+    check(
+        "duplicate_link.urdf",
+        |k| matches!(k, RobotErrorKind::DuplicateLink { .. }),
+        &["`upper_arm`"],
+    );
+}
+
+#[test]
+fn duplicate_joint() {
+    check(
+        "duplicate_joint.urdf",
+        |k| matches!(k, RobotErrorKind::DuplicateJoint { .. }),
+        &["`shoulder_joint`"],
+    );
+}
+
+#[test]
+fn bad_geometry() {
+    check(
+        "bad_geometry.urdf",
+        |k| matches!(k, RobotErrorKind::BadGeometry { .. }),
+        &["`forearm`", "<visual> 0", "radius", "-0.04"],
+    );
+}
+
+#[test]
+fn negative_mass() {
+    check(
+        "negative_mass.urdf",
+        |k| matches!(k, RobotErrorKind::BadInertial { .. }),
+        &["`forearm`", "mass", "-1.5"],
+    );
+}
+
+#[test]
+fn non_finite_origin() {
+    check(
+        "nonfinite_origin.urdf",
+        |k| matches!(k, RobotErrorKind::NonFinite { what: "xyz", .. }),
+        &["`elbow_joint` <origin>", "inf"],
+    );
+}
+
+#[test]
+fn malformed_xml() {
+    check(
+        "malformed.urdf",
+        |k| matches!(k, RobotErrorKind::Parse(_)),
+        &["not a valid URDF"],
+    );
+}
+
+#[test]
+fn unreadable_file() {
+    let err =
+        Robot::from_urdf_file(broken("no_such_file.urdf"), &LoadOptions::default()).unwrap_err();
+    assert!(matches!(err.kind, RobotErrorKind::Read(_)));
+    assert!(err.to_string().contains("no_such_file.urdf"), "{err}");
+}
+
+#[test]
+fn string_sources_are_named_in_errors() {
+    let text = r#"<robot name="r"><link name="a"/><link name="b"/>
+        <joint name="j" type="revolute"><parent link="a"/><child link="a"/>
+        <limit lower="0" upper="1" velocity="1" effort="1"/></joint></robot>"#;
+    let err = Robot::from_urdf_str(
+        text,
+        "generated robot",
+        Path::new("."),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(err.kind, RobotErrorKind::SelfJoint { .. }));
+    assert!(
+        err.to_string().starts_with("generated robot: joint `j`"),
+        "{err}"
+    );
+    let err = Robot::from_urdf_str(
+        "<robot name=\"r\"/>",
+        "empty",
+        Path::new("."),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(err.kind, RobotErrorKind::NoLinks), "{err}");
+}
