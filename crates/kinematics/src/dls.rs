@@ -132,13 +132,16 @@ impl Damping {
 }
 
 impl Default for Damping {
-    /// `eps = lambda_max = 0.05`: damping starts where the UR5-class arm is
-    /// within a few degrees of its wrist or elbow singularity, and
-    /// `|qdot| <= 20 |v|` everywhere (`worst_case_gain`).
+    /// `eps = lambda_max = 0.02`. On the UR5-class arm, whose `sigma_min` has a
+    /// median of 0.074 over uniformly random configurations (the smallest
+    /// singular value is a linear one, in m/rad), damping acts in about 20% of
+    /// them: within about 0.06 rad of the wrist singularity (`q5 = 0`) and 0.12
+    /// rad of the elbow one (`q3 = 0`). Everywhere `|qdot| <= 50 |v|`
+    /// ([`Damping::worst_case_gain`]); the velocity limits scale it further.
     fn default() -> Damping {
         Damping {
-            sigma_threshold: 0.05,
-            lambda_max: 0.05,
+            sigma_threshold: 0.02,
+            lambda_max: 0.02,
         }
     }
 }

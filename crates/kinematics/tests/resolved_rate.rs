@@ -36,10 +36,11 @@ fn reproduces_the_twist_where_no_damping_or_limit_acts() {
     let mut rng = ChaCha8Rng::seed_from_u64(20);
     let (mut tested, mut worst) = (0, 0.0f64);
     for _ in 0..3000 {
-        // Inside the shipped limits, with twists small enough that the largest
-        // DLS gain (20 per unit twist) stays below the 3.14 rad/s speed limit.
+        // Inside the shipped limits (pi/2 of room, against pi * 0.01 of motion
+        // per period), with |v| < 0.04 sqrt(2) so that even the largest
+        // undamped gain, 1 / eps = 50, stays below the pi rad/s speed limit.
         let q = random_q(&mut rng, 6, FRAC_PI_2);
-        let twist = random_twist(&mut rng, 0.08, 0.08);
+        let twist = random_twist(&mut rng, 0.04, 0.04);
         let solution = solver.solve(&q, &twist).unwrap();
         if solution.measures.sigma_min < damping.sigma_threshold() {
             assert!(solution.lambda > 0.0);
@@ -198,6 +199,7 @@ fn near_singularities_the_dls_solution_obeys_the_damping_bound() {
     let chain = ur5_unlimited();
     let damping = Damping::default();
     let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let mut tightest = 0.0f64;
     for (name, singular) in ur5_singular_configurations(&mut rng) {
         let at = singularity_measures(&jacobian_at(&chain, &singular)).unwrap();
         // Exactly singular up to the Gram matrix's ~1e-8 resolution.
@@ -230,6 +232,7 @@ fn near_singularities_the_dls_solution_obeys_the_damping_bound() {
                 }
             }
         }
+        tightest = tightest.max(ratio_to_bound);
         residuals.sort_by(f64::total_cmp);
         println!(
             "{name}: |qdot| reaches {ratio_to_bound:.3} of the bound; relative residual of the \
@@ -239,6 +242,8 @@ fn near_singularities_the_dls_solution_obeys_the_damping_bound() {
             residuals[residuals.len() - 1]
         );
     }
+    // The bound is sharp: some twist comes close to it (measured 0.99).
+    assert!(tightest > 0.9, "{tightest}");
 }
 
 #[test]
@@ -339,7 +344,7 @@ fn a_random_walk_hits_the_limits_and_never_crosses_them() {
         "10000 steps: {position_hits} limited by position ({stopped} at scale 0), \
          {velocity_hits} by velocity, joints hit {joints_hit:?}"
     );
-    // Measured with this seed: 5798 steps limited by position, 427 by velocity.
+    // Measured with this seed: 7190 steps limited by position, 565 by velocity.
     // Half of each still proves the limits bind often, on most joints.
     assert!(position_hits >= 2500, "{position_hits}");
     assert!(velocity_hits >= 200, "{velocity_hits}");
