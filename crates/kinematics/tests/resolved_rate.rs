@@ -8,8 +8,8 @@ use nalgebra::{DVector, Matrix6xX, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use servo_kinematics::{
-    damped_least_squares, singularity_measures, Damping, JointLimits, KinematicsError, LimitedBy,
-    ResolvedRate, SerialChain,
+    damped_least_squares, singularity_measures, Damping, JointKind, JointLimits, KinematicsError,
+    LimitedBy, ResolvedRate, SerialChain,
 };
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -287,70 +287,106 @@ fn damping_schedule_and_its_bounds() {
     }
 }
 
-#[test]
-fn a_random_walk_hits_the_limits_and_never_crosses_them() {
-    const LIMIT: f64 = 0.5;
+/// What a limit walk saw.
+struct WalkCounts {
+    position_hits: usize,
+    velocity_hits: usize,
+    stopped: usize,
+    joints_hit: Vec<bool>,
+}
+
+/// Walks `chain` (every joint limited to `+-limit`, speed `speed`) for
+/// `steps` control periods of random twists held 25 periods each, integrating
+/// `q += qdot T` exactly as the solver's horizon assumes, and asserts at every
+/// step: direction kept (`qdot = scale * qdot_dls`), speeds within limits, the
+/// binding joint landing on its limit (the scale is the largest allowed), and
+/// no joint past a limit.
+fn limit_walk(chain: &SerialChain, limit: f64, speed: f64, steps: usize, seed: u64) -> WalkCounts {
     const PERIOD: f64 = 0.01;
-    let limits = JointLimits::new(-LIMIT, LIMIT, PI);
-    let chain = ur5_with_limits([limits; 6]);
+    let n = chain.dof();
     let damping = Damping::default();
     let mut solver = ResolvedRate::new(chain.clone(), damping, PERIOD).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(23);
-    let mut q = vec![0.1, -0.3, 0.35, -0.2, 0.3, 0.1];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut q = random_q(&mut rng, n, 0.6 * limit);
     let mut twist = Vector6::zeros();
-    let (mut position_hits, mut velocity_hits, mut stopped) = (0, 0, 0);
-    let mut joints_hit = [false; 6];
-    for step in 0..10_000 {
+    let mut counts = WalkCounts {
+        position_hits: 0,
+        velocity_hits: 0,
+        stopped: 0,
+        joints_hit: vec![false; n],
+    };
+    let mut unscaled = vec![0.0; n];
+    for step in 0..steps {
         if step % 25 == 0 {
             twist = random_twist(&mut rng, 0.6, 1.5);
         }
-        // The unscaled DLS solution, to check the direction is kept.
-        let mut unscaled = vec![0.0; 6];
-        damped_least_squares(&jacobian_at(&chain, &q), &twist, &damping, &mut unscaled).unwrap();
+        damped_least_squares(&jacobian_at(chain, &q), &twist, &damping, &mut unscaled).unwrap();
         let solution = solver.solve(&q, &twist).unwrap();
         assert!((0.0..=1.0).contains(&solution.scale));
         for (k, (&rate, &free)) in solution.qdot.iter().zip(&unscaled).enumerate() {
             assert_eq!(rate, free * solution.scale);
-            assert!(rate.abs() <= PI, "step {step} joint {k}");
+            assert!(rate.abs() <= speed, "step {step} joint {k}");
         }
         match solution.limited_by {
             LimitedBy::Nothing => assert_eq!(solution.scale, 1.0),
             LimitedBy::Velocity { joint } => {
-                velocity_hits += 1;
+                counts.velocity_hits += 1;
                 // The binding joint is at its speed limit, less the margin.
-                assert!(solution.qdot[joint].abs() >= PI * (1.0 - 1e-11));
+                assert!(solution.qdot[joint].abs() >= speed * (1.0 - 1e-11));
             }
             LimitedBy::Position { joint } => {
-                position_hits += 1;
-                joints_hit[joint] = true;
+                counts.position_hits += 1;
+                counts.joints_hit[joint] = true;
                 if solution.scale == 0.0 {
-                    stopped += 1;
+                    counts.stopped += 1;
                 }
-                // The scale is the largest allowed: the binding joint lands on
-                // its limit, short of it by the 1e-12 relative margin only.
+                // The binding joint lands on its limit, short of it by the
+                // 1e-12 relative margin only.
                 let landing = q[joint] + solution.qdot[joint] * PERIOD;
-                assert!(LIMIT - landing.abs() <= 1e-12 * (LIMIT + q[joint].abs()) + 1e-16);
+                assert!(limit - landing.abs() <= 1e-12 * (limit + q[joint].abs()) + 1e-16);
             }
         }
         for (k, (value, rate)) in q.iter_mut().zip(solution.qdot).enumerate() {
             *value += rate * PERIOD;
             assert!(
-                (-LIMIT..=LIMIT).contains(value),
+                (-limit..=limit).contains(value),
                 "step {step}: joint {k} at {value} crossed its limit"
             );
         }
     }
     println!(
-        "10000 steps: {position_hits} limited by position ({stopped} at scale 0), \
-         {velocity_hits} by velocity, joints hit {joints_hit:?}"
+        "{steps} steps: {} limited by position ({} at scale 0), {} by velocity, joints hit {:?}",
+        counts.position_hits, counts.stopped, counts.velocity_hits, counts.joints_hit
     );
-    // Measured with this seed: 7190 steps limited by position, 565 by velocity.
+    counts
+}
+
+#[test]
+fn a_random_walk_hits_the_limits_and_never_crosses_them() {
+    let chain = ur5_with_limits([JointLimits::new(-0.5, 0.5, PI); 6]);
+    let counts = limit_walk(&chain, 0.5, PI, 10_000, 23);
+    // Measured with this seed: 7483 steps limited by position, 648 by velocity.
     // Half of each still proves the limits bind often, on most joints.
-    assert!(position_hits >= 2500, "{position_hits}");
-    assert!(velocity_hits >= 200, "{velocity_hits}");
+    assert!(counts.position_hits >= 3500, "{}", counts.position_hits);
+    assert!(counts.velocity_hits >= 250, "{}", counts.velocity_hits);
+    assert!(counts.joints_hit.iter().filter(|&&hit| hit).count() >= 4);
+}
+
+#[test]
+fn mixed_revolute_prismatic_chains_respect_their_limits() {
+    let mut rng = ChaCha8Rng::seed_from_u64(27);
+    let (mut position_hits, mut velocity_hits, mut prismatic_hits) = (0, 0, 0);
+    for seed in 0..6 {
+        // +-0.3 rad or m, 1 rad/s or m/s, on random 6- and 7-joint chains.
+        let n = 6 + seed as usize % 2;
+        let chain = with_limits(&random_chain(&mut rng, n), JointLimits::new(-0.3, 0.3, 1.0));
+        let counts = limit_walk(&chain, 0.3, 1.0, 2000, 100 + seed);
+        position_hits += counts.position_hits;
+        velocity_hits += counts.velocity_hits;
+    }
     assert!(
-        joints_hit.iter().filter(|&&hit| hit).count() >= 4,
-        "{joints_hit:?}"
+        position_hits >= 1000 && velocity_hits >= 100,
+        "{position_hits} {velocity_hits}"
     );
 }
 

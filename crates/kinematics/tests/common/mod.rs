@@ -142,3 +142,16 @@ pub fn random_chain(rng: &mut ChaCha8Rng, n: usize) -> SerialChain {
         .collect();
     SerialChain::new(joints, random_isometry(rng, 0.2)).unwrap()
 }
+
+/// `chain` with every joint's limits replaced by `limits`.
+pub fn with_limits(chain: &SerialChain, limits: JointLimits) -> SerialChain {
+    let joints = chain
+        .joints()
+        .iter()
+        .map(|joint| Joint {
+            limits,
+            ..joint.clone()
+        })
+        .collect();
+    SerialChain::new(joints, *chain.tip()).unwrap()
+}
