@@ -383,11 +383,19 @@ fn mixed_revolute_prismatic_chains_respect_their_limits() {
         let counts = limit_walk(&chain, 0.3, 1.0, 2000, 100 + seed);
         position_hits += counts.position_hits;
         velocity_hits += counts.velocity_hits;
+        prismatic_hits += chain
+            .joints()
+            .iter()
+            .zip(&counts.joints_hit)
+            .filter(|(joint, &hit)| hit && joint.kind == JointKind::Prismatic)
+            .count();
     }
-    assert!(
-        position_hits >= 1000 && velocity_hits >= 100,
-        "{position_hits} {velocity_hits}"
-    );
+    // Measured: 6604 position-limited and 3857 velocity-limited steps, and
+    // prismatic joints among those that hit; about half of each is asserted.
+    println!("prismatic joints that hit a limit: {prismatic_hits}");
+    assert!(position_hits >= 3300, "{position_hits}");
+    assert!(velocity_hits >= 1900, "{velocity_hits}");
+    assert!(prismatic_hits >= 1, "no prismatic joint reached a limit");
 }
 
 #[test]
