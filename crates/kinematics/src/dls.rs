@@ -35,9 +35,11 @@ pub struct SingularityMeasures {
 /// lambda^2 = (1 - (sigma_min / eps)^2) lambda_max^2   if sigma_min <  eps
 /// ```
 ///
-/// `lambda` is continuous in `sigma_min`, exactly 0 above the threshold `eps`
-/// (the solution is then the exact least-squares one) and grows smoothly to
-/// `lambda_max` at the singularity.
+/// `lambda` is exactly 0 from the threshold `eps` up (the solution is then the
+/// exact least-squares one), grows smoothly below it (`lambda^2` is linear in
+/// `sigma_min^2`) and reaches `lambda_max` at the singularity. At `eps` it is
+/// continuous, with a corner in `lambda^2`, so the commanded `qdot` is
+/// continuous as the arm crosses the threshold.
 ///
 /// **Bound.** The DLS solution is `qdot = sum_i sigma_i / (sigma_i^2 +
 /// lambda^2) (u_i . v) v_i`, so `|qdot| <= |v| max_i f(sigma_i)` with

@@ -183,7 +183,8 @@ impl PoseIk {
         }
         let target_rotation = target.rotation.to_rotation_matrix();
         let mut q = seed.to_vec();
-        let mut closest = (f64::INFINITY, q.clone(), 0.0, 0.0);
+        let mut closest_q = q.clone();
+        let mut closest = (f64::INFINITY, 0.0, 0.0);
         for iteration in 0..=self.config.max_iterations {
             let tip = self
                 .chain
@@ -205,7 +206,8 @@ impl PoseIk {
             }
             let distance = position_error_m.hypot(angle_error_rad);
             if distance < closest.0 {
-                closest = (distance, q.clone(), position_error_m, angle_error_rad);
+                closest = (distance, position_error_m, angle_error_rad);
+                closest_q.copy_from_slice(&q);
             }
             if iteration == self.config.max_iterations {
                 break;
@@ -227,7 +229,7 @@ impl PoseIk {
                 *value = (*value + shrink * step).clamp(joint.limits.lower, joint.limits.upper);
             }
         }
-        let (_, closest_q, position_error_m, angle_error_rad) = closest;
+        let (_, position_error_m, angle_error_rad) = closest;
         Err(PoseIkError::Unreachable {
             closest_q,
             position_error_m,
