@@ -8,10 +8,6 @@ pub(crate) fn vector(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x, v.y, v.z)
 }
 
-pub(crate) fn na_vector(v: Vector) -> Vector3<f64> {
-    Vector3::new(v.x, v.y, v.z)
-}
-
 pub(crate) fn rotation(q: &UnitQuaternion<f64>) -> Rotation {
     Rotation::from_xyzw(q.i, q.j, q.k, q.w)
 }
@@ -44,6 +40,7 @@ mod tests {
         assert!(back.rotation.angle_to(&p.rotation) < 1e-12);
         let x = Vector3::new(0.4, 0.5, -0.6);
         let rapier = pose(&p).transform_point(vector(&x));
-        assert!((na_vector(rapier) - (p * nalgebra::Point3::from(x)).coords).norm() < 1e-15);
+        let expected = (p * nalgebra::Point3::from(x)).coords;
+        assert!((Vector3::new(rapier.x, rapier.y, rapier.z) - expected).norm() < 1e-15);
     }
 }

@@ -6,11 +6,12 @@
 //! controller, ending in a [`RunSummary`].
 
 pub mod camera;
-#[allow(dead_code)] // used by the world builder, which lands with the robot crate
 mod convert;
+pub mod observe;
 pub mod scenario;
 pub mod servo;
 pub mod summary;
+pub mod world;
 
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};

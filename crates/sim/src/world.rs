@@ -1,0 +1,633 @@
+//! The Rapier world: a multibody (reduced coordinates) built from the `robot`
+//! crate's model, a fixed base at the world origin, gravity along -z, and the
+//! target plate.
+//!
+//! Building rules (DESIGN.md, "Simulation model" and "Rapier 0.36 notes"):
+//! - Links joined by fixed joints are one rigid body (their inertials summed,
+//!   their collision shapes attached with the fixed offsets). Movable joints
+//!   off the actuated chain (a gripper branch) are held at zero the same way:
+//!   the sandbox actuates the chain only.
+//! - Each chain joint is a multibody joint with the URDF limits, a
+//!   `ForceBased` motor whose max force is the URDF effort, and the URDF
+//!   damping (viscous, integrated implicitly by Rapier) and friction (dry);
+//!   they replace Rapier's default 0.1 stabilisation damping.
+//! - Self-contacts off (URDF collision shapes overlap at the joints), sleeping off.
+//! - Primitive shapes as they are; meshes as convex hulls.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::*;
+use servo_robot::{Geometry, JointType, Robot};
+
+use crate::convert;
+
+/// Errors of building the world from a robot model; each names the element.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error("link `{link}`: moves with joint `{joint}` but has no mass; the simulator needs an <inertial> with mass > 0 on every moving body")]
+    Massless { link: String, joint: String },
+    #[error("joint `{joint}`: type {joint_type} cannot be actuated; allowed in the chain: revolute, continuous, prismatic")]
+    UnsupportedJoint { joint: String, joint_type: String },
+    #[error(
+        "joint `{joint}`: no effort limit in the URDF; the servos need <limit effort=\"...\"> > 0"
+    )]
+    NoEffort { joint: String },
+    #[error("link `{link}`: collision mesh `{file}` is not loaded; the simulator needs collision geometry (fix the path or the package roots)")]
+    MeshMissing { link: String, file: String },
+    #[error("link `{link}`: collision mesh `{file}` has no convex hull (degenerate or empty)")]
+    MeshDegenerate { link: String, file: String },
+    #[error("initial configuration: {count} joint values given, the chain has {dof} joints")]
+    WrongCount { count: usize, dof: usize },
+}
+
+/// How the plate is placed and sized (the target frame is at the centre of the
+/// marker face, z along its normal towards the markers).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlateGeometry {
+    pub pose: Isometry3<f64>,
+    pub size_m: f64,
+    pub thickness_m: f64,
+}
+
+/// Physics settings shared by runs and benchmarks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhysicsSettings {
+    pub dt_s: f64,
+    pub solver_iterations: usize,
+    pub gravity_m_s2: f64,
+}
+
+/// One actuated joint of the chain inside the multibody.
+#[derive(Debug, Clone)]
+struct ActuatedJoint {
+    link_id: usize,
+    dof: usize,
+    axis: JointAxis,
+    /// Index into `SpatialVector` coordinates of the joint.
+    coordinate: usize,
+}
+
+/// A rigid body of the world and the robot links it carries.
+#[derive(Debug, Clone)]
+pub struct BodyLinks {
+    pub body: RigidBodyHandle,
+    /// `(robot link index, pose of the link frame in the body frame)`.
+    pub links: Vec<(usize, Isometry3<f64>)>,
+}
+
+/// The simulated arm and target.
+pub struct ArmWorld {
+    pub physics: PhysicsWorld,
+    multibody_root: RigidBodyHandle,
+    joints: Vec<ActuatedJoint>,
+    bodies: Vec<BodyLinks>,
+    tip_body: RigidBodyHandle,
+    tip_in_body: Isometry3<f64>,
+    plate_collider: ColliderHandle,
+    /// Positions before the last step, for the encoder velocity.
+    previous_positions: Vec<f64>,
+    encoder_velocities: Vec<f64>,
+}
+
+impl ArmWorld {
+    /// Builds the world. `chain` are the robot joint indices of the actuated
+    /// chain from `base` to `tip` (base first), `q0` their initial positions.
+    pub fn build(
+        robot: &Robot,
+        base: usize,
+        tip: usize,
+        chain: &[usize],
+        q0: &[f64],
+        plate: &PlateGeometry,
+        settings: PhysicsSettings,
+    ) -> Result<ArmWorld, WorldError> {
+        if q0.len() != chain.len() {
+            return Err(WorldError::WrongCount {
+                count: q0.len(),
+                dof: chain.len(),
+            });
+        }
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -settings.gravity_m_s2);
+        physics.integration_parameters.dt = settings.dt_s;
+        physics.integration_parameters.num_solver_iterations = settings.solver_iterations;
+
+        // Group links into bodies: a new body below every chain joint.
+        let mut body_of_link: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; robot.links.len()];
+        let mut groups: Vec<Vec<(usize, Isometry3<f64>)>> =
+            vec![vec![(base, Isometry3::identity())]];
+        body_of_link[base] = Some((0, Isometry3::identity()));
+        let mut stack = vec![base];
+        let mut group_joint: Vec<Option<usize>> = vec![None];
+        while let Some(link) = stack.pop() {
+            let (group, offset) = body_of_link[link].expect("visited links are grouped");
+            for &j in &robot.links[link].child_joints {
+                let joint = &robot.joints[j];
+                if chain.contains(&j) {
+                    groups.push(vec![(joint.child, Isometry3::identity())]);
+                    group_joint.push(Some(j));
+                    body_of_link[joint.child] = Some((groups.len() - 1, Isometry3::identity()));
+                } else {
+                    // Fixed, or movable off the chain: held at zero.
+                    let child_offset = offset * joint.origin.isometry();
+                    groups[group].push((joint.child, child_offset));
+                    body_of_link[joint.child] = Some((group, child_offset));
+                }
+                stack.push(joint.child);
+            }
+        }
+
+        // Initial link poses for placing the bodies (the multibody FK below is authoritative).
+        let mut all_q = vec![0.0; robot.joints.len()];
+        for (&j, &q) in chain.iter().zip(q0) {
+            all_q[j] = q;
+        }
+        let link_poses = robot.link_poses(&all_q);
+        let base_inverse = link_poses[base].inverse();
+
+        let mut bodies = Vec::with_capacity(groups.len());
+        for (g, members) in groups.iter().enumerate() {
+            let root_link = members[0].0;
+            let mut mass = MassProperties::default();
+            for (link, offset) in members {
+                if let Some(inertial) = &robot.links[*link].inertial {
+                    let frame = offset * inertial.origin.isometry();
+                    let local = MassProperties::with_inertia_matrix(
+                        Vector::ZERO,
+                        inertial.mass,
+                        mat3(&inertial.inertia),
+                    );
+                    mass += local.transform_by(&convert::pose(&frame));
+                }
+            }
+            let builder = if g == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                if mass.mass() <= 0.0 {
+                    let joint = group_joint[g].expect("moving groups have a joint");
+                    return Err(WorldError::Massless {
+                        link: robot.links[root_link].name.clone(),
+                        joint: robot.joints[joint].name.clone(),
+                    });
+                }
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(mass)
+            };
+            let pose = base_inverse * link_poses[root_link];
+            let handle = physics.insert_body(builder.pose(convert::pose(&pose)));
+            for (link, offset) in members {
+                for collision in &robot.links[*link].collisions {
+                    let frame = offset * collision.origin.isometry();
+                    let (shape, local) = shape(&collision.geometry, &robot.links[*link].name)?;
+                    let collider = ColliderBuilder::new(shape)
+                        .position(convert::pose(&(frame * local)))
+                        .density(0.0);
+                    physics.insert_collider(collider, Some(handle));
+                }
+            }
+            bodies.push(BodyLinks {
+                body: handle,
+                links: members.clone(),
+            });
+        }
+
+        // Multibody joints along the chain.
+        let mut joints = Vec::with_capacity(chain.len());
+        for &j in chain {
+            let joint = &robot.joints[j];
+            let (parent_group, parent_offset) =
+                body_of_link[joint.parent].expect("chain parents are grouped");
+            let (child_group, _) = body_of_link[joint.child].expect("chain children are grouped");
+            let (locked, axis, coordinate) = match joint.joint_type {
+                JointType::Revolute | JointType::Continuous => {
+                    (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX, 3)
+                }
+                JointType::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX, 0),
+                other => {
+                    return Err(WorldError::UnsupportedJoint {
+                        joint: joint.name.clone(),
+                        joint_type: other.as_str().into(),
+                    })
+                }
+            };
+            let joint_axis = joint.axis.expect("movable joints have an axis");
+            // Rapier's free axis is the local x of both frames: rotate x onto the URDF axis.
+            let align = UnitQuaternion::rotation_between(&Vector3::x(), &joint_axis)
+                .unwrap_or_else(|| {
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+                });
+            let align = Isometry3::from_parts(Translation3::identity(), align);
+            let frame1 = parent_offset * joint.origin.isometry() * align;
+            let limits = joint.limits.unwrap_or(servo_robot::JointLimits {
+                lower: None,
+                upper: None,
+                velocity: None,
+                effort: None,
+            });
+            let effort = limits.effort.ok_or_else(|| WorldError::NoEffort {
+                joint: joint.name.clone(),
+            })?;
+            let mut builder = GenericJointBuilder::new(locked)
+                .local_frame1(convert::pose(&frame1))
+                .local_frame2(convert::pose(&align))
+                .contacts_enabled(false)
+                .motor_model(axis, MotorModel::ForceBased)
+                .motor_max_force(axis, effort);
+            if let (Some(lower), Some(upper)) = (limits.lower, limits.upper) {
+                builder = builder.limits(axis, [lower, upper]);
+            }
+            physics
+                .insert_multibody_joint(
+                    bodies[parent_group].body,
+                    bodies[child_group].body,
+                    builder.build(),
+                )
+                .expect("a tree of bodies joins into one multibody");
+            joints.push((j, child_group, axis, coordinate));
+        }
+
+        let multibody_root = bodies[0].body;
+        let (tip_group, tip_in_body) = body_of_link[tip].expect("the tip is below the base");
+        let tip_body = bodies[tip_group].body;
+
+        let mut world = ArmWorld {
+            physics,
+            multibody_root,
+            joints: Vec::new(),
+            bodies,
+            tip_body,
+            tip_in_body,
+            plate_collider: ColliderHandle::invalid(),
+            previous_positions: Vec::new(),
+            encoder_velocities: Vec::new(),
+        };
+        if !chain.is_empty() {
+            let (multibody, bodies) = world.multibody_mut();
+            multibody.set_self_contacts_enabled(false);
+            // Settles the root type (fixed base: no root DoFs), which shifts the assembly ids.
+            multibody.forward_kinematics(bodies, true);
+        }
+        for (j, child_group, axis, coordinate) in joints {
+            let handle = world.bodies[child_group].body;
+            let link = *world
+                .physics
+                .multibody_joints
+                .rigid_body_link(handle)
+                .expect("chain bodies are multibody links");
+            let multibody = world
+                .physics
+                .multibody_joints
+                .get_multibody_mut(link.multibody)
+                .expect("the link's multibody exists");
+            let dof = multibody.link(link.id).expect("link exists").assembly_id();
+            let dynamics = robot.joints[j].dynamics;
+            multibody.damping_mut()[dof] = dynamics.map_or(0.0, |d| d.damping);
+            multibody.frictions_mut()[dof] = dynamics.map_or(0.0, |d| d.friction);
+            world.joints.push(ActuatedJoint {
+                link_id: link.id,
+                dof,
+                axis,
+                coordinate,
+            });
+        }
+        world.set_positions(q0);
+
+        let plate_body = world
+            .physics
+            .insert_body(RigidBodyBuilder::fixed().pose(convert::pose(&plate.pose)));
+        world.plate_collider = world.physics.insert_collider(
+            ColliderBuilder::cuboid(
+                plate.size_m / 2.0,
+                plate.size_m / 2.0,
+                plate.thickness_m / 2.0,
+            )
+            .translation(Vector::new(0.0, 0.0, -plate.thickness_m / 2.0)),
+            Some(plate_body),
+        );
+        Ok(world)
+    }
+
+    fn multibody_mut(&mut self) -> (&mut Multibody, &mut RigidBodySet) {
+        let link = *self
+            .physics
+            .multibody_joints
+            .rigid_body_link(self.multibody_root)
+            .expect("the base is the multibody root");
+        let multibody = self
+            .physics
+            .multibody_joints
+            .get_multibody_mut(link.multibody)
+            .expect("the multibody exists");
+        (multibody, &mut self.physics.bodies)
+    }
+
+    fn multibody(&self) -> &Multibody {
+        let link = self
+            .physics
+            .multibody_joints
+            .rigid_body_link(self.multibody_root)
+            .expect("the base is the multibody root");
+        self.physics
+            .multibody_joints
+            .get_multibody(link.multibody)
+            .expect("the multibody exists")
+    }
+
+    /// Number of actuated joints.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Teleports the arm to joint positions `q` at rest (used to start at a
+    /// configuration; DESIGN.md, Rapier notes: FK first, then displacements,
+    /// then FK and `update_rigid_bodies` again).
+    pub fn set_positions(&mut self, q: &[f64]) {
+        if self.joints.is_empty() {
+            return;
+        }
+        let current = self.positions();
+        let joints = self.joints.clone();
+        let (multibody, bodies) = self.multibody_mut();
+        multibody.forward_kinematics(bodies, false);
+        let mut displacement = vec![0.0; multibody.ndofs()];
+        for ((joint, &target), now) in joints.iter().zip(q).zip(current) {
+            displacement[joint.dof] = target - now;
+        }
+        multibody.apply_displacements(&displacement);
+        multibody.generalized_velocity_mut().fill(0.0);
+        multibody.forward_kinematics(bodies, false);
+        multibody.update_rigid_bodies(bodies, true);
+        for body in bodies.iter_mut() {
+            body.1.set_linvel(Vector::ZERO, true);
+            body.1.set_angvel(Vector::ZERO, true);
+        }
+        self.previous_positions = self.positions();
+        self.encoder_velocities = vec![0.0; self.joints.len()];
+    }
+
+    /// Measured joint positions (encoders), base first.
+    pub fn positions(&self) -> Vec<f64> {
+        let multibody = self.multibody();
+        self.joints
+            .iter()
+            .map(|j| multibody.link(j.link_id).expect("link").joint().coords()[j.coordinate])
+            .collect()
+    }
+
+    /// Measured joint velocities, base first: the encoder difference over the
+    /// last step. (Rapier's stored generalized velocity is the one after its
+    /// unbiased relax pass, not the one positions were integrated with: at rest
+    /// under gravity it reads about 5e-3 rad/s on the shoulder of the shipped arm.)
+    pub fn velocities(&self) -> Vec<f64> {
+        self.encoder_velocities.clone()
+    }
+
+    /// Sets each joint's motor: position target, velocity target, stiffness, damping.
+    pub fn set_motors(&mut self, targets: &[(f64, f64, f64, f64)]) {
+        let joints = self.joints.clone();
+        let (multibody, _) = self.multibody_mut();
+        for (joint, &(position, velocity, stiffness, damping)) in joints.iter().zip(targets) {
+            multibody
+                .link_mut(joint.link_id)
+                .expect("link")
+                .joint
+                .data
+                .set_motor(joint.axis, position, velocity, stiffness, damping);
+        }
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        self.physics.step();
+        let q = self.positions();
+        let dt = self.physics.integration_parameters.dt;
+        for ((v, now), before) in self
+            .encoder_velocities
+            .iter_mut()
+            .zip(&q)
+            .zip(&self.previous_positions)
+        {
+            *v = (now - before) / dt;
+        }
+        self.previous_positions = q;
+    }
+
+    /// True pose of the tip link (e.g. the flange) in the world.
+    pub fn tip_pose(&self) -> Isometry3<f64> {
+        convert::na_pose(self.physics.bodies[self.tip_body].position()) * self.tip_in_body
+    }
+
+    /// True poses of the robot links carried by the bodies, `(link index, pose)`.
+    pub fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)> {
+        let mut poses = Vec::new();
+        for body in &self.bodies {
+            let body_pose = convert::na_pose(self.physics.bodies[body.body].position());
+            poses.extend(
+                body.links
+                    .iter()
+                    .map(|(link, offset)| (*link, body_pose * offset)),
+            );
+        }
+        poses
+    }
+
+    /// Is the segment from `from` to `to` blocked by a collider other than the
+    /// plate and those of the tip's body (the camera's own link)?
+    ///
+    /// Each collider is tested against its current pose: the world holds a
+    /// few colliders, and the broad-phase tree is only refreshed at the start
+    /// of the next step, so a direct loop is both exact and cheap here.
+    pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
+        let direction = to - from;
+        let length = direction.norm();
+        if length <= 0.0 {
+            return false;
+        }
+        let ray = Ray::new(
+            convert::vector(from),
+            convert::vector(&(direction / length)),
+        );
+        // Stop just short of the feature: the point itself lies on the plate surface.
+        let max_toi = length - 1e-6;
+        self.physics.colliders.iter().any(|(handle, collider)| {
+            handle != self.plate_collider
+                && collider.parent() != Some(self.tip_body)
+                && collider
+                    .shape()
+                    .cast_ray(collider.position(), &ray, max_toi, true)
+                    .is_some()
+        })
+    }
+}
+
+fn mat3(m: &nalgebra::Matrix3<f64>) -> rapier3d_f64::math::Matrix {
+    rapier3d_f64::math::Matrix::from_cols(
+        Vector::new(m[(0, 0)], m[(1, 0)], m[(2, 0)]),
+        Vector::new(m[(0, 1)], m[(1, 1)], m[(2, 1)]),
+        Vector::new(m[(0, 2)], m[(1, 2)], m[(2, 2)]),
+    )
+}
+
+/// A shape for a URDF geometry and its pose in the geometry frame.
+fn shape(geometry: &Geometry, link: &str) -> Result<(SharedShape, Isometry3<f64>), WorldError> {
+    let identity = Isometry3::identity();
+    Ok(match geometry {
+        Geometry::Box { size } => (
+            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            identity,
+        ),
+        // Parry's cylinders are along y, URDF's along z: turn y onto z.
+        Geometry::Cylinder { radius, length } => (
+            SharedShape::cylinder(length / 2.0, *radius),
+            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        ),
+        Geometry::Capsule { radius, length } => {
+            (SharedShape::capsule_z(length / 2.0, *radius), identity)
+        }
+        Geometry::Sphere { radius } => (SharedShape::ball(*radius), identity),
+        Geometry::Mesh(mesh) => {
+            let points = mesh
+                .scaled_vertices()
+                .ok_or_else(|| WorldError::MeshMissing {
+                    link: link.to_owned(),
+                    file: mesh.filename.clone(),
+                })?;
+            let points: Vec<Vector> = points.iter().map(|p| convert::vector(&p.coords)).collect();
+            let hull =
+                SharedShape::convex_hull(&points).ok_or_else(|| WorldError::MeshDegenerate {
+                    link: link.to_owned(),
+                    file: mesh.filename.clone(),
+                })?;
+            (hull, identity)
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::servo::{JointServos, ServoParams};
+    use servo_robot::{LoadOptions, MeshLoading};
+
+    fn arm() -> (Robot, servo_robot::RobotChain) {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
+        let robot = Robot::from_urdf_file(
+            path,
+            &LoadOptions::default().with_meshes(MeshLoading::Required),
+        )
+        .expect("the shipped arm loads");
+        let chain = robot
+            .chain(None, Some("flange"))
+            .expect("base_link -> flange");
+        (robot, chain)
+    }
+
+    fn settings() -> PhysicsSettings {
+        PhysicsSettings {
+            dt_s: 1e-3,
+            solver_iterations: 1,
+            gravity_m_s2: 9.81,
+        }
+    }
+
+    fn plate() -> PlateGeometry {
+        PlateGeometry {
+            pose: Isometry3::translation(0.5, 0.1, 0.0),
+            size_m: 0.2,
+            thickness_m: 0.005,
+        }
+    }
+
+    #[test]
+    fn initial_configuration_matches_the_kinematic_chain() {
+        let (robot, chain) = arm();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        let q = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
+        let world =
+            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let measured = world.positions();
+        for (a, b) in measured.iter().zip(q) {
+            assert!((a - b).abs() < 1e-12, "{measured:?}");
+        }
+        let fk = chain.chain.tip_pose(&q).unwrap();
+        let sim = world.tip_pose();
+        // Rapier composes the same transforms in another order (and through glam): round-off only.
+        assert!((fk.translation.vector - sim.translation.vector).norm() < 1e-12);
+        assert!(fk.rotation.angle_to(&sim.rotation) < 1e-12);
+    }
+
+    #[test]
+    fn servos_hold_the_arm_against_gravity() {
+        let (robot, chain) = arm();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        // Stretched horizontally: the worst gravity load on the shoulder.
+        let q = [0.0, 0.0, 0.0, -1.5708, -1.5708, 0.0];
+        let mut world =
+            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let n = q.len();
+        let params = ServoParams {
+            stiffness: vec![1e5; n],
+            damping: vec![2e3; n],
+            max_acceleration: vec![10.0; n],
+            lower: vec![-6.0; n],
+            upper: vec![6.0; n],
+            effort: vec![150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
+            following_error: 0.05,
+        };
+        let mut servos = JointServos::new(params, &q);
+        let mut commands = Vec::new();
+        let zero = vec![0.0; n];
+        for _ in 0..2000 {
+            let (qm, qd) = (world.positions(), world.velocities());
+            assert!(servos.step(&zero, &qm, &qd, 1e-3, &mut commands).is_none());
+            world.set_motors(&commands);
+            world.step();
+        }
+        // Static deflection predicted from the gravity torques tau = -dU/dq (central
+        // differences of the potential energy over the model's own FK).
+        let potential = |q: &[f64]| -> f64 {
+            let mut all = vec![0.0; robot.joints.len()];
+            for (&j, &v) in chain.joints.iter().zip(q) {
+                all[j] = v;
+            }
+            let poses = robot.link_poses(&all);
+            robot
+                .links
+                .iter()
+                .zip(&poses)
+                .filter_map(|(link, pose)| {
+                    let inertial = link.inertial.as_ref()?;
+                    let com = pose * inertial.origin.isometry() * nalgebra::Point3::origin();
+                    Some(inertial.mass * 9.81 * com.z)
+                })
+                .sum()
+        };
+        let measured = world.positions();
+        for i in 0..n {
+            let h = 1e-6;
+            let (mut plus, mut minus) = (q, q);
+            plus[i] += h;
+            minus[i] -= h;
+            let tau = -(potential(&plus) - potential(&minus)) / (2.0 * h);
+            let predicted = tau / 1e5;
+            let sag = measured[i] - q[i];
+            eprintln!("joint {i}: tau {tau:.2} N m, tau/K {predicted:.3e} rad, sag {sag:.3e} rad");
+            // One Gauss-Seidel iteration does not converge the six coupled motor constraints:
+            // measured here, the static deflection is up to twice tau / K on the loaded joints
+            // (1.04e-3 vs 5.3e-4 rad on the shoulder; 4 iterations give 0.6e-3). Assert the
+            // direction and that bound (2.5 tau / K), plus 1e-5 rad for the unloaded joints.
+            assert!(
+                sag.abs() <= 2.5 * predicted.abs() + 1e-5 && sag * predicted >= -1e-12,
+                "joint {i}: sag {sag:.3e} rad, tau / K {predicted:.3e} rad (tau {tau:.2} N m)"
+            );
+        }
+        // At rest: the encoder velocity (difference of positions over the step) vanishes.
+        let speed = world
+            .velocities()
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(v.abs()));
+        assert!(speed < 1e-9, "still moving at {speed} rad/s");
+    }
+}
