@@ -191,3 +191,33 @@ fn bad_inputs_are_typed_errors() {
     }
     let _ = Damping::default();
 }
+
+#[test]
+fn reaches_targets_at_the_singularities() {
+    let chain = ur5();
+    let mut solver = PoseIk::new(chain.clone(), PoseIkConfig::default()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mut iterations = Vec::new();
+    let targets: Vec<_> = (0..20)
+        .flat_map(|_| ur5_singular_configurations(&mut rng))
+        .collect();
+    for (family, q_true) in targets {
+        assert!(sigma_min_at(&chain, &q_true) < 1e-7);
+        let seed: Vec<f64> = q_true
+            .iter()
+            .zip(chain.joints())
+            .map(|(q, j)| (q + rng.random_range(-0.05..0.05)).clamp(j.limits.lower, j.limits.upper))
+            .collect();
+        let target = chain.tip_pose(&q_true).unwrap();
+        match solver.solve(&target, &seed) {
+            Ok(solution) => iterations.push(solution.iterations),
+            Err(err) => panic!("{family} target from {seed:?}: {err}"),
+        }
+    }
+    iterations.sort_unstable();
+    println!(
+        "singular targets: median {} iterations, worst {}",
+        iterations[iterations.len() / 2],
+        iterations[iterations.len() - 1]
+    );
+}

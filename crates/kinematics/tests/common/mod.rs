@@ -155,3 +155,44 @@ pub fn with_limits(chain: &SerialChain, limits: JointLimits) -> SerialChain {
         .collect();
     SerialChain::new(joints, *chain.tip()).unwrap()
 }
+
+/// Five random configurations in each of the UR5's three singularity families.
+pub fn ur5_singular_configurations(rng: &mut ChaCha8Rng) -> Vec<(&'static str, Vec<f64>)> {
+    let mut configurations = Vec::new();
+    for _ in 0..5 {
+        let mut q = random_q(rng, 6, PI);
+        q[4] = 0.0; // axes 4 and 6 aligned
+        configurations.push(("wrist", q));
+        let mut q = random_q(rng, 6, PI);
+        q[2] = 0.0; // upper arm and forearm aligned
+        configurations.push(("elbow", q));
+        // The wrist centre on the shoulder axis: a2 c2 + a3 c23 + d5 s234 = 0,
+        // solved for q2 by bisection with q3, q4 fixed.
+        let mut q = random_q(rng, 6, PI);
+        q[2] = rng.random_range(0.5..2.0);
+        let f = |q2: f64, q: &[f64]| {
+            UR5_A[1] * q2.cos() + UR5_A[2] * (q2 + q[2]).cos() + UR5_D[4] * (q2 + q[2] + q[3]).sin()
+        };
+        let (mut lo, mut hi) = (-PI, PI);
+        let mut samples = (0..64).map(|k| -PI + 2.0 * PI * k as f64 / 63.0);
+        let mut previous = samples.next().unwrap();
+        for next in samples {
+            if f(previous, &q).signum() != f(next, &q).signum() {
+                (lo, hi) = (previous, next);
+                break;
+            }
+            previous = next;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if f(lo, &q).signum() == f(mid, &q).signum() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        q[1] = 0.5 * (lo + hi);
+        configurations.push(("shoulder", q));
+    }
+    configurations
+}
