@@ -8,7 +8,9 @@ mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix6xX, Vector3, Vector6};
-use servo_kinematics::{Damping, PoseIk, PoseIkConfig, ResolvedRate};
+use servo_kinematics::{
+    damped_least_squares, singularity_measures, Damping, PoseIk, PoseIkConfig, ResolvedRate,
+};
 use std::hint::black_box;
 
 fn ticks(c: &mut Criterion) {
@@ -31,6 +33,18 @@ fn ticks(c: &mut Criterion) {
                 .jacobian(black_box(&q), &Vector3::zeros(), &mut jacobian)
                 .unwrap()
         })
+    });
+    // The pieces of the solve: the 6 x 6 symmetric eigenvalues dominate.
+    chain
+        .jacobian(&q, &Vector3::zeros(), &mut jacobian)
+        .unwrap();
+    c.bench_function("singularity_measures", |b| {
+        b.iter(|| singularity_measures(black_box(&jacobian)).unwrap())
+    });
+    let mut qdot = [0.0; 6];
+    let damping = Damping::default();
+    c.bench_function("damped_least_squares", |b| {
+        b.iter(|| damped_least_squares(black_box(&jacobian), &twist, &damping, &mut qdot).unwrap())
     });
     // What the control tick runs: the solve computes FK and the Jacobian itself.
     c.bench_function("resolved_rate_tick (FK + Jacobian + DLS + limits)", |b| {
