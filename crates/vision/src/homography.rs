@@ -24,12 +24,17 @@ pub const DUPLICATE_SEPARATION: f64 = 1e-9;
 /// collinear: the 8x8 system (16) then has rank < 8 to round-off (its pivot ratio
 /// is of the order of this area).
 pub const COLLINEAR_AREA: f64 = 1e-9;
-/// Below this reciprocal condition estimate the linear system is rejected: the
-/// solution would carry a relative error above ~1e-16 / 1e-9 = 1e-7 from
-/// round-off alone, and far more from pixel noise.
-pub const MIN_RCOND: f64 = 1e-9;
-/// Iteration cap of the refinement; Gauss-Newton from the DLT seed needs 2-5.
-const MAX_REFINEMENT_ITERATIONS: usize = 50;
+/// Below this reciprocal condition estimate the linear system is rejected as
+/// numerically singular. For N > 4 the estimate is the square root of the normal
+/// equations' pivot ratio, whose round-off floor is about eps = 2e-16, so the
+/// figure bottoms out near 1.5e-8 for a singular system: the threshold sits above
+/// that floor. Well-spread layouts give 1e-3 to 1e-1.
+pub const MIN_RCOND: f64 = 1e-7;
+/// Iteration cap of the refinement. Gauss-Newton from the DLT seed needs 2-5
+/// iterations; weakly observable scenes (small, distant targets, where the
+/// residual curvature rivals the smallest eigenvalue of J^T J) converge linearly
+/// and need tens.
+const MAX_REFINEMENT_ITERATIONS: usize = 100;
 
 /// Which estimator computes the homography.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -684,4 +689,47 @@ fn draw_four(rng: &mut ChaCha8Rng, n: usize) -> [usize; 4] {
         }
     }
     sample
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refinement_jacobian_matches_finite_differences() {
+        let src = [
+            Vector2::new(-1.0, -0.8),
+            Vector2::new(1.2, -0.9),
+            Vector2::new(0.9, 1.1),
+            Vector2::new(-1.1, 0.7),
+            Vector2::new(0.1, 0.2),
+        ];
+        let dst = [
+            Vector2::new(-0.9, -0.7),
+            Vector2::new(1.3, -1.0),
+            Vector2::new(1.0, 1.3),
+            Vector2::new(-1.2, 0.6),
+            Vector2::new(0.2, 0.1),
+        ];
+        let problem = Reprojection {
+            src: &src,
+            dst: &dst,
+        };
+        let xi = SVector::<f64, 8>::from([1.05, 0.02, 0.03, -0.04, 0.97, 0.01, 0.05, -0.03]);
+        let (_, jtj, jtr) = problem.linearize(&xi);
+        // The gradient of the cost is 2 J^T r.
+        let step = 1e-6;
+        for k in 0..8 {
+            let mut e = SVector::<f64, 8>::zeros();
+            e[k] = step;
+            let fd = (problem.cost(&(xi + e)) - problem.cost(&(xi - e))) / (2.0 * step);
+            // Central difference on O(1) costs: truncation ~1e-12, round-off ~1e-10.
+            assert!(
+                (fd - 2.0 * jtr[k]).abs() < 1e-8,
+                "gradient {k}: {fd} vs {}",
+                2.0 * jtr[k]
+            );
+        }
+        assert!(jtj.cholesky().is_some());
+    }
 }

@@ -24,15 +24,21 @@ pub(crate) struct Minimized<S> {
     pub iterations: usize,
 }
 
-/// Relative stationarity at which the driver stops: `|J^T r| <= GRADIENT_TOL |J|_F |r|`.
-/// Three orders tighter than the accuracy tests ask (1e-9), so the tests check
-/// convergence rather than this constant.
-const GRADIENT_TOL: f64 = 1e-12;
+/// Relative stationarity at which the driver stops: `|J^T r| <= GRADIENT_TOL |J|_F |r|`,
+/// in the solver's own (well-scaled) parameters. The tests ask 1e-9 in the caller's
+/// parameters, which differ by the conditioning of the change of coordinates
+/// (up to ~1e3 for small targets), so the solver goes to round-off.
+const GRADIENT_TOL: f64 = 1e-14;
+/// Relative cost changes below this are round-off (see the floor note in the driver).
+const COST_RESOLUTION: f64 = 1e-10;
 
 /// Levenberg-Marquardt with multiplicative damping on the diagonal of `J^T J`.
 ///
-/// Only steps that lower the cost are accepted, so the final cost never exceeds
-/// the initial one. Stops when the relative gradient is below [`GRADIENT_TOL`],
+/// Steps that lower the computed cost are accepted; at the round-off floor a
+/// Gauss-Newton step whose cost change is below [`COST_RESOLUTION`] is accepted
+/// if it shrinks the gradient. The final cost therefore never exceeds the initial
+/// one by more than that resolution (and is far below it whenever the seed is
+/// not already optimal). Stops when the relative gradient is below [`GRADIENT_TOL`],
 /// when no damped step lowers the cost (the round-off floor), or after
 /// `max_iterations` linearizations.
 pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
@@ -52,6 +58,7 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             break;
         }
         let mut accepted = false;
+        let mut relinearized = None;
         while lambda <= 1e12 {
             let mut damped = jtj;
             for k in 0..P {
@@ -64,18 +71,33 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             let delta = -cholesky.solve(&jtr);
             let candidate = problem.retract(&state, &delta);
             let candidate_cost = problem.cost(&candidate);
-            if candidate_cost < cost {
+            let negligible = delta.amax() <= 1e-15;
+            if candidate_cost <= cost {
                 state = candidate;
-                accepted = true;
+                accepted = !negligible;
                 lambda = if lambda < 1e-9 { 0.0 } else { lambda * 0.1 };
                 break;
+            }
+            // At the round-off floor the computed cost cannot see the remaining
+            // decrease (residuals of ~1e-3 on coordinates of ~1 carry relative
+            // errors of ~1e-13), which would stall the gradient far above
+            // round-off in weakly observable scenes. A Gauss-Newton step whose
+            // cost change is below that resolution is taken if it shrinks the gradient.
+            if lambda == 0.0 && candidate_cost - cost <= COST_RESOLUTION * cost && !negligible {
+                let next = problem.linearize(&candidate);
+                if next.2.norm() < jtr.norm() {
+                    state = candidate;
+                    relinearized = Some(next);
+                    accepted = true;
+                    break;
+                }
             }
             lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
         }
         if !accepted {
-            break; // no direction lowers the cost: at the round-off floor
+            break; // no damped step keeps the cost, or the step is negligible: converged
         }
-        (cost, jtj, jtr) = problem.linearize(&state);
+        (cost, jtj, jtr) = relinearized.unwrap_or_else(|| problem.linearize(&state));
     }
     Minimized {
         state,

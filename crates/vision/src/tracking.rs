@@ -316,3 +316,70 @@ impl LeastSquares<6> for FixedNormal<'_> {
         (Rotation3::new(w) * rotation, x_h + dx)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{random_scene, SceneConfig};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn jacobian_matches_finite_differences_on_the_manifold() {
+        let mut rng = ChaCha8Rng::seed_from_u64(80);
+        let scene = random_scene(&mut rng, &SceneConfig::with_points(6));
+        let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+        let metric = scene.intrinsics.pixel_metric();
+        let (rotation, x_h, normal) = (scene.rotation, scene.x_h(), scene.normal.into_inner());
+        let step = 1e-7;
+        for m in &desired {
+            let (_, jacobian) = fixed_normal_point(m, &normal, &rotation, &x_h, &metric);
+            for k in 0..6 {
+                let mut delta = SVector::<f64, 6>::zeros();
+                delta[k] = step;
+                let moved = |d: SVector<f64, 6>| {
+                    let w = Vector3::new(d[0], d[1], d[2]);
+                    let dx = Vector3::new(d[3], d[4], d[5]);
+                    fixed_normal_point(
+                        m,
+                        &normal,
+                        &(Rotation3::new(w) * rotation),
+                        &(x_h + dx),
+                        &metric,
+                    )
+                    .0
+                };
+                let fd = (moved(delta) - moved(-delta)) / (2.0 * step);
+                // Pixels ~1e3 per unit: truncation ~1e3 * step^2, round-off ~1e3 * 1e-16 / step.
+                assert!(
+                    (fd - jacobian.column(k)).norm() < 1e-5,
+                    "column {k}: {fd} vs {}",
+                    jacobian.column(k)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_normal_fit_recovers_the_truth_from_a_perturbed_start() {
+        let mut rng = ChaCha8Rng::seed_from_u64(81);
+        for _ in 0..200 {
+            let scene = random_scene(&mut rng, &SceneConfig::with_points(4));
+            let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+            let current = image_plane(View::Current, &scene.current_normalized()).unwrap();
+            let start = Rotation3::new(Vector3::new(0.03, -0.02, 0.05)) * scene.rotation;
+            let fit = fit_fixed_normal(
+                &desired,
+                &current,
+                &scene.normal,
+                &start,
+                &(scene.x_h() * 1.05),
+                &Matrix2::identity(),
+            );
+            assert!(fit.cost <= fit.initial_cost);
+            // Noise-free with the true normal: the truth to round-off.
+            assert!(servo_geometry::rotation_angle_between(&fit.rotation, &scene.rotation) < 1e-10);
+            assert!((fit.x_h - scene.x_h()).norm() < 1e-10);
+        }
+    }
+}
