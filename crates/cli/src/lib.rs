@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod exit;
+mod urdf;
 
 pub use exit::{BadInput, Outcome};
 
@@ -27,7 +28,10 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Check a URDF robot: chain, tip pose and Jacobian at q, manipulability, warnings.
+    Urdf(urdf::Args),
+}
 
 /// Entry point of the `servo` binary.
 pub fn main() -> ExitCode {
@@ -48,7 +52,9 @@ pub fn main() -> ExitCode {
 }
 
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
-    match command {}
+    match command {
+        Command::Urdf(args) => urdf::run(args),
+    }
 }
 
 fn init_logging(filter: Option<&str>) {
