@@ -379,7 +379,7 @@ impl Builder<'_> {
         };
         let effort = match limit.effort {
             e if e == f64::INFINITY => None,
-            e if e == 0.0 => {
+            0.0 => {
                 self.warn(format!(
                     "joint `{joint}`: effort limit 0 read as unknown (files before URDF 1.2 write 0 when they give none)"
                 ));

@@ -428,3 +428,19 @@ fn an_undefined_named_material_is_a_warning() {
         ("Gazebo/Grey", None)
     );
 }
+
+#[test]
+fn link_poses_drive_mimic_joints_from_their_master() {
+    let robot = load(&LoadOptions::default().with_meshes(MeshLoading::Skip));
+    let mut positions = vec![0.0; robot.joints.len()];
+    positions[robot.joint_index("finger_left_joint").unwrap()] = 0.03;
+    // The mimic's own entry is ignored: its position is 1.0 * 0.03 + 0.
+    positions[robot.joint_index("finger_right_joint").unwrap()] = 99.0;
+    let poses = robot.link_poses(&positions);
+    let gripper = poses[robot.link_index("gripper_base").unwrap()];
+    let left = gripper.inverse() * poses[robot.link_index("finger_left").unwrap()];
+    let right = gripper.inverse() * poses[robot.link_index("finger_right").unwrap()];
+    // Left slides +y from y = 0.01; right is turned by pi about z, so its +y is the gripper's -y.
+    assert!((left.translation.vector - Vector3::new(0.0, 0.04, 0.02)).norm() < 1e-15);
+    assert!((right.translation.vector - Vector3::new(0.0, -0.04, 0.02)).norm() < 1e-15);
+}
