@@ -168,7 +168,8 @@ impl MeshGeometry {
 ///
 /// Lengths are in the file's units converted to metres where the format says
 /// how (COLLADA `<unit meter>`); STL and OBJ carry no unit and are taken as
-/// metres, as ROS does.
+/// metres, as ROS does. COLLADA `<up_axis>` is ignored (no rotation), which is
+/// what rviz and MoveIt's geometric_shapes do with ROS meshes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TriangleMesh {
     pub vertices: Vec<Point3<f64>>,

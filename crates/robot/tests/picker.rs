@@ -444,3 +444,23 @@ fn link_poses_drive_mimic_joints_from_their_master() {
     assert!((left.translation.vector - Vector3::new(0.0, 0.04, 0.02)).norm() < 1e-15);
     assert!((right.translation.vector - Vector3::new(0.0, -0.04, 0.02)).norm() < 1e-15);
 }
+
+#[test]
+fn collada_up_axis_is_ignored_as_in_rviz() {
+    let package = fixtures().join("servo_picker_description/meshes/visual");
+    let z_up = std::fs::read_to_string(package.join("base.dae")).unwrap();
+    assert!(z_up.contains("<up_axis>Z_UP</up_axis>"));
+    let dir = std::env::temp_dir().join(format!("servo-robot-up-axis-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("y_up.dae"), z_up.replace("Z_UP", "Y_UP")).unwrap();
+    let text = r#"<robot name="r"><link name="a"><visual><geometry>
+        <mesh filename="y_up.dae"/></geometry></visual></link></robot>"#;
+    let options = LoadOptions::default().with_meshes(MeshLoading::Required);
+    let robot = Robot::from_urdf_str(text, "inline.urdf", &dir, &options).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let mesh = mesh_of(&robot.links[0].visuals[0].geometry);
+    let (lo, hi) = extent(&mesh.scaled_vertices().unwrap());
+    // Still 100 x 80 x 50 mm along x, y, z: no Y_UP -> Z_UP rotation.
+    assert_close(lo, Vector3::new(-0.05, -0.04, 0.0));
+    assert_close(hi, Vector3::new(0.05, 0.04, 0.05));
+}
