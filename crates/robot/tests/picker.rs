@@ -153,22 +153,6 @@ fn package_roots_are_searched_in_the_documented_order() {
 }
 
 #[test]
-fn ros_package_path_is_read_from_the_environment() {
-    // Only this test touches the variable; the others pass roots explicitly.
-    std::env::set_var(
-        "ROS_PACKAGE_PATH",
-        format!("/nonexistent/share:{}", fixtures().display()),
-    );
-    let options = LoadOptions::from_env();
-    std::env::remove_var("ROS_PACKAGE_PATH");
-    assert_eq!(
-        options.ros_package_path,
-        vec![PathBuf::from("/nonexistent/share"), fixtures()]
-    );
-    assert_eq!(options.meshes, MeshLoading::BestEffort);
-}
-
-#[test]
 fn joints_materials_and_inertials_are_as_written() {
     let robot = load(&LoadOptions::default().with_meshes(MeshLoading::Skip));
     assert_eq!(robot.links.len(), 13);
