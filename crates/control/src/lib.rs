@@ -14,7 +14,7 @@ pub mod baselines;
 pub mod controller;
 pub mod error_system;
 pub mod evaluator;
-// pub mod ideal_loop;
+pub mod ideal_loop;
 pub mod measurement;
 pub mod robust;
 
@@ -42,7 +42,7 @@ pub enum ControlError {
     },
     /// `theta_0_max >= 90 deg`: `(R_off + R_off^T)/2` need not be positive definite (eq. 64).
     #[error(
-        "theta_0_max = {theta0_max_deg} deg: the mount-rotation bound must be below 90 deg \
+        "theta_0_max = {theta0_max_deg:.3} deg: the mount-rotation bound must be below 90 deg \
          (eq. 64: lambda_1 = cos(theta_0_max) must be positive); calibrate the mount to within 90 deg"
     )]
     MountBoundTooLarge {
@@ -51,8 +51,8 @@ pub enum ControlError {
     },
     /// `k_n1` at or below the derived minimum `1 / (4 lambda_1^2 k_w)`.
     #[error(
-        "k_n1 = {k_n1} is not above the derived minimum 1/(4 cos^2(theta_0_max) k_w) = {minimum} \
-         (theta_0_max = {theta0_max_deg} deg, k_w = {k_w}); choose k_n1 > {minimum}"
+        "k_n1 = {k_n1} is not above the derived minimum 1/(4 cos^2(theta_0_max) k_w) = {minimum:.6} \
+         (theta_0_max = {theta0_max_deg:.3} deg, k_w = {k_w}); choose k_n1 > {minimum:.6}"
     )]
     DampingGainTooSmall {
         /// The gain given.
@@ -66,9 +66,9 @@ pub enum ControlError {
     },
     /// The sampled-loop condition `g T <= cos(theta_0_max)` fails.
     #[error(
-        "sampled loop: the {which} loop gain {loop_gain} 1/s times the camera period {camera_period_s} s \
-         is g T = {product}, above the bound cos(theta_0_max) = {limit} (theta_0_max = {theta0_max_deg} deg); \
-         lower the gains or use a camera period of at most {max_period_s} s"
+        "sampled loop: the {which} loop gain {loop_gain:.4} 1/s times the camera period {camera_period_s:.6} s \
+         is g T = {product:.4}, above the bound cos(theta_0_max) = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg); \
+         lower the gains or use a camera period of at most {max_period_s:.6} s"
     )]
     SampledLoopTooFast {
         /// "translational" or "rotational".

@@ -1,0 +1,349 @@
+//! The gain check refuses what the proof does not cover and returns the
+//! certified rate of what it accepts.
+
+#[path = "../examples/common/mod.rs"]
+mod common;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
+use servo_control::{
+    check_gains, largest_certified_gains, minimum_k_n1, ControlError, Controller, ReferenceFeature,
+    Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop,
+};
+
+const T_30HZ: f64 = 1.0 / 30.0;
+
+fn bounds(theta_deg: f64) -> RobustBounds {
+    RobustBounds {
+        z_max_m: 1.2 * common::Z1_STAR,
+        theta0_max_rad: theta_deg.to_radians(),
+        t_max_m: 0.0,
+    }
+}
+
+fn camera(period_s: f64) -> SampledLoop {
+    SampledLoop {
+        camera_period_s: period_s,
+        z_min_m: common::Z1_STAR / 1.2,
+        reference_offset_max: 0.0,
+    }
+}
+
+#[test]
+fn refuses_k_n1_at_or_below_the_derived_minimum() {
+    let b = bounds(60.0);
+    let minimum = minimum_k_n1(0.5, 0.5); // 1 / (4 * 0.25 * 0.5) = 2
+    assert!((minimum - 2.0).abs() < 1e-12);
+    let gains = RobustGains {
+        k_v: 0.5,
+        k_w: 0.5,
+        k_n1: 1.99,
+    };
+    let err = check_gains(&gains, &b, None).unwrap_err();
+    assert!(matches!(err, ControlError::DampingGainTooSmall { .. }));
+    let message = err.to_string();
+    assert_eq!(
+        message,
+        "k_n1 = 1.99 is not above the derived minimum 1/(4 cos^2(theta_0_max) k_w) = 2.000000 \
+         (theta_0_max = 60.000 deg, k_w = 0.5); choose k_n1 > 2.000000"
+    );
+    // The printed (49), k_n1 > 1/(lambda_1 k_w) = 4, would accept 3.9 at 60 deg (correctly here,
+    // since 1/(lambda_1 k_w) > 1/(4 lambda_1^2 k_w) for lambda_1 > 1/4), but past 75.5 deg it
+    // accepts gains below the sharp minimum: at 80 deg, 1/(lambda_1 k_w) < 1/(4 lambda_1^2 k_w).
+    let l80 = 80f64.to_radians().cos();
+    let printed_49 = 1.01 / (l80 * 0.5);
+    let err = check_gains(
+        &RobustGains {
+            k_v: 0.5,
+            k_w: 0.5,
+            k_n1: printed_49,
+        },
+        &bounds(80.0),
+        None,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, ControlError::DampingGainTooSmall { .. }),
+        "{err}"
+    );
+    // Just above the minimum is accepted, with a warning about the small c_w.
+    let ok = check_gains(
+        &RobustGains {
+            k_v: 0.5,
+            k_w: 0.5,
+            k_n1: 2.05,
+        },
+        &b,
+        None,
+    )
+    .unwrap();
+    assert_eq!(ok.warnings.len(), 1, "{:?}", ok.warnings);
+    assert!(ok.warnings[0].contains("within 10% of its minimum"));
+    assert!(ok.c_w > 0.0 && ok.lambda_0 > 0.0);
+}
+
+#[test]
+fn refuses_a_mount_bound_of_90_degrees_or_more() {
+    let gains = RobustGains {
+        k_v: 0.5,
+        k_w: 0.5,
+        k_n1: 1e6,
+    };
+    for deg in [90.0, 95.0, f64::NAN] {
+        let err = check_gains(&gains, &bounds(deg), None).unwrap_err();
+        assert!(matches!(err, ControlError::MountBoundTooLarge { .. }));
+        assert!(
+            err.to_string()
+                .contains("the mount-rotation bound must be below 90 deg"),
+            "{err}"
+        );
+    }
+    assert!(check_gains(&gains, &bounds(89.0), None).is_ok());
+}
+
+#[test]
+fn refuses_non_positive_gains_and_bounds() {
+    let b = bounds(30.0);
+    for (gains, name) in [
+        (
+            RobustGains {
+                k_v: 0.0,
+                k_w: 0.5,
+                k_n1: 10.0,
+            },
+            "k_v",
+        ),
+        (
+            RobustGains {
+                k_v: 0.5,
+                k_w: -1.0,
+                k_n1: 10.0,
+            },
+            "k_w",
+        ),
+        (
+            RobustGains {
+                k_v: 0.5,
+                k_w: 0.5,
+                k_n1: f64::INFINITY,
+            },
+            "k_n1",
+        ),
+    ] {
+        let err = check_gains(&gains, &b, None).unwrap_err();
+        assert!(err.to_string().starts_with(&format!("{name} = ")), "{err}");
+        assert!(
+            err.to_string().ends_with("must be finite and positive"),
+            "{err}"
+        );
+    }
+    let gains = RobustGains {
+        k_v: 0.5,
+        k_w: 0.5,
+        k_n1: 10.0,
+    };
+    let bad = RobustBounds { z_max_m: -1.0, ..b };
+    assert!(check_gains(&gains, &bad, None)
+        .unwrap_err()
+        .to_string()
+        .starts_with("z_max_m = -1"));
+    let mut s = camera(T_30HZ);
+    s.z_min_m = 1.0; // above z_max
+    assert!(check_gains(&gains, &b, Some(&s))
+        .unwrap_err()
+        .to_string()
+        .contains("must not exceed z_max_m"));
+}
+
+/// The sampled-loop condition `max(g, k_w) T <= cos(theta_0_max)` with
+/// `g = (k_v/f + k_n1 k_w^2 rho'^2) / (3 f z_min)` (derivation in
+/// `servo_control::robust::translational_loop_gain`).
+#[test]
+fn refuses_gains_that_break_the_sampled_loop_condition_at_30_hz() {
+    let b = bounds(86.0);
+    let k = 0.5;
+    let gains = RobustGains {
+        k_v: k,
+        k_w: k,
+        k_n1: 1.1 * minimum_k_n1(k, b.theta0_max_rad.cos()),
+    };
+    // Continuous time accepts them ...
+    assert!(check_gains(&gains, &b, None).is_ok());
+    // ... a 30 Hz camera does not.
+    let err = check_gains(&gains, &b, Some(&camera(T_30HZ))).unwrap_err();
+    let ControlError::SampledLoopTooFast {
+        which,
+        loop_gain,
+        product,
+        limit,
+        max_period_s,
+        ..
+    } = err.clone()
+    else {
+        panic!("{err}");
+    };
+    assert_eq!(which, "translational");
+    let lambda_1 = 86f64.to_radians().cos();
+    // g at m* = 0: (3 k_v + k_n1 k_w^2 z_max^2) / z_min.
+    let expected_g = (3.0 * k + gains.k_n1 * k * k * 0.36) / (0.5 / 1.2);
+    assert!((loop_gain - expected_g).abs() < 1e-9 * expected_g);
+    assert!((product - expected_g * T_30HZ).abs() < 1e-12 && (limit - lambda_1).abs() < 1e-15);
+    assert!((max_period_s - lambda_1 / expected_g).abs() < 1e-15);
+    let message = err.to_string();
+    assert!(
+        message.starts_with("sampled loop: the translational loop gain"),
+        "{message}"
+    );
+    assert!(
+        message.ends_with(
+            "is g T = 0.9338, above the bound cos(theta_0_max) = 0.069756 (theta_0_max = 86.000 deg); \
+             lower the gains or use a camera period of at most 0.002490 s"
+        ),
+        "{message}"
+    );
+    // The rotational loop alone: k_w T > lambda_1 needs k_w > 2.09 1/s at 30 Hz and 86 deg.
+    let fast_rotation = RobustGains {
+        k_v: 1e-3,
+        k_w: 3.0,
+        k_n1: 1.1 * minimum_k_n1(3.0, lambda_1),
+    };
+    let mut tiny_depth_error = camera(T_30HZ);
+    tiny_depth_error.z_min_m = 0.6; // = z_max: the smallest translational gain
+    let err = check_gains(&fast_rotation, &b, Some(&tiny_depth_error)).unwrap_err();
+    assert!(
+        err.to_string().contains("the translational") || err.to_string().contains("the rotational")
+    );
+}
+
+/// Issue 4: "the case of a 30 Hz camera, R_off = 80 deg, bound 86 deg: show which gains
+/// are accepted and what convergence time they imply". With k_v = k_w = k and
+/// k_n1 = 1.1 x minimum, the largest accepted k follows in closed form; 1% more is refused.
+/// Then the ideal loop at 30 Hz with R_off = 80 deg: the certified gains converge, while
+/// k_w = 0.2 (accepted in continuous time) diverges, as DESIGN.md measured.
+#[test]
+fn the_30_hz_80_deg_bound_86_case() {
+    let b = bounds(86.0);
+    let s = camera(T_30HZ);
+    let gains = largest_certified_gains(0.5, 1.1, 1.0, &b, Some(&s)).unwrap();
+    let lambda_1 = 86f64.to_radians().cos();
+    // Closed form: k (3 + 1.1 z_max^2 / (4 lambda_1^2)) T / z_min = lambda_1.
+    let k_expected =
+        lambda_1 * s.z_min_m / (T_30HZ * (3.0 + 1.1 * 0.36 / (4.0 * lambda_1 * lambda_1)));
+    assert!(
+        (gains.k_w - k_expected).abs() < 1e-12,
+        "{} vs {k_expected}",
+        gains.k_w
+    );
+    assert!((gains.k_w - 0.03735).abs() < 1e-5, "k = {}", gains.k_w);
+    let certificate = check_gains(&gains, &b, Some(&s)).unwrap();
+    assert!(certificate
+        .warnings
+        .iter()
+        .any(|w| w.contains("within 10% of its limit")));
+    // lambda_0 = lambda_1 k_w (1 - 1/1.1) / lambda_4 with lambda_4 = 1/2 (z_max < 1).
+    let lambda_0 = lambda_1 * gains.k_w * (1.0 - 1.0 / 1.1) / 0.5;
+    assert!((certificate.lambda_0 - lambda_0).abs() < 1e-12);
+    assert!((certificate.convergence_time_s - 1e6f64.ln() / lambda_0).abs() < 1e-6);
+    // About 3e4 s: the certified gains are far too slow for a 30 Hz camera at this bound.
+    assert!(certificate.convergence_time_s > 2.5e4 && certificate.convergence_time_s < 3.5e4);
+    let bigger = RobustGains {
+        k_v: gains.k_v * 1.01,
+        k_w: gains.k_w * 1.01,
+        k_n1: 1.1 * minimum_k_n1(gains.k_w * 1.01, lambda_1),
+    };
+    assert!(matches!(
+        check_gains(&bigger, &b, Some(&s)),
+        Err(ControlError::SampledLoopTooFast { .. })
+    ));
+
+    // The loop: R_off 80 deg about the optical x axis, one start pose from the sampler.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let start = common::StartSampler::default().sample(&mut rng, &common::plate(false));
+    let mount = common::mount(
+        80f64.to_radians(),
+        &nalgebra::Vector3::x(),
+        nalgebra::Vector3::zeros(),
+    );
+    let run =
+        |gains: RobustGains, sampled: Option<SampledLoop>, seconds: f64| -> (f64, f64, bool) {
+            let law = Robust25D::new(RobustConfig {
+                gains,
+                bounds: b,
+                sampled,
+                reference: ReferenceFeature::default(),
+            })
+            .unwrap();
+            let mut ideal = IdealLoop::new(
+                common::scene(&start, mount, false, false),
+                Timing::ZeroOrderHold {
+                    camera_period_s: T_30HZ,
+                },
+                Perception::Exact,
+                law,
+            )
+            .unwrap();
+            let v0 = ideal.truth().lyapunov();
+            let mut failed = false;
+            while ideal.time_s() < seconds {
+                if ideal.step().is_err() || ideal.truth().lyapunov() > 1e3 * v0 {
+                    failed = true;
+                    break;
+                }
+            }
+            (v0, ideal.truth().lyapunov(), failed)
+        };
+    let (v0, v_end, failed) = run(gains, Some(s), 120.0);
+    assert!(!failed && v_end < v0, "certified gains: V {v0} -> {v_end}");
+    // Without the check: the frozen zero-order-hold loop at m_1* = 0 (derivation in
+    // `translational_loop_gain`) is stable iff h = T (3 k + k_n1 k^2 z_max^2) / z1* < 2 cos(80 deg),
+    // with k_n1 = 1.1 / (4 cos^2(86 deg) k): h = 1.553 k, so k < 0.2236. Both sides of that
+    // boundary behave as predicted in the full nonlinear loop.
+    let predicted = 2.0 * 80f64.to_radians().cos()
+        / (T_30HZ * (3.0 + 1.1 * 0.36 / (4.0 * lambda_1 * lambda_1)) / common::Z1_STAR);
+    assert!((predicted - 0.2236).abs() < 1e-3, "{predicted}");
+    for (k, diverges) in [(0.2, false), (0.25, true)] {
+        let uncertified = RobustGains {
+            k_v: k,
+            k_w: k,
+            k_n1: 1.1 * minimum_k_n1(k, lambda_1),
+        };
+        assert!(check_gains(&uncertified, &b, Some(&s)).is_err());
+        let (v0, v_end, failed) = run(uncertified, None, 60.0);
+        assert_eq!(failed || v_end > v0, diverges, "k = {k}: V {v0} -> {v_end}");
+    }
+}
+
+#[test]
+fn the_law_refuses_measurements_outside_its_validated_configuration() {
+    let b = bounds(30.0);
+    let s = camera(T_30HZ);
+    let gains = largest_certified_gains(0.5, 1.1, 0.9, &b, Some(&s)).unwrap();
+    let law = Robust25D::new(RobustConfig {
+        gains,
+        bounds: b,
+        sampled: Some(s),
+        reference: ReferenceFeature::default(),
+    })
+    .unwrap();
+    assert!(law.validate().unwrap().certificate.is_some());
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let start = common::StartSampler::default().sample(&mut rng, &common::plate(false));
+    // A 20 Hz camera is slower than the 30 Hz the gains were checked for.
+    let mut ideal = IdealLoop::new(
+        common::scene(&start, nalgebra::Isometry3::identity(), false, false),
+        Timing::ZeroOrderHold {
+            camera_period_s: 0.05,
+        },
+        Perception::Exact,
+        law,
+    )
+    .unwrap();
+    let err = ideal.step().unwrap_err().to_string();
+    assert!(
+        err.contains(
+            "camera period 0.05 s exceeds the 0.03333333333333333 s the gains were checked for"
+        ),
+        "{err}"
+    );
+}
