@@ -10,6 +10,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod exit;
+mod homography;
+mod run;
+mod scenario;
 mod urdf;
 
 pub use exit::{BadInput, Outcome};
@@ -29,6 +32,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
+    Homography(homography::Args),
+    /// Run a scenario headless (default: `default`) and print its summary.
+    Run(run::RunArgs),
+    /// Validate, print or list scenarios.
+    Scenario(scenario::ScenarioArgs),
     /// Check a URDF robot: chain, tip pose and Jacobian at q, manipulability, warnings.
     Urdf(urdf::Args),
 }
@@ -53,6 +62,9 @@ pub fn main() -> ExitCode {
 
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
     match command {
+        Command::Homography(args) => homography::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Scenario(args) => scenario::run(args),
         Command::Urdf(args) => urdf::run(args),
     }
 }

@@ -10,8 +10,10 @@ mod convert;
 pub mod observe;
 pub mod scenario;
 pub mod servo;
+pub mod simulation;
 pub mod summary;
 pub mod world;
 
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
+pub use simulation::{SimError, Simulation, StopFlag};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};

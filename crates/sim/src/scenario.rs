@@ -214,7 +214,13 @@ pub struct ControllerSpec {
     /// Bound on the camera offset ||t_off||.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub t_max_m: Option<f64>,
-    /// The classic law's guess of z1*.
+    /// Lower bound on z1* for the sampled-loop gain check (robust law).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_min_m: Option<f64>,
+    /// Bound on |m_1*| (reference feature's desired normalized coordinates) for that check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_offset_max: Option<f64>,
+    /// The baselines' guess of z1*.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z_guess_m: Option<f64>,
     /// Index of the reference feature; default: nearest the desired principal point.
@@ -266,17 +272,18 @@ fn default_settle_s() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IkSpec {
-    /// Damping starts when sigma_min falls below this.
-    pub damping_threshold: f64,
-    /// Damping at sigma_min = 0.
-    pub max_damping: f64,
+    /// The DLS damping starts when sigma_min falls below this (kinematics crate's `Damping`).
+    pub sigma_threshold: f64,
+    /// Damping lambda at sigma_min = 0.
+    pub lambda_max: f64,
 }
 
 impl Default for IkSpec {
+    /// The kinematics crate's default schedule (eps = lambda_max = 0.02).
     fn default() -> Self {
         Self {
-            damping_threshold: 0.05,
-            max_damping: 0.05,
+            sigma_threshold: 0.02,
+            lambda_max: 0.02,
         }
     }
 }
@@ -292,7 +299,8 @@ pub struct VisionSpec {
 impl Default for VisionSpec {
     fn default() -> Self {
         Self {
-            normal_cone_deg: 30.0,
+            // The second physically valid normal is often 20-30 deg from the first.
+            normal_cone_deg: 15.0,
         }
     }
 }
@@ -694,6 +702,12 @@ impl Scenario {
         if let Some(v) = k.t_max_m {
             non_negative("controller.t_max_m", v)?;
         }
+        if let Some(v) = k.z_min_m {
+            positive("controller.z_min_m", v)?;
+        }
+        if let Some(v) = k.reference_offset_max {
+            non_negative("controller.reference_offset_max", v)?;
+        }
         if let Some(v) = k.z_guess_m {
             positive("controller.z_guess_m", v)?;
         }
@@ -709,11 +723,21 @@ impl Scenario {
                 },
             )?;
         }
+        if k.name != "robust" {
+            check("controller.z_guess_m", k.z_guess_m.is_some(), || {
+                format!("is required by the `{}` law (its guess of z1*, m)", k.name)
+            })?;
+        }
         if k.name == "robust" {
             for (key, given) in [
                 ("controller.k_n1", k.k_n1.is_some()),
                 ("controller.theta_0_max_deg", k.theta_0_max_deg.is_some()),
                 ("controller.z_max_m", k.z_max_m.is_some()),
+                ("controller.z_min_m", k.z_min_m.is_some()),
+                (
+                    "controller.reference_offset_max",
+                    k.reference_offset_max.is_some(),
+                ),
             ] {
                 check(key, given, || {
                     "is required by the robust law; allowed: see the bounds in DESIGN.md".into()
@@ -768,8 +792,8 @@ impl Scenario {
             || format!("{} is out of range; allowed: >= 1 s", s.settle_s),
         )?;
 
-        positive("ik.damping_threshold", self.ik.damping_threshold)?;
-        positive("ik.max_damping", self.ik.max_damping)?;
+        positive("ik.sigma_threshold", self.ik.sigma_threshold)?;
+        non_negative("ik.lambda_max", self.ik.lambda_max)?;
         check(
             "vision.normal_cone_deg",
             self.vision.normal_cone_deg > 0.0 && self.vision.normal_cone_deg < 90.0,

@@ -1,7 +1,7 @@
 //! Joint servos: the velocity interface of a real arm (DESIGN.md, "Simulation model").
 //!
 //! Each physics step the commanded joint velocity is rate-limited (an
-//! acceleration limit), integrated into a reference position clamped to the
+//! acceleration limit, one scale for all joints so the direction is kept), integrated into a reference position clamped to the
 //! joint limits, and tracked by a stiff PD through the joint's Rapier motor
 //! (`ForceBased`, max force = URDF effort). The motor receives the reference
 //! from the start of the step: Rapier's motor aims at `target + dt * velocity`,
@@ -96,12 +96,19 @@ impl JointServos {
     ) -> Option<FollowingError> {
         commands.clear();
         let p = &self.params;
+        let n = self.reference.len();
+        let holding = self.holding;
+        let desired = |i: usize| if holding { 0.0 } else { qdot_cmd[i] };
+        // One scale for every joint's velocity change, so that the joint
+        // velocity moves straight from the old command to the new one and the
+        // arm keeps the commanded direction while it accelerates.
+        let excess = (0..n)
+            .map(|i| (desired(i) - self.reference_velocity[i]).abs() / (p.max_acceleration[i] * dt))
+            .fold(1.0, f64::max);
         let mut worst: Option<FollowingError> = None;
-        for i in 0..self.reference.len() {
-            let desired = if self.holding { 0.0 } else { qdot_cmd[i] };
-            let step = p.max_acceleration[i] * dt;
-            let mut velocity = self.reference_velocity[i]
-                + (desired - self.reference_velocity[i]).clamp(-step, step);
+        for i in 0..n {
+            let mut velocity =
+                self.reference_velocity[i] + (desired(i) - self.reference_velocity[i]) / excess;
             // Anti-windup: the PD force the motor is asked for, estimated from the state.
             let force =
                 p.stiffness[i] * (self.reference[i] - q[i]) + p.damping[i] * (velocity - qdot[i]);
@@ -161,6 +168,26 @@ mod tests {
         assert!((commands[0].1 - 0.01).abs() < 1e-15);
         assert!((commands[1].1 + 0.01).abs() < 1e-15);
         assert!((servos.reference()[0] - (0.3 + 0.01e-3)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn acceleration_limit_keeps_the_direction_of_the_joint_velocity() {
+        let q = [0.0, 0.0];
+        let mut servos = JointServos::new(params(), &q);
+        servos.restart(&q);
+        let mut commands = Vec::new();
+        // Joint 0 is asked for 4x joint 1's speed: both ramp together, at 10 rad/s^2 and 2.5 rad/s^2.
+        for k in 1..=100 {
+            // Perfect tracking, so that anti-windup stays out of it.
+            let (qm, vm) = (
+                servos.reference().to_vec(),
+                servos.reference_velocity().to_vec(),
+            );
+            servos.step(&[2.0, 0.5], &qm, &vm, 1e-3, &mut commands);
+            let v = servos.reference_velocity();
+            assert!((v[0] - 4.0 * v[1]).abs() < 1e-12, "{v:?}");
+            assert!((v[0] - 0.01 * k as f64).abs() < 1e-12, "{v:?}");
+        }
     }
 
     #[test]

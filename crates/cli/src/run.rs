@@ -1,0 +1,223 @@
+//! `servo run [SCENARIO] [--set key.path=value ...] [--json] [--out DIR]`.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use servo_sim::observe::{CsvTrajectory, Observer, Snapshot};
+use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
+
+use crate::{BadInput, Outcome};
+
+/// Run a scenario headless and print its summary.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// A shipped scenario name (see `servo scenario list`) or a path to a TOML file.
+    #[arg(default_value = "default")]
+    pub scenario: String,
+    /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Print the summary as one JSON object (`servo.run/1`) on stdout, and nothing else.
+    #[arg(long)]
+    pub json: bool,
+    /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// Shows simulated time against the duration on a terminal.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    duration_s: f64,
+    started: std::time::Instant,
+    shown: bool,
+}
+
+impl Observer for Progress {
+    fn on_tick(&mut self, snapshot: &Snapshot) {
+        // Only runs longer than a couple of seconds show anything.
+        if !self.shown && self.started.elapsed().as_secs_f64() > 2.0 {
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
+            self.shown = true;
+        }
+        if self.shown && snapshot.tick % 15 == 0 {
+            self.bar
+                .set_position((snapshot.time_s / self.duration_s * 1000.0) as u64);
+            self.bar.set_message(format!(
+                "t = {:5.1} s   error {:8.3} mm {:7.3} deg",
+                snapshot.time_s,
+                snapshot.true_error.translation_m * 1e3,
+                snapshot.true_error.rotation_deg
+            ));
+        }
+    }
+}
+
+/// Installs the SIGINT handler once; a second handler would fail, so the flag is shared.
+fn interrupt_flag() -> StopFlag {
+    static FLAG: std::sync::OnceLock<StopFlag> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = StopFlag::new();
+        let handler = flag.clone();
+        // Without a handler SIGINT kills the process, which is still a stop; nothing to report.
+        if let Err(e) = ctrlc::set_handler(move || handler.request()) {
+            tracing::warn!("no SIGINT handler: {e}");
+        }
+        flag
+    })
+    .clone()
+}
+
+pub fn run(args: RunArgs) -> anyhow::Result<Outcome> {
+    let result = run_inner(&args);
+    if args.json {
+        if let Err(error) = &result {
+            if crate::exit::is_bad_input(error) {
+                let object = serde_json::json!({
+                    "schema": "servo.error/1",
+                    "error": format!("{error:#}"),
+                });
+                println!("{object}");
+            }
+        }
+    }
+    result
+}
+
+fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
+    let simulation = Simulation::load(&args.scenario, &args.overrides).map_err(BadInput::new)?;
+    let stop = interrupt_flag();
+
+    let mut csv = match &args.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+            let path = dir.join("trajectory.csv");
+            let file = std::fs::File::create(&path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            Some(CsvTrajectory::new(std::io::BufWriter::new(file)))
+        }
+        None => None,
+    };
+    let show_progress = !args.json && std::io::stderr().is_terminal();
+    let mut progress = show_progress.then(|| {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} [{bar:30}] {msg}")
+                .expect("a valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        Progress {
+            bar,
+            duration_s: simulation.scenario().duration_s,
+            started: std::time::Instant::now(),
+            shown: false,
+        }
+    });
+
+    let mut observers: Vec<&mut dyn Observer> = Vec::new();
+    if let Some(csv) = csv.as_mut() {
+        observers.push(csv);
+    }
+    if let Some(progress) = progress.as_mut() {
+        observers.push(progress);
+    }
+    let summary = simulation
+        .run_default(&mut observers, &stop)
+        .map_err(BadInput::new)?;
+    drop(observers);
+    if let Some(progress) = progress {
+        progress.bar.finish_and_clear();
+    }
+    if let (Some(dir), Some(csv)) = (&args.out, csv) {
+        csv.finish()
+            .with_context(|| format!("cannot write {}", dir.join("trajectory.csv").display()))?;
+        let path = dir.join("summary.json");
+        std::fs::write(&path, summary.to_json() + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if args.json {
+        println!("{}", summary.to_json());
+    } else {
+        print_human(&summary, args.out.as_deref());
+    }
+    Ok(match summary.stop_reason {
+        StopReason::Converged => Outcome::Success,
+        StopReason::Interrupted => Outcome::Interrupted,
+        StopReason::Timeout | StopReason::Fault => Outcome::Failed,
+    })
+}
+
+fn print_human(s: &RunSummary, out: Option<&std::path::Path>) {
+    let verdict = match s.stop_reason {
+        StopReason::Converged => format!(
+            "converged in {:.2} s",
+            s.time_to_converge_s.unwrap_or(s.sim_time_s)
+        ),
+        StopReason::Timeout => format!("did not converge within {:.1} s (timeout)", s.sim_time_s),
+        StopReason::Fault => {
+            let fault = s.fault.as_ref().expect("a fault stop has a fault");
+            format!(
+                "stopped by a fault at t = {:.2} s: {} ({})",
+                fault.time_s,
+                fault.kind.as_str(),
+                fault.detail
+            )
+        }
+        StopReason::Interrupted => format!("interrupted at t = {:.2} s", s.sim_time_s),
+    };
+    println!(
+        "scenario `{}`, controller {}, seed {}: {verdict}",
+        s.scenario, s.controller, s.seed
+    );
+    println!(
+        "  final camera pose error vs the taught pose: {:.4} mm, {:.4} deg (mean over the last {:.0} s: {:.4} mm, {:.4} deg)",
+        s.final_error.translation_m * 1e3,
+        s.final_error.rotation_deg,
+        s.final_error_window.window_s,
+        s.final_error_window.translation_m * 1e3,
+        s.final_error_window.rotation_deg
+    );
+    println!(
+        "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
+        s.sim_time_s, s.wall_time_s, s.real_time_factor
+    );
+    println!(
+        "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
+        s.max_joint_speed_ratio.commanded * 100.0,
+        s.max_joint_speed_ratio.measured * 100.0,
+        s.min_limit_margin_rad
+    );
+    let a = &s.assumptions_held;
+    println!(
+        "  robust-law assumptions (ground truth): mount angle within bound {}, z_max bounds depth {}, t_off within t_max {}",
+        yes(a.theta_0_within_bound),
+        yes(a.z_max_bounds_depth),
+        yes(a.t_off_within_t_max)
+    );
+    if !s.overrides.is_empty() {
+        println!(
+            "  overrides: {}",
+            serde_json::Value::Object(s.overrides.clone())
+        );
+    }
+    if let Some(dir) = out {
+        println!(
+            "  wrote {0}/summary.json and {0}/trajectory.csv",
+            dir.display()
+        );
+    }
+    println!("  (--json prints this summary as JSON)");
+}
+
+fn yes(held: bool) -> &'static str {
+    if held {
+        "yes"
+    } else {
+        "NO"
+    }
+}

@@ -1,0 +1,71 @@
+//! `servo scenario check|print SCENARIO [--set key.path=value ...]`.
+
+use clap::{Args, Subcommand};
+
+use crate::{BadInput, Outcome};
+
+/// Validate or print a scenario (a shipped name or a path to a TOML file).
+#[derive(Debug, Args)]
+pub struct ScenarioArgs {
+    #[command(subcommand)]
+    pub action: ScenarioAction,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ScenarioAction {
+    /// Validate a scenario (schema, ranges, the robot file and its joints); prints `ok` or the error.
+    Check(ScenarioTarget),
+    /// Print the fully resolved scenario (every default filled in) as TOML.
+    Print(ScenarioTarget),
+    /// List the shipped scenarios.
+    List,
+}
+
+#[derive(Debug, Args)]
+pub struct ScenarioTarget {
+    /// A shipped scenario name (see `servo scenario list`) or a path to a TOML file.
+    pub scenario: String,
+    /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
+    match args.action {
+        ScenarioAction::Check(target) => {
+            let loaded = load_checked(&target.scenario, &target.overrides)?;
+            println!(
+                "ok: scenario `{}` ({} s, controller {}, {} mode)",
+                loaded.scenario.name,
+                loaded.scenario.duration_s,
+                loaded.scenario.controller.name,
+                match loaded.scenario.mode {
+                    servo_sim::scenario::Mode::Dynamic => "dynamic",
+                    servo_sim::scenario::Mode::Kinematic => "kinematic",
+                }
+            );
+        }
+        ScenarioAction::Print(target) => {
+            let loaded = load_checked(&target.scenario, &target.overrides)?;
+            print!("{}", loaded.scenario.to_toml());
+        }
+        ScenarioAction::List => {
+            for name in servo_sim::scenario::shipped_names() {
+                println!("{name}");
+            }
+        }
+    }
+    Ok(Outcome::Success)
+}
+
+/// Loads, overrides and validates a scenario, including everything that needs
+/// the robot file (chain, joint counts, limits, reachable placements) and the
+/// controller's gain check; every failure is bad input (exit 2).
+pub fn load_checked(
+    scenario: &str,
+    overrides: &[String],
+) -> anyhow::Result<servo_sim::LoadedScenario> {
+    let simulation = servo_sim::Simulation::load(scenario, overrides).map_err(BadInput::new)?;
+    simulation.controller().map_err(BadInput::new)?;
+    Ok(simulation.loaded().clone())
+}
