@@ -3,6 +3,7 @@
 //! One test binary with modules, so Rapier and Rerun are linked once.
 
 mod cli;
+mod homography;
 mod urdf;
 
 use std::process::{Command, Output};
