@@ -86,3 +86,65 @@ fn envelope_holds_with_a_5_cm_camera_offset_and_rho_prime() {
         Vector3::new(0.6, -0.8, 0.0) * 0.05,
     ));
 }
+
+/// DESIGN.md, the (48)/(62) note: the printed exponent lambda_0 t is violated outright
+/// with R_off = I, while the corrected lambda_0 t / 2 holds. With a large k_n1 and
+/// k_v = k_w, lambda_0 = min(k_w - 1/(4 k_n1), k_v) / lambda_4 ~ 2 k_w (lambda_4 = 1/2),
+/// but e_w decays exactly as exp(-k_w t) ((28) with (56)), so ||z|| >= ||e_w|| outlives
+/// the printed envelope.
+#[test]
+fn printed_envelope_exponent_fails_and_the_corrected_one_holds() {
+    use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
+    use servo_control::{
+        Evaluator, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains,
+    };
+    let gains = RobustGains {
+        k_v: 0.5,
+        k_w: 0.5,
+        k_n1: 1000.0,
+    };
+    let bounds = RobustBounds {
+        z_max_m: 1.2 * common::Z1_STAR,
+        theta0_max_rad: 0.1,
+        t_max_m: 0.0,
+    };
+    let law = Robust25D::new(RobustConfig {
+        gains,
+        bounds,
+        sampled: None,
+        reference: ReferenceFeature::default(),
+    })
+    .unwrap();
+    let start =
+        StartSampler::default().sample(&mut ChaCha8Rng::seed_from_u64(7000), &common::plate(false));
+    let scene = common::scene(&start, nalgebra::Isometry3::identity(), false, false);
+    // Translational loop gain ~ (1.5 + 1000 * 0.25 * 0.36) / 0.5 = 183 1/s: h g = 0.018.
+    let mut ideal = IdealLoop::new(
+        scene,
+        Timing::Continuous { step_s: 1e-4 },
+        Perception::Exact,
+        law,
+    )
+    .unwrap();
+    let mut evaluator = Evaluator::for_robust_law(&gains, &bounds, &ideal.truth()).unwrap();
+    let envelope = *evaluator.envelope().unwrap();
+    let first = evaluator.observe(0.0, &ideal.truth());
+    let mut printed_violated = false;
+    while ideal.time_s() < 10.0 {
+        ideal.step().unwrap();
+        let e = evaluator.observe(ideal.time_s(), &ideal.truth());
+        assert!(
+            e.z_norm <= e.z_envelope.unwrap() * (1.0 + 1e-6),
+            "corrected envelope violated at {}",
+            e.time_s
+        );
+        let printed = (envelope.lambda_4 / envelope.lambda_3).sqrt()
+            * first.z_norm
+            * (-envelope.lambda_0 * e.time_s).exp();
+        printed_violated |= e.z_norm > printed;
+    }
+    assert!(
+        printed_violated,
+        "the printed exponent of (48)/(62) was expected to fail"
+    );
+}
