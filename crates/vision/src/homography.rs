@@ -499,11 +499,10 @@ impl LeastSquares<8> for Reprojection<'_> {
 
     fn linearize(&self, xi: &Self::State) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
         let h = from_parameters(xi);
-        let (mut cost, mut jtj, mut jtr) = (
-            0.0,
-            SMatrix::<f64, 8, 8>::zeros(),
-            SVector::<f64, 8>::zeros(),
-        );
+        // Plain arrays and the upper triangle only: this loop is the refinement's cost.
+        let mut jtj = [[0.0f64; 8]; 8];
+        let mut jtr = [0.0f64; 8];
+        let mut cost = 0.0;
         for (s, d) in self.src.iter().zip(self.dst) {
             let q = h * Vector3::new(s.x, s.y, 1.0);
             let w = 1.0 / q.z;
@@ -511,30 +510,18 @@ impl LeastSquares<8> for Reprojection<'_> {
             let (ru, rv) = (u - d.x, v - d.y);
             cost += ru * ru + rv * rv;
             // d(u, v) / d xi: u = q1 / q3, v = q2 / q3 with q = H [s; 1].
-            let ju = SVector::<f64, 8>::from([
-                s.x * w,
-                s.y * w,
-                w,
-                0.0,
-                0.0,
-                0.0,
-                -u * s.x * w,
-                -u * s.y * w,
-            ]);
-            let jv = SVector::<f64, 8>::from([
-                0.0,
-                0.0,
-                0.0,
-                s.x * w,
-                s.y * w,
-                w,
-                -v * s.x * w,
-                -v * s.y * w,
-            ]);
-            jtj += ju * ju.transpose() + jv * jv.transpose();
-            jtr += ju * ru + jv * rv;
+            let (a, b) = (s.x * w, s.y * w);
+            let ju = [a, b, w, 0.0, 0.0, 0.0, -u * a, -u * b];
+            let jv = [0.0, 0.0, 0.0, a, b, w, -v * a, -v * b];
+            for i in 0..8 {
+                jtr[i] += ju[i] * ru + jv[i] * rv;
+                for j in i..8 {
+                    jtj[i][j] += ju[i] * ju[j] + jv[i] * jv[j];
+                }
+            }
         }
-        (cost, jtj, jtr)
+        let jtj = SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { jtj[i][j] } else { jtj[j][i] });
+        (cost, jtj, SVector::<f64, 8>::from(jtr))
     }
 
     fn retract(&self, xi: &Self::State, delta: &SVector<f64, 8>) -> Self::State {
