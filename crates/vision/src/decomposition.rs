@@ -109,19 +109,19 @@ pub fn decompose(
             requirement: "every entry of H must be finite",
         });
     }
-    let eigen = (h.transpose() * h).symmetric_eigen();
+    let (eigenvalues, eigenvectors) = symmetric_eigen3(&(h.transpose() * h));
     // Sort the eigenpairs: mu_1 >= mu_2 >= mu_3 (the squared singular values).
     let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
-    let mu = order.map(|k| eigen.eigenvalues[k]);
+    order.sort_by(|&a, &b| eigenvalues[b].total_cmp(&eigenvalues[a]));
+    let mu = order.map(|k| eigenvalues[k]);
     if !(mu[1] > 0.0) {
         return Err(VisionError::IllConditioned {
             rcond: 0.0,
             threshold: 0.0,
         });
     }
-    let v_plus = eigen.eigenvectors.column(order[0]).into_owned();
-    let v_minus = eigen.eigenvectors.column(order[2]).into_owned();
+    let v_plus = eigenvectors.column(order[0]).into_owned();
+    let v_minus = eigenvectors.column(order[2]).into_owned();
     let mut homography = h / mu[1].sqrt();
     let third: f64 = desired.iter().map(|m| (homography.row(2) * m)[0]).sum();
     if third < 0.0 {
@@ -190,6 +190,48 @@ pub fn decompose(
     })
 }
 
+/// Eigenvalues and eigenvectors (columns) of a symmetric 3x3 matrix by cyclic
+/// Jacobi rotations (Rutishauser's stable form): backward stable like the QR
+/// algorithm, and several times faster than a general solver at this size.
+fn symmetric_eigen3(m: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+    let mut a = *m;
+    let mut v = Matrix3::identity();
+    let scale = m.norm();
+    for _ in 0..16 {
+        let off = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+        if !(off > (f64::EPSILON * 1e-3 * scale).powi(2)) {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            let apq = a[(p, q)];
+            if apq == 0.0 {
+                continue;
+            }
+            let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // a <- J^T a J with J the rotation in the (p, q) plane.
+            for k in 0..3 {
+                let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                a[(k, p)] = c * akp - s * akq;
+                a[(k, q)] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                a[(p, k)] = c * apk - s * aqk;
+                a[(q, k)] = s * apk + c * aqk;
+            }
+            for k in 0..3 {
+                let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                v[(k, p)] = c * vkp - s * vkq;
+                v[(k, q)] = s * vkp + c * vkq;
+            }
+        }
+    }
+    (Vector3::new(a[(0, 0)], a[(1, 1)], a[(2, 2)]), v)
+}
+
 /// The rotation closest to `m` in Frobenius norm (polar factor by SVD).
 fn nearest_rotation(m: &Matrix3<f64>) -> Rotation3<f64> {
     let svd = m.svd(true, true);
@@ -251,5 +293,28 @@ pub fn select_by_prior(
                 .to_degrees(),
             cone_deg: cone.to_degrees(),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobi_eigen_decomposes_symmetric_matrices() {
+        let cases = [
+            Matrix3::new(2.0, 0.3, -0.1, 0.3, 1.0, 0.2, -0.1, 0.2, 0.5),
+            Matrix3::identity(),
+            Matrix3::new(1.0, 1e-9, 0.0, 1e-9, 1.0, 0.0, 0.0, 0.0, 3.0),
+            Matrix3::new(4.0, 2.0, 2.0, 2.0, 4.0, 2.0, 2.0, 2.0, 4.0),
+        ];
+        for m in cases {
+            let (values, vectors) = symmetric_eigen3(&m);
+            // Orthonormal vectors and M V = V diag(values), to round-off of |M| ~ 10.
+            assert!((vectors.transpose() * vectors - Matrix3::identity()).norm() < 1e-14);
+            assert!(
+                (m * vectors - vectors * Matrix3::from_diagonal(&values)).norm() < 1e-14 * 10.0
+            );
+        }
     }
 }
