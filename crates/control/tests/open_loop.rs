@@ -95,6 +95,7 @@ fn open_loop_28_29_match_central_differences_from_ground_truth() {
         let fd_v = (ahead.1 - behind.1) / (2.0 * h);
         worst = worst.max(relative(&fd_w, &dw)).max(relative(&fd_v, &dv));
     }
+    println!("worst relative error {worst:e}");
     assert!(worst < 1e-7, "worst relative error {worst:e}");
 }
 
@@ -313,6 +314,7 @@ fn open_loop_through_the_vision_pipeline_with_16_points() {
         checked += 1;
     }
     // Vision round-off ~1e-12 divided by 2h = 2e-4 gives ~1e-8; truncation h^2 ~ 1e-8.
+    println!("worst relative error {worst:e} over {checked} scenes ({skipped} filtered)");
     assert!(worst < 1e-5, "worst relative error {worst:e}");
     assert!(
         checked >= 200 && skipped <= 20,
