@@ -246,15 +246,17 @@ pub fn validate_correspondences(
     }
     for (view, points) in [(View::Desired, src), (View::Current, dst)] {
         let spread = Normalization::of(points).rms_spread;
+        // Squared distances: this O(N^2) scan must stay cheap next to the solve.
+        let limit = (DUPLICATE_SEPARATION * spread).powi(2);
         for i in 0..points.len() {
             for j in i + 1..points.len() {
-                let separation = (points[i] - points[j]).norm() / spread;
-                if !(separation > DUPLICATE_SEPARATION) {
+                let squared = (points[i] - points[j]).norm_squared();
+                if !(squared > limit) {
                     return Err(VisionError::DuplicatePoints {
                         view,
                         first: i,
                         second: j,
-                        separation,
+                        separation: squared.sqrt() / spread,
                     });
                 }
             }
@@ -378,14 +380,21 @@ fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, V
         }
         solve_checked(lambda, rhs, |r| r)?
     } else {
-        let mut normal = SMatrix::<f64, 8, 8>::zeros();
-        let mut rhs = SVector::<f64, 8>::zeros();
+        // Plain arrays and the upper triangle only (this accumulation is most of the DLT's cost).
+        let mut normal = [[0.0f64; 8]; 8];
+        let mut rhs = [0.0f64; 8];
         for (s, d) in src_n.iter().zip(&dst_n) {
             let (ru, rv) = lambda_rows(s, d);
-            let (ru, rv) = (SVector::<f64, 8>::from(ru), SVector::<f64, 8>::from(rv));
-            normal += ru * ru.transpose() + rv * rv.transpose();
-            rhs += ru * d.x + rv * d.y;
+            for i in 0..8 {
+                rhs[i] += ru[i] * d.x + rv[i] * d.y;
+                for j in i..8 {
+                    normal[i][j] += ru[i] * ru[j] + rv[i] * rv[j];
+                }
+            }
         }
+        let normal =
+            SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { normal[i][j] } else { normal[j][i] });
+        let rhs = SVector::<f64, 8>::from(rhs);
         // The normal equations square the condition number: report that of Lambda.
         solve_checked(normal, rhs, f64::sqrt)?
     };
