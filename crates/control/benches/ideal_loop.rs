@@ -10,11 +10,11 @@ use servo_control::{
 };
 use servo_vision::{HomographyTracker, Intrinsics};
 
-fn build() -> IdealLoop<Robust25D> {
+fn build(vision: bool) -> IdealLoop<Robust25D> {
     let down = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
     let desired = Isometry3::rotation(Vector3::x() * 0.17)
         * Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), down);
-    let points = [(-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)]
+    let points = [(-0.08, -0.08), (0.08, -0.08), (0.08, 0.08), (-0.08, 0.08)]
         .iter()
         .enumerate()
         .map(|(k, &(x, y))| TargetPoint {
@@ -28,8 +28,8 @@ fn build() -> IdealLoop<Robust25D> {
     );
     let start_camera = desired
         * Isometry3::from_parts(
-            Translation3::new(0.03, -0.02, 0.05),
-            UnitQuaternion::from_scaled_axis(Vector3::new(0.1, -0.2, 0.3)),
+            Translation3::new(0.02, -0.01, -0.03),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.03, -0.03, 0.1)),
         );
     let scene = Scene {
         points,
@@ -65,26 +65,40 @@ fn build() -> IdealLoop<Robust25D> {
         Timing::ZeroOrderHold {
             camera_period_s: 1.0 / 120.0,
         },
-        Perception::Vision(Box::new(tracker)),
+        if vision {
+            Perception::Vision(Box::new(tracker))
+        } else {
+            Perception::Exact
+        },
         law,
     )
     .unwrap()
 }
 
-fn bench(c: &mut Criterion) {
-    let mut ideal = build();
+fn run(c: &mut Criterion, name: &str, vision: bool) {
+    let mut ideal = build(vision);
     let mut steps = 0usize;
-    c.bench_function("ideal_loop_iteration_4_points_vision_robust_law", |b| {
+    c.bench_function(name, |b| {
         b.iter(|| {
             // Restart every 1200 frames (10 s) so the loop keeps servoing, not idling at the goal.
             if steps % 1200 == 0 {
-                ideal = build();
+                ideal = build(vision);
                 ideal.step().expect("first frame"); // the free decomposition is not the steady state
             }
             steps += 1;
             std::hint::black_box(ideal.step().expect("step"))
         })
     });
+}
+
+fn bench(c: &mut Criterion) {
+    run(c, "ideal_loop_iteration_4_points_vision_robust_law", true);
+    // The same loop with the exact (ground-truth) perception: the cost outside vision.
+    run(
+        c,
+        "ideal_loop_iteration_4_points_exact_perception_robust_law",
+        false,
+    );
 }
 
 criterion_group!(benches, bench);
