@@ -123,12 +123,12 @@ fn compute(input: &Input) -> anyhow::Result<(Vec<(&'static str, Value)>, Outcome
     } else {
         MethodName::Refined
     });
-    if !matches!(method, MethodName::Ransac) {
-        if input.ransac_threshold_px.is_some() || input.seed.is_some() {
-            return Err(anyhow!(
-                "ransac_threshold_px and seed apply only to \"method\": \"ransac\"; remove them or choose ransac"
-            ));
-        }
+    if !matches!(method, MethodName::Ransac)
+        && (input.ransac_threshold_px.is_some() || input.seed.is_some())
+    {
+        return Err(anyhow!(
+            "ransac_threshold_px and seed apply only to \"method\": \"ransac\"; remove them or choose ransac"
+        ));
     }
     let method = match method {
         MethodName::Exact4 => Method::Exact4,
