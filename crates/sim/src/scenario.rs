@@ -299,13 +299,18 @@ pub struct VisionSpec {
 impl Default for VisionSpec {
     fn default() -> Self {
         Self {
-            // The second physically valid normal is often 20-30 deg from the first.
-            normal_cone_deg: 15.0,
+            // The second physically valid normal is often 10-30 deg from the first (13.6 deg
+            // under 0.3 px noise in the default scene, seed 2); the prior is the taught view.
+            normal_cone_deg: 8.0,
         }
     }
 }
 
 /// Convergence and fault thresholds, on measured quantities only.
+///
+/// Converged: the mean of the measured error vectors e_v and e_w = u theta over
+/// the frames of the last `hold_s` (a full window) has ||mean e_v|| below
+/// `image_error` and ||mean e_w|| below `rotation_deg`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StopSpec {

@@ -8,7 +8,8 @@
 //! so passing the advanced reference would put the joint a step ahead.
 //! While a joint's estimated PD force saturates in the direction the
 //! reference is running, the reference stops integrating (anti-windup), so the
-//! arm never jumps when the load comes off. A safe stop holds the measured q.
+//! arm never jumps when the load comes off. "Saturates" is judged on the
+//! spring term `K (q_ref - q) >= effort`. A safe stop holds the measured q.
 
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,10 +110,11 @@ impl JointServos {
         for i in 0..n {
             let mut velocity =
                 self.reference_velocity[i] + (desired(i) - self.reference_velocity[i]) / excess;
-            // Anti-windup: the PD force the motor is asked for, estimated from the state.
-            let force =
-                p.stiffness[i] * (self.reference[i] - q[i]) + p.damping[i] * (velocity - qdot[i]);
-            let saturated = force.abs() >= p.effort[i] && force * velocity > 0.0;
+            // Anti-windup: the reference has run ahead by more than the effort can pull
+            // (the spring term alone; the damping term would freeze a joint at rest that
+            // is just being asked to move).
+            let spring = p.stiffness[i] * (self.reference[i] - q[i]);
+            let saturated = spring.abs() >= p.effort[i] && spring * velocity > 0.0;
             if saturated {
                 velocity = 0.0;
             }
@@ -218,13 +220,13 @@ mod tests {
         for _ in 0..5000 {
             servos.step(&[0.5, 0.5], &q, &[0.0, 0.0], 1e-3, &mut commands);
         }
-        // The estimated PD force k (q_ref - q) + d (qdot_ref - qdot) reaches the effort within
-        // a few steps (the damping term alone is 20 N m at 0.01 rad/s); from then on the
-        // reference is frozen: it integrated at first, but never beyond effort / k.
+        // The spring force k (q_ref - q) reaches the effort after the reference has run
+        // ahead by effort / k; from then on it is frozen there (within one step's advance,
+        // at most 0.5 rad/s * 1 ms).
         for (i, effort) in [(0, 150.0), (1, 28.0)] {
             let reference = servos.reference()[i];
             assert!(
-                reference > 0.0 && reference <= effort / 1e5,
+                reference >= effort / 1e5 && reference <= effort / 1e5 + 0.5e-3,
                 "joint {i}: {reference}"
             );
         }

@@ -14,7 +14,8 @@
 //!    resolved-rate IK turns it into joint velocities (on every camera frame,
 //!    with the limit horizon of one period), and the joint servos track them
 //!    for the period's physics steps.
-//! 5. Stop: converged (the measured errors under `stop.*` for `stop.hold_s`),
+//! 5. Stop: converged (the measured errors, averaged over the last
+//!    `stop.hold_s`, under `stop.*`; `time_to_converge_s` is when that first held),
 //!    timeout (`duration_s`), a fault (a safe stop holding the measured q), or
 //!    a [`StopFlag`] request (interrupted).
 //!
@@ -711,7 +712,8 @@ impl<'s> Run<'s> {
         let mut twist = EndEffectorTwist::default();
         let mut qdot_cmd = vec![0.0; dof];
         let mut ik_sample: Option<IkSample> = None;
-        let mut hold_since: Option<f64> = None;
+        let mut recent: std::collections::VecDeque<(f64, Vector3<f64>, Vector3<f64>)> =
+            Default::default();
         let mut singular_since: Option<f64> = None;
         let mut history: Vec<(f64, PoseError)> = Vec::new();
         let mut max_cmd_ratio: f64 = 0.0;
@@ -724,7 +726,6 @@ impl<'s> Run<'s> {
         let mut converge_time = None;
         let mut tick: u64 = 0;
         let mut time = 0.0;
-        let mut measured_below = false;
 
         loop {
             let t_frame = tick as f64 * period;
@@ -811,8 +812,7 @@ impl<'s> Run<'s> {
                             let e_w = estimate.theta_u;
                             e_v_tick = Some(e_v);
                             e_w_tick = Some(e_w);
-                            measured_below = e_v.norm() < s.stop.image_error
-                                && e_w.norm().to_degrees() < s.stop.rotation_deg;
+                            recent.push_back((t_frame, e_v, e_w));
                             let measurement = Measurement {
                                 features: observations,
                                 motion: estimate.motion.clone(),
@@ -855,12 +855,27 @@ impl<'s> Run<'s> {
                 }
             }
 
-            // 2. Convergence bookkeeping on the measured errors (a dropped frame keeps the last verdict).
-            if measured_below {
-                hold_since.get_or_insert(t_frame);
-            } else {
-                hold_since = None;
+            // 2. Convergence on the measured errors averaged over the last `hold_s`: pixel
+            // noise makes single-frame errors fluctuate far above the true ones (at 0.3 px the
+            // measured theta of the default scene reads 0.3-0.9 deg where the true error is
+            // 0.05 deg); the mean of the error vectors over the window averages it out.
+            while recent
+                .front()
+                .is_some_and(|(t, _, _)| t_frame - t > s.stop.hold_s + 1e-9)
+            {
+                recent.pop_front();
             }
+            let window_full = recent
+                .front()
+                .is_some_and(|(t, _, _)| t_frame - t >= s.stop.hold_s - period - 1e-9)
+                && recent.back().is_some_and(|(t, _, _)| *t == t_frame);
+            let converged_now = window_full && {
+                let count = recent.len() as f64;
+                let mean_v = recent.iter().map(|(_, v, _)| v).sum::<Vector3<f64>>() / count;
+                let mean_w = recent.iter().map(|(_, _, w)| w).sum::<Vector3<f64>>() / count;
+                mean_v.norm() < s.stop.image_error
+                    && mean_w.norm().to_degrees() < s.stop.rotation_deg
+            };
 
             // 3. IK on every camera frame (the held twist on a dropped frame).
             if fault.is_none() {
@@ -932,8 +947,8 @@ impl<'s> Run<'s> {
             let stop_now = if fault.is_some() {
                 outcome = Some((StopReason::Fault, fault.clone()));
                 true
-            } else if hold_since.is_some_and(|since| t_frame - since >= s.stop.hold_s - 1e-9) {
-                converge_time = hold_since;
+            } else if converged_now {
+                converge_time = Some(t_frame);
                 outcome = Some((StopReason::Converged, None));
                 true
             } else if tick >= frames_total {

@@ -39,6 +39,13 @@ pub enum WorldError {
     WrongCount { count: usize, dof: usize },
 }
 
+/// Arm colliders touch the plate only: self-contacts are off, and filtering
+/// them by groups keeps their pairs out of the narrow phase altogether.
+const ARM_GROUPS: InteractionGroups =
+    InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
+const PLATE_GROUPS: InteractionGroups =
+    InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And);
+
 /// How the plate is placed and sized (the target frame is at the centre of the
 /// marker face, z along its normal towards the markers).
 #[derive(Debug, Clone, PartialEq)]
@@ -181,7 +188,8 @@ impl ArmWorld {
                     let (shape, local) = shape(&collision.geometry, &robot.links[*link].name)?;
                     let collider = ColliderBuilder::new(shape)
                         .position(convert::pose(&(frame * local)))
-                        .density(0.0);
+                        .density(0.0)
+                        .collision_groups(ARM_GROUPS);
                     physics.insert_collider(collider, Some(handle));
                 }
             }
@@ -301,7 +309,8 @@ impl ArmWorld {
                 plate.size_m / 2.0,
                 plate.thickness_m / 2.0,
             )
-            .translation(Vector::new(0.0, 0.0, -plate.thickness_m / 2.0)),
+            .translation(Vector::new(0.0, 0.0, -plate.thickness_m / 2.0))
+            .collision_groups(PLATE_GROUPS),
             Some(plate_body),
         );
         Ok(world)
