@@ -175,3 +175,31 @@ fn four_point_sequences_stay_within_the_noise_bound() {
 fn sixteen_point_sequences_stay_within_the_noise_bound() {
     sequences(16, 120, 71);
 }
+
+#[test]
+fn a_first_frame_at_the_goal_takes_the_prior_as_the_unobservable_normal() {
+    let mut rng = ChaCha8Rng::seed_from_u64(72);
+    let scene = random_scene(&mut rng, &SceneConfig::with_points(4));
+    let at_goal = scene.moved_to(Rotation3::identity(), nalgebra::Vector3::zeros());
+    let desired = at_goal.desired_normalized();
+    let prior = perturbed_prior(&mut rng, &scene.normal, 10f64.to_radians());
+    let mut tracker = HomographyTracker::new(prior, 30f64.to_radians()).unwrap();
+    // H = I: x_h = 0 and n* does not enter H, so the tracker keeps the prior.
+    let first = tracker
+        .update(&desired, &at_goal.current_normalized())
+        .unwrap();
+    assert!(first.initial);
+    assert!(rotation_angle_between(&first.motion.rotation, &Rotation3::identity()) < 1e-12);
+    assert!(first.motion.x_h.norm() < 1e-12);
+    assert_eq!(first.motion.normal, prior);
+    assert!(first.alpha.iter().all(|a| (a - 1.0).abs() < 1e-12));
+    // Moving away afterwards is tracked with that normal (6-parameter fit, no failure).
+    let moved = scene.moved_to(
+        Rotation3::new(nalgebra::Vector3::new(0.0, 0.02, 0.0)),
+        nalgebra::Vector3::new(0.01, 0.0, 0.0),
+    );
+    let next = tracker
+        .update(&desired, &moved.current_normalized())
+        .unwrap();
+    assert!(!next.initial);
+}
