@@ -2,7 +2,8 @@
 //! accuracy table (and for other crates' ground-truth tests).
 //!
 //! The distribution of [`random_scene`] (the test distribution):
-//! - camera 640 x 480, `fx = fy = 800`, principal point at the image centre;
+//! - camera 640 x 480, `fx = fy = 800`, principal point `(320, 240)` (half a pixel
+//!   right of and below the image centre `(319.5, 239.5)` of the pixel-centre convention);
 //! - plane normal tilted from the desired optical axis by up to 70 deg (uniform
 //!   tilt, uniform azimuth); the target centre seen at a random pixel of the
 //!   central half of the image at a depth of 0.3-2 m;
