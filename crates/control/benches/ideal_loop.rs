@@ -81,7 +81,7 @@ fn run(c: &mut Criterion, name: &str, vision: bool) {
     c.bench_function(name, |b| {
         b.iter(|| {
             // Restart every 1200 frames (10 s) so the loop keeps servoing, not idling at the goal.
-            if steps % 1200 == 0 {
+            if steps.is_multiple_of(1200) {
                 ideal = build(vision);
                 ideal.step().expect("first frame"); // the free decomposition is not the steady state
             }

@@ -9,6 +9,24 @@
 //!
 //! Frames: `R` maps F* to F, `e_w = log R`; controllers return the twist of the
 //! flange in the robot base frame (`v_e` the velocity of the flange origin).
+//!
+//! Public API, by layer:
+//! - [`Measurement`] (what a controller may see) and [`ReferenceFeature`]; the
+//!   [`Controller`] trait (`name`, `validate`, `compute -> EndEffectorTwist`).
+//! - [`error_system`]: `rotation_error` (17), `translation_error` (21)-(24), `l_v` (30),
+//!   `l_vw` (31), `l_w` (32)-(33), `f_bound` (41), `rho` (43), `rho_prime`, `open_loop_rates` (28)-(29).
+//! - [`Robust25D`] (39)-(42) with [`RobustConfig`] = [`RobustGains`] + [`RobustBounds`] +
+//!   optional [`SampledLoop`]; [`check_gains`] / [`largest_certified_gains`] return a
+//!   [`Certificate`] (lambda_0, convergence time, margins, warnings) or a typed refusal.
+//! - Baselines: [`Classic25D`], [`Ibvs`] ([`InteractionAt`]), [`Pbvs`].
+//! - [`evaluator`]: [`Truth`] (ground truth, never given to a controller), [`Envelope`],
+//!   [`Evaluator::observe`] -> [`Evaluation`] (V, envelopes, pose errors, assumptions).
+//! - [`ideal_loop`]: `Scene` + `Timing` (zero-order hold at a camera period, or RK4
+//!   continuous) + `Perception` (exact or the vision tracker) + a controller ->
+//!   `IdealLoop::step() -> Snapshot`; `truth()`, `measure()`, `camera()`, `flange()`.
+
+// Negated comparisons (`!(x > 0.0)`) are deliberate: they reject NaN too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod baselines;
 pub mod controller;

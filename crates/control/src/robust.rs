@@ -194,7 +194,7 @@ pub fn check_gains(
         });
     }
     let theta_max = bounds.theta0_max_rad;
-    if !(theta_max.is_finite() && theta_max >= 0.0 && theta_max < std::f64::consts::FRAC_PI_2) {
+    if !(0.0..std::f64::consts::FRAC_PI_2).contains(&theta_max) {
         return Err(ControlError::MountBoundTooLarge {
             theta0_max_deg: theta_max.to_degrees(),
         });

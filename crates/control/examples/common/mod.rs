@@ -295,7 +295,7 @@ fn run_once(
         let z_env = eval.z_envelope.expect("robust");
         out.worst_v_ratio = out.worst_v_ratio.max(eval.lyapunov / v_env);
         out.worst_z_ratio = out.worst_z_ratio.max(eval.z_norm / z_env);
-        if out.steps % record_every == 0 {
+        if out.steps.is_multiple_of(record_every) {
             recorded.push(eval.lyapunov);
         }
         if eval.translation_error_m < TOLERANCE && eval.rotation_error_rad < TOLERANCE {
