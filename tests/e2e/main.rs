@@ -4,6 +4,8 @@
 
 mod cli;
 mod homography;
+mod run;
+mod scenarios;
 mod urdf;
 
 use std::process::{Command, Output};

@@ -163,7 +163,7 @@ impl Observer for History {
 }
 
 /// Writes `trajectory.csv`: time; true and measured errors; q, qdot commanded
-/// and measured; the twist. One row per tick.
+/// and measured; the twist; the IK's scale, sigma_min and damping. One row per tick.
 pub struct CsvTrajectory<W: std::io::Write> {
     out: W,
     error: Option<std::io::Error>,
@@ -206,6 +206,7 @@ impl<W: std::io::Write> CsvTrajectory<W> {
                 }
             }
             header.push_str(",v_x_m_s,v_y_m_s,v_z_m_s,w_x_rad_s,w_y_rad_s,w_z_rad_s");
+            header.push_str(",ik_scale,ik_sigma_min,ik_damping");
             writeln!(self.out, "{header}")?;
             self.header_written = true;
         }
@@ -238,6 +239,12 @@ impl<W: std::io::Write> CsvTrajectory<W> {
         }
         let (v, w) = (s.twist_linear, s.twist_angular);
         let _ = write!(row, ",{},{},{},{},{},{}", v.x, v.y, v.z, w.x, w.y, w.z);
+        match &s.ik {
+            Some(ik) => {
+                let _ = write!(row, ",{},{},{}", ik.scale, ik.sigma_min, ik.damping);
+            }
+            None => row.push_str(",,,"),
+        }
         writeln!(self.out, "{row}")
     }
 }

@@ -91,7 +91,6 @@ impl JointServos {
         &mut self,
         qdot_cmd: &[f64],
         q: &[f64],
-        qdot: &[f64],
         dt: f64,
         commands: &mut Vec<MotorCommand>,
     ) -> Option<FollowingError> {
@@ -162,7 +161,7 @@ mod tests {
         let mut servos = JointServos::new(params(), &q);
         servos.restart(&q);
         let mut commands = Vec::new();
-        servos.step(&[1.0, -1.0], &q, &[0.0, 0.0], 1e-3, &mut commands);
+        servos.step(&[1.0, -1.0], &q, 1e-3, &mut commands);
         // The motor gets the reference at the start of the step: the measured q.
         assert_eq!(commands[0].0, 0.3);
         assert_eq!(commands[1].0, -0.2);
@@ -181,11 +180,8 @@ mod tests {
         // Joint 0 is asked for 4x joint 1's speed: both ramp together, at 10 rad/s^2 and 2.5 rad/s^2.
         for k in 1..=100 {
             // Perfect tracking, so that anti-windup stays out of it.
-            let (qm, vm) = (
-                servos.reference().to_vec(),
-                servos.reference_velocity().to_vec(),
-            );
-            servos.step(&[2.0, 0.5], &qm, &vm, 1e-3, &mut commands);
+            let qm = servos.reference().to_vec();
+            servos.step(&[2.0, 0.5], &qm, 1e-3, &mut commands);
             let v = servos.reference_velocity();
             assert!((v[0] - 4.0 * v[1]).abs() < 1e-12, "{v:?}");
             assert!((v[0] - 0.01 * k as f64).abs() < 1e-12, "{v:?}");
@@ -200,7 +196,7 @@ mod tests {
         let mut commands = Vec::new();
         let mut qm = q;
         for _ in 0..2000 {
-            servos.step(&[1.0, 1.0], &qm, &[0.0, 0.0], 1e-3, &mut commands);
+            servos.step(&[1.0, 1.0], &qm, 1e-3, &mut commands);
             // Track perfectly so that anti-windup does not intervene.
             qm = [servos.reference()[0], servos.reference()[1]];
             assert!(servos.reference()[0] <= 1.0 && servos.reference()[1] <= 0.5);
@@ -218,7 +214,7 @@ mod tests {
         // The joint does not move at all: the reference runs ahead until the
         // PD force would exceed the effort, then freezes.
         for _ in 0..5000 {
-            servos.step(&[0.5, 0.5], &q, &[0.0, 0.0], 1e-3, &mut commands);
+            servos.step(&[0.5, 0.5], &q, 1e-3, &mut commands);
         }
         // The spring force k (q_ref - q) reaches the effort after the reference has run
         // ahead by effort / k; from then on it is frozen there (within one step's advance,
@@ -242,7 +238,7 @@ mod tests {
         let mut servos = JointServos::new(params(), &[0.0, 0.0]);
         servos.restart(&[0.0, 0.0]);
         let mut commands = Vec::new();
-        let fault = servos.step(&[0.0, 0.0], &[0.06, -0.2], &[0.0, 0.0], 1e-3, &mut commands);
+        let fault = servos.step(&[0.0, 0.0], &[0.06, -0.2], 1e-3, &mut commands);
         assert_eq!(
             fault,
             Some(FollowingError {
@@ -251,13 +247,7 @@ mod tests {
             })
         );
         assert_eq!(
-            servos.step(
-                &[0.0, 0.0],
-                &[0.01, -0.01],
-                &[0.0, 0.0],
-                1e-3,
-                &mut commands
-            ),
+            servos.step(&[0.0, 0.0], &[0.01, -0.01], 1e-3, &mut commands),
             None
         );
     }
@@ -269,7 +259,7 @@ mod tests {
         servos.hold(&[0.2, 0.1]);
         let mut commands = Vec::new();
         for _ in 0..100 {
-            servos.step(&[1.0, 1.0], &[0.2, 0.1], &[0.0, 0.0], 1e-3, &mut commands);
+            servos.step(&[1.0, 1.0], &[0.2, 0.1], 1e-3, &mut commands);
         }
         assert_eq!(servos.reference(), &[0.2, 0.1]);
         assert_eq!(commands[0], (0.2, 0.0, 1e5, 2e3));

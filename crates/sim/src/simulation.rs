@@ -540,8 +540,8 @@ impl<'s> Run<'s> {
     fn hold(&mut self, steps: usize) {
         if let Plant::Arm { world, servos, .. } = &mut self.plant {
             for _ in 0..steps {
-                let (q, qdot) = (world.positions(), world.velocities());
-                servos.step(&[], &q, &qdot, self.dt, &mut self.motor_commands);
+                let q = world.positions();
+                servos.step(&[], &q, self.dt, &mut self.motor_commands);
                 world.set_motors(&self.motor_commands);
                 world.step();
             }
@@ -966,9 +966,9 @@ impl<'s> Run<'s> {
                 match &mut self.plant {
                     Plant::Arm { world, servos, .. } => {
                         for _ in 0..self.steps_per_frame {
-                            let (q, qdot) = (world.positions(), world.velocities());
+                            let q = world.positions();
                             if let Some(error) =
-                                servos.step(&qdot_cmd, &q, &qdot, self.dt, &mut self.motor_commands)
+                                servos.step(&qdot_cmd, &q, self.dt, &mut self.motor_commands)
                             {
                                 outcome = Some((
                                     StopReason::Fault,

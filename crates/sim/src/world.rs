@@ -589,8 +589,8 @@ mod tests {
         let mut commands = Vec::new();
         let zero = vec![0.0; n];
         for _ in 0..2000 {
-            let (qm, qd) = (world.positions(), world.velocities());
-            assert!(servos.step(&zero, &qm, &qd, 1e-3, &mut commands).is_none());
+            let qm = world.positions();
+            assert!(servos.step(&zero, &qm, 1e-3, &mut commands).is_none());
             world.set_motors(&commands);
             world.step();
         }

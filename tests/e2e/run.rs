@@ -1,0 +1,258 @@
+//! `servo run` and `servo scenario`: bad input (exit 2, named key, JSON error
+//! object with `--json`), `--out`, determinism, and the library API used the
+//! way a user's own test would use it.
+
+use serde_json::Value;
+
+use crate::servo;
+
+#[path = "../../examples/own_controller.rs"]
+#[allow(dead_code)] // the example's `main` is not called from here
+mod own_controller;
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A scenario file derived from a shipped one with `edit` applied to its text.
+fn scenario_file(name: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("assets/scenarios/{name}.toml"));
+    let text = edit(std::fs::read_to_string(&shipped).expect("shipped scenario"));
+    // Same directory, so the relative robot path still resolves.
+    let path = shipped.with_file_name(format!(".e2e-{}-{}.toml", std::process::id(), text.len()));
+    std::fs::write(&path, text).expect("write scenario");
+    path
+}
+
+#[test]
+fn unknown_key_is_bad_input_with_a_json_error_object() {
+    let o = servo(&["run", "default", "--set", "camera.fps=30", "--json"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("camera.fps") && stderr(&o).contains("unknown field"),
+        "{}",
+        stderr(&o)
+    );
+    let object: Value = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    assert_eq!(object["schema"], "servo.error/1");
+    assert!(object["error"].as_str().unwrap().contains("fps"));
+
+    let o = servo(&[
+        "scenario",
+        "check",
+        "default",
+        "--set",
+        "physics.solver_iterations=0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("physics.solver_iterations") && stderr(&o).contains("1 ..= 16"),
+        "{}",
+        stderr(&o)
+    );
+
+    let o = servo(&["run", "no-such-scenario"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("no-such-scenario") && stderr(&o).contains("default"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn missing_tip_link_is_bad_input_naming_the_link() {
+    let o = servo(&[
+        "scenario",
+        "check",
+        "default",
+        "--set",
+        "robot.tip_link=\"tool0\"",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("tool0"), "{}", stderr(&o));
+}
+
+#[test]
+fn gains_refused_by_the_validator_are_bad_input() {
+    // k_n1 below 1 / (4 cos^2(45 deg) k_w) = 1.67 at k_w = 0.3.
+    let o = servo(&["run", "default", "--set", "controller.k_n1=1.0", "--json"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("k_n1"), "{}", stderr(&o));
+    // At 30 Hz the mount-80 gains break the sampled-loop condition.
+    let o = servo(&[
+        "scenario",
+        "check",
+        "mount-80",
+        "--set",
+        "camera.rate_hz=31.25",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("sampled loop"), "{}", stderr(&o));
+}
+
+#[test]
+fn unreachable_desired_pose_is_bad_input() {
+    let o = servo(&[
+        "scenario",
+        "check",
+        "default",
+        "--set",
+        "desired.camera.position_m=[0.0, 0.0, 3.0]",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("desired.camera") && stderr(&o).contains("unreachable"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn scenario_print_round_trips_through_check() {
+    let o = servo(&["scenario", "print", "large-rotation"]);
+    assert_eq!(o.status.code(), Some(0));
+    let printed = String::from_utf8(o.stdout).unwrap();
+    assert!(printed.contains("angle_deg = 120.0"), "{printed}");
+    // The printed scenario is complete: a file of it checks again (robot path made absolute).
+    let robot = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/servo_arm.urdf");
+    let path = scenario_file("large-rotation", |_| {
+        printed.replace("../../urdf/servo_arm.urdf", &robot.display().to_string())
+    });
+    let o = servo(&["scenario", "check", path.to_str().unwrap()]);
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+/// Everything but the wall-clock fields.
+fn without_timing(mut summary: Value) -> Value {
+    let object = summary.as_object_mut().unwrap();
+    object.remove("wall_time_s");
+    object.remove("real_time_factor");
+    summary
+}
+
+#[test]
+fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
+    // Noise, drops and latency all draw from the seeded stream; 6 s of servoing.
+    let dir = std::env::temp_dir().join(format!("servo-e2e-out-{}", std::process::id()));
+    let args = [
+        "run",
+        "latency-drops",
+        "--set",
+        "duration_s=6.0",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    let first = servo(&args);
+    let second = servo(&["run", "latency-drops", "--set", "duration_s=6.0", "--json"]);
+    assert_eq!(
+        first.status.code(),
+        Some(1),
+        "a 6 s run times out: {}",
+        stderr(&first)
+    );
+    let a: Value = serde_json::from_slice(&first.stdout).unwrap();
+    let b: Value = serde_json::from_slice(&second.stdout).unwrap();
+    assert_eq!(a["stop_reason"], "timeout");
+    assert_eq!(without_timing(a.clone()), without_timing(b));
+
+    let written: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(written, a);
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for column in [
+        "time_s",
+        "true_translation_m",
+        "e_v_x",
+        "qdot_cmd_0_rad_s",
+        "q_5_rad",
+        "qdot_5_rad_s",
+        "w_z_rad_s",
+    ] {
+        assert!(
+            header.split(',').any(|h| h == column),
+            "{column} missing from {header}"
+        );
+    }
+    // One row per camera frame: 6 s at 31.25 Hz is 188 ticks (0 ..= 187.5 rounded up).
+    assert_eq!(csv.lines().count() - 1, 189);
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // The schema of issue 5: exactly these keys, in this order on stdout.
+    let expected = [
+        "schema",
+        "scenario",
+        "controller",
+        "seed",
+        "overrides",
+        "stop_reason",
+        "converged",
+        "time_to_converge_s",
+        "final_error",
+        "final_error_window",
+        "fault",
+        "sim_time_s",
+        "wall_time_s",
+        "real_time_factor",
+        "max_joint_speed_ratio",
+        "min_limit_margin_rad",
+        "assumptions_held",
+        "recording",
+    ];
+    let mut keys: Vec<&str> = a.as_object().unwrap().keys().map(String::as_str).collect();
+    let mut sorted = expected.to_vec();
+    keys.sort_unstable();
+    sorted.sort_unstable();
+    assert_eq!(keys, sorted);
+    let text = String::from_utf8_lossy(&first.stdout);
+    let positions: Vec<usize> = expected
+        .iter()
+        .map(|k| {
+            text.find(&format!("\n  \"{k}\":"))
+                .unwrap_or_else(|| panic!("top-level {k} missing"))
+        })
+        .collect();
+    assert!(
+        positions.windows(2).all(|w| w[0] < w[1]),
+        "keys out of order: {text}"
+    );
+    assert_eq!(a["schema"], "servo.run/1");
+    assert_eq!(a["overrides"]["duration_s"], 6.0);
+}
+
+#[test]
+fn a_users_own_controller_runs_through_the_library() {
+    let simulation =
+        servo_sim::Simulation::load("default", &["camera.noise_px=0.0".to_owned()]).unwrap();
+    let mut law = own_controller::ProportionalPbvs { gain: 0.4 };
+    let mut history = servo_sim::observe::History::default();
+    let summary = simulation
+        .run(&mut law, &mut [&mut history], &servo_sim::StopFlag::new())
+        .unwrap();
+    assert_eq!(summary.controller, "proportional-pbvs");
+    assert_eq!(
+        summary.stop_reason,
+        servo_sim::StopReason::Converged,
+        "{}",
+        summary.to_json()
+    );
+    assert!(
+        summary.final_error.translation_m < 1e-3,
+        "{}",
+        summary.to_json()
+    );
+    // The observer saw every tick, and the last one carries the stop event.
+    let last = history.snapshots.last().unwrap();
+    assert!(last.event.is_some());
+    assert_eq!(last.true_error, summary.final_error);
+
+    // A law whose own validation fails is refused before the run.
+    let mut bad = own_controller::ProportionalPbvs { gain: -1.0 };
+    assert!(simulation
+        .run(&mut bad, &mut [], &servo_sim::StopFlag::new())
+        .is_err());
+}
