@@ -58,6 +58,9 @@ fn main() {
         } else {
             poses_offset
         };
+        if poses == 0 {
+            continue;
+        }
         for &angle in &ANGLES_DEG {
             let cases: Vec<(usize, usize, EnvelopeCase)> = (0..axes)
                 .flat_map(|a| (0..poses).map(move |p| (a, p)))
