@@ -870,3 +870,144 @@ impl LoadedScenario {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_text() -> String {
+        std::fs::read_to_string(shipped_dir().join("default.toml")).expect("the default scenario")
+    }
+
+    fn load_text(text: &str, overrides: &[&str]) -> Result<LoadedScenario, ScenarioError> {
+        let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+        from_toml_str(text, "test.toml", shipped_dir(), &overrides)
+    }
+
+    #[test]
+    fn every_shipped_scenario_parses_and_validates() {
+        let names = shipped_names();
+        for name in [
+            "default",
+            "paper-ideal",
+            "large-rotation",
+            "near-singularity",
+            "mount-80",
+            "latency-drops",
+            "target-lost",
+        ] {
+            assert!(
+                names.contains(&name.to_owned()),
+                "{name} missing from {names:?}"
+            );
+            let loaded = load(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(loaded.scenario.name, name);
+        }
+    }
+
+    #[test]
+    fn overrides_set_dotted_keys_and_are_recorded() {
+        let loaded = load_text(
+            &default_text(),
+            &[
+                "camera.noise_px=0.0",
+                "controller.name=\"classic\"",
+                "controller.z_guess_m=0.5",
+            ],
+        )
+        .unwrap();
+        assert_eq!(loaded.scenario.camera.noise_px, 0.0);
+        assert_eq!(loaded.scenario.controller.name, "classic");
+        assert_eq!(loaded.overrides.len(), 3);
+        assert_eq!(
+            loaded.overrides_json()["camera.noise_px"],
+            serde_json::json!(0.0)
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_malformed_overrides_name_the_key() {
+        let text = default_text();
+        let message = load_text(&text, &["camera.fps=30"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("--set camera.fps=30") && message.contains("unknown field `fps`"),
+            "{message}"
+        );
+        let message = load_text(&text, &["camera.noise_px"])
+            .unwrap_err()
+            .to_string();
+        assert!(message.contains("key.path=value"), "{message}");
+        let message = load_text(&text, &["controller.name=robust"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("not a TOML value") && message.contains("quotes"),
+            "{message}"
+        );
+        let message = load_text(&text, &["seed.x=1"]).unwrap_err().to_string();
+        assert!(
+            message.contains("`seed` is a value, not a table"),
+            "{message}"
+        );
+        let message = load_text(&(text.clone() + "\nextra = 1\n"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("test.toml") && message.contains("extra"),
+            "{message}"
+        );
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key_and_the_allowed_range() {
+        let text = default_text();
+        for (set, key, allowed) in [
+            ("camera.noise_px=-0.1", "camera.noise_px", ">= 0"),
+            (
+                "camera.drop_probability=1.0",
+                "camera.drop_probability",
+                "0 <= p < 1",
+            ),
+            (
+                "camera.rate_hz=45.0",
+                "camera.rate_hz",
+                "whole number of physics steps",
+            ),
+            (
+                "controller.theta_0_max_deg=90.0",
+                "controller.theta_0_max_deg",
+                "< 90",
+            ),
+            (
+                "controller.name=\"magic\"",
+                "controller.name",
+                "robust, classic, ibvs, pbvs",
+            ),
+            (
+                "target.features_m=[[0.0, 0.0], [0.01, 0.0], [0.02, 0.0], [0.03, 0.0]]",
+                "target.features_m",
+                "not all on one line",
+            ),
+            (
+                "target.features_m=[[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]]",
+                "target.features_m",
+                ">= 4",
+            ),
+            ("mount.axis=[0.0, 0.0, 0.0]", "mount.axis", "non-zero"),
+            (
+                "initial.joints_rad=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+                "initial",
+                "exactly one",
+            ),
+            ("teach_frames=0", "teach_frames", ">= 1"),
+        ] {
+            let message = load_text(&text, &[set]).unwrap_err().to_string();
+            assert!(
+                message.starts_with(key) && message.contains(allowed),
+                "{set}: {message}"
+            );
+        }
+    }
+}
