@@ -56,6 +56,19 @@ impl Observer for Progress {
     }
 }
 
+/// Remembers the true error of the first tick (after one camera period), so the
+/// summary can say roughly where the run started.
+#[derive(Default)]
+struct StartError(Option<servo_sim::summary::PoseError>);
+
+impl Observer for StartError {
+    fn on_tick(&mut self, snapshot: &Snapshot) {
+        if snapshot.tick == 0 {
+            self.0 = Some(snapshot.true_error);
+        }
+    }
+}
+
 /// Installs the SIGINT handler once; a second handler would fail, so the flag is shared.
 fn interrupt_flag() -> StopFlag {
     static FLAG: std::sync::OnceLock<StopFlag> = std::sync::OnceLock::new();
@@ -119,7 +132,8 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
         }
     });
 
-    let mut observers: Vec<&mut dyn Observer> = Vec::new();
+    let mut start = StartError::default();
+    let mut observers: Vec<&mut dyn Observer> = vec![&mut start];
     if let Some(csv) = csv.as_mut() {
         observers.push(csv);
     }
@@ -143,7 +157,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     if args.json {
         println!("{}", summary.to_json());
     } else {
-        print_human(&summary, args.out.as_deref());
+        print_human(&summary, start.0, args.out.as_deref());
     }
     Ok(match summary.stop_reason {
         StopReason::Converged => Outcome::Success,
@@ -152,7 +166,11 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     })
 }
 
-fn print_human(s: &RunSummary, out: Option<&std::path::Path>) {
+fn print_human(
+    s: &RunSummary,
+    start: Option<servo_sim::summary::PoseError>,
+    out: Option<&std::path::Path>,
+) {
     let verdict = match s.stop_reason {
         StopReason::Converged => format!(
             "converged in {:.2} s",
@@ -174,6 +192,13 @@ fn print_human(s: &RunSummary, out: Option<&std::path::Path>) {
         "scenario `{}`, controller {}, seed {}: {verdict}",
         s.scenario, s.controller, s.seed
     );
+    if let Some(e) = start {
+        println!(
+            "  the camera started about {:.1} mm and {:.2} deg away from the pose where its target image was taught",
+            e.translation_m * 1e3,
+            e.rotation_deg
+        );
+    }
     println!(
         "  final camera pose error vs the taught pose: {:.4} mm, {:.4} deg (mean over the last {:.0} s: {:.4} mm, {:.4} deg)",
         s.final_error.translation_m * 1e3,

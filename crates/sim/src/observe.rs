@@ -4,9 +4,10 @@
 //! steps); its [`Snapshot`] is taken at the end of the tick's last physics
 //! step, so `time_s` is the simulated servo time after that step. The loop
 //! calls [`Observer::on_start`] once after teaching (time 0), then
-//! [`Observer::on_tick`] for every tick including tick 0 (the state at
-//! t = 0, before any motion) and the final tick (always delivered, with
-//! `event` set), then [`Observer::on_finish`] with the summary.
+//! [`Observer::on_tick`] for every tick: tick k's frame is captured at
+//! t = k T and its snapshot taken after the period's physics, at (k + 1) T;
+//! the final tick (always delivered, with `event` set) is taken at the stop
+//! without further physics. Then [`Observer::on_finish`] with the summary.
 //!
 //! Observers may read ground truth (true poses, V(t)): they are the recorder,
 //! the CSV export and tests, never a controller.
