@@ -17,9 +17,15 @@ mod urdf;
 
 pub use exit::{BadInput, Outcome};
 
-/// Robust 2.5D visual servoing test bench.
+/// The top-level parser; `about` is written out because the crate description
+/// speaks to developers, not to users of the command.
 #[derive(Debug, Parser)]
-#[command(name = "servo", version, about, long_about = None)]
+#[command(
+    name = "servo",
+    version,
+    about = "Eye-in-hand robust 2.5D visual servoing test bench: run scenarios, check robots and homographies",
+    long_about = None
+)]
 struct Cli {
     /// Log filter (tracing `EnvFilter` syntax), e.g. `info` or `servo_sim=debug`.
     /// Falls back to the `RUST_LOG` environment variable, then `warn`.
