@@ -1,0 +1,314 @@
+//! Column buffers: per-tick values are appended to plain vectors and sent with
+//! `send_columns` in one chunk per entity and flush, instead of one `log` call
+//! (and one Arrow serialization) per entity and tick.
+
+use rerun::SerializedComponentColumn;
+use rerun::{EntityPath, RecordingStream, RecordingStreamResult, TimeColumn};
+
+use crate::paths::{TIMELINE_SIM_TIME, TIMELINE_TICK};
+
+/// The two timelines of the rows buffered for one entity.
+#[derive(Debug, Default)]
+pub(crate) struct TimeIndex {
+    ticks: Vec<i64>,
+    sim_time_s: Vec<f64>,
+}
+
+impl TimeIndex {
+    fn push(&mut self, tick: i64, sim_time_s: f64) {
+        self.ticks.push(tick);
+        self.sim_time_s.push(sim_time_s);
+    }
+
+    fn len(&self) -> usize {
+        self.ticks.len()
+    }
+
+    fn take_columns(&mut self) -> [TimeColumn; 2] {
+        [
+            TimeColumn::new_sequence(TIMELINE_TICK, std::mem::take(&mut self.ticks)),
+            TimeColumn::new_duration_secs(TIMELINE_SIM_TIME, std::mem::take(&mut self.sim_time_s)),
+        ]
+    }
+}
+
+/// A fixed-width batch of scalars per row (`Scalars`), e.g. the three components of e_v.
+#[derive(Debug)]
+pub(crate) struct ScalarColumn {
+    path: EntityPath,
+    width: usize,
+    index: TimeIndex,
+    values: Vec<f64>,
+}
+
+impl ScalarColumn {
+    pub(crate) fn new(path: impl Into<EntityPath>, width: usize) -> Self {
+        Self {
+            path: path.into(),
+            width,
+            index: TimeIndex::default(),
+            values: Vec::new(),
+        }
+    }
+
+    /// Appends one row.
+    ///
+    /// # Panics
+    /// If `row.len()` differs from the width given at construction (a recorder bug).
+    pub(crate) fn push(&mut self, tick: i64, sim_time_s: f64, row: &[f64]) {
+        assert_eq!(row.len(), self.width, "row width of {}", self.path);
+        self.index.push(tick, sim_time_s);
+        self.values.extend_from_slice(row);
+    }
+
+    pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
+        if self.index.len() == 0 {
+            return Ok(());
+        }
+        let rows = self.index.len();
+        let columns: Vec<SerializedComponentColumn> =
+            rerun::Scalars::new(std::mem::take(&mut self.values))
+                .columns(std::iter::repeat_n(self.width, rows))?
+                .collect();
+        stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
+    }
+}
+
+/// A rigid transform per row (`Transform3D`: translation and quaternion).
+#[derive(Debug)]
+pub(crate) struct TransformColumn {
+    path: EntityPath,
+    index: TimeIndex,
+    translations: Vec<[f32; 3]>,
+    /// xyzw, Rerun's order.
+    quaternions: Vec<[f32; 4]>,
+}
+
+impl TransformColumn {
+    pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
+        Self {
+            path: path.into(),
+            index: TimeIndex::default(),
+            translations: Vec::new(),
+            quaternions: Vec::new(),
+        }
+    }
+
+    pub(crate) fn push(&mut self, tick: i64, sim_time_s: f64, pose: &nalgebra::Isometry3<f64>) {
+        self.index.push(tick, sim_time_s);
+        let (translation, quaternion) = crate::convert::pose_parts(pose);
+        self.translations.push(translation);
+        self.quaternions.push(quaternion);
+    }
+
+    pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
+        if self.index.len() == 0 {
+            return Ok(());
+        }
+        let quaternions = std::mem::take(&mut self.quaternions)
+            .into_iter()
+            .map(rerun::Quaternion::from_xyzw);
+        let columns: Vec<SerializedComponentColumn> = rerun::Transform3D::new()
+            .with_many_translation(std::mem::take(&mut self.translations))
+            .with_many_quaternion(quaternions)
+            .columns_of_unit_batches()?
+            .collect();
+        stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
+    }
+}
+
+/// A variable number of labelled 2D points per row (`Points2D` with class ids),
+/// e.g. the features visible in one frame.
+#[derive(Debug)]
+pub(crate) struct Points2DColumn {
+    path: EntityPath,
+    index: TimeIndex,
+    positions: Vec<[f32; 2]>,
+    class_ids: Vec<u16>,
+    lengths: Vec<usize>,
+}
+
+impl Points2DColumn {
+    pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
+        Self {
+            path: path.into(),
+            index: TimeIndex::default(),
+            positions: Vec::new(),
+            class_ids: Vec::new(),
+            lengths: Vec::new(),
+        }
+    }
+
+    /// Appends one row of `(feature id, pixel)` pairs.
+    pub(crate) fn push(
+        &mut self,
+        tick: i64,
+        sim_time_s: f64,
+        points: impl IntoIterator<Item = (u16, [f64; 2])>,
+    ) {
+        self.index.push(tick, sim_time_s);
+        let before = self.positions.len();
+        for (id, [u, v]) in points {
+            self.class_ids.push(id);
+            self.positions.push([u as f32, v as f32]);
+        }
+        self.lengths.push(self.positions.len() - before);
+    }
+
+    pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
+        if self.index.len() == 0 {
+            return Ok(());
+        }
+        let columns: Vec<SerializedComponentColumn> =
+            rerun::Points2D::new(std::mem::take(&mut self.positions))
+                .with_class_ids(std::mem::take(&mut self.class_ids))
+                .columns(std::mem::take(&mut self.lengths))?
+                .collect();
+        stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
+    }
+}
+
+/// A variable number of 2D segments per row (`LineStrips2D` of two points each,
+/// with class ids), e.g. current-to-desired feature displacements.
+#[derive(Debug)]
+pub(crate) struct Segments2DColumn {
+    path: EntityPath,
+    index: TimeIndex,
+    strips: Vec<[[f32; 2]; 2]>,
+    class_ids: Vec<u16>,
+    lengths: Vec<usize>,
+}
+
+impl Segments2DColumn {
+    pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
+        Self {
+            path: path.into(),
+            index: TimeIndex::default(),
+            strips: Vec::new(),
+            class_ids: Vec::new(),
+            lengths: Vec::new(),
+        }
+    }
+
+    pub(crate) fn push(
+        &mut self,
+        tick: i64,
+        sim_time_s: f64,
+        segments: impl IntoIterator<Item = (u16, [f64; 2], [f64; 2])>,
+    ) {
+        self.index.push(tick, sim_time_s);
+        let before = self.strips.len();
+        for (id, [u0, v0], [u1, v1]) in segments {
+            self.class_ids.push(id);
+            self.strips
+                .push([[u0 as f32, v0 as f32], [u1 as f32, v1 as f32]]);
+        }
+        self.lengths.push(self.strips.len() - before);
+    }
+
+    pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
+        if self.index.len() == 0 {
+            return Ok(());
+        }
+        let columns: Vec<SerializedComponentColumn> =
+            rerun::LineStrips2D::new(std::mem::take(&mut self.strips))
+                .with_class_ids(std::mem::take(&mut self.class_ids))
+                .columns(std::mem::take(&mut self.lengths))?
+                .collect();
+        stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::readback::RecordingContents;
+    use crate::test_support::{open_test_stream, temp_rrd};
+
+    /// What goes into a column comes back out of the file, row by row, on both
+    /// timelines: f64 scalars bit-exact, transforms at f32 precision.
+    #[test]
+    fn columns_round_trip_through_an_rrd_file() {
+        let path = temp_rrd("columns");
+        let stream = open_test_stream(&path);
+        let mut scalars = ScalarColumn::new("errors/e_v", 3);
+        let mut poses = TransformColumn::new("world/camera");
+        let mut points = Points2DColumn::new("world/camera/image/features/current");
+        let rows: Vec<(i64, f64, [f64; 3])> = (0..50)
+            .map(|i| {
+                (
+                    10 * i,
+                    i as f64 / 30.0,
+                    [0.1 * i as f64, -1e-9 * i as f64, std::f64::consts::PI],
+                )
+            })
+            .collect();
+        for (k, &(tick, time, row)) in rows.iter().enumerate() {
+            scalars.push(tick, time, &row);
+            let pose = nalgebra::Isometry3::new(
+                nalgebra::Vector3::new(row[0], 0.5, -0.25),
+                nalgebra::Vector3::new(0.0, 0.0, 0.01 * k as f64),
+            );
+            poses.push(tick, time, &pose);
+            // A varying number of visible features per row.
+            points.push(
+                tick,
+                time,
+                (0..(k % 5) as u16).map(|id| (id, [id as f64, 2.0 * id as f64])),
+            );
+            if k == 20 {
+                // Several flushes make several chunks; read-back must merge them.
+                scalars.flush(&stream).unwrap();
+                poses.flush(&stream).unwrap();
+                points.flush(&stream).unwrap();
+            }
+        }
+        scalars.flush(&stream).unwrap();
+        poses.flush(&stream).unwrap();
+        points.flush(&stream).unwrap();
+        drop(stream);
+
+        let contents = RecordingContents::read(&path).unwrap();
+        assert_eq!(contents.recording_count(), 1);
+        assert!(
+            contents.blueprint_chunk_count() > 0,
+            "the blueprint is stored"
+        );
+        let series = contents.scalars("errors/e_v", crate::paths::TIMELINE_TICK);
+        assert_eq!(series.len(), rows.len());
+        for (sample, (tick, _, row)) in series.iter().zip(&rows) {
+            assert_eq!(sample.time, *tick);
+            assert_eq!(sample.values, row.to_vec());
+        }
+        // Duration timeline in nanoseconds.
+        let by_time = contents.scalars("errors/e_v", crate::paths::TIMELINE_SIM_TIME);
+        for (sample, (_, time, _)) in by_time.iter().zip(&rows) {
+            assert_eq!(sample.time, (time * 1e9).round() as i64);
+        }
+        let translations = contents.component_samples::<rerun::components::Translation3D>(
+            "world/camera",
+            rerun::Transform3D::descriptor_translation().component,
+            crate::paths::TIMELINE_TICK,
+        );
+        assert_eq!(translations.len(), rows.len());
+        for (sample, (_, _, row)) in translations.iter().zip(&rows) {
+            assert_eq!(sample.values.len(), 1);
+            assert_eq!(sample.values[0].0.x(), row[0] as f32);
+        }
+        let positions = contents.component_samples::<rerun::components::Position2D>(
+            "world/camera/image/features/current",
+            rerun::Points2D::descriptor_positions().component,
+            crate::paths::TIMELINE_TICK,
+        );
+        // Rows with zero points are still rows (an empty batch), so every tick is there.
+        assert_eq!(positions.len(), rows.len());
+        for (k, sample) in positions.iter().enumerate() {
+            assert_eq!(sample.values.len(), k % 5);
+        }
+        let archetypes = contents.archetypes();
+        assert!(archetypes["/world/camera"].contains("Transform3D"));
+        assert!(archetypes["/errors/e_v"].contains("Scalars"));
+        assert!(archetypes["/world/camera/image/features/current"].contains("Points2D"));
+        std::fs::remove_file(path).unwrap();
+    }
+}

@@ -1,0 +1,187 @@
+//! Reading a recording back with Rerun's own decoder (`re_log_encoding`), for
+//! tests (ours and users') that assert on what a run recorded.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+use rerun::{Component, ComponentIdentifier, StoreKind, TimelineName};
+
+/// Why a recording could not be read back.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadBackError {
+    #[error("{path}: cannot open the recording: {source}")]
+    Open {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a valid .rrd stream: {message}")]
+    Decode { path: PathBuf, message: String },
+}
+
+/// The decoded data chunks of one `.rrd` file, recording store only (the
+/// blueprint store is counted, not kept).
+#[derive(Debug)]
+pub struct RecordingContents {
+    chunks: Vec<Chunk>,
+    blueprint_chunks: usize,
+    recording_ids: BTreeSet<String>,
+}
+
+/// One value of a time series: the time on the requested timeline and the batch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample<T> {
+    /// Time on the requested timeline (a sequence number, or nanoseconds for a
+    /// duration timeline).
+    pub time: i64,
+    pub values: Vec<T>,
+}
+
+impl RecordingContents {
+    /// Decodes a whole `.rrd` file.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, ReadBackError> {
+        let path = path.as_ref();
+        let file = std::fs::File::open(path).map_err(|source| ReadBackError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
+        let decode_error = |message: String| ReadBackError::Decode {
+            path: path.to_owned(),
+            message,
+        };
+        let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file))
+            .map_err(|err| decode_error(err.to_string()))?;
+        let mut contents = Self {
+            chunks: Vec::new(),
+            blueprint_chunks: 0,
+            recording_ids: BTreeSet::new(),
+        };
+        for msg in decoder {
+            let msg = msg.map_err(|err| decode_error(err.to_string()))?;
+            let LogMsg::ArrowMsg(store_id, arrow_msg) = &msg else {
+                continue;
+            };
+            match store_id.kind() {
+                StoreKind::Blueprint => contents.blueprint_chunks += 1,
+                StoreKind::Recording => {
+                    contents
+                        .recording_ids
+                        .insert(store_id.recording_id().to_string());
+                    contents.chunks.push(
+                        Chunk::from_arrow_msg(arrow_msg)
+                            .map_err(|err| decode_error(err.to_string()))?,
+                    );
+                }
+            }
+        }
+        Ok(contents)
+    }
+
+    /// Number of distinct recordings in the file (a servo run writes exactly one).
+    pub fn recording_count(&self) -> usize {
+        self.recording_ids.len()
+    }
+
+    /// Number of blueprint chunks (non-zero when the file carries a layout).
+    pub fn blueprint_chunk_count(&self) -> usize {
+        self.blueprint_chunks
+    }
+
+    /// Every entity path that holds data, e.g. `/world/camera`.
+    pub fn entity_paths(&self) -> BTreeSet<String> {
+        self.chunks
+            .iter()
+            .map(|chunk| chunk.entity_path().to_string())
+            .collect()
+    }
+
+    /// Entity path -> the archetypes (short names, e.g. `Transform3D`) logged there.
+    pub fn archetypes(&self) -> BTreeMap<String, BTreeSet<String>> {
+        let mut map: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+        for chunk in &self.chunks {
+            let entry = map.entry(chunk.entity_path().to_string()).or_default();
+            entry.extend(
+                chunk
+                    .component_descriptors()
+                    .filter_map(|descriptor| descriptor.archetype)
+                    .map(|name| name.short_name().to_owned()),
+            );
+        }
+        map
+    }
+
+    /// All values of one component at one entity, sorted by time on `timeline`
+    /// (static data comes first, at `i64::MIN`).
+    pub fn component_samples<C: Component>(
+        &self,
+        entity_path: &str,
+        component: ComponentIdentifier,
+        timeline: &str,
+    ) -> Vec<Sample<C>> {
+        let wanted = rerun::EntityPath::from(entity_path);
+        let mut samples: Vec<Sample<C>> = Vec::new();
+        // An empty timeline name matches nothing (TimelineName is non-empty).
+        let Ok(timeline) = TimelineName::try_new(timeline) else {
+            return samples;
+        };
+        for chunk in self
+            .chunks
+            .iter()
+            .filter(|chunk| *chunk.entity_path() == wanted)
+        {
+            let times = chunk.iter_component_indices(timeline, component);
+            let values = chunk.iter_component::<C>(component);
+            samples.extend(times.zip(values).map(|((time, _row), batch)| Sample {
+                time: time.as_i64(),
+                values: batch.to_vec(),
+            }));
+        }
+        samples.sort_by_key(|sample| sample.time);
+        samples
+    }
+
+    /// The `Scalars` series at one entity, sorted by time on `timeline`.
+    pub fn scalars(&self, entity_path: &str, timeline: &str) -> Vec<Sample<f64>> {
+        self.component_samples::<rerun::components::Scalar>(
+            entity_path,
+            rerun::Scalars::descriptor_scalars().component,
+            timeline,
+        )
+        .into_iter()
+        .map(|sample| Sample {
+            time: sample.time,
+            values: sample
+                .values
+                .into_iter()
+                .map(|scalar| scalar.0 .0)
+                .collect(),
+        })
+        .collect()
+    }
+
+    /// The `TextLog` entries at one entity, sorted by time on `timeline`.
+    pub fn text_log(&self, entity_path: &str, timeline: &str) -> Vec<(i64, String)> {
+        self.component_samples::<rerun::components::Text>(
+            entity_path,
+            rerun::TextLog::descriptor_text().component,
+            timeline,
+        )
+        .into_iter()
+        .flat_map(|sample| {
+            sample
+                .values
+                .into_iter()
+                .map(move |text| (sample.time, text.as_str().to_owned()))
+        })
+        .collect()
+    }
+
+    /// Does any chunk at `entity_path` (with or without the leading `/`) carry archetype `A`?
+    pub fn has_archetype<A: rerun::Archetype>(&self, entity_path: &str) -> bool {
+        let key = rerun::EntityPath::from(entity_path).to_string();
+        self.archetypes()
+            .get(&key)
+            .is_some_and(|names| names.contains(A::name().short_name()))
+    }
+}

@@ -1,0 +1,649 @@
+//! The robot's static geometry: an entity tree that mirrors the URDF link tree
+//! (`world/robot/<root>/<child>/...`), each link with its visuals.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rerun::{EntityPath, EntityPathPart, RecordingStream};
+use servo_robot::{Collision, Geometry, Material, MeshGeometry, Robot, Visual};
+
+use crate::{convert, paths, RecordError};
+
+/// Colour of a visual without a material (RViz's default grey).
+const DEFAULT_RGBA: [f64; 4] = [0.8, 0.8, 0.8, 1.0];
+
+/// Mesh file types Rerun's `Asset3D` decodes itself (with their own materials).
+const ASSET3D_EXTENSIONS: [&str; 4] = ["glb", "gltf", "obj", "stl"];
+
+/// Entity paths of every link (indexed like [`Robot::links`]).
+#[derive(Debug, Clone)]
+pub struct LinkTree {
+    pub paths: Vec<EntityPath>,
+}
+
+impl LinkTree {
+    /// Paths for the whole tree: each link below its parent link, under [`paths::ROBOT`].
+    pub fn new(robot: &Robot) -> Self {
+        let root = EntityPath::from(paths::ROBOT);
+        let mut paths = vec![root.clone(); robot.links.len()];
+        paths[robot.root] = root.join(&EntityPath::from(vec![EntityPathPart::new(
+            robot.links[robot.root].name.as_str(),
+        )]));
+        let mut stack = vec![robot.root];
+        while let Some(link) = stack.pop() {
+            for &j in &robot.links[link].child_joints {
+                let child = robot.joints[j].child;
+                paths[child] = paths[link].join(&EntityPath::from(vec![EntityPathPart::new(
+                    robot.links[child].name.as_str(),
+                )]));
+                stack.push(child);
+            }
+        }
+        Self { paths }
+    }
+}
+
+/// The movable joints of a model and where each gets its position from.
+#[derive(Debug, Clone)]
+pub(crate) struct JointMap {
+    /// `(joint index, source)` for every non-fixed joint of the model.
+    movable: Vec<(usize, JointSource)>,
+    chain_len: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum JointSource {
+    /// The joint is slot `k` of the chain's joint vector.
+    Chain(usize),
+    /// The joint mimics chain slot `k`: `multiplier * q_k + offset`.
+    Mimic {
+        slot: usize,
+        multiplier: f64,
+        offset: f64,
+    },
+    /// Not driven by the chain: held at its zero position, as the simulator holds it.
+    Held,
+}
+
+impl JointMap {
+    /// `chain_joints`: indices into [`Robot::joints`] of the simulated chain, in
+    /// the order of the joint vectors the sandbox reports.
+    pub(crate) fn new(robot: &Robot, chain_joints: &[usize]) -> Self {
+        let slot_of = |joint: usize| chain_joints.iter().position(|&j| j == joint);
+        let movable = robot
+            .joints
+            .iter()
+            .enumerate()
+            .filter(|(_, joint)| joint.joint_type != servo_robot::JointType::Fixed)
+            .map(|(index, joint)| {
+                let source = match (slot_of(index), &joint.mimic) {
+                    (Some(slot), _) => JointSource::Chain(slot),
+                    (None, Some(mimic)) => match slot_of(mimic.joint) {
+                        Some(slot) => JointSource::Mimic {
+                            slot,
+                            multiplier: mimic.multiplier,
+                            offset: mimic.offset,
+                        },
+                        None => JointSource::Held,
+                    },
+                    (None, None) => JointSource::Held,
+                };
+                (index, source)
+            })
+            .collect();
+        Self {
+            movable,
+            chain_len: chain_joints.len(),
+        }
+    }
+
+    /// Length of the joint vectors the sandbox reports.
+    pub(crate) fn chain_len(&self) -> usize {
+        self.chain_len
+    }
+
+    /// The pose of every movable joint's child link in its parent link for the
+    /// chain positions `q` (URDF: joint origin, then the joint's own motion).
+    pub(crate) fn child_poses<'a>(
+        &'a self,
+        robot: &'a Robot,
+        q: &'a [f64],
+    ) -> impl Iterator<Item = (usize, Isometry3<f64>)> + 'a {
+        self.movable.iter().map(move |&(index, source)| {
+            let joint = &robot.joints[index];
+            let position = match source {
+                JointSource::Chain(slot) => q[slot],
+                JointSource::Mimic {
+                    slot,
+                    multiplier,
+                    offset,
+                } => multiplier * q[slot] + offset,
+                JointSource::Held => 0.0,
+            };
+            (
+                joint.child,
+                joint.origin.isometry() * joint.motion(position),
+            )
+        })
+    }
+}
+
+/// Logs the link tree's static part: the visuals of every link and the
+/// transforms of the fixed joints (movable joints are logged per tick).
+/// Returns the warnings about geometry that could not be drawn as written.
+pub(crate) fn log_robot(
+    stream: &RecordingStream,
+    robot: &Robot,
+    base_link: usize,
+    tree: &LinkTree,
+) -> Result<Vec<String>, RecordError> {
+    let mut warnings = Vec::new();
+    // World = the chain's base link frame: place the root so that the base
+    // link sits at the world origin (joints between them held at zero).
+    let zero = vec![0.0; robot.joints.len()];
+    let base_in_root = robot.link_poses(&zero)[base_link];
+    stream.log_static(paths::ROBOT, &convert::transform(&base_in_root.inverse()))?;
+    for joint in &robot.joints {
+        if joint.joint_type == servo_robot::JointType::Fixed {
+            stream.log_static(
+                tree.paths[joint.child].clone(),
+                &convert::transform(&joint.origin.isometry()),
+            )?;
+        }
+    }
+    for (index, link) in robot.links.iter().enumerate() {
+        for (v, visual) in link.visuals.iter().enumerate() {
+            let path = tree.paths[index].join(&EntityPath::from(format!("visual_{v}").as_str()));
+            let drawn = log_visual(stream, &path, visual)?;
+            if let Drawn::No(reason) = drawn {
+                let warning = fallback_to_collisions(
+                    stream,
+                    &tree.paths[index],
+                    v,
+                    &link.collisions,
+                    &link.name,
+                    &reason,
+                )?;
+                warnings.push(warning);
+            }
+            if let Some(Material {
+                name,
+                texture: Some(texture),
+                ..
+            }) = &visual.material
+            {
+                warnings.push(format!(
+                    "link `{}` visual {v}: texture `{texture}` of material `{name}` is not drawn \
+                     (the robot model does not load textures); its colour is used",
+                    link.name
+                ));
+            }
+        }
+    }
+    for warning in &warnings {
+        tracing::warn!("recording: {warning}");
+    }
+    Ok(warnings)
+}
+
+enum Drawn {
+    Yes,
+    No(String),
+}
+
+fn log_visual(
+    stream: &RecordingStream,
+    path: &EntityPath,
+    visual: &Visual,
+) -> Result<Drawn, RecordError> {
+    let rgba = visual
+        .material
+        .as_ref()
+        .and_then(|m| m.color)
+        .unwrap_or(DEFAULT_RGBA);
+    log_geometry(
+        stream,
+        path,
+        &visual.origin.isometry(),
+        &visual.geometry,
+        rgba,
+    )
+}
+
+/// Logs one geometry at `path` (its pose in the link frame as a static transform).
+fn log_geometry(
+    stream: &RecordingStream,
+    path: &EntityPath,
+    origin: &Isometry3<f64>,
+    geometry: &Geometry,
+    rgba: [f64; 4],
+) -> Result<Drawn, RecordError> {
+    let color = convert::color(rgba);
+    let solid = rerun::components::FillMode::Solid;
+    match geometry {
+        Geometry::Box { size } => stream.log_static(
+            path.clone(),
+            &rerun::Boxes3D::from_sizes([[size.x as f32, size.y as f32, size.z as f32]])
+                .with_colors([color])
+                .with_fill_mode(solid),
+        )?,
+        Geometry::Cylinder { radius, length } => stream.log_static(
+            path.clone(),
+            &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                .with_colors([color])
+                .with_fill_mode(solid),
+        )?,
+        // Rerun's capsule runs from z = 0 to z = length; URDF's is centred.
+        Geometry::Capsule { radius, length } => stream.log_static(
+            path.clone(),
+            &rerun::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                .with_translations([[0.0, 0.0, -(*length as f32) / 2.0]])
+                .with_colors([color]),
+        )?,
+        Geometry::Sphere { radius } => stream.log_static(
+            path.clone(),
+            &rerun::Ellipsoids3D::from_radii([*radius as f32])
+                .with_colors([color])
+                .with_fill_mode(solid),
+        )?,
+        Geometry::Mesh(mesh) => {
+            if let Some(vertices) = mesh.scaled_vertices() {
+                let triangles = mesh.mesh.as_ref().map_or(&[][..], |m| &m.indices[..]);
+                stream.log_static(
+                    path.clone(),
+                    &mesh3d(&vertices, triangles, mesh.scale, color),
+                )?;
+            } else if let Some(file) = asset_file(mesh) {
+                let asset = rerun::Asset3D::from_file_path(file).map_err(|source| {
+                    RecordError::MeshFile {
+                        path: file.to_owned(),
+                        source,
+                    }
+                })?;
+                stream.log_static(path.clone(), &asset.with_albedo_factor(color.0))?;
+                stream.log_static(
+                    path.clone(),
+                    &convert::transform(origin).with_scale([
+                        mesh.scale.x as f32,
+                        mesh.scale.y as f32,
+                        mesh.scale.z as f32,
+                    ]),
+                )?;
+                return Ok(Drawn::Yes);
+            } else {
+                return Ok(Drawn::No(match &mesh.path {
+                    Some(file) => format!(
+                        "mesh `{}` ({}) was not loaded and Rerun cannot draw that format",
+                        mesh.filename,
+                        file.display()
+                    ),
+                    None => format!("mesh `{}` was not found", mesh.filename),
+                }));
+            }
+        }
+    }
+    stream.log_static(path.clone(), &convert::transform(origin))?;
+    Ok(Drawn::Yes)
+}
+
+/// The resolved file of an unloaded mesh when `Asset3D` can read it.
+fn asset_file(mesh: &MeshGeometry) -> Option<&Path> {
+    let file = mesh.path.as_deref()?;
+    let extension = file.extension()?.to_str()?.to_ascii_lowercase();
+    (ASSET3D_EXTENSIONS.contains(&extension.as_str()) && file.is_file()).then_some(file)
+}
+
+/// Draws a link's collision shapes in place of a visual that could not be drawn.
+fn fallback_to_collisions(
+    stream: &RecordingStream,
+    link_path: &EntityPath,
+    visual_index: usize,
+    collisions: &[Collision],
+    link_name: &str,
+    reason: &str,
+) -> Result<String, RecordError> {
+    let mut drawn = 0;
+    for (c, collision) in collisions.iter().enumerate() {
+        let path = link_path.join(&EntityPath::from(
+            format!("visual_{visual_index}_collision_{c}").as_str(),
+        ));
+        if let Drawn::Yes = log_geometry(
+            stream,
+            &path,
+            &collision.origin.isometry(),
+            &collision.geometry,
+            DEFAULT_RGBA,
+        )? {
+            drawn += 1;
+        }
+    }
+    Ok(if drawn > 0 {
+        format!(
+            "link `{link_name}` visual {visual_index}: {reason}; drawing the link's {drawn} collision shape(s) instead"
+        )
+    } else {
+        format!("link `{link_name}` visual {visual_index}: {reason}, and no collision shape can stand in; the link is not drawn")
+    })
+}
+
+/// A `Mesh3D` with smooth vertex normals and one albedo colour. A mirroring
+/// scale (negative determinant) flips the triangles' winding, so it is restored.
+fn mesh3d(
+    vertices: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+    scale: Vector3<f64>,
+    color: rerun::Color,
+) -> rerun::Mesh3D {
+    let mirrored = scale.x * scale.y * scale.z < 0.0;
+    let triangles: Vec<[u32; 3]> = triangles
+        .iter()
+        .map(|&[a, b, c]| if mirrored { [a, c, b] } else { [a, b, c] })
+        .collect();
+    let normals = vertex_normals(vertices, &triangles);
+    rerun::Mesh3D::new(
+        vertices
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32]),
+    )
+    .with_triangle_indices(triangles)
+    .with_vertex_normals(normals)
+    .with_albedo_factor(color.0)
+}
+
+/// Area-weighted vertex normals (the cross product's length is twice the area).
+fn vertex_normals(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut sums = vec![Vector3::<f64>::zeros(); vertices.len()];
+    for &[a, b, c] in triangles {
+        let (pa, pb, pc) = (
+            vertices[a as usize],
+            vertices[b as usize],
+            vertices[c as usize],
+        );
+        let n = (pb - pa).cross(&(pc - pa));
+        for i in [a, b, c] {
+            sums[i as usize] += n;
+        }
+    }
+    sums.into_iter()
+        .map(|n| {
+            let n = n.try_normalize(0.0).unwrap_or_else(Vector3::z);
+            [n.x as f32, n.y as f32, n.z as f32]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::columns::TransformColumn;
+    use crate::readback::RecordingContents;
+    use crate::test_support::{open_test_stream, temp_rrd};
+    use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use servo_robot::{LoadOptions, MeshLoading};
+
+    fn manifest_path(relative: &str) -> std::path::PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
+    }
+
+    fn load(relative: &str, meshes: MeshLoading) -> Robot {
+        Robot::from_urdf_file(
+            manifest_path(relative),
+            &LoadOptions::default().with_meshes(meshes),
+        )
+        .expect("fixture loads")
+    }
+
+    fn short_archetype(geometry: &Geometry) -> &'static str {
+        match geometry {
+            Geometry::Box { .. } => "Boxes3D",
+            Geometry::Cylinder { .. } => "Cylinders3D",
+            Geometry::Capsule { .. } => "Capsules3D",
+            Geometry::Sphere { .. } => "Ellipsoids3D",
+            Geometry::Mesh(_) => "Mesh3D",
+        }
+    }
+
+    /// The last logged pose of one entity (translation and quaternion read back).
+    fn last_pose(contents: &RecordingContents, path: &EntityPath) -> Option<Isometry3<f64>> {
+        let path = path.to_string();
+        let t = contents
+            .component_samples::<rerun::components::Translation3D>(
+                &path,
+                rerun::Transform3D::descriptor_translation().component,
+                crate::paths::TIMELINE_TICK,
+            )
+            .pop()?;
+        let q = contents
+            .component_samples::<rerun::components::RotationQuat>(
+                &path,
+                rerun::Transform3D::descriptor_quaternion().component,
+                crate::paths::TIMELINE_TICK,
+            )
+            .pop()?;
+        let t = t.values[0].0;
+        let [x, y, z, w] = q.values[0].0 .0;
+        Some(Isometry3::from_parts(
+            Translation3::new(t.x() as f64, t.y() as f64, t.z() as f64),
+            UnitQuaternion::from_quaternion(Quaternion::new(
+                w as f64, x as f64, y as f64, z as f64,
+            )),
+        ))
+    }
+
+    /// The shipped arm: every visual is drawn with the archetype of its URDF
+    /// geometry, and composing the read-back transforms down the entity tree
+    /// reproduces the model's forward kinematics of every link at random
+    /// configurations (so the tree mirrors the URDF and each transform is the
+    /// child's pose in its parent).
+    #[test]
+    fn shipped_arm_tree_and_transforms_read_back_as_forward_kinematics() {
+        let robot = load("../../urdf/servo_arm.urdf", MeshLoading::Required);
+        let chain = robot.chain(None, None).unwrap();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tree = LinkTree::new(&robot);
+        let map = JointMap::new(&robot, &chain.joints);
+        let path = temp_rrd("shipped-arm");
+        let stream = open_test_stream(&path);
+        let warnings = log_robot(&stream, &robot, base, &tree).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+
+        let mut columns: Vec<TransformColumn> = robot
+            .joints
+            .iter()
+            .filter(|j| j.joint_type != servo_robot::JointType::Fixed)
+            .map(|j| TransformColumn::new(tree.paths[j.child].clone()))
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut q = vec![0.0; chain.joints.len()];
+        for tick in 0..3 {
+            q.iter_mut()
+                .for_each(|qi| *qi = rng.random_range(-3.0..3.0));
+            for (column, (_, pose)) in columns.iter_mut().zip(map.child_poses(&robot, &q)) {
+                column.push(tick, tick as f64 * 0.1, &pose);
+            }
+        }
+        for column in &mut columns {
+            column.flush(&stream).unwrap();
+        }
+        drop(stream);
+
+        let contents = RecordingContents::read(&path).unwrap();
+        let archetypes = contents.archetypes();
+        for (index, link) in robot.links.iter().enumerate() {
+            for (v, visual) in link.visuals.iter().enumerate() {
+                let entity = tree.paths[index]
+                    .join(&EntityPath::from(format!("visual_{v}").as_str()))
+                    .to_string();
+                let found = &archetypes[&entity];
+                assert!(
+                    found.contains(short_archetype(&visual.geometry)),
+                    "{entity}: {found:?}"
+                );
+                assert!(found.contains("Transform3D"), "{entity}: {found:?}");
+            }
+        }
+        // Static transforms (fixed joints, root placement) have no tick; temporal
+        // ones have the last tick. Compose from the world down.
+        let static_pose = |path: &EntityPath| {
+            let samples = contents.component_samples::<rerun::components::Translation3D>(
+                &path.to_string(),
+                rerun::Transform3D::descriptor_translation().component,
+                crate::paths::TIMELINE_TICK,
+            );
+            samples.first().map(|s| s.time)
+        };
+        let mut full = vec![0.0; robot.joints.len()];
+        for (slot, &joint) in chain.joints.iter().enumerate() {
+            full[joint] = q[slot];
+        }
+        let expected = robot.link_poses(&full);
+        let base_in_root = robot.link_poses(&vec![0.0; robot.joints.len()])[base];
+        let placement = last_pose(&contents, &EntityPath::from(crate::paths::ROBOT)).unwrap();
+        assert!(static_pose(&EntityPath::from(crate::paths::ROBOT)).is_some());
+        for (index, link) in robot.links.iter().enumerate() {
+            let mut pose = placement;
+            let mut chain_of_links = vec![index];
+            let mut l = index;
+            while let Some(j) = robot.links[l].parent_joint {
+                l = robot.joints[j].parent;
+                chain_of_links.push(l);
+            }
+            for &l in chain_of_links.iter().rev().skip(1) {
+                pose *= last_pose(&contents, &tree.paths[l])
+                    .unwrap_or_else(|| panic!("no transform for link {}", robot.links[l].name));
+            }
+            let want = base_in_root.inverse() * expected[index];
+            // f32 storage: ~6e-8 relative per value, composed over <= 8 frames of
+            // <= 1 m: well under 1e-5 m and 1e-5 rad.
+            let dt = (pose.translation.vector - want.translation.vector).norm();
+            let dr = pose.rotation.angle_to(&want.rotation);
+            assert!(
+                dt < 1e-5 && dr < 1e-5,
+                "link {}: {dt} m, {dr} rad",
+                link.name
+            );
+        }
+        std::fs::remove_file(path).unwrap();
+    }
+
+    /// COLLADA, STL and OBJ visuals are all drawn as `Mesh3D` from the model's
+    /// loaded triangles (the DAE is converted, not dropped), with every vertex
+    /// and triangle, and the material's colour as albedo.
+    #[test]
+    fn mesh_visuals_of_every_format_become_mesh3d_with_their_material() {
+        let robot = load(
+            "../robot/tests/fixtures/servo_picker_description/urdf/servo_picker.urdf",
+            MeshLoading::Required,
+        );
+        let tree = LinkTree::new(&robot);
+        let path = temp_rrd("picker");
+        let stream = open_test_stream(&path);
+        let base = robot.link_index("base_link").unwrap();
+        let warnings = log_robot(&stream, &robot, base, &tree).unwrap();
+        drop(stream);
+        assert!(
+            warnings.iter().all(|w| w.contains("texture")),
+            "only texture notes are expected: {warnings:?}"
+        );
+        let contents = RecordingContents::read(&path).unwrap();
+        let mut formats = std::collections::BTreeSet::new();
+        for (index, link) in robot.links.iter().enumerate() {
+            for (v, visual) in link.visuals.iter().enumerate() {
+                let Geometry::Mesh(mesh) = &visual.geometry else {
+                    continue;
+                };
+                let loaded = mesh.mesh.as_ref().expect("Required loads every mesh");
+                formats.insert(
+                    std::path::Path::new(&mesh.filename)
+                        .extension()
+                        .unwrap()
+                        .to_string_lossy()
+                        .to_ascii_lowercase(),
+                );
+                let entity = tree.paths[index]
+                    .join(&EntityPath::from(format!("visual_{v}").as_str()))
+                    .to_string();
+                let vertices = contents.component_samples::<rerun::components::Position3D>(
+                    &entity,
+                    rerun::Mesh3D::descriptor_vertex_positions().component,
+                    crate::paths::TIMELINE_TICK,
+                );
+                assert_eq!(vertices.len(), 1, "{entity}");
+                assert_eq!(vertices[0].values.len(), loaded.vertices.len(), "{entity}");
+                let triangles = contents.component_samples::<rerun::components::TriangleIndices>(
+                    &entity,
+                    rerun::Mesh3D::descriptor_triangle_indices().component,
+                    crate::paths::TIMELINE_TICK,
+                );
+                assert_eq!(triangles[0].values.len(), loaded.indices.len(), "{entity}");
+                if let Some(rgba) = visual.material.as_ref().and_then(|m| m.color) {
+                    let albedo = contents.component_samples::<rerun::components::AlbedoFactor>(
+                        &entity,
+                        rerun::Mesh3D::descriptor_albedo_factor().component,
+                        crate::paths::TIMELINE_TICK,
+                    );
+                    assert_eq!(albedo[0].values[0].0, convert::color(rgba).0, "{entity}");
+                }
+            }
+        }
+        assert!(
+            ["dae", "stl", "obj"].iter().all(|f| formats.contains(*f)),
+            "the fixture covers COLLADA, STL and OBJ: {formats:?}"
+        );
+        std::fs::remove_file(path).unwrap();
+    }
+
+    /// A visual mesh that cannot be found is drawn as the link's collision
+    /// shape, with a warning naming the link and the file.
+    #[test]
+    fn missing_visual_mesh_falls_back_to_the_collision_shape_with_a_warning() {
+        let urdf = r#"<robot name="r">
+            <link name="base"/>
+            <joint name="j" type="revolute">
+              <parent link="base"/><child link="arm"/>
+              <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+            </joint>
+            <link name="arm">
+              <visual><geometry><mesh filename="meshes/not_there.stl"/></geometry></visual>
+              <collision><origin xyz="0 0 0.1"/><geometry><box size="0.1 0.2 0.3"/></geometry></collision>
+            </link>
+          </robot>"#;
+        let robot = Robot::from_urdf_str(
+            urdf,
+            "inline.urdf",
+            &std::env::temp_dir(),
+            &LoadOptions::default().with_meshes(MeshLoading::BestEffort),
+        )
+        .unwrap();
+        let tree = LinkTree::new(&robot);
+        let path = temp_rrd("fallback");
+        let stream = open_test_stream(&path);
+        let warnings = log_robot(&stream, &robot, robot.root, &tree).unwrap();
+        drop(stream);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].contains("`arm`")
+                && warnings[0].contains("not_there.stl")
+                && warnings[0].contains("collision"),
+            "{}",
+            warnings[0]
+        );
+        let contents = RecordingContents::read(&path).unwrap();
+        let arm = robot.link_index("arm").unwrap();
+        let fallback = tree.paths[arm]
+            .join(&EntityPath::from("visual_0_collision_0"))
+            .to_string();
+        let archetypes = contents.archetypes();
+        assert!(archetypes[&fallback].contains("Boxes3D"), "{archetypes:?}");
+        let visual = tree.paths[arm]
+            .join(&EntityPath::from("visual_0"))
+            .to_string();
+        assert!(
+            !archetypes.contains_key(&visual),
+            "nothing is drawn at the missing visual"
+        );
+        std::fs::remove_file(path).unwrap();
+    }
+}
