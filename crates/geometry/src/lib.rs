@@ -8,6 +8,32 @@
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+#[cfg(any(test, feature = "sampling"))]
+pub mod sampling {
+    //! Random directions for property tests, benchmarks and synthetic scenes
+    //! (feature `sampling`).
+
+    use nalgebra::Vector3;
+    use rand::Rng;
+
+    /// A uniformly distributed unit vector: rejection sampling in the unit ball,
+    /// then normalised. Draws shorter than 0.1 are rejected too, so that the
+    /// normalisation never amplifies round-off.
+    pub fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
+        loop {
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let norm = v.norm();
+            if norm > 0.1 && norm <= 1.0 {
+                return v / norm;
+            }
+        }
+    }
+}
+
 /// The skew-symmetric matrix `[v]_x` of eq. (20), so that `[v]_x w = v x w`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
@@ -142,23 +168,10 @@ fn shepperd_quaternion(m: &Matrix3<f64>) -> (f64, Vector3<f64>) {
 
 #[cfg(test)]
 mod tests {
+    use super::sampling::random_unit;
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-        loop {
-            let v = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            let n = v.norm();
-            if n > 0.1 && n < 1.0 {
-                return v / n;
-            }
-        }
-    }
 
     /// Angles spread over (0, pi), with extra mass at the two ends where the
     /// printed formulas (25)-(26) break down.

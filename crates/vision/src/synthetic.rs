@@ -21,6 +21,7 @@
 use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
 use rand::Rng;
 use rand_distr::StandardNormal;
+pub use servo_geometry::sampling::random_unit;
 use servo_geometry::vector_angle;
 
 use crate::{Intrinsics, PlanarMotion};
@@ -178,21 +179,6 @@ pub fn add_noise(rng: &mut impl Rng, pixels: &[Vector2<f64>], sigma_px: f64) -> 
             p + Vector2::new(du, dv) * sigma_px
         })
         .collect()
-}
-
-/// A uniformly random unit vector.
-pub fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let norm = v.norm();
-        if norm > 0.1 && norm <= 1.0 {
-            return v / norm;
-        }
-    }
 }
 
 /// A random scene from `config` (see the module documentation), by rejection.

@@ -5,6 +5,7 @@
 use nalgebra::{Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+pub use servo_geometry::sampling::random_unit;
 use servo_kinematics::dh::{chain_from_dh, DhRow};
 use servo_kinematics::{Joint, JointKind, JointLimits, SerialChain};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
@@ -92,20 +93,6 @@ pub fn rotation_of(m: &Matrix4<f64>) -> Rotation3<f64> {
 
 pub fn translation_of(m: &Matrix4<f64>) -> Vector3<f64> {
     m.fixed_view::<3, 1>(0, 3).into_owned()
-}
-
-pub fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let n = v.norm();
-        if n > 0.1 && n < 1.0 {
-            return v / n;
-        }
-    }
 }
 
 pub fn random_q(rng: &mut ChaCha8Rng, n: usize, range: f64) -> Vec<f64> {
