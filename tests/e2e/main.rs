@@ -7,6 +7,7 @@ mod homography;
 mod run;
 mod scenarios;
 mod urdf;
+mod record;
 
 use std::process::{Command, Output};
 

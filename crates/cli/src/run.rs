@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use servo_record::{Destination, RecordOptions, Recorder};
 use servo_sim::observe::{CsvTrajectory, Observer, Snapshot};
 use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
 
@@ -25,6 +26,27 @@ pub struct RunArgs {
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Save a Rerun recording of the run to FILE (open it with `rerun FILE`; see docs/recording.md).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["spawn", "connect"])]
+    pub rrd: Option<PathBuf>,
+    /// Start a Rerun viewer (the `rerun` binary on PATH) and stream the run to it.
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// Stream the run to a running Rerun viewer: `host:port` or `rerun+http://host:port/proxy`.
+    #[arg(long, value_name = "ADDR")]
+    pub connect: Option<String>,
+}
+
+impl RunArgs {
+    /// Where `--rrd`, `--spawn` or `--connect` send the recording; `None` records nothing.
+    fn recording(&self) -> Option<Destination> {
+        match (&self.rrd, self.spawn, &self.connect) {
+            (Some(file), _, _) => Some(Destination::File(file.clone())),
+            (None, true, _) => Some(Destination::Spawn),
+            (None, false, Some(addr)) => Some(Destination::Connect(addr.clone())),
+            (None, false, None) => None,
+        }
+    }
 }
 
 /// Shows simulated time against the duration on a terminal.
@@ -133,17 +155,37 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     });
 
     let mut start = StartError::default();
+    // Opened before the run so that a bad destination fails fast.
+    let mut recorder = match args.recording() {
+        Some(destination) => Some(
+            Recorder::new(
+                &destination,
+                &simulation.scenario().name,
+                RecordOptions::default(),
+            )
+            .map_err(BadInput::new)?,
+        ),
+        None => None,
+    };
+
     let mut observers: Vec<&mut dyn Observer> = vec![&mut start];
+    if let Some(recorder) = recorder.as_mut() {
+        observers.push(recorder);
+    }
     if let Some(csv) = csv.as_mut() {
         observers.push(csv);
     }
     if let Some(progress) = progress.as_mut() {
         observers.push(progress);
     }
-    let summary = simulation
+    let mut summary = simulation
         .run_default(&mut observers, &stop)
         .map_err(BadInput::new)?;
     drop(observers);
+    if let Some(recorder) = recorder {
+        recorder.finish().context("the Rerun recording")?;
+        summary.recording = args.rrd.as_ref().map(|file| file.display().to_string());
+    }
     if let Some(progress) = progress {
         progress.bar.finish_and_clear();
     }
@@ -235,6 +277,9 @@ fn print_human(
             "  wrote {0}/summary.json and {0}/trajectory.csv",
             dir.display()
         );
+    }
+    if let Some(file) = &s.recording {
+        println!("  recorded to {file} (open it with `rerun {file}`)");
     }
     println!("  (--json prints this summary as JSON)");
 }
