@@ -102,17 +102,22 @@ fn assert_recording_matches_summary(path: &Path, summary: &serde_json::Value) {
     }
 
     // The summary's `final_error` is the instantaneous true error at the stop,
-    // and the final tick is always logged: the same f64 (JSON round-trips f64
-    // exactly), not merely close.
+    // and the final tick is always logged: the same f64. The recording holds it
+    // bit for bit; the JSON side may be 1 ulp off because serde_json (without
+    // its `float_roundtrip` feature) parses floats only to within 1 ulp, hence
+    // a bound of 2 ulp, far below any physical meaning.
     let final_error = &summary["final_error"];
-    assert_eq!(
-        last_scalar(&rec, paths::ERROR_TRANSLATION),
-        final_error["translation_m"].as_f64().unwrap()
-    );
-    assert_eq!(
-        last_scalar(&rec, paths::ERROR_ROTATION),
-        final_error["rotation_deg"].as_f64().unwrap()
-    );
+    for (entity, key) in [
+        (paths::ERROR_TRANSLATION, "translation_m"),
+        (paths::ERROR_ROTATION, "rotation_deg"),
+    ] {
+        let logged = last_scalar(&rec, entity);
+        let reported = final_error[key].as_f64().unwrap();
+        assert!(
+            (logged - reported).abs() <= 2.0 * f64::EPSILON * reported.abs(),
+            "{entity}: logged {logged:e}, summary {reported:e}"
+        );
+    }
     // The last logged tick is at the summary's simulated time.
     let last_time_ns = rec
         .scalars(paths::ERROR_TRANSLATION, paths::TIMELINE_SIM_TIME)
