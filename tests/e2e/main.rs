@@ -4,10 +4,10 @@
 
 mod cli;
 mod homography;
+mod record;
 mod run;
 mod scenarios;
 mod urdf;
-mod record;
 
 use std::process::{Command, Output};
 
