@@ -8,19 +8,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use crate::controller::{Controller, Validation};
 use crate::error_system::{l_v_inverse, l_vw, rotation_error, translation_error};
 use crate::measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
-use crate::ControlError;
-
-fn positive(name: &'static str, value: f64) -> Result<(), ControlError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(ControlError::InvalidParameter {
-            name,
-            value,
-            requirement: "must be finite and positive".into(),
-        })
-    }
-}
+use crate::{positive, ControlError};
 
 fn validate_common(k_v: f64, k_w: f64, z1_guess_m: f64) -> Result<Validation, ControlError> {
     positive("k_v", k_v)?;

@@ -125,3 +125,16 @@ pub enum ControlError {
         condition: f64,
     },
 }
+
+/// A gain or bound that must be finite and strictly positive.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), ControlError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::InvalidParameter {
+            name,
+            value,
+            requirement: "must be finite and positive".into(),
+        })
+    }
+}

@@ -6,7 +6,7 @@ use nalgebra::Vector2;
 use crate::controller::{Controller, Validation};
 use crate::error_system::{f_bound, l_v, rho_prime, rotation_error, translation_error};
 use crate::measurement::{EndEffectorTwist, Measurement, ReferenceFeature};
-use crate::ControlError;
+use crate::{positive, ControlError};
 
 /// The gains of (39), (40) and (42).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -158,18 +158,6 @@ pub fn translational_loop_gain(
     let f = f_bound(&m);
     let rho = rho_prime(&m, bounds.z_max_m, 1.0, bounds.t_max_m);
     (gains.k_v / f + gains.k_n1 * gains.k_w * gains.k_w * rho * rho) / (3.0 * f * sampled.z_min_m)
-}
-
-fn positive(name: &'static str, value: f64) -> Result<(), ControlError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(ControlError::InvalidParameter {
-            name,
-            value,
-            requirement: "must be finite and positive".into(),
-        })
-    }
 }
 
 /// Checks gains and bounds: positive gains, `theta_0_max < 90 deg`,
