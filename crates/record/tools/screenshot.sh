@@ -1,21 +1,28 @@
 #!/usr/bin/env bash
 # Regenerates docs/recording-default.png: records the default run, serves it
 # with the Rerun web viewer and screenshots that in headless Chromium.
-# Needs: the Python rerun-sdk==0.36.3 (`rerun` on PATH), Debian's `chromium`,
-# and the Python `websocket-client` package (Chrome DevTools Protocol).
-# Usage: crates/record/tools/screenshot.sh [OUT.png] [WAIT_SECONDS]
+# Needs: `rerun` from the Python rerun-sdk==0.36.3 on PATH (or $RERUN_BIN),
+# Debian's `chromium` (or $CHROMIUM), python3 with websocket-client
+# (`pip install rerun-sdk==0.36.3 websocket-client`), curl, and optionally
+# pngquant to shrink the PNG. Takes 2-4 minutes on 2 cores (software WebGL).
+# Env: SERVO_BIN (default `cargo run --release --quiet --`), PYTHON (python3),
+# MAX_WAIT (seconds to wait for the viewer to settle, 300).
+# Usage: crates/record/tools/screenshot.sh [OUT.png] [TIME_FRACTION]
+#   TIME_FRACTION: where to put the time cursor (0.03 = early in the approach; 1 = the end)
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 out="${1:-docs/recording-default.png}"
-wait_s="${2:-40}"
+fraction="${2:-0.03}"
 work="$(mktemp -d)"
-trap 'kill "$viewer_pid" 2>/dev/null || true; rm -rf "$work"' EXIT
+viewer_pid=""
+trap '[ -n "$viewer_pid" ] && kill "$viewer_pid" 2>/dev/null; rm -rf "$work"' EXIT
 
-cargo run --release --quiet -- run default --rrd "$work/default.rrd" > /dev/null
-rerun_bin="$(python3 -c 'import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), "rerun"))')"
-"$rerun_bin" --serve-web --web-viewer-port 9090 --port 9877 "$work/default.rrd" > "$work/viewer.log" 2>&1 &
+${SERVO_BIN:-cargo run --release --quiet --} run assets/scenarios/default.toml --rrd "$work/default.rrd" > /dev/null
+"${RERUN_BIN:-rerun}" --serve-web --web-viewer-port 9190 --port 9977 "$work/default.rrd" > "$work/viewer.log" 2>&1 &
 viewer_pid=$!
-sleep 3
-python3 crates/record/tools/cdp_screenshot.py \
-    "http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9877%2Fproxy&renderer=webgl" \
-    "$out" "$wait_s" 1600x1000
+for _ in $(seq 60); do curl -fs -o /dev/null http://127.0.0.1:9190/ && break; sleep 0.5; done
+"${PYTHON:-python3}" crates/record/tools/cdp_screenshot.py \
+    "http://127.0.0.1:9190/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9977%2Fproxy&renderer=webgl" \
+    "$out" 1600x1000 "$fraction"
+if command -v pngquant > /dev/null; then pngquant --force --skip-if-larger --output "$out" -- "$out" || true; fi
+ls -l "$out"
