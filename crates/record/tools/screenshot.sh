@@ -15,10 +15,14 @@ out="${1:-docs/recording-default.png}"
 fraction="${2:-0.03}"
 work="$(mktemp -d)"
 viewer_pid=""
-trap '[ -n "$viewer_pid" ] && kill "$viewer_pid" 2>/dev/null; rm -rf "$work"' EXIT
+# `rerun` is a Python wrapper around the viewer binary: own session, killed as a group.
+trap '[ -n "$viewer_pid" ] && kill -- "-$viewer_pid" 2>/dev/null; rm -rf "$work"' EXIT
+if curl -fs -o /dev/null http://127.0.0.1:9190/; then
+    echo "port 9190 is in use (an old viewer?); stop it first" >&2; exit 1
+fi
 
 ${SERVO_BIN:-cargo run --release --quiet --} run assets/scenarios/default.toml --rrd "$work/default.rrd" > /dev/null
-"${RERUN_BIN:-rerun}" --serve-web --web-viewer-port 9190 --port 9977 "$work/default.rrd" > "$work/viewer.log" 2>&1 &
+setsid "${RERUN_BIN:-rerun}" --serve-web --web-viewer-port 9190 --port 9977 "$work/default.rrd" > "$work/viewer.log" 2>&1 &
 viewer_pid=$!
 for _ in $(seq 60); do curl -fs -o /dev/null http://127.0.0.1:9190/ && break; sleep 0.5; done
 "${PYTHON:-python3}" crates/record/tools/cdp_screenshot.py \
