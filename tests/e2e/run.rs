@@ -256,3 +256,67 @@ fn a_users_own_controller_runs_through_the_library() {
         .run(&mut bad, &mut [], &servo_sim::StopFlag::new())
         .is_err());
 }
+
+/// A law that accepts its configuration but fails on the `n`-th frame.
+struct FailsOnFrame {
+    inner: own_controller::ProportionalPbvs,
+    frames_left: u32,
+    non_finite: bool,
+}
+
+impl servo_control::Controller for FailsOnFrame {
+    fn name(&self) -> &str {
+        "fails-on-frame"
+    }
+    fn validate(&self) -> Result<servo_control::Validation, servo_control::ControlError> {
+        self.inner.validate()
+    }
+    fn compute(
+        &mut self,
+        m: &servo_control::Measurement,
+    ) -> Result<servo_control::EndEffectorTwist, servo_control::ControlError> {
+        if self.frames_left > 0 {
+            self.frames_left -= 1;
+            return self.inner.compute(m);
+        }
+        if self.non_finite {
+            let mut twist = self.inner.compute(m)?;
+            twist.linear.x = f64::NAN;
+            Ok(twist)
+        } else {
+            Err(servo_control::ControlError::InvalidParameter {
+                name: "gain",
+                value: f64::INFINITY,
+                requirement: "finite (this law fails on purpose)".into(),
+            })
+        }
+    }
+}
+
+#[test]
+fn a_controller_failing_at_run_time_is_a_controller_fault_with_a_safe_stop() {
+    let simulation = servo_sim::Simulation::load("default", &[]).unwrap();
+    for non_finite in [false, true] {
+        let mut law = FailsOnFrame {
+            inner: own_controller::ProportionalPbvs { gain: 0.4 },
+            frames_left: 30,
+            non_finite,
+        };
+        let summary = simulation
+            .run(&mut law, &mut [], &servo_sim::StopFlag::new())
+            .unwrap();
+        let json: Value = serde_json::from_str(&summary.to_json()).unwrap();
+        assert_eq!(json["stop_reason"], "fault", "{json}");
+        assert_eq!(json["fault"]["kind"], "controller", "{json}");
+        // Frame 30 (every frame is delivered in `default`) of a 31.25 Hz camera.
+        let time = json["fault"]["time_s"].as_f64().unwrap();
+        assert!((time - 30.0 / 31.25).abs() < 1e-9, "{json}");
+        let detail = json["fault"]["detail"].as_str().unwrap();
+        let expected = if non_finite {
+            "non-finite"
+        } else {
+            "fails-on-frame"
+        };
+        assert!(detail.contains(expected), "{detail}");
+    }
+}

@@ -156,10 +156,11 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
 
     let mut start = StartError::default();
     // Opened before the run so that a bad destination fails fast.
-    let mut recorder = match args.recording() {
+    let destination = args.recording();
+    let mut recorder = match &destination {
         Some(destination) => Some(
             Recorder::new(
-                &destination,
+                destination,
                 &simulation.scenario().name,
                 RecordOptions::default(),
             )
@@ -184,7 +185,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     drop(observers);
     if let Some(recorder) = recorder {
         recorder.finish().context("the Rerun recording")?;
-        summary.recording = args.rrd.as_ref().map(|file| file.display().to_string());
+        summary.recording = destination.as_ref().map(Destination::describe);
     }
     if let Some(progress) = progress {
         progress.bar.finish_and_clear();

@@ -81,12 +81,7 @@ fn compute(args: &Args) -> anyhow::Result<Report> {
         None => vec![0.0; dof],
         Some(q) if q.len() == dof => q.clone(),
         Some(q) => {
-            let names: Vec<&str> = chain
-                .chain
-                .joints()
-                .iter()
-                .map(|j| j.name.as_str())
-                .collect();
+            let names = chain.chain.joint_names();
             return Err(BadInput::new(anyhow!(
                 "--q has {} values but the chain `{}` -> `{}` has {dof} joints ({}); give one value per joint",
                 q.len(),

@@ -230,6 +230,11 @@ impl SerialChain {
         &self.joints
     }
 
+    /// The joints' names, base first.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
     /// The fixed transform from the last joint's moving frame to the tip frame.
     pub fn tip(&self) -> &Isometry3<f64> {
         &self.tip

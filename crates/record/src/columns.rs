@@ -117,104 +117,95 @@ impl TransformColumn {
     }
 }
 
-/// A variable number of labelled 2D points per row (`Points2D` with class ids),
-/// e.g. the features visible in one frame.
+/// What a [`LabelledColumn`] holds per element, and the archetype it is sent as.
+pub(crate) trait LabelledElement: Sized {
+    fn columns(
+        elements: Vec<Self>,
+        class_ids: Vec<u16>,
+        lengths: Vec<usize>,
+    ) -> rerun::SerializationResult<Vec<SerializedComponentColumn>>;
+}
+
+/// A 2D point (`Points2D`).
+impl LabelledElement for [f32; 2] {
+    fn columns(
+        elements: Vec<Self>,
+        class_ids: Vec<u16>,
+        lengths: Vec<usize>,
+    ) -> rerun::SerializationResult<Vec<SerializedComponentColumn>> {
+        Ok(rerun::Points2D::new(elements)
+            .with_class_ids(class_ids)
+            .columns(lengths)?
+            .collect())
+    }
+}
+
+/// A 2D segment (`LineStrips2D` of two points each).
+impl LabelledElement for [[f32; 2]; 2] {
+    fn columns(
+        elements: Vec<Self>,
+        class_ids: Vec<u16>,
+        lengths: Vec<usize>,
+    ) -> rerun::SerializationResult<Vec<SerializedComponentColumn>> {
+        Ok(rerun::LineStrips2D::new(elements)
+            .with_class_ids(class_ids)
+            .columns(lengths)?
+            .collect())
+    }
+}
+
+/// A variable number of elements per row, each labelled by its feature id
+/// (class id), e.g. the features visible in one frame.
 #[derive(Debug)]
-pub(crate) struct Points2DColumn {
+pub(crate) struct LabelledColumn<E> {
     path: EntityPath,
     index: TimeIndex,
-    positions: Vec<[f32; 2]>,
+    elements: Vec<E>,
     class_ids: Vec<u16>,
     lengths: Vec<usize>,
 }
 
-impl Points2DColumn {
+/// The feature points of one frame.
+pub(crate) type Points2DColumn = LabelledColumn<[f32; 2]>;
+/// One segment per feature of one frame (current to desired position).
+pub(crate) type Segments2DColumn = LabelledColumn<[[f32; 2]; 2]>;
+
+impl<E: LabelledElement> LabelledColumn<E> {
     pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
         Self {
             path: path.into(),
             index: TimeIndex::default(),
-            positions: Vec::new(),
+            elements: Vec::new(),
             class_ids: Vec::new(),
             lengths: Vec::new(),
         }
     }
 
-    /// Appends one row of `(feature id, pixel)` pairs.
+    /// Appends one row of `(feature id, element)` pairs.
     pub(crate) fn push(
         &mut self,
         tick: i64,
         sim_time_s: f64,
-        points: impl IntoIterator<Item = (u16, [f64; 2])>,
+        elements: impl IntoIterator<Item = (u16, E)>,
     ) {
         self.index.push(tick, sim_time_s);
-        let before = self.positions.len();
-        for (id, [u, v]) in points {
+        let before = self.elements.len();
+        for (id, element) in elements {
             self.class_ids.push(id);
-            self.positions.push([u as f32, v as f32]);
+            self.elements.push(element);
         }
-        self.lengths.push(self.positions.len() - before);
+        self.lengths.push(self.elements.len() - before);
     }
 
     pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
         if self.index.len() == 0 {
             return Ok(());
         }
-        let columns: Vec<SerializedComponentColumn> =
-            rerun::Points2D::new(std::mem::take(&mut self.positions))
-                .with_class_ids(std::mem::take(&mut self.class_ids))
-                .columns(std::mem::take(&mut self.lengths))?
-                .collect();
-        stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
-    }
-}
-
-/// A variable number of 2D segments per row (`LineStrips2D` of two points each,
-/// with class ids), e.g. current-to-desired feature displacements.
-#[derive(Debug)]
-pub(crate) struct Segments2DColumn {
-    path: EntityPath,
-    index: TimeIndex,
-    strips: Vec<[[f32; 2]; 2]>,
-    class_ids: Vec<u16>,
-    lengths: Vec<usize>,
-}
-
-impl Segments2DColumn {
-    pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
-        Self {
-            path: path.into(),
-            index: TimeIndex::default(),
-            strips: Vec::new(),
-            class_ids: Vec::new(),
-            lengths: Vec::new(),
-        }
-    }
-
-    pub(crate) fn push(
-        &mut self,
-        tick: i64,
-        sim_time_s: f64,
-        segments: impl IntoIterator<Item = (u16, [f64; 2], [f64; 2])>,
-    ) {
-        self.index.push(tick, sim_time_s);
-        let before = self.strips.len();
-        for (id, [u0, v0], [u1, v1]) in segments {
-            self.class_ids.push(id);
-            self.strips
-                .push([[u0 as f32, v0 as f32], [u1 as f32, v1 as f32]]);
-        }
-        self.lengths.push(self.strips.len() - before);
-    }
-
-    pub(crate) fn flush(&mut self, stream: &RecordingStream) -> RecordingStreamResult<()> {
-        if self.index.len() == 0 {
-            return Ok(());
-        }
-        let columns: Vec<SerializedComponentColumn> =
-            rerun::LineStrips2D::new(std::mem::take(&mut self.strips))
-                .with_class_ids(std::mem::take(&mut self.class_ids))
-                .columns(std::mem::take(&mut self.lengths))?
-                .collect();
+        let columns = E::columns(
+            std::mem::take(&mut self.elements),
+            std::mem::take(&mut self.class_ids),
+            std::mem::take(&mut self.lengths),
+        )?;
         stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
     }
 }
@@ -254,7 +245,7 @@ mod tests {
             points.push(
                 tick,
                 time,
-                (0..(k % 5) as u16).map(|id| (id, [id as f64, 2.0 * id as f64])),
+                (0..(k % 5) as u16).map(|id| (id, [id as f32, 2.0 * id as f32])),
             );
             if k == 20 {
                 // Several flushes make several chunks; read-back must merge them.

@@ -62,6 +62,18 @@ impl Destination {
         }
     }
 
+    /// What the run summary's `recording` field says: the file, or the viewer's URL.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::File(path) => path.display().to_string(),
+            Self::Spawn => format!(
+                "rerun+http://127.0.0.1:{}/proxy (spawned viewer)",
+                rerun::SpawnOptions::default().port
+            ),
+            Self::Connect(addr) => Self::connect_url(addr).unwrap_or_else(|_| addr.clone()),
+        }
+    }
+
     /// Opens the stream with the blueprint sent first. Logging is forced on: the
     /// user asked for a recording, so the `RERUN` environment variable must not
     /// silently turn it off.

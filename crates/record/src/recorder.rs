@@ -23,6 +23,14 @@ const FLUSH_TICKS: usize = 1000;
 /// Rerun at its top-left corner (a pixel spans [i, i + 1]).
 const PIXEL_CENTRE: f64 = 0.5;
 
+/// A `vision` pixel in Rerun's image space.
+fn image_point(pixel: &nalgebra::Vector2<f64>) -> [f32; 2] {
+    [
+        (pixel.x + PIXEL_CENTRE) as f32,
+        (pixel.y + PIXEL_CENTRE) as f32,
+    ]
+}
+
 /// Frustum depth drawn in the 3D view, m.
 const IMAGE_PLANE_DISTANCE_M: f32 = 0.08;
 
@@ -386,25 +394,18 @@ impl Scene {
         self.features_current.push(
             tick,
             t,
-            s.features.iter().filter_map(|f| {
-                f.pixel
-                    .map(|p| (f.id as u16, [p.x + PIXEL_CENTRE, p.y + PIXEL_CENTRE]))
-            }),
+            s.features
+                .iter()
+                .filter_map(|f| Some((f.id as u16, image_point(&f.pixel?)))),
         );
         self.features_error.push(
             tick,
             t,
             s.features.iter().filter_map(|f| {
-                f.pixel.map(|p| {
-                    (
-                        f.id as u16,
-                        [p.x + PIXEL_CENTRE, p.y + PIXEL_CENTRE],
-                        [
-                            f.desired_pixel.x + PIXEL_CENTRE,
-                            f.desired_pixel.y + PIXEL_CENTRE,
-                        ],
-                    )
-                })
+                Some((
+                    f.id as u16,
+                    [image_point(&f.pixel?), image_point(&f.desired_pixel)],
+                ))
             }),
         );
         if let Some(e_v) = s.e_v {
@@ -565,14 +566,10 @@ fn log_pinhole(
 fn log_feature_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(), RecordError> {
     stream.log_static(
         paths::FEATURES_DESIRED,
-        &rerun::Points2D::new(
-            info.desired_pixels
-                .iter()
-                .map(|p| [(p.x + PIXEL_CENTRE) as f32, (p.y + PIXEL_CENTRE) as f32]),
-        )
-        .with_class_ids((0..info.desired_pixels.len()).map(|id| id as u16))
-        .with_radii([-7.0]) // negative: UI points, i.e. screen pixels, not image pixels
-        .with_draw_order(1.0),
+        &rerun::Points2D::new(info.desired_pixels.iter().map(image_point))
+            .with_class_ids((0..info.desired_pixels.len()).map(|id| id as u16))
+            .with_radii([-7.0]) // negative: UI points, i.e. screen pixels, not image pixels
+            .with_draw_order(1.0),
     )?;
     stream.log_static(
         paths::FEATURES_CURRENT,

@@ -261,12 +261,7 @@ fn several_leaves_without_a_tip_is_an_error_listing_them() {
 fn chain_to_tool0_folds_fixed_joints_and_warns_about_the_mimic_branch() {
     let robot = load(&LoadOptions::default().with_meshes(MeshLoading::Skip));
     let chain = robot.chain(None, Some("tool0")).unwrap();
-    let names: Vec<&str> = chain
-        .chain
-        .joints()
-        .iter()
-        .map(|j| j.name.as_str())
-        .collect();
+    let names = chain.chain.joint_names();
     assert_eq!(
         names,
         ["turret_joint", "lift_joint", "extend_joint", "wrist_joint"]

@@ -825,7 +825,7 @@ impl<'s> Run<'s> {
                                 Ok(new_twist) if new_twist.is_finite() => twist = new_twist,
                                 Ok(_) => {
                                     fault = Some(fault_at(
-                                        FaultKind::HomographyNoSolution,
+                                        FaultKind::Controller,
                                         "the controller returned a non-finite twist".into(),
                                     ))
                                 }
@@ -837,8 +837,8 @@ impl<'s> Run<'s> {
                                 }
                                 Err(e) => {
                                     fault = Some(fault_at(
-                                        FaultKind::HomographyNoSolution,
-                                        format!("controller: {e}"),
+                                        FaultKind::Controller,
+                                        format!("controller `{}`: {e}", controller.name()),
                                     ))
                                 }
                             }

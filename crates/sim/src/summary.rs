@@ -36,6 +36,9 @@ pub enum FaultKind {
     FollowingError,
     /// A joint at its position limit with the command pushing it further.
     JointLimit,
+    /// The controller returned an error or a non-finite twist (a user's own law
+    /// can; the shipped laws validate their input up front).
+    Controller,
 }
 
 impl FaultKind {
@@ -48,6 +51,7 @@ impl FaultKind {
             FaultKind::Singularity => "singularity",
             FaultKind::FollowingError => "following_error",
             FaultKind::JointLimit => "joint_limit",
+            FaultKind::Controller => "controller",
         }
     }
 }
@@ -111,7 +115,8 @@ pub struct RunSummary {
     pub max_joint_speed_ratio: SpeedRatio,
     pub min_limit_margin_rad: f64,
     pub assumptions_held: AssumptionsHeld,
-    /// The recording file, when one was written (filled by the caller that records).
+    /// Where the run was recorded: the `.rrd` file, or the URL of the viewer it was
+    /// streamed to (filled by the caller that records).
     pub recording: Option<String>,
 }
 

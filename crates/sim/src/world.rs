@@ -12,7 +12,8 @@
 //!   damping (viscous, integrated implicitly by Rapier) and friction (dry);
 //!   they replace Rapier's default 0.1 stabilisation damping.
 //! - Self-contacts off (URDF collision shapes overlap at the joints), sleeping off.
-//! - Primitive shapes as they are; meshes as convex hulls.
+//! - Primitive shapes as they are; meshes as convex hulls; the shapes of one
+//!   body joined in one compound collider.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
@@ -182,16 +183,22 @@ impl ArmWorld {
             };
             let pose = base_inverse * link_poses[root_link];
             let handle = physics.insert_body(builder.pose(convert::pose(&pose)));
+            let mut shapes = Vec::new();
             for (link, offset) in members {
                 for collision in &robot.links[*link].collisions {
                     let frame = offset * collision.origin.isometry();
                     let (shape, local) = shape(&collision.geometry, &robot.links[*link].name)?;
-                    let collider = ColliderBuilder::new(shape)
-                        .position(convert::pose(&(frame * local)))
-                        .density(0.0)
-                        .collision_groups(ARM_GROUPS);
-                    physics.insert_collider(collider, Some(handle));
+                    shapes.push((convert::pose(&(frame * local)), shape));
                 }
+            }
+            // One compound collider per body: its bounding box is its local box
+            // moved, where a cylinder's costs six support-map queries each step
+            // (15% of the arm's step with one collider per URDF shape).
+            if !shapes.is_empty() {
+                let collider = ColliderBuilder::new(SharedShape::compound(shapes))
+                    .density(0.0)
+                    .collision_groups(ARM_GROUPS);
+                physics.insert_collider(collider, Some(handle));
             }
             bodies.push(BodyLinks {
                 body: handle,
@@ -564,6 +571,48 @@ mod tests {
         // Rapier composes the same transforms in another order (and through glam): round-off only.
         assert!((fk.translation.vector - sim.translation.vector).norm() < 1e-12);
         assert!(fk.rotation.angle_to(&sim.rotation) < 1e-12);
+    }
+
+    #[test]
+    fn segments_are_blocked_by_link_shapes_except_the_tip_body_and_the_plate() {
+        let (robot, chain) = arm();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        let q = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
+        let world =
+            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let pose_of = |name: &str| {
+            let index = robot.link_index(name).unwrap();
+            world
+                .link_poses()
+                .into_iter()
+                .find(|(link, _)| *link == index)
+                .unwrap()
+                .1
+        };
+        // A segment of half-length `reach` along a link's y, across one of its
+        // collision shapes, `offset` m along the link's z from the shape's centre.
+        let across = |link: &str, centre: Vector3<f64>, reach: f64, offset: f64| {
+            let pose = pose_of(link);
+            let a = pose * nalgebra::Point3::from(centre + Vector3::new(0.0, -reach, offset));
+            let b = pose * nalgebra::Point3::from(centre + Vector3::new(0.0, reach, offset));
+            world.segment_blocked(&a.coords, &b.coords)
+        };
+        // The upper arm: a cylinder of radius 0.054 m along x, centred at x = -0.2125 m.
+        let upper_arm = Vector3::new(-0.2125, 0.0, 0.0);
+        assert!(across("upper_arm_link", upper_arm, 0.5, 0.0));
+        assert!(across("upper_arm_link", upper_arm, 0.5, 0.05));
+        assert!(!across("upper_arm_link", upper_arm, 0.5, 0.058));
+        // The camera's own body (wrist 3 carries the flange) never blocks its view:
+        // a segment inside its disc (radius 0.0375 m at z = 0.0698 m) is free.
+        let wrist_3 = Vector3::new(0.0, 0.0, 0.0698);
+        assert!(!across("wrist_3_link", wrist_3, 0.03, 0.0));
+        // Nor does the plate: features lie on it.
+        let centre = plate().pose.translation.vector;
+        assert!(!world.segment_blocked(
+            &(centre + Vector3::new(0.0, 0.0, 0.3)),
+            &(centre - Vector3::new(0.0, 0.0, 0.3))
+        ));
     }
 
     #[test]
