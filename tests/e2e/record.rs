@@ -66,6 +66,7 @@ fn assert_recording_matches_summary(path: &Path, summary: &serde_json::Value) {
     has(paths::FEATURES_CURRENT, "Points2D");
     has(paths::FEATURES_DESIRED, "Points2D");
     has(paths::FEATURES_ERROR, "LineStrips2D");
+    has(paths::IMAGE_BORDER, "LineStrips2D");
     has(paths::TAUGHT_CAMERA_IMAGE, "Pinhole");
     has(paths::ERROR_E_V, "Scalars");
     has(paths::ERROR_E_W, "Scalars");

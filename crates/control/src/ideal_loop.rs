@@ -2,8 +2,12 @@
 //! rigidly attached to it by the mount `(R_off, t_off)`, features projected
 //! analytically, vision run on every frame, an optional field-of-view check.
 //!
-//! It checks the theory in isolation from an arm (no dynamics, no IK) and is
-//! the kinematic mode of the sandbox. Two timings:
+//! It checks the theory in isolation from an arm (no dynamics, no IK) and feeds
+//! this crate's tests, benches and tables. The sandbox's kinematic mode
+//! (`servo-sim`) moves the same ideal flange (the shared piece is
+//! `servo_geometry::integrate_world_twist`) but inside the simulator's own
+//! loop, so that its camera imperfections, faults and observers are the ones
+//! of the dynamic mode. Two timings:
 //! - [`Timing::ZeroOrderHold`]: a camera of period `T`; the twist computed from a
 //!   frame is held for `T` and the flange pose advanced exactly on SE(3)
 //!   (`servo_geometry::integrate_world_twist` is the exact solution for a

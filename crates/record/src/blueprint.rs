@@ -1,5 +1,6 @@
 //! The layout a recording opens with: the 3D scene and the camera view on the
-//! left, the plots grouped on the right (errors, Lyapunov, joints, IK), events below.
+//! left, the plots grouped on the right (measured errors, true errors,
+//! Lyapunov, joints, IK), events below.
 
 use rerun::blueprint::{
     Blueprint, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextLogView, TimeSeriesView,
@@ -14,8 +15,26 @@ pub fn default_blueprint() -> Blueprint {
     let camera = Spatial2DView::new("Camera view").with_origin(paths::CAMERA_IMAGE);
     let left = Vertical::new([scene.into(), camera.into()]).with_row_shares([3.0, 2.0]);
 
-    let errors =
-        TimeSeriesView::new("Errors: e_v, e_w and the true pose error").with_origin(paths::ERRORS);
+    // Measured and true errors apart: they differ in units and in scale.
+    let measured = TimeSeriesView::new("Measured errors e_v, e_w (what the controller sees)")
+        .with_origin(paths::ERRORS)
+        .with_contents(
+            [
+                paths::ERROR_E_V,
+                paths::ERROR_E_V_NORM,
+                paths::ERROR_E_W,
+                paths::ERROR_E_W_NORM,
+            ]
+            .map(|path| format!("+ /{path}")),
+        );
+    let truth = Horizontal::new([
+        TimeSeriesView::new("True translation error (m)")
+            .with_origin(paths::ERROR_TRANSLATION)
+            .into(),
+        TimeSeriesView::new("True rotation error (deg)")
+            .with_origin(paths::ERROR_ROTATION)
+            .into(),
+    ]);
     let lyapunov = TimeSeriesView::new("Lyapunov V(t) and envelope").with_origin(paths::LYAPUNOV);
     let joints = Tabs::new([
         TimeSeriesView::new("Joint positions (rad)")
@@ -32,8 +51,14 @@ pub fn default_blueprint() -> Blueprint {
             .into(),
     ]);
     let events = TextLogView::new("Events").with_origin(paths::EVENTS);
-    let right = Vertical::new([errors.into(), lyapunov.into(), joints.into(), events.into()])
-        .with_row_shares([3.0, 2.0, 3.0, 1.0]);
+    let right = Vertical::new([
+        measured.into(),
+        truth.into(),
+        lyapunov.into(),
+        joints.into(),
+        events.into(),
+    ])
+    .with_row_shares([2.5, 1.5, 2.0, 2.5, 1.5]);
 
     Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
 }

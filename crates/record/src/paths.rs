@@ -20,6 +20,8 @@ pub const TARGET_FEATURES: &str = "world/target/features";
 pub const CAMERA: &str = "world/camera";
 /// The camera's image space: Pinhole (intrinsics, resolution, RDF) and the rendered image.
 pub const CAMERA_IMAGE: &str = "world/camera/image";
+/// The border of the image (static).
+pub const IMAGE_BORDER: &str = "world/camera/image/border";
 /// Current features in pixels (class id = feature id).
 pub const FEATURES_CURRENT: &str = "world/camera/image/features/current";
 /// Desired (taught) features in pixels.

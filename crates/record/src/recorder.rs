@@ -563,12 +563,30 @@ fn log_pinhole(
 
 /// Desired features (static: p* is fixed once taught) and the styles of the
 /// per-tick feature entities.
+/// Each feature is labelled once, at its current position: the desired dot
+/// and the error segment share its colour but not its label.
 fn log_feature_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(), RecordError> {
+    // The image border, so that a feature at the edge reads as one.
+    let [width, height] = info.resolution.map(|n| n as f32);
+    stream.log_static(
+        paths::IMAGE_BORDER,
+        &rerun::LineStrips2D::new([[
+            [0.0, 0.0],
+            [width, 0.0],
+            [width, height],
+            [0.0, height],
+            [0.0, 0.0],
+        ]])
+        .with_colors([rerun::Color::from_rgb(128, 128, 128)])
+        .with_radii([-1.0])
+        .with_draw_order(0.5),
+    )?;
     stream.log_static(
         paths::FEATURES_DESIRED,
         &rerun::Points2D::new(info.desired_pixels.iter().map(image_point))
             .with_class_ids((0..info.desired_pixels.len()).map(|id| id as u16))
             .with_radii([-7.0]) // negative: UI points, i.e. screen pixels, not image pixels
+            .with_show_labels(false)
             .with_draw_order(1.0),
     )?;
     stream.log_static(
@@ -582,6 +600,7 @@ fn log_feature_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<()
         paths::FEATURES_ERROR,
         &rerun::LineStrips2D::update_fields()
             .with_radii([-1.0])
+            .with_show_labels(false)
             .with_draw_order(2.0),
     )?;
     Ok(())

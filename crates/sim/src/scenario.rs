@@ -26,6 +26,8 @@ pub enum ScenarioError {
         "unknown scenario `{name}`: not a shipped scenario ({shipped}) and no file of that name"
     )]
     UnknownName { name: String, shipped: String },
+    #[error("unknown scenario `{name}`: no file of that name, and the shipped scenarios are not at {} (this binary was built from a checkout that has since moved); pass a scenario file's path, or run the binary built in the repository", dir.display())]
+    ShippedDirMissing { name: String, dir: PathBuf },
     #[error("{path}: {message}")]
     Parse { path: String, message: String },
     #[error("--set {assignment}: {message}")]
@@ -370,6 +372,12 @@ pub fn resolve(name_or_path: &str) -> Result<PathBuf, ScenarioError> {
     let shipped = shipped_dir().join(format!("{name_or_path}.toml"));
     if !name_or_path.contains(['/', '\\']) && shipped.is_file() {
         return Ok(shipped);
+    }
+    if !shipped_dir().is_dir() {
+        return Err(ScenarioError::ShippedDirMissing {
+            name: name_or_path.to_owned(),
+            dir: shipped_dir(),
+        });
     }
     Err(ScenarioError::UnknownName {
         name: name_or_path.to_owned(),
