@@ -105,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<Outcome> {
     let input: Input = serde_json::from_str(&text)
         .map_err(|e| BadInput::new(anyhow!("{name}: invalid input: {e}")))?;
     let (output, outcome) = compute(&input).map_err(|e| BadInput::new(e.context(name.clone())))?;
-    println!("{}", render(&output));
+    crate::output::print_line(render(&output))?;
     Ok(outcome)
 }
 

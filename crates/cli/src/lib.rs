@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 mod exit;
 mod homography;
+mod output;
 mod run;
 mod scenario;
 mod urdf;

@@ -9,6 +9,7 @@ use servo_record::{Destination, RecordOptions, Recorder};
 use servo_sim::observe::{CsvTrajectory, Observer, Snapshot};
 use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
 
+use crate::output::print_line;
 use crate::{BadInput, Outcome};
 
 /// Run a scenario headless and print its summary.
@@ -115,7 +116,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<Outcome> {
                     "schema": "servo.error/1",
                     "error": format!("{error:#}"),
                 });
-                println!("{object}");
+                // The error itself is the result; a failure to print it changes nothing.
+                let _ = print_line(object.to_string());
             }
         }
     }
@@ -197,11 +199,11 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
         std::fs::write(&path, summary.to_json() + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    if args.json {
-        println!("{}", summary.to_json());
+    print_line(if args.json {
+        summary.to_json()
     } else {
-        print_human(&summary, start.0, args.out.as_deref());
-    }
+        human_summary(&summary, start.0, args.out.as_deref())
+    })?;
     Ok(match summary.stop_reason {
         StopReason::Converged => Outcome::Success,
         StopReason::Interrupted => Outcome::Interrupted,
@@ -209,11 +211,13 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     })
 }
 
-fn print_human(
+/// The summary for a reader: the verdict first, then what it rests on.
+fn human_summary(
     s: &RunSummary,
     start: Option<servo_sim::summary::PoseError>,
     out: Option<&std::path::Path>,
-) {
+) -> String {
+    let mut lines = Vec::new();
     let verdict = match s.stop_reason {
         StopReason::Converged => format!(
             "converged in {:.2} s",
@@ -231,58 +235,63 @@ fn print_human(
         }
         StopReason::Interrupted => format!("interrupted at t = {:.2} s", s.sim_time_s),
     };
-    println!(
+    lines.push(format!(
         "scenario `{}`, controller {}, seed {}: {verdict}",
         s.scenario, s.controller, s.seed
-    );
+    ));
     if let Some(e) = start {
-        println!(
+        lines.push(format!(
             "  the camera started about {:.1} mm and {:.2} deg away from the pose where its target image was taught",
             e.translation_m * 1e3,
             e.rotation_deg
-        );
+        ));
     }
-    println!(
+    lines.push(format!(
         "  final camera pose error vs the taught pose: {:.4} mm, {:.4} deg (mean over the last {:.0} s: {:.4} mm, {:.4} deg)",
         s.final_error.translation_m * 1e3,
         s.final_error.rotation_deg,
         s.final_error_window.window_s,
         s.final_error_window.translation_m * 1e3,
         s.final_error_window.rotation_deg
-    );
-    println!(
+    ));
+    lines.push(format!(
         "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
         s.sim_time_s, s.wall_time_s, s.real_time_factor
-    );
-    println!(
+    ));
+    lines.push(format!(
         "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
         s.max_joint_speed_ratio.commanded * 100.0,
         s.max_joint_speed_ratio.measured * 100.0,
         s.min_limit_margin_rad
-    );
+    ));
     let a = &s.assumptions_held;
-    println!(
+    lines.push(format!(
         "  robust-law assumptions (ground truth): mount angle within bound {}, z_max bounds depth {}, t_off within t_max {}",
         yes(a.theta_0_within_bound),
         yes(a.z_max_bounds_depth),
         yes(a.t_off_within_t_max)
-    );
+    ));
     if !s.overrides.is_empty() {
-        println!(
+        lines.push(format!(
             "  overrides: {}",
             serde_json::Value::Object(s.overrides.clone())
-        );
+        ));
     }
     if let Some(dir) = out {
-        println!(
+        lines.push(format!(
             "  wrote {0}/summary.json and {0}/trajectory.csv",
             dir.display()
-        );
+        ));
     }
-    if let Some(file) = &s.recording {
-        println!("  recorded to {file} (open it with `rerun {file}`)");
+    match &s.recording {
+        Some(url) if url.starts_with("rerun+") => lines.push(format!("  streamed to {url}")),
+        Some(file) => lines.push(format!(
+            "  recorded to {file} (open it with `rerun {file}`)"
+        )),
+        None => {}
     }
-    println!("  (--json prints this summary as JSON)");
+    lines.push("  (--json prints this summary as JSON)".to_owned());
+    lines.join("\n")
 }
 
 fn yes(held: bool) -> &'static str {

@@ -2,6 +2,7 @@
 
 use clap::{Args, Subcommand};
 
+use crate::output::print_line;
 use crate::{BadInput, Outcome};
 
 /// Validate or print a scenario (a shipped name or a path to a TOML file).
@@ -34,7 +35,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
     match args.action {
         ScenarioAction::Check(target) => {
             let loaded = load_checked(&target.scenario, &target.overrides)?;
-            println!(
+            print_line(format!(
                 "ok: scenario `{}` ({} s, controller {}, {} mode)",
                 loaded.scenario.name,
                 loaded.scenario.duration_s,
@@ -43,16 +44,14 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
                     servo_sim::scenario::Mode::Dynamic => "dynamic",
                     servo_sim::scenario::Mode::Kinematic => "kinematic",
                 }
-            );
+            ))?;
         }
         ScenarioAction::Print(target) => {
             let loaded = load_checked(&target.scenario, &target.overrides)?;
-            print!("{}", loaded.scenario.to_toml());
+            print_line(loaded.scenario.to_toml().trim_end())?;
         }
         ScenarioAction::List => {
-            for name in servo_sim::scenario::shipped_names() {
-                println!("{name}");
-            }
+            print_line(servo_sim::scenario::shipped_names().join("\n"))?;
         }
     }
     Ok(Outcome::Success)

@@ -61,11 +61,12 @@ struct Report {
 
 pub fn run(args: Args) -> anyhow::Result<Outcome> {
     let report = compute(&args)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&report))?);
+    let text = if args.json {
+        serde_json::to_string_pretty(&to_json(&report))?
     } else {
-        print!("{}", to_text(&report));
-    }
+        to_text(&report).trim_end().to_owned()
+    };
+    crate::output::print_line(text)?;
     Ok(Outcome::Success)
 }
 
