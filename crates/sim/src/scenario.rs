@@ -5,6 +5,12 @@
 //! and the allowed range. Relative paths inside a file (the robot file, package
 //! roots) are relative to the directory of the scenario file.
 //!
+//! A file may start from another scenario: `base = "default"` (a shipped name,
+//! or a path relative to the file) takes every key of that scenario, and the
+//! file's own keys replace them, table by table (`[desired]` and `[initial]`
+//! are replaced whole). So a variant states only what it changes. The base's
+//! relative paths stay relative to the base's directory.
+//!
 //! Units are in the key names (`_m`, `_deg`, `_rad`, `_s`, `_hz`, `_px`);
 //! degrees appear only here, at the user-facing edge.
 
@@ -34,7 +40,12 @@ pub enum ScenarioError {
     Override { assignment: String, message: String },
     #[error("{key}: {message}")]
     Invalid { key: String, message: String },
+    #[error("{path}: `base` chains through more than {MAX_BASE_DEPTH} scenarios (a cycle?); a scenario's base must not lead back to it")]
+    BaseTooDeep { path: PathBuf },
 }
+
+/// How many `base` links a scenario may chain through.
+const MAX_BASE_DEPTH: usize = 8;
 
 fn invalid(key: &str, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid {
@@ -389,28 +400,132 @@ pub fn resolve(name_or_path: &str) -> Result<PathBuf, ScenarioError> {
 /// value in TOML syntax) and validates the result.
 pub fn load(name_or_path: &str, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let path = resolve(name_or_path)?;
-    let text = std::fs::read_to_string(&path).map_err(|source| ScenarioError::Read {
-        path: path.clone(),
-        source,
-    })?;
-    let base_dir = path
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."));
-    from_toml_str(&text, &path.display().to_string(), base_dir, overrides)
+    let table = read_with_base(&path, 0)?;
+    from_table(
+        table,
+        &path.display().to_string(),
+        directory_of(&path),
+        overrides,
+    )
 }
 
-/// Parses scenario text (`origin` names it in errors), applies overrides and validates.
+fn directory_of(path: &Path) -> PathBuf {
+    path.parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn parse_table(text: &str, origin: &str) -> Result<toml::Table, ScenarioError> {
+    toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        path: origin.to_owned(),
+        message: e.to_string().trim_end().to_owned(),
+    })
+}
+
+/// The file's table with its `base` (if any) merged underneath.
+fn read_with_base(path: &Path, depth: usize) -> Result<toml::Table, ScenarioError> {
+    if depth > MAX_BASE_DEPTH {
+        return Err(ScenarioError::BaseTooDeep {
+            path: path.to_path_buf(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let origin = path.display().to_string();
+    let mut table = parse_table(&text, &origin)?;
+    let Some(base) = table.remove("base") else {
+        return Ok(table);
+    };
+    let base = base.as_str().ok_or_else(|| ScenarioError::Parse {
+        path: origin.clone(),
+        message: "`base` must be a string: a shipped scenario name or a path to a scenario file"
+            .to_owned(),
+    })?;
+    let dir = directory_of(path);
+    let base_path = if base.contains(['/', '\\']) {
+        dir.join(base)
+    } else {
+        resolve(base)?
+    };
+    let mut merged = read_with_base(&base_path, depth + 1)?;
+    let base_dir = directory_of(&base_path);
+    if base_dir != dir {
+        rebase_paths(&mut merged, &base_dir);
+    }
+    merge_into(&mut merged, table);
+    Ok(merged)
+}
+
+/// Makes the base's relative paths (robot file, package roots) absolute, so
+/// that they keep pointing where the base meant them to.
+fn rebase_paths(table: &mut toml::Table, base_dir: &Path) {
+    let Some(toml::Value::Table(robot)) = table.get_mut("robot") else {
+        return;
+    };
+    let rebase = |value: &mut toml::Value| {
+        if let toml::Value::String(path) = value {
+            if Path::new(path.as_str()).is_relative() {
+                *path = base_dir.join(path.as_str()).display().to_string();
+            }
+        }
+    };
+    if let Some(file) = robot.get_mut("file") {
+        rebase(file);
+    }
+    if let Some(toml::Value::Array(roots)) = robot.get_mut("package_paths") {
+        roots.iter_mut().for_each(rebase);
+    }
+}
+
+/// Tables a variant replaces whole: a placement is one thing (joint values or
+/// one camera pose), not a set of keys to mix with the base's.
+const WHOLE_TABLES: [&str; 2] = ["desired", "initial"];
+
+/// `over`'s keys replace `under`'s; tables present in both merge key by key,
+/// except the [`WHOLE_TABLES`] at the top level.
+fn merge_into(under: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        if WHOLE_TABLES.contains(&key.as_str()) {
+            under.insert(key, value);
+        } else {
+            merge_tables(under, key, value);
+        }
+    }
+}
+
+fn merge_tables(under: &mut toml::Table, key: String, value: toml::Value) {
+    match (under.get_mut(&key), value) {
+        (Some(toml::Value::Table(below)), toml::Value::Table(above)) => {
+            for (key, value) in above {
+                merge_tables(below, key, value);
+            }
+        }
+        (_, value) => {
+            under.insert(key, value);
+        }
+    }
+}
+
+/// Parses scenario text (`origin` names it in errors), applies overrides and
+/// validates. The text is a complete scenario: a `base` key is only followed
+/// by [`load`], which knows the file's directory.
 pub fn from_toml_str(
     text: &str,
     origin: &str,
     base_dir: PathBuf,
     overrides: &[String],
 ) -> Result<LoadedScenario, ScenarioError> {
-    let mut table: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-        path: origin.to_owned(),
-        message: e.to_string().trim_end().to_owned(),
-    })?;
+    from_table(parse_table(text, origin)?, origin, base_dir, overrides)
+}
+
+fn from_table(
+    mut table: toml::Table,
+    origin: &str,
+    base_dir: PathBuf,
+    overrides: &[String],
+) -> Result<LoadedScenario, ScenarioError> {
     // The file alone must be well-formed, so that an error after an override is that override's.
     let mut scenario: Scenario =
         table
@@ -890,6 +1005,94 @@ mod tests {
     fn load_text(text: &str, overrides: &[&str]) -> Result<LoadedScenario, ScenarioError> {
         let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
         from_toml_str(text, "test.toml", shipped_dir(), &overrides)
+    }
+
+    /// A scratch directory for scenario files, unique to this test.
+    fn scratch(test: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("servo25d-{test}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_variant_takes_its_base_and_replaces_only_what_it_sets() {
+        let dir = scratch("variant");
+        // Elsewhere than the base: its robot file must still be the base's.
+        let file = dir.join("mine.toml");
+        std::fs::write(
+            &file,
+            "base = \"default\"\nname = \"mine\"\n\n[camera]\nnoise_px = 0.1\n\n\
+             [initial]\njoints_rad = [0.0, -1.5, 1.5, -1.5, -1.5, 0.0]\n",
+        )
+        .unwrap();
+        let mine = load(file.to_str().unwrap(), &[]).unwrap();
+        let default = load("default", &[]).unwrap();
+        assert_eq!(mine.scenario.name, "mine");
+        assert_eq!(mine.scenario.camera.noise_px, 0.1);
+        // Untouched keys of a touched table, and untouched tables, are the base's.
+        assert_eq!(mine.scenario.camera.fx_px, default.scenario.camera.fx_px);
+        assert_eq!(mine.scenario.controller, default.scenario.controller);
+        assert_eq!(mine.scenario.description, default.scenario.description);
+        // `[initial]` is replaced whole: the base's camera placement is gone.
+        assert!(mine.scenario.initial.camera.is_none());
+        assert!(mine.scenario.initial.joints_rad.is_some());
+        // The base's relative robot file, resolved from the variant, is the same file.
+        let robot = |l: &LoadedScenario| {
+            l.resolve_path(&l.scenario.robot.file)
+                .canonicalize()
+                .unwrap()
+        };
+        assert_eq!(robot(&mine), robot(&default));
+
+        // A variant of the variant, by relative path, and `--set` on top of both.
+        std::fs::write(
+            dir.join("mine-fast.toml"),
+            "base = \"./mine.toml\"\nname = \"mine-fast\"\n[camera]\nrate_hz = 125.0\n",
+        )
+        .unwrap();
+        let fast = load(
+            dir.join("mine-fast.toml").to_str().unwrap(),
+            &["camera.noise_px=0.0".to_owned()],
+        )
+        .unwrap();
+        assert_eq!(fast.scenario.camera.rate_hz, 125.0);
+        assert_eq!(fast.scenario.camera.noise_px, 0.0);
+        assert!(fast.scenario.initial.joints_rad.is_some());
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn bad_bases_are_errors_naming_the_file() {
+        let dir = scratch("bad-base");
+        let write = |name: &str, text: &str| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            path.to_str().unwrap().to_owned()
+        };
+        let a = write("a.toml", "base = \"./b.toml\"\nname = \"a\"\n");
+        write("b.toml", "base = \"./a.toml\"\nname = \"b\"\n");
+        let err = load(&a, &[]).unwrap_err();
+        assert!(matches!(err, ScenarioError::BaseTooDeep { .. }), "{err}");
+        let number = write("number.toml", "base = 3\n");
+        let err = load(&number, &[]).unwrap_err().to_string();
+        assert!(
+            err.contains("number.toml") && err.contains("`base` must be a string"),
+            "{err}"
+        );
+        let missing = write("missing.toml", "base = \"no-such-scenario\"\n");
+        let err = load(&missing, &[]).unwrap_err().to_string();
+        assert!(err.contains("no-such-scenario"), "{err}");
+        // The variant's own keys are as strict as a whole file's.
+        let unknown = write(
+            "unknown.toml",
+            "base = \"default\"\n[camera]\nnoise = 0.1\n",
+        );
+        let err = load(&unknown, &[]).unwrap_err().to_string();
+        assert!(
+            err.contains("unknown.toml") && err.contains("noise"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]
