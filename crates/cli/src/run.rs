@@ -7,6 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use servo_record::{Destination, RecordOptions, Recorder};
 use servo_sim::observe::{CsvTrajectory, Observer, Snapshot};
+use servo_sim::scenario::Mode;
 use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
 
 use crate::output::print_line;
@@ -202,7 +203,12 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     print_line(if args.json {
         summary.to_json()
     } else {
-        human_summary(&summary, start.0, args.out.as_deref())
+        human_summary(
+            &summary,
+            simulation.scenario().mode,
+            start.0,
+            args.out.as_deref(),
+        )
     })?;
     Ok(match summary.stop_reason {
         StopReason::Converged => Outcome::Success,
@@ -214,6 +220,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
 /// The summary for a reader: the verdict first, then what it rests on.
 fn human_summary(
     s: &RunSummary,
+    mode: Mode,
     start: Option<servo_sim::summary::PoseError>,
     out: Option<&std::path::Path>,
 ) -> String {
@@ -258,12 +265,18 @@ fn human_summary(
         "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
         s.sim_time_s, s.wall_time_s, s.real_time_factor
     ));
-    lines.push(format!(
-        "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
-        s.max_joint_speed_ratio.commanded * 100.0,
-        s.max_joint_speed_ratio.measured * 100.0,
-        s.min_limit_margin_rad
-    ));
+    lines.push(match mode {
+        Mode::Dynamic => format!(
+            "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
+            s.max_joint_speed_ratio.commanded * 100.0,
+            s.max_joint_speed_ratio.measured * 100.0,
+            s.min_limit_margin_rad
+        ),
+        Mode::Kinematic => {
+            "  joints: not simulated (kinematic mode: the flange moves exactly as commanded)"
+                .to_owned()
+        }
+    });
     let a = &s.assumptions_held;
     lines.push(format!(
         "  robust-law assumptions (ground truth): mount angle within bound {}, z_max bounds depth {}, t_off within t_max {}",
