@@ -3,8 +3,8 @@
 //! Lyapunov, joints, IK), events below.
 
 use rerun::blueprint::{
-    Blueprint, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextLogView, TimeSeriesView,
-    Vertical,
+    Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextLogView,
+    TimeSeriesView, Vertical,
 };
 
 use crate::paths;
@@ -28,37 +28,33 @@ pub fn default_blueprint() -> Blueprint {
             .map(|path| format!("+ /{path}")),
         );
     let truth = Horizontal::new([
-        TimeSeriesView::new("True translation error (m)")
-            .with_origin(paths::ERROR_TRANSLATION)
-            .into(),
-        TimeSeriesView::new("True rotation error (deg)")
-            .with_origin(paths::ERROR_ROTATION)
-            .into(),
+        plot("True translation error (m)", paths::ERROR_TRANSLATION),
+        plot("True rotation error (deg)", paths::ERROR_ROTATION),
     ]);
-    let lyapunov = TimeSeriesView::new("Lyapunov V(t) and envelope").with_origin(paths::LYAPUNOV);
+    let lyapunov = plot("Lyapunov V(t) and envelope", paths::LYAPUNOV);
     let joints = Tabs::new([
-        TimeSeriesView::new("Joint positions (rad)")
-            .with_origin(paths::JOINTS_Q)
-            .into(),
-        TimeSeriesView::new("Joint limit margins (rad)")
-            .with_origin(paths::JOINTS_LIMIT_MARGIN)
-            .into(),
-        TimeSeriesView::new("Joint velocities: commanded vs measured (rad/s)")
-            .with_origin(paths::JOINTS_QDOT)
-            .into(),
-        TimeSeriesView::new("IK: manipulability, scale, limited_by")
-            .with_origin(paths::IK)
-            .into(),
+        plot("Joint positions (rad)", paths::JOINTS_Q),
+        plot("Joint limit margins (rad)", paths::JOINTS_LIMIT_MARGIN),
+        plot(
+            "Joint velocities: commanded vs measured (rad/s)",
+            paths::JOINTS_QDOT,
+        ),
+        plot("IK: manipulability, scale, limited_by", paths::IK),
     ]);
     let events = TextLogView::new("Events").with_origin(paths::EVENTS);
     let right = Vertical::new([
         measured.into(),
         truth.into(),
-        lyapunov.into(),
+        lyapunov,
         joints.into(),
         events.into(),
     ])
     .with_row_shares([2.5, 1.5, 2.0, 2.5, 1.5]);
 
     Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
+}
+
+/// A time-series view of the subtree at `origin`.
+fn plot(name: &str, origin: &str) -> ContainerLike {
+    TimeSeriesView::new(name).with_origin(origin).into()
 }

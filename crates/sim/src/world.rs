@@ -554,14 +554,20 @@ mod tests {
         }
     }
 
+    /// A configuration away from singularities and limits.
+    const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
+
+    fn world_at(robot: &Robot, chain: &servo_robot::RobotChain, q: &[f64]) -> ArmWorld {
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        ArmWorld::build(robot, base, tip, &chain.joints, q, &plate(), settings()).unwrap()
+    }
+
     #[test]
     fn initial_configuration_matches_the_kinematic_chain() {
         let (robot, chain) = arm();
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
-        let q = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
-        let world =
-            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let q = BENT;
+        let world = world_at(&robot, &chain, &q);
         let measured = world.positions();
         for (a, b) in measured.iter().zip(q) {
             assert!((a - b).abs() < 1e-12, "{measured:?}");
@@ -576,11 +582,7 @@ mod tests {
     #[test]
     fn segments_are_blocked_by_link_shapes_except_the_tip_body_and_the_plate() {
         let (robot, chain) = arm();
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
-        let q = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
-        let world =
-            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let world = world_at(&robot, &chain, &BENT);
         let pose_of = |name: &str| {
             let index = robot.link_index(name).unwrap();
             world
@@ -618,12 +620,9 @@ mod tests {
     #[test]
     fn servos_hold_the_arm_against_gravity() {
         let (robot, chain) = arm();
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
         // Stretched horizontally: the worst gravity load on the shoulder.
         let q = [0.0, 0.0, 0.0, -1.5708, -1.5708, 0.0];
-        let mut world =
-            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings()).unwrap();
+        let mut world = world_at(&robot, &chain, &q);
         let n = q.len();
         let params = ServoParams {
             stiffness: vec![1e5; n],
