@@ -35,7 +35,13 @@ fn example() -> Value {
     serde_json::from_str(&text).unwrap()
 }
 
-fn json_of(out: &Output) -> Value {
+/// The JSON result of a run that must have succeeded.
+fn success_json(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("stdout is JSON")
 }
 
@@ -61,12 +67,7 @@ fn assert_bad_input(out: &Output, needle: &str) {
 #[test]
 fn shipped_example_recovers_the_documented_pose() {
     let out = servo(&["homography", EXAMPLE]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v = json_of(&out);
+    let v = success_json(&out);
     assert_eq!(v["schema"], "servo.homography/1");
     assert_eq!(v["solutions"].as_array().unwrap().len(), 4);
     assert_eq!(v["ambiguous"], false);
@@ -127,12 +128,7 @@ fn without_a_prior_two_valid_solutions_are_ambiguous() {
     object.remove("normal_prior");
     object.remove("prior_cone_deg");
     let out = with_stdin(&input.to_string());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v = json_of(&out);
+    let v = success_json(&out);
     assert_eq!(v["selected"], Value::Null);
     assert_eq!(v["ambiguous"], true);
     assert_eq!(v["theta_u_rad"], Value::Null);
@@ -153,12 +149,7 @@ fn ransac_marks_a_gross_outlier() {
     input["seed"] = 7.into();
     input["current"][4][0] = (input["current"][4][0].as_f64().unwrap() + 45.0).into();
     let out = with_stdin(&input.to_string());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v = json_of(&out);
+    let v = success_json(&out);
     let inliers: Vec<bool> = v["inliers"]
         .as_array()
         .unwrap()

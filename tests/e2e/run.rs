@@ -15,6 +15,15 @@ fn stderr(o: &std::process::Output) -> String {
 }
 
 /// A scenario file derived from a shipped one with `edit` applied to its text.
+/// Exit 2 with a message on stderr naming every one of `names`.
+fn assert_bad_input(o: &std::process::Output, names: &[&str]) {
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+    let message = stderr(o);
+    for name in names {
+        assert!(message.contains(name), "`{name}` not in: {message}");
+    }
+}
+
 fn scenario_file(name: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(format!("assets/scenarios/{name}.toml"));
@@ -28,12 +37,7 @@ fn scenario_file(name: &str, edit: impl Fn(String) -> String) -> std::path::Path
 #[test]
 fn unknown_key_is_bad_input_with_a_json_error_object() {
     let o = servo(&["run", "default", "--set", "camera.fps=30", "--json"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("camera.fps") && stderr(&o).contains("unknown field"),
-        "{}",
-        stderr(&o)
-    );
+    assert_bad_input(&o, &["camera.fps", "unknown field"]);
     let object: Value = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
     assert_eq!(object["schema"], "servo.error/1");
     assert!(object["error"].as_str().unwrap().contains("fps"));
@@ -45,20 +49,10 @@ fn unknown_key_is_bad_input_with_a_json_error_object() {
         "--set",
         "physics.solver_iterations=0",
     ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("physics.solver_iterations") && stderr(&o).contains("1 ..= 16"),
-        "{}",
-        stderr(&o)
-    );
+    assert_bad_input(&o, &["physics.solver_iterations", "1 ..= 16"]);
 
     let o = servo(&["run", "no-such-scenario"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("no-such-scenario") && stderr(&o).contains("default"),
-        "{}",
-        stderr(&o)
-    );
+    assert_bad_input(&o, &["no-such-scenario", "default"]);
 }
 
 #[test]
@@ -70,16 +64,14 @@ fn missing_tip_link_is_bad_input_naming_the_link() {
         "--set",
         "robot.tip_link=\"tool0\"",
     ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("tool0"), "{}", stderr(&o));
+    assert_bad_input(&o, &["tool0"]);
 }
 
 #[test]
 fn gains_refused_by_the_validator_are_bad_input() {
     // k_n1 below 1 / (4 cos^2(45 deg) k_w) = 1.67 at k_w = 0.3.
     let o = servo(&["run", "default", "--set", "controller.k_n1=1.0", "--json"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("k_n1"), "{}", stderr(&o));
+    assert_bad_input(&o, &["k_n1"]);
     // At 30 Hz the mount-80 gains break the sampled-loop condition.
     let o = servo(&[
         "scenario",
@@ -88,8 +80,7 @@ fn gains_refused_by_the_validator_are_bad_input() {
         "--set",
         "camera.rate_hz=31.25",
     ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("sampled loop"), "{}", stderr(&o));
+    assert_bad_input(&o, &["sampled loop"]);
 }
 
 #[test]
@@ -101,12 +92,7 @@ fn unreachable_desired_pose_is_bad_input() {
         "--set",
         "desired.camera.position_m=[0.0, 0.0, 3.0]",
     ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("desired.camera") && stderr(&o).contains("unreachable"),
-        "{}",
-        stderr(&o)
-    );
+    assert_bad_input(&o, &["desired.camera", "unreachable"]);
 }
 
 #[test]

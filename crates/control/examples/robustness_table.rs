@@ -27,7 +27,6 @@ use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{
     check_gains, largest_certified_gains, minimum_k_n1, Classic25D, Controller, Ibvs,
     InteractionAt, Pbvs, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains,
-    SampledLoop,
 };
 
 const ANGLES_DEG: [f64; 7] = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 85.0];
@@ -56,19 +55,7 @@ fn bound_rad(angle_deg: f64) -> f64 {
 }
 
 fn robust_bounds(angle_deg: f64) -> RobustBounds {
-    RobustBounds {
-        z_max_m: 1.2 * common::Z1_STAR,
-        theta0_max_rad: bound_rad(angle_deg),
-        t_max_m: 0.0,
-    }
-}
-
-fn sampled(period: f64) -> SampledLoop {
-    SampledLoop {
-        camera_period_s: period,
-        z_min_m: common::Z1_STAR / 1.2,
-        reference_offset_max: 0.0,
-    }
+    common::scene_bounds(bound_rad(angle_deg))
 }
 
 /// The robust law with k_v = k_w = 0.5 and k_n1 = 1.1 x minimum for the row's bound.
@@ -103,7 +90,7 @@ fn make_law(name: &str, angle_deg: f64, period: f64) -> Box<dyn Controller> {
             .expect("continuous-time certified"),
         ),
         "robust-cert" => {
-            let s = sampled(period);
+            let s = common::scene_sampled_loop(period);
             let gains = largest_certified_gains(K_W, 1.1, 1.0, &robust_bounds(angle_deg), Some(&s))
                 .expect("certifiable");
             Box::new(
@@ -251,7 +238,7 @@ fn main() {
     for &rate in &[30.0, 120.0] {
         for &angle in &ANGLES_DEG {
             let g = robust_gains(angle);
-            let s = sampled(1.0 / rate);
+            let s = common::scene_sampled_loop(1.0 / rate);
             let b = robust_bounds(angle);
             let cont = check_gains(&g, &b, None).unwrap();
             let samp = match check_gains(&g, &b, Some(&s)) {

@@ -95,19 +95,13 @@ fn envelope_holds_with_a_5_cm_camera_offset_and_rho_prime() {
 #[test]
 fn printed_envelope_exponent_fails_and_the_corrected_one_holds() {
     use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
-    use servo_control::{
-        Evaluator, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains,
-    };
+    use servo_control::{Evaluator, ReferenceFeature, Robust25D, RobustConfig, RobustGains};
     let gains = RobustGains {
         k_v: 0.5,
         k_w: 0.5,
         k_n1: 1000.0,
     };
-    let bounds = RobustBounds {
-        z_max_m: 1.2 * common::Z1_STAR,
-        theta0_max_rad: 0.1,
-        t_max_m: 0.0,
-    };
+    let bounds = common::scene_bounds(0.1);
     let law = Robust25D::new(RobustConfig {
         gains,
         bounds,

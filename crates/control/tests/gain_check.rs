@@ -15,19 +15,7 @@ use servo_control::{
 const T_30HZ: f64 = 1.0 / 30.0;
 
 fn bounds(theta_deg: f64) -> RobustBounds {
-    RobustBounds {
-        z_max_m: 1.2 * common::Z1_STAR,
-        theta0_max_rad: theta_deg.to_radians(),
-        t_max_m: 0.0,
-    }
-}
-
-fn camera(period_s: f64) -> SampledLoop {
-    SampledLoop {
-        camera_period_s: period_s,
-        z_min_m: common::Z1_STAR / 1.2,
-        reference_offset_max: 0.0,
-    }
+    common::scene_bounds(theta_deg.to_radians())
 }
 
 #[test]
@@ -148,7 +136,7 @@ fn refuses_non_positive_gains_and_bounds() {
         .unwrap_err()
         .to_string()
         .starts_with("z_max_m = -1"));
-    let mut s = camera(T_30HZ);
+    let mut s = common::scene_sampled_loop(T_30HZ);
     s.z_min_m = 1.0; // above z_max
     assert!(check_gains(&gains, &b, Some(&s))
         .unwrap_err()
@@ -171,7 +159,7 @@ fn refuses_gains_that_break_the_sampled_loop_condition_at_30_hz() {
     // Continuous time accepts them ...
     assert!(check_gains(&gains, &b, None).is_ok());
     // ... a 30 Hz camera does not.
-    let err = check_gains(&gains, &b, Some(&camera(T_30HZ))).unwrap_err();
+    let err = check_gains(&gains, &b, Some(&common::scene_sampled_loop(T_30HZ))).unwrap_err();
     let ControlError::SampledLoopTooFast {
         which,
         loop_gain,
@@ -208,7 +196,7 @@ fn refuses_gains_that_break_the_sampled_loop_condition_at_30_hz() {
         k_w: 3.0,
         k_n1: 1.1 * minimum_k_n1(3.0, lambda_1),
     };
-    let mut tiny_depth_error = camera(T_30HZ);
+    let mut tiny_depth_error = common::scene_sampled_loop(T_30HZ);
     tiny_depth_error.z_min_m = 0.6; // = z_max: the smallest translational gain
     let err = check_gains(&fast_rotation, &b, Some(&tiny_depth_error)).unwrap_err();
     assert!(
@@ -224,7 +212,7 @@ fn refuses_gains_that_break_the_sampled_loop_condition_at_30_hz() {
 #[test]
 fn the_30_hz_80_deg_bound_86_case() {
     let b = bounds(86.0);
-    let s = camera(T_30HZ);
+    let s = common::scene_sampled_loop(T_30HZ);
     let gains = largest_certified_gains(0.5, 1.1, 1.0, &b, Some(&s)).unwrap();
     let lambda_1 = 86f64.to_radians().cos();
     // Closed form: k (3 + 1.1 z_max^2 / (4 lambda_1^2)) T / z_min = lambda_1.
@@ -317,7 +305,7 @@ fn the_30_hz_80_deg_bound_86_case() {
 #[test]
 fn the_law_refuses_measurements_outside_its_validated_configuration() {
     let b = bounds(30.0);
-    let s = camera(T_30HZ);
+    let s = common::scene_sampled_loop(T_30HZ);
     let gains = largest_certified_gains(0.5, 1.1, 0.9, &b, Some(&s)).unwrap();
     let law = Robust25D::new(RobustConfig {
         gains,

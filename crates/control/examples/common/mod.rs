@@ -29,6 +29,26 @@ pub const Z1_STAR: f64 = 0.5;
 /// Image size, px.
 pub const IMAGE: (f64, f64) = (640.0, 480.0);
 
+/// The robust law's bounds on this scene without a camera offset:
+/// `z_max = 1.2 z1*`, `t_max = 0`.
+pub fn scene_bounds(theta0_max_rad: f64) -> RobustBounds {
+    RobustBounds {
+        z_max_m: 1.2 * Z1_STAR,
+        theta0_max_rad,
+        t_max_m: 0.0,
+    }
+}
+
+/// A camera of period `period_s` on this scene for the sampled-loop check:
+/// depths down to `z1* / 1.2`, the reference feature at the principal point.
+pub fn scene_sampled_loop(period_s: f64) -> SampledLoop {
+    SampledLoop {
+        camera_period_s: period_s,
+        z_min_m: Z1_STAR / 1.2,
+        reference_offset_max: 0.0,
+    }
+}
+
 pub fn intrinsics() -> Intrinsics {
     Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).expect("valid intrinsics")
 }
