@@ -208,6 +208,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
             simulation.scenario().mode,
             start.0,
             args.out.as_deref(),
+            destination.as_ref(),
         )
     })?;
     Ok(match summary.stop_reason {
@@ -223,6 +224,7 @@ fn human_summary(
     mode: Mode,
     start: Option<servo_sim::summary::PoseError>,
     out: Option<&std::path::Path>,
+    recording: Option<&Destination>,
 ) -> String {
     let mut lines = Vec::new();
     let verdict = match s.stop_reason {
@@ -296,11 +298,14 @@ fn human_summary(
             dir.display()
         ));
     }
-    match &s.recording {
-        Some(url) if url.starts_with("rerun+") => lines.push(format!("  streamed to {url}")),
-        Some(file) => lines.push(format!(
-            "  recorded to {file} (open it with `rerun {file}`)"
-        )),
+    match recording {
+        Some(Destination::File(file)) => {
+            let file = file.display();
+            lines.push(format!(
+                "  recorded to {file} (open it with `rerun {file}`)"
+            ))
+        }
+        Some(viewer) => lines.push(format!("  streamed to {}", viewer.describe())),
         None => {}
     }
     lines.push("  (--json prints this summary as JSON)".to_owned());
