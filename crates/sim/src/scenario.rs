@@ -464,10 +464,15 @@ fn rebase_paths(table: &mut toml::Table, base_dir: &Path) {
     let Some(toml::Value::Table(robot)) = table.get_mut("robot") else {
         return;
     };
+    // Absolute, not just joined: the variant resolves relative paths against its own directory.
     let rebase = |value: &mut toml::Value| {
         if let toml::Value::String(path) = value {
             if Path::new(path.as_str()).is_relative() {
-                *path = base_dir.join(path.as_str()).display().to_string();
+                let joined = base_dir.join(path.as_str());
+                *path = std::path::absolute(&joined)
+                    .unwrap_or(joined)
+                    .display()
+                    .to_string();
             }
         }
     };
