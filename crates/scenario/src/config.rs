@@ -1,0 +1,329 @@
+//! The resolved configuration of one run: real types, checked once.
+//!
+//! [`crate::validate`] builds a [`Config`] from the flat [`crate::Scenario`];
+//! nothing downstream re-checks a range or `expect`s a validated value. Only
+//! what needs the robot file (joint counts, limits, reachable placements) is
+//! checked later, by the simulator that loads it.
+
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Unit, Vector3};
+use servo_control::{
+    Classic25D, ControlError, Controller, Ibvs, InteractionAt, Pbvs, ReferenceFeature, Robust25D,
+    RobustBounds, RobustConfig, RobustGains, SampledLoop,
+};
+use servo_kinematics::Damping;
+use servo_vision::Intrinsics;
+
+pub use crate::schema::Mode;
+
+/// One run, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// The scenario's name.
+    pub name: String,
+    /// What the scenario exercises.
+    pub description: String,
+    /// Seeds every random draw (noise, drops, outliers).
+    pub seed: u64,
+    /// Servo time budget from t = 0, s.
+    pub duration_s: f64,
+    /// Frames averaged into the desired image p*.
+    pub teach_frames: usize,
+    /// With or without arm dynamics.
+    pub mode: Mode,
+    /// The robot file and the chain to servo.
+    pub robot: RobotFiles,
+    /// The true camera: model, rate and imperfections.
+    pub camera: CameraConfig,
+    /// The true camera pose in the flange frame (R_off, t_off), known only to the simulator.
+    pub mount: Isometry3<f64>,
+    /// The target plate.
+    pub target: TargetConfig,
+    /// Where the image is taught.
+    pub desired: Placement,
+    /// Where servoing starts.
+    pub initial: Placement,
+    /// The law and its settings.
+    pub controller: ControllerConfig,
+    /// Rapier's settings.
+    pub physics: PhysicsConfig,
+    /// The joint servos, per joint of the chain, base first.
+    pub servo: ServoConfig,
+    /// The resolved-rate IK's damping schedule.
+    pub ik: Damping,
+    /// What the user tells vision.
+    pub vision: VisionConfig,
+    /// When a run has converged.
+    pub convergence: ConvergenceRule,
+    /// When a near-singular Jacobian is a fault.
+    pub singularity: SingularityRule,
+    /// Doubts that do not forbid running (e.g. a gain near its minimum).
+    pub warnings: Vec<String>,
+}
+
+impl Config {
+    /// Physics steps per camera frame (a whole number by validation).
+    pub fn steps_per_frame(&self) -> usize {
+        self.camera.steps_per_frame
+    }
+
+    /// The camera period, s.
+    pub fn camera_period_s(&self) -> f64 {
+        self.camera.steps_per_frame as f64 * self.physics.dt_s
+    }
+}
+
+/// The robot file, resolved against the scenario file's directory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotFiles {
+    /// The URDF file.
+    pub file: PathBuf,
+    /// Roots for `package://` URIs.
+    pub package_paths: Vec<PathBuf>,
+    /// First link of the servoed chain.
+    pub base_link: String,
+    /// Last link of the chain (the flange).
+    pub tip_link: String,
+}
+
+/// The true camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraConfig {
+    /// True intrinsics, pixels.
+    pub intrinsics: Intrinsics,
+    /// Image size, pixels.
+    pub width_px: u32,
+    /// Image size, pixels.
+    pub height_px: u32,
+    /// Physics steps per frame.
+    pub steps_per_frame: usize,
+    /// Noise, outliers, drops, latency.
+    pub imperfections: Imperfections,
+}
+
+/// Seeded imperfections of a real camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Imperfections {
+    /// Standard deviation of Gaussian pixel noise, per coordinate.
+    pub noise_px: f64,
+    /// Round measured pixels to whole pixels.
+    pub quantize: bool,
+    /// Probability that a visible feature is replaced by an outlier.
+    pub outlier_probability: f64,
+    /// Outliers are displaced uniformly within this radius, px.
+    pub outlier_px: f64,
+    /// Probability that a frame is lost (the last twist is held).
+    pub drop_probability: f64,
+    /// Frames between capture and delivery.
+    pub latency_frames: usize,
+}
+
+impl Imperfections {
+    /// A perfect camera.
+    pub const NONE: Imperfections = Imperfections {
+        noise_px: 0.0,
+        quantize: false,
+        outlier_probability: 0.0,
+        outlier_px: 0.0,
+        drop_probability: 0.0,
+        latency_frames: 0,
+    };
+}
+
+/// The target plate in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetConfig {
+    /// Target frame (origin at the centre of the marker face, z out of it) in the world.
+    pub pose: Isometry3<f64>,
+    /// Side of the square plate, m.
+    pub size_m: f64,
+    /// Thickness, m.
+    pub thickness_m: f64,
+    /// Features on the marker face (z = 0 of the target frame), by ID.
+    pub features: Vec<Vector3<f64>>,
+}
+
+/// A configuration of the arm.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Placement {
+    /// Joint values, base first, rad.
+    Joints(Vec<f64>),
+    /// A camera pose in the target frame, solved by pose IK with the true mount.
+    Camera {
+        /// The camera pose in the target frame.
+        in_target: Isometry3<f64>,
+        /// The pose IK's first seed; `None` takes the desired configuration.
+        ik_seed: Option<Vec<f64>>,
+    },
+}
+
+/// The law to run, with its own settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    /// The robust 2.5D law, eqs. (39)-(42).
+    Robust {
+        /// k_v, k_w, k_n1.
+        gains: RobustGains,
+        /// The bounds the gains are certified for (the user's, never the truth).
+        bounds: RobustBounds,
+        /// z_min <= z1*, for the sampled-loop check, m.
+        z_min_m: f64,
+        /// A bound on |m_1*| for the sampled-loop check.
+        reference_offset_max: f64,
+    },
+    /// Classic 2.5D with a guessed depth.
+    Classic(BaselineGains),
+    /// Image-based visual servoing with a guessed depth.
+    Ibvs(BaselineGains),
+    /// Position-based visual servoing with a guessed depth.
+    Pbvs(BaselineGains),
+}
+
+/// The gains of a baseline law and its depth guess.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineGains {
+    /// Translational gain, 1/s.
+    pub k_v: f64,
+    /// Rotational gain, 1/s.
+    pub k_w: f64,
+    /// The guess of z1*, m.
+    pub z_guess_m: f64,
+}
+
+/// The law and the feature playing O_1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    /// The law.
+    pub law: Law,
+    /// The reference feature.
+    pub reference: ReferenceFeature,
+}
+
+impl ControllerConfig {
+    /// The law's short name, as in scenario files and summaries.
+    pub fn name(&self) -> &'static str {
+        match self.law {
+            Law::Robust { .. } => "robust",
+            Law::Classic(_) => "classic",
+            Law::Ibvs(_) => "ibvs",
+            Law::Pbvs(_) => "pbvs",
+        }
+    }
+
+    /// The sampled loop the robust law's gains are checked against.
+    pub fn sampled_loop(&self, camera_period_s: f64, latency_frames: usize) -> Option<SampledLoop> {
+        match self.law {
+            Law::Robust {
+                z_min_m,
+                reference_offset_max,
+                ..
+            } => Some(SampledLoop {
+                camera_period_s,
+                z_min_m,
+                reference_offset_max,
+            })
+            .inspect(|_| {
+                let _ = latency_frames; // MERGE: SampledLoop gains latency_frames
+            }),
+            _ => None,
+        }
+    }
+
+    /// Builds the law for a camera of this period and latency (the robust law
+    /// runs its gain check here; a refusal is the user's input to fix).
+    pub fn build(
+        &self,
+        camera_period_s: f64,
+        latency_frames: usize,
+    ) -> Result<Box<dyn Controller + Send>, ControlError> {
+        let reference = self.reference;
+        Ok(match self.law {
+            Law::Robust { gains, bounds, .. } => Box::new(Robust25D::new(RobustConfig {
+                gains,
+                bounds,
+                sampled: self.sampled_loop(camera_period_s, latency_frames),
+                reference,
+            })?),
+            Law::Classic(g) => Box::new(Classic25D {
+                k_v: g.k_v,
+                k_w: g.k_w,
+                z1_guess_m: g.z_guess_m,
+                reference,
+            }),
+            Law::Ibvs(g) => Box::new(Ibvs {
+                k_v: g.k_v,
+                k_w: g.k_w,
+                z1_guess_m: g.z_guess_m,
+                reference,
+                interaction: InteractionAt::Current,
+            }),
+            Law::Pbvs(g) => Box::new(Pbvs {
+                k_v: g.k_v,
+                k_w: g.k_w,
+                z1_guess_m: g.z_guess_m,
+                reference,
+            }),
+        })
+    }
+}
+
+/// Rapier's integration settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhysicsConfig {
+    /// The physics step, s.
+    pub dt_s: f64,
+    /// Solver iterations per step.
+    pub solver_iterations: usize,
+    /// Gravity along -z of the world, m/s^2.
+    pub gravity_m_s2: f64,
+}
+
+/// The joint servos (DESIGN.md, "Simulation model"), per joint of the chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoConfig {
+    /// PD stiffness, N m / rad.
+    pub stiffness_nm_per_rad: Vec<f64>,
+    /// PD damping, N m s / rad.
+    pub damping_nms_per_rad: Vec<f64>,
+    /// Acceleration limit of the reference, rad/s^2.
+    pub max_acceleration_rad_s2: Vec<f64>,
+    /// |q_ref - q| above this is a `following_error` fault, rad.
+    pub following_error_rad: f64,
+    /// Settling time at the desired and at the initial configuration, s.
+    pub settle_s: f64,
+}
+
+/// What the user tells vision about the plate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionConfig {
+    /// The expected plate normal n* in F*.
+    pub normal_prior: Unit<Vector3<f64>>,
+    /// Half-angle of the admitted cone around it, rad.
+    pub normal_cone_rad: f64,
+}
+
+/// When a run has converged: over a full window of `hold_s`, the norm of the
+/// mean measured error is under `mean_*` and every frame's norm under `max_*`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConvergenceRule {
+    /// Bound on ||mean e_v||.
+    pub mean_image_error: f64,
+    /// Bound on ||mean u theta||, rad.
+    pub mean_rotation_rad: f64,
+    /// Bound on every frame's ||e_v||.
+    pub max_image_error: f64,
+    /// Bound on every frame's ||u theta||, rad.
+    pub max_rotation_rad: f64,
+    /// The window, s.
+    pub hold_s: f64,
+}
+
+/// When a near-singular Jacobian is a fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SingularityRule {
+    /// sigma_min below this ...
+    pub sigma_min: f64,
+    /// ... for longer than this, s.
+    pub for_s: f64,
+}

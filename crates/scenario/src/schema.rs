@@ -1,0 +1,323 @@
+//! The flat schema of a scenario file, as written in `assets/scenarios/*.toml`.
+//!
+//! Every table denies unknown keys. Units are in the key names (`_m`, `_deg`,
+//! `_rad`, `_s`, `_hz`, `_px`); degrees appear only here, at the user-facing edge.
+//! The schema stays flat so that `--set` reaches every key; [`crate::validate`]
+//! turns it once into the typed [`crate::Config`].
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// Whether the arm's dynamics are simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Rapier multibody, joint servos, gravity.
+    #[default]
+    Dynamic,
+    /// The control crate's ideal kinematic loop: the commanded twist integrated
+    /// exactly, no arm (DESIGN.md, "Simulation model").
+    Kinematic,
+}
+
+/// One run, as written in `assets/scenarios/*.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Seeds every random draw (noise, drops, outliers).
+    pub seed: u64,
+    /// Servo time budget from t = 0; reaching it is a timeout.
+    pub duration_s: f64,
+    /// Frames averaged into the desired image p*.
+    #[serde(default = "default_teach_frames")]
+    pub teach_frames: usize,
+    #[serde(default)]
+    pub mode: Mode,
+    pub robot: RobotSpec,
+    pub camera: CameraSpec,
+    pub mount: MountSpec,
+    pub target: TargetSpec,
+    /// Where the image is taught.
+    pub desired: Placement,
+    /// Where servoing starts.
+    pub initial: Placement,
+    pub controller: ControllerSpec,
+    #[serde(default)]
+    pub physics: PhysicsSpec,
+    pub servo: ServoSpec,
+    #[serde(default)]
+    pub ik: IkSpec,
+    #[serde(default)]
+    pub vision: VisionSpec,
+    pub stop: StopSpec,
+}
+
+fn default_teach_frames() -> usize {
+    300
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// URDF file, relative to the scenario file's directory.
+    pub file: PathBuf,
+    pub base_link: String,
+    pub tip_link: String,
+    /// Roots for `package://` URIs, relative to the scenario file's directory.
+    #[serde(default)]
+    pub package_paths: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub fx_px: f64,
+    pub fy_px: f64,
+    pub cx_px: f64,
+    pub cy_px: f64,
+    pub width_px: u32,
+    pub height_px: u32,
+    /// Must divide the physics rate into a whole number of steps.
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub latency_frames: usize,
+    /// Probability that a frame is lost (the controller's last twist is held).
+    #[serde(default)]
+    pub drop_probability: f64,
+    /// Standard deviation of Gaussian pixel noise, per coordinate.
+    #[serde(default)]
+    pub noise_px: f64,
+    /// Round measured pixel coordinates to whole pixels.
+    #[serde(default)]
+    pub quantize: bool,
+    /// Probability that a visible feature is replaced by an outlier.
+    #[serde(default)]
+    pub outlier_probability: f64,
+    /// Outliers are displaced uniformly within this radius.
+    #[serde(default = "default_outlier_px")]
+    pub outlier_px: f64,
+}
+
+fn default_outlier_px() -> f64 {
+    20.0
+}
+
+/// The camera pose in the flange frame, known only to the simulator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MountSpec {
+    /// Axis of R_off in the flange frame (any non-zero length).
+    pub axis: [f64; 3],
+    pub angle_deg: f64,
+    /// t_off: camera centre in the flange frame.
+    pub translation_m: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// Origin of the target frame (centre of the marker face) in the world.
+    pub position_m: [f64; 3],
+    /// Orientation, URDF fixed-axis roll-pitch-yaw.
+    pub rpy_deg: [f64; 3],
+    /// Side of the square plate.
+    pub size_m: f64,
+    pub thickness_m: f64,
+    /// Features on the marker face (z = 0 of the target frame), in order of their IDs.
+    pub features_m: Vec<[f64; 2]>,
+}
+
+/// A configuration given either as joint values or as a camera pose relative
+/// to the target (solved by pose IK with the true mount).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints_rad: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraPlacement>,
+    /// Seed of the pose IK when `camera` is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ik_seed_rad: Option<Vec<f64>>,
+}
+
+/// A camera pose in the target frame. The orientation is a rotation about
+/// `axis` (camera frame) applied to the facing orientation, in which the
+/// optical axis points along -z of the target (at the marker face), camera x
+/// along target x and camera y along -target y.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPlacement {
+    pub position_m: [f64; 3],
+    #[serde(default = "default_axis")]
+    pub axis: [f64; 3],
+    #[serde(default)]
+    pub angle_deg: f64,
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// One of [`CONTROLLERS`].
+    pub name: String,
+    pub k_v: f64,
+    pub k_w: f64,
+    /// The robust law's damping gain; `None` is refused for `robust`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_n1: Option<f64>,
+    /// Bound on the unknown mount rotation angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_0_max_deg: Option<f64>,
+    /// Upper bound on z1*, the reference feature's desired depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_max_m: Option<f64>,
+    /// Bound on the camera offset ||t_off||.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_max_m: Option<f64>,
+    /// Lower bound on z1* for the sampled-loop gain check (robust law).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_min_m: Option<f64>,
+    /// Bound on |m_1*| (reference feature's desired normalized coordinates) for that check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_offset_max: Option<f64>,
+    /// The baselines' guess of z1*.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_guess_m: Option<f64>,
+    /// Index of the reference feature; default: nearest the desired principal point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_feature: Option<usize>,
+}
+
+/// Controller names a scenario may use.
+pub const CONTROLLERS: [&str; 4] = ["robust", "classic", "ibvs", "pbvs"];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsSpec {
+    pub rate_hz: f64,
+    pub solver_iterations: usize,
+    pub gravity_m_s2: f64,
+}
+
+impl Default for PhysicsSpec {
+    fn default() -> Self {
+        // DESIGN.md, Rapier notes: 1 kHz, one solver iteration tracks as well as 4 at a third of the cost.
+        Self {
+            rate_hz: 1000.0,
+            solver_iterations: 1,
+            gravity_m_s2: 9.81,
+        }
+    }
+}
+
+/// The joint servos of DESIGN.md's simulation model. Arrays are per joint of
+/// the chain, base to tip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoSpec {
+    pub stiffness_nm_per_rad: Vec<f64>,
+    pub damping_nms_per_rad: Vec<f64>,
+    pub max_acceleration_rad_s2: Vec<f64>,
+    /// |q_ref - q| above this is a `following_error` fault.
+    pub following_error_rad: f64,
+    /// Settling time at the desired and at the initial configuration.
+    #[serde(default = "default_settle_s")]
+    pub settle_s: f64,
+}
+
+fn default_settle_s() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkSpec {
+    /// The DLS damping starts when sigma_min falls below this (kinematics crate's `Damping`).
+    pub sigma_threshold: f64,
+    /// Damping lambda at sigma_min = 0.
+    pub lambda_max: f64,
+}
+
+impl Default for IkSpec {
+    /// The kinematics crate's default schedule (eps = lambda_max = 0.02).
+    fn default() -> Self {
+        Self {
+            sigma_threshold: 0.02,
+            lambda_max: 0.02,
+        }
+    }
+}
+
+/// What the user tells vision about the plate: the branch choice of the first
+/// frames starts from this prior, never from the simulator's truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionSpec {
+    /// The plate normal n* expected in the desired camera frame F* (any non-zero
+    /// length). The default `[0, 0, 1]` says the plate faces the taught camera.
+    #[serde(default = "default_normal_prior")]
+    pub normal_prior: [f64; 3],
+    /// Half-angle of the cone around `normal_prior` in which decomposition
+    /// branches are admitted on the first frame; motion then confirms one.
+    #[serde(default = "default_normal_cone_deg")]
+    pub normal_cone_deg: f64,
+}
+
+impl Default for VisionSpec {
+    fn default() -> Self {
+        Self {
+            normal_prior: default_normal_prior(),
+            normal_cone_deg: default_normal_cone_deg(),
+        }
+    }
+}
+
+fn default_normal_prior() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+/// Wide enough for plates tilted up to about 50 deg from the taught optical axis;
+/// the false branch inside it is rejected by motion, not by the cone.
+fn default_normal_cone_deg() -> f64 {
+    60.0
+}
+
+/// Convergence and fault thresholds, on measured quantities only.
+///
+/// Converged: over the frames of the last `hold_s` (a full window), the norm of
+/// the mean of the measured error vectors e_v and e_w = u theta is below
+/// `image_error` and `rotation_deg`, and the largest per-frame norm is below
+/// `image_error_max` and `rotation_deg_max` (so a loop that chatters with zero
+/// mean does not pass).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopSpec {
+    /// Bound on ||mean e_v|| over the window (dimensionless, eqs. 21-24).
+    pub image_error: f64,
+    /// Bound on ||mean u theta|| over the window, degrees.
+    pub rotation_deg: f64,
+    /// Bound on every frame's ||e_v|| in the window.
+    pub image_error_max: f64,
+    /// Bound on every frame's ||u theta|| in the window, degrees.
+    pub rotation_deg_max: f64,
+    /// Length of the window.
+    #[serde(default = "default_hold_s")]
+    pub hold_s: f64,
+    /// `singularity` fault when sigma_min stays below this ...
+    pub sigma_min: f64,
+    /// ... for longer than this.
+    pub singular_for_s: f64,
+}
+
+fn default_hold_s() -> f64 {
+    1.0
+}
+

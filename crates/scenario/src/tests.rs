@@ -1,0 +1,227 @@
+//! Tests of loading, bases, overrides and validation.
+
+use std::path::PathBuf;
+
+use crate::*;
+
+
+fn default_text() -> String {
+    std::fs::read_to_string(shipped_dir().join("default.toml")).expect("the default scenario")
+}
+
+fn load_text(text: &str, overrides: &[&str]) -> Result<LoadedScenario, ScenarioError> {
+    let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+    from_toml_str(text, "test.toml", shipped_dir(), &overrides)
+}
+
+/// A scratch directory for scenario files, unique to this test.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("servo25d-{test}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn a_variant_takes_its_base_and_replaces_only_what_it_sets() {
+    let dir = scratch("variant");
+    // Elsewhere than the base: its robot file must still be the base's.
+    let file = dir.join("mine.toml");
+    std::fs::write(
+        &file,
+        "base = \"default\"\nname = \"mine\"\n\n[camera]\nnoise_px = 0.1\n\n\
+         [initial]\njoints_rad = [0.0, -1.5, 1.5, -1.5, -1.5, 0.0]\n",
+    )
+    .unwrap();
+    let mine = load(file.to_str().unwrap(), &[]).unwrap();
+    let default = load("default", &[]).unwrap();
+    assert_eq!(mine.scenario.name, "mine");
+    assert_eq!(mine.scenario.camera.noise_px, 0.1);
+    // Untouched keys of a touched table, and untouched tables, are the base's.
+    assert_eq!(mine.scenario.camera.fx_px, default.scenario.camera.fx_px);
+    assert_eq!(mine.scenario.controller, default.scenario.controller);
+    assert_eq!(mine.scenario.description, default.scenario.description);
+    // `[initial]` is replaced whole: the base's camera placement is gone.
+    assert!(mine.scenario.initial.camera.is_none());
+    assert!(mine.scenario.initial.joints_rad.is_some());
+    // The base's relative robot file, resolved from the variant, is the same file.
+    let robot = |l: &LoadedScenario| l.config.robot.file.canonicalize().unwrap();
+    assert_eq!(robot(&mine), robot(&default));
+
+    // A variant of the variant, by relative path, and `--set` on top of both.
+    std::fs::write(
+        dir.join("mine-fast.toml"),
+        "base = \"./mine.toml\"\nname = \"mine-fast\"\n[camera]\nrate_hz = 125.0\n",
+    )
+    .unwrap();
+    let fast = load(
+        dir.join("mine-fast.toml").to_str().unwrap(),
+        &["camera.noise_px=0.0".to_owned()],
+    )
+    .unwrap();
+    assert_eq!(fast.scenario.camera.rate_hz, 125.0);
+    assert_eq!(fast.scenario.camera.noise_px, 0.0);
+    assert!(fast.scenario.initial.joints_rad.is_some());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn bad_bases_are_errors_naming_the_file() {
+    let dir = scratch("bad-base");
+    let write = |name: &str, text: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_owned()
+    };
+    let a = write("a.toml", "base = \"./b.toml\"\nname = \"a\"\n");
+    write("b.toml", "base = \"./a.toml\"\nname = \"b\"\n");
+    let err = load(&a, &[]).unwrap_err();
+    assert!(matches!(err, ScenarioError::BaseTooDeep { .. }), "{err}");
+    let number = write("number.toml", "base = 3\n");
+    let err = load(&number, &[]).unwrap_err().to_string();
+    assert!(
+        err.contains("number.toml") && err.contains("`base` must be a string"),
+        "{err}"
+    );
+    let missing = write("missing.toml", "base = \"no-such-scenario\"\n");
+    let err = load(&missing, &[]).unwrap_err().to_string();
+    assert!(err.contains("no-such-scenario"), "{err}");
+    // The variant's own keys are as strict as a whole file's.
+    let unknown = write(
+        "unknown.toml",
+        "base = \"default\"\n[camera]\nnoise = 0.1\n",
+    );
+    let err = load(&unknown, &[]).unwrap_err().to_string();
+    assert!(
+        err.contains("unknown.toml") && err.contains("noise"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn every_shipped_scenario_parses_and_validates() {
+    let names = shipped_names();
+    for name in [
+        "default",
+        "paper-ideal",
+        "large-rotation",
+        "near-singularity",
+        "mount-80",
+        "latency-drops",
+        "target-lost",
+    ] {
+        assert!(
+            names.contains(&name.to_owned()),
+            "{name} missing from {names:?}"
+        );
+        let loaded = load(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(loaded.scenario.name, name);
+    }
+}
+
+#[test]
+fn overrides_set_dotted_keys_and_are_recorded() {
+    let loaded = load_text(
+        &default_text(),
+        &[
+            "camera.noise_px=0.0",
+            "controller.name=\"classic\"",
+            "controller.z_guess_m=0.5",
+        ],
+    )
+    .unwrap();
+    assert_eq!(loaded.scenario.camera.noise_px, 0.0);
+    assert_eq!(loaded.scenario.controller.name, "classic");
+    assert_eq!(loaded.overrides.len(), 3);
+    assert_eq!(
+        loaded.overrides_json()["camera.noise_px"],
+        serde_json::json!(0.0)
+    );
+}
+
+#[test]
+fn unknown_keys_and_malformed_overrides_name_the_key() {
+    let text = default_text();
+    let message = load_text(&text, &["camera.fps=30"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("--set camera.fps=30") && message.contains("unknown field `fps`"),
+        "{message}"
+    );
+    let message = load_text(&text, &["camera.noise_px"])
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("key.path=value"), "{message}");
+    let message = load_text(&text, &["controller.name=robust"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("not a TOML value") && message.contains("quotes"),
+        "{message}"
+    );
+    let message = load_text(&text, &["seed.x=1"]).unwrap_err().to_string();
+    assert!(
+        message.contains("`seed` is a value, not a table"),
+        "{message}"
+    );
+    let message = load_text(&(text.clone() + "\nextra = 1\n"), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("test.toml") && message.contains("extra"),
+        "{message}"
+    );
+}
+
+#[test]
+fn out_of_range_values_name_the_key_and_the_allowed_range() {
+    let text = default_text();
+    for (set, key, allowed) in [
+        ("camera.noise_px=-0.1", "camera.noise_px", ">= 0"),
+        (
+            "camera.drop_probability=1.0",
+            "camera.drop_probability",
+            "0 <= p < 1",
+        ),
+        (
+            "camera.rate_hz=45.0",
+            "camera.rate_hz",
+            "whole number of physics steps",
+        ),
+        (
+            "controller.theta_0_max_deg=90.0",
+            "controller.theta_0_max_deg",
+            "< 90",
+        ),
+        (
+            "controller.name=\"magic\"",
+            "controller.name",
+            "robust, classic, ibvs, pbvs",
+        ),
+        (
+            "target.features_m=[[0.0, 0.0], [0.01, 0.0], [0.02, 0.0], [0.03, 0.0]]",
+            "target.features_m",
+            "not all on one line",
+        ),
+        (
+            "target.features_m=[[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]]",
+            "target.features_m",
+            ">= 4",
+        ),
+        ("mount.axis=[0.0, 0.0, 0.0]", "mount.axis", "non-zero"),
+        (
+            "initial.joints_rad=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "initial",
+            "exactly one",
+        ),
+        ("teach_frames=0", "teach_frames", ">= 1"),
+    ] {
+        let message = load_text(&text, &[set]).unwrap_err().to_string();
+        assert!(
+            message.starts_with(key) && message.contains(allowed),
+            "{set}: {message}"
+        );
+    }
+}
+

@@ -1,0 +1,582 @@
+//! Validation: the flat [`Scenario`] becomes a typed [`Config`], once.
+//!
+//! Every range is checked here, with an error naming the dotted key, the value
+//! and what is allowed. The controller is built and its own check run here too
+//! (the robust law's gain check), so `servo scenario check` and `servo run`
+//! accept and refuse the same files; the law's warnings travel in
+//! [`Config::warnings`]. Nothing here looks at the simulator's truth beyond the
+//! user's own numbers: the true mount is a scenario value like any other, and
+//! whether the law's assumptions hold for it is judged after the run.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use servo_control::{ReferenceFeature, RobustBounds, RobustGains};
+use servo_kinematics::Damping;
+use servo_vision::Intrinsics;
+
+use crate::config::{
+    BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
+    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig,
+    VisionConfig,
+};
+use crate::schema::{self, Scenario, CONTROLLERS};
+use crate::{invalid, ScenarioError};
+
+/// Checks every range of `scenario` and resolves it into a [`Config`];
+/// relative robot paths are taken from `base_dir`.
+pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, ScenarioError> {
+    let s = scenario;
+    check("name", !s.name.trim().is_empty(), || {
+        "is empty; allowed: a non-empty name".into()
+    })?;
+    positive("duration_s", s.duration_s)?;
+    check("teach_frames", s.teach_frames >= 1, || {
+        "0 is out of range; allowed: >= 1 (300 or more averages the noise out)".into()
+    })?;
+    let physics = physics(&s.physics)?;
+    let camera = camera(&s.camera, &s.physics)?;
+    let target = target(&s.target)?;
+    let desired = placement("desired", &s.desired)?;
+    let initial = placement("initial", &s.initial)?;
+    let mut warnings = Vec::new();
+    let controller = controller(&s.controller, target.features.len(), &mut warnings)?;
+    let period = camera.steps_per_frame as f64 * physics.dt_s;
+    let law = controller
+        .build(period, camera.imperfections.latency_frames)
+        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
+    let validation = law
+        .validate()
+        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
+    let (convergence, singularity) = stop(&s.stop)?;
+    Ok(Config {
+        name: s.name.clone(),
+        description: s.description.clone(),
+        seed: s.seed,
+        duration_s: s.duration_s,
+        teach_frames: s.teach_frames,
+        mode: s.mode,
+        robot: robot(&s.robot, base_dir),
+        camera,
+        mount: mount(&s.mount)?,
+        target,
+        desired,
+        initial,
+        controller,
+        physics,
+        servo: servo(&s.servo)?,
+        ik: Damping::new(s.ik.sigma_threshold, s.ik.lambda_max)
+            .map_err(|e| invalid("ik", e.to_string()))?,
+        vision: vision(&s.vision)?,
+        convergence,
+        singularity,
+        warnings: warnings
+            .into_iter()
+            .chain(
+                validation
+                    .warnings
+                    .into_iter()
+                    .map(|w| format!("controller ({}): {w}", controller.name())),
+            )
+            .collect(),
+    })
+}
+
+fn check(key: &str, ok: bool, message: impl FnOnce() -> String) -> Result<(), ScenarioError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(invalid(key, message()))
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, value.is_finite() && value > 0.0, || {
+        format!("{value} is out of range; allowed: a finite number > 0")
+    })
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, value.is_finite() && value >= 0.0, || {
+        format!("{value} is out of range; allowed: a finite number >= 0")
+    })
+}
+
+fn probability(key: &str, value: f64) -> Result<(), ScenarioError> {
+    check(key, (0.0..1.0).contains(&value), || {
+        format!("{value} is out of range; allowed: 0 <= p < 1")
+    })
+}
+
+fn finite_all(key: &str, values: &[f64]) -> Result<(), ScenarioError> {
+    check(key, values.iter().all(|v| v.is_finite()), || {
+        format!("{values:?} contains a non-finite number; allowed: finite numbers")
+    })
+}
+
+fn unit_axis(key: &str, axis: &[f64; 3]) -> Result<Unit<Vector3<f64>>, ScenarioError> {
+    finite_all(key, axis)?;
+    let axis = Vector3::from(*axis);
+    check(key, axis.norm() > 1e-9, || {
+        format!(
+            "{:?} has zero length; allowed: any non-zero direction",
+            [axis.x, axis.y, axis.z]
+        )
+    })?;
+    Ok(Unit::new_normalize(axis))
+}
+
+fn angle_deg(key: &str, value: f64) -> Result<f64, ScenarioError> {
+    check(key, value.is_finite() && value.abs() <= 180.0, || {
+        format!("{value} is out of range; allowed: -180 ..= 180")
+    })?;
+    Ok(value.to_radians())
+}
+
+fn robot(r: &schema::RobotSpec, base_dir: &Path) -> RobotFiles {
+    let resolve = |path: &Path| {
+        if path.is_absolute() {
+            path.to_path_buf()
+        } else {
+            base_dir.join(path)
+        }
+    };
+    RobotFiles {
+        file: resolve(&r.file),
+        package_paths: r.package_paths.iter().map(|p| resolve(p)).collect(),
+        base_link: r.base_link.clone(),
+        tip_link: r.tip_link.clone(),
+    }
+}
+
+fn physics(p: &schema::PhysicsSpec) -> Result<PhysicsConfig, ScenarioError> {
+    check(
+        "physics.rate_hz",
+        p.rate_hz.is_finite() && (100.0..=20_000.0).contains(&p.rate_hz),
+        || format!("{} is out of range; allowed: 100 ..= 20000", p.rate_hz),
+    )?;
+    check(
+        "physics.solver_iterations",
+        (1..=16).contains(&p.solver_iterations),
+        || format!("{} is out of range; allowed: 1 ..= 16", p.solver_iterations),
+    )?;
+    non_negative("physics.gravity_m_s2", p.gravity_m_s2)?;
+    Ok(PhysicsConfig {
+        dt_s: 1.0 / p.rate_hz,
+        solver_iterations: p.solver_iterations,
+        gravity_m_s2: p.gravity_m_s2,
+    })
+}
+
+fn camera(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<CameraConfig, ScenarioError> {
+    positive("camera.fx_px", c.fx_px)?;
+    positive("camera.fy_px", c.fy_px)?;
+    check("camera.width_px", c.width_px >= 2, || {
+        format!("{} is out of range; allowed: >= 2", c.width_px)
+    })?;
+    check("camera.height_px", c.height_px >= 2, || {
+        format!("{} is out of range; allowed: >= 2", c.height_px)
+    })?;
+    let (w, h) = (f64::from(c.width_px), f64::from(c.height_px));
+    check(
+        "camera.cx_px",
+        c.cx_px.is_finite() && c.cx_px >= 0.0 && c.cx_px <= w - 1.0,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 ..= width_px - 1 = {}",
+                c.cx_px,
+                w - 1.0
+            )
+        },
+    )?;
+    check(
+        "camera.cy_px",
+        c.cy_px.is_finite() && c.cy_px >= 0.0 && c.cy_px <= h - 1.0,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 ..= height_px - 1 = {}",
+                c.cy_px,
+                h - 1.0
+            )
+        },
+    )?;
+    positive("camera.rate_hz", c.rate_hz)?;
+    let steps = p.rate_hz / c.rate_hz;
+    check(
+        "camera.rate_hz",
+        steps >= 1.0 && (steps - steps.round()).abs() < 1e-9,
+        || {
+            format!(
+                "{} Hz is not a whole number of physics steps at physics.rate_hz = {}; allowed: physics.rate_hz / n for a whole n >= 1 (e.g. {}, {}, {})",
+                c.rate_hz,
+                p.rate_hz,
+                p.rate_hz / 10.0,
+                p.rate_hz / 20.0,
+                p.rate_hz / 40.0
+            )
+        },
+    )?;
+    check("camera.latency_frames", c.latency_frames <= 30, || {
+        format!("{} is out of range; allowed: 0 ..= 30", c.latency_frames)
+    })?;
+    probability("camera.drop_probability", c.drop_probability)?;
+    non_negative("camera.noise_px", c.noise_px)?;
+    probability("camera.outlier_probability", c.outlier_probability)?;
+    positive("camera.outlier_px", c.outlier_px)?;
+    let intrinsics = Intrinsics::new(c.fx_px, c.fy_px, c.cx_px, c.cy_px, 0.0)
+        .map_err(|e| invalid("camera", e.to_string()))?;
+    Ok(CameraConfig {
+        intrinsics,
+        width_px: c.width_px,
+        height_px: c.height_px,
+        steps_per_frame: steps.round() as usize,
+        imperfections: Imperfections {
+            noise_px: c.noise_px,
+            quantize: c.quantize,
+            outlier_probability: c.outlier_probability,
+            outlier_px: c.outlier_px,
+            drop_probability: c.drop_probability,
+            latency_frames: c.latency_frames,
+        },
+    })
+}
+
+fn mount(m: &schema::MountSpec) -> Result<Isometry3<f64>, ScenarioError> {
+    let axis = unit_axis("mount.axis", &m.axis)?;
+    let angle = angle_deg("mount.angle_deg", m.angle_deg)?;
+    finite_all("mount.translation_m", &m.translation_m)?;
+    Ok(Isometry3::from_parts(
+        Translation3::from(Vector3::from(m.translation_m)),
+        UnitQuaternion::from_axis_angle(&axis, angle),
+    ))
+}
+
+fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
+    finite_all("target.position_m", &t.position_m)?;
+    finite_all("target.rpy_deg", &t.rpy_deg)?;
+    positive("target.size_m", t.size_m)?;
+    positive("target.thickness_m", t.thickness_m)?;
+    check("target.features_m", t.features_m.len() >= 4, || {
+        format!(
+            "has {} features; allowed: >= 4 coplanar features",
+            t.features_m.len()
+        )
+    })?;
+    let half = t.size_m / 2.0;
+    for (i, f) in t.features_m.iter().enumerate() {
+        check(
+            &format!("target.features_m[{i}]"),
+            f.iter().all(|v| v.is_finite() && v.abs() <= half),
+            || format!("{f:?} lies off the plate; allowed: |x|, |y| <= size_m / 2 = {half}"),
+        )?;
+        for (j, g) in t.features_m[..i].iter().enumerate() {
+            check(
+                &format!("target.features_m[{i}]"),
+                (f[0] - g[0]).hypot(f[1] - g[1]) > 1e-6,
+                || format!("coincides with features_m[{j}]; allowed: distinct features"),
+            )?;
+        }
+    }
+    check("target.features_m", !collinear(&t.features_m), || {
+        "all features lie on one line; allowed: features spanning the plate, not all on one line"
+            .into()
+    })?;
+    let [r, p, y] = t.rpy_deg.map(f64::to_radians);
+    Ok(TargetConfig {
+        pose: Isometry3::from_parts(
+            Translation3::from(Vector3::from(t.position_m)),
+            UnitQuaternion::from_euler_angles(r, p, y),
+        ),
+        size_m: t.size_m,
+        thickness_m: t.thickness_m,
+        features: t
+            .features_m
+            .iter()
+            .map(|f| Vector3::new(f[0], f[1], 0.0))
+            .collect(),
+    })
+}
+
+fn collinear(points: &[[f64; 2]]) -> bool {
+    let Some(a) = points.first() else { return true };
+    let distance = |r: &[f64; 2]| (r[0] - a[0]).hypot(r[1] - a[1]);
+    let Some(far) = points
+        .iter()
+        .max_by(|p, q| distance(p).total_cmp(&distance(q)))
+    else {
+        return true;
+    };
+    let (dx, dy) = (far[0] - a[0], far[1] - a[1]);
+    let length = dx.hypot(dy);
+    length < 1e-9
+        || points
+            .iter()
+            .all(|p| ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / length < 1e-6)
+}
+
+/// The facing orientation of a camera placement: optical axis along -z of the
+/// target, camera x along target x, camera y along -target y (`Rx(pi)`), then
+/// the placement's turn about its axis (camera frame).
+fn placement(key: &str, p: &schema::Placement) -> Result<Placement, ScenarioError> {
+    match (&p.joints_rad, &p.camera) {
+        (Some(q), None) => {
+            finite_all(&format!("{key}.joints_rad"), q)?;
+            check(&format!("{key}.ik_seed_rad"), p.ik_seed_rad.is_none(), || {
+                "is given with `joints_rad`; allowed: only with `camera` (the pose IK's seed)"
+                    .into()
+            })?;
+            Ok(Placement::Joints(q.clone()))
+        }
+        (None, Some(camera)) => {
+            finite_all(&format!("{key}.camera.position_m"), &camera.position_m)?;
+            let axis = unit_axis(&format!("{key}.camera.axis"), &camera.axis)?;
+            let angle = angle_deg(&format!("{key}.camera.angle_deg"), camera.angle_deg)?;
+            check(
+                &format!("{key}.camera.position_m"),
+                camera.position_m[2] > 0.0,
+                || {
+                    format!(
+                        "z = {} puts the camera behind the marker face; allowed: z > 0",
+                        camera.position_m[2]
+                    )
+                },
+            )?;
+            if let Some(seed) = &p.ik_seed_rad {
+                finite_all(&format!("{key}.ik_seed_rad"), seed)?;
+            }
+            let facing = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+            Ok(Placement::Camera {
+                in_target: Isometry3::from_parts(
+                    Translation3::from(Vector3::from(camera.position_m)),
+                    facing * UnitQuaternion::from_axis_angle(&axis, angle),
+                ),
+                ik_seed: p.ik_seed_rad.clone(),
+            })
+        }
+        (Some(_), Some(_)) => Err(invalid(
+            key,
+            "gives both `joints_rad` and `camera`; allowed: exactly one of them",
+        )),
+        (None, None) => Err(invalid(
+            key,
+            "gives neither `joints_rad` nor `camera`; allowed: exactly one of them",
+        )),
+    }
+}
+
+/// The law and its settings. Keys of another law are not an error (a variant
+/// may switch `controller.name` on top of a base that sets them) but a warning:
+/// a silently ignored gain would make a user believe it acts.
+fn controller(
+    k: &schema::ControllerSpec,
+    feature_count: usize,
+    warnings: &mut Vec<String>,
+) -> Result<ControllerConfig, ScenarioError> {
+    check(
+        "controller.name",
+        CONTROLLERS.contains(&k.name.as_str()),
+        || {
+            format!(
+                "`{}` is unknown; allowed: {}",
+                k.name,
+                CONTROLLERS.join(", ")
+            )
+        },
+    )?;
+    positive("controller.k_v", k.k_v)?;
+    positive("controller.k_w", k.k_w)?;
+    let reference = match k.reference_feature {
+        None => ReferenceFeature::NearestDesiredPrincipalPoint,
+        Some(i) => {
+            check("controller.reference_feature", i < feature_count, || {
+                format!(
+                    "{i} is out of range; allowed: 0 ..= {} (one of the target's features)",
+                    feature_count - 1
+                )
+            })?;
+            ReferenceFeature::Id(i as u32)
+        }
+    };
+    let robust_keys = [
+        ("controller.k_n1", k.k_n1),
+        ("controller.theta_0_max_deg", k.theta_0_max_deg),
+        ("controller.z_max_m", k.z_max_m),
+        ("controller.z_min_m", k.z_min_m),
+        ("controller.t_max_m", k.t_max_m),
+        ("controller.reference_offset_max", k.reference_offset_max),
+    ];
+    let law = if k.name == "robust" {
+        if k.z_guess_m.is_some() {
+            warnings.push(
+                "controller.z_guess_m is a setting of the baselines; the robust law ignores it"
+                    .into(),
+            );
+        }
+        let required = |key: &str, value: Option<f64>| {
+            value.ok_or_else(|| {
+                invalid(
+                    key,
+                    "is required by the robust law; allowed: see the bounds in DESIGN.md",
+                )
+            })
+        };
+        let k_n1 = required("controller.k_n1", k.k_n1)?;
+        positive("controller.k_n1", k_n1)?;
+        let theta_0_max_deg = required("controller.theta_0_max_deg", k.theta_0_max_deg)?;
+        check(
+            "controller.theta_0_max_deg",
+            theta_0_max_deg.is_finite() && (0.0..90.0).contains(&theta_0_max_deg),
+            || format!("{theta_0_max_deg} is out of range; allowed: 0 <= theta_0_max_deg < 90"),
+        )?;
+        let z_max_m = required("controller.z_max_m", k.z_max_m)?;
+        positive("controller.z_max_m", z_max_m)?;
+        let z_min_m = required("controller.z_min_m", k.z_min_m)?;
+        positive("controller.z_min_m", z_min_m)?;
+        check("controller.z_min_m", z_min_m <= z_max_m, || {
+            format!("{z_min_m} is above controller.z_max_m = {z_max_m}; allowed: z_min_m <= z_max_m")
+        })?;
+        let t_max_m = k.t_max_m.unwrap_or(0.0);
+        non_negative("controller.t_max_m", t_max_m)?;
+        let reference_offset_max =
+            required("controller.reference_offset_max", k.reference_offset_max)?;
+        non_negative("controller.reference_offset_max", reference_offset_max)?;
+        Law::Robust {
+            gains: RobustGains {
+                k_v: k.k_v,
+                k_w: k.k_w,
+                k_n1,
+            },
+            bounds: RobustBounds {
+                z_max_m,
+                theta0_max_rad: theta_0_max_deg.to_radians(),
+                t_max_m,
+            },
+            z_min_m,
+            reference_offset_max,
+        }
+    } else {
+        let ignored: Vec<&str> = robust_keys
+            .iter()
+            .filter(|(_, value)| value.is_some())
+            .map(|(key, _)| *key)
+            .collect();
+        if !ignored.is_empty() {
+            warnings.push(format!(
+                "{} {} of the robust law; `{}` ignores {}",
+                ignored.join(", "),
+                if ignored.len() == 1 { "is a setting" } else { "are settings" },
+                k.name,
+                if ignored.len() == 1 { "it" } else { "them" }
+            ));
+        }
+        let z_guess_m = k.z_guess_m.ok_or_else(|| {
+            invalid(
+                "controller.z_guess_m",
+                format!(
+                    "is required by the `{}` law (its guess of z1*, m)",
+                    k.name
+                ),
+            )
+        })?;
+        positive("controller.z_guess_m", z_guess_m)?;
+        let gains = BaselineGains {
+            k_v: k.k_v,
+            k_w: k.k_w,
+            z_guess_m,
+        };
+        match k.name.as_str() {
+            "classic" => Law::Classic(gains),
+            "ibvs" => Law::Ibvs(gains),
+            _ => Law::Pbvs(gains),
+        }
+    };
+    Ok(ControllerConfig { law, reference })
+}
+
+fn servo(s: &schema::ServoSpec) -> Result<ServoConfig, ScenarioError> {
+    for (key, values) in [
+        ("servo.stiffness_nm_per_rad", &s.stiffness_nm_per_rad),
+        ("servo.damping_nms_per_rad", &s.damping_nms_per_rad),
+        ("servo.max_acceleration_rad_s2", &s.max_acceleration_rad_s2),
+    ] {
+        check(
+            key,
+            values.iter().all(|v| v.is_finite() && *v > 0.0),
+            || format!("{values:?} is out of range; allowed: one finite number > 0 per joint"),
+        )?;
+    }
+    positive("servo.following_error_rad", s.following_error_rad)?;
+    check(
+        "servo.settle_s",
+        s.settle_s.is_finite() && s.settle_s >= 1.0,
+        || format!("{} is out of range; allowed: >= 1 s", s.settle_s),
+    )?;
+    Ok(ServoConfig {
+        stiffness_nm_per_rad: s.stiffness_nm_per_rad.clone(),
+        damping_nms_per_rad: s.damping_nms_per_rad.clone(),
+        max_acceleration_rad_s2: s.max_acceleration_rad_s2.clone(),
+        following_error_rad: s.following_error_rad,
+        settle_s: s.settle_s,
+    })
+}
+
+fn vision(v: &schema::VisionSpec) -> Result<VisionConfig, ScenarioError> {
+    let normal_prior = unit_axis("vision.normal_prior", &v.normal_prior)?;
+    check(
+        "vision.normal_cone_deg",
+        v.normal_cone_deg > 0.0 && v.normal_cone_deg < 90.0,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 < cone < 90",
+                v.normal_cone_deg
+            )
+        },
+    )?;
+    Ok(VisionConfig {
+        normal_prior,
+        normal_cone_rad: v.normal_cone_deg.to_radians(),
+    })
+}
+
+fn stop(s: &schema::StopSpec) -> Result<(ConvergenceRule, SingularityRule), ScenarioError> {
+    positive("stop.image_error", s.image_error)?;
+    positive("stop.rotation_deg", s.rotation_deg)?;
+    positive("stop.image_error_max", s.image_error_max)?;
+    positive("stop.rotation_deg_max", s.rotation_deg_max)?;
+    check(
+        "stop.image_error_max",
+        s.image_error_max >= s.image_error,
+        || {
+            format!(
+                "{} is below stop.image_error = {}; allowed: a per-frame bound >= the bound on the mean",
+                s.image_error_max, s.image_error
+            )
+        },
+    )?;
+    check(
+        "stop.rotation_deg_max",
+        s.rotation_deg_max >= s.rotation_deg,
+        || {
+            format!(
+                "{} is below stop.rotation_deg = {}; allowed: a per-frame bound >= the bound on the mean",
+                s.rotation_deg_max, s.rotation_deg
+            )
+        },
+    )?;
+    positive("stop.hold_s", s.hold_s)?;
+    non_negative("stop.sigma_min", s.sigma_min)?;
+    positive("stop.singular_for_s", s.singular_for_s)?;
+    Ok((
+        ConvergenceRule {
+            mean_image_error: s.image_error,
+            mean_rotation_rad: s.rotation_deg.to_radians(),
+            max_image_error: s.image_error_max,
+            max_rotation_rad: s.rotation_deg_max.to_radians(),
+            hold_s: s.hold_s,
+        },
+        SingularityRule {
+            sigma_min: s.sigma_min,
+            for_s: s.singular_for_s,
+        },
+    ))
+}
