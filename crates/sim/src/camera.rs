@@ -8,7 +8,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Point3, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -40,36 +40,27 @@ impl Pinhole {
     }
 }
 
-/// Seeded imperfections.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Imperfections {
-    pub noise_px: f64,
-    pub quantize: bool,
-    pub outlier_probability: f64,
-    pub outlier_px: f64,
-    pub drop_probability: f64,
-    pub latency_frames: usize,
-}
+pub use servo_scenario::Imperfections;
 
-impl Imperfections {
-    /// A perfect camera.
-    pub const NONE: Imperfections = Imperfections {
-        noise_px: 0.0,
-        quantize: false,
-        outlier_probability: 0.0,
-        outlier_px: 0.0,
-        drop_probability: 0.0,
-        latency_frames: 0,
-    };
-}
-
-/// One captured frame: per feature ID (index), the measured pixel when seen.
+/// One captured frame: per feature ID (index), the measured pixel when seen,
+/// stamped with its capture time and the encoder reading of that instant.
+///
+/// The rule of the loop: an image is paired with the flange orientation read
+/// when it was captured, and the controller is given the capture time, so that
+/// latency delays the pair together (a real system timestamps images and looks
+/// the encoders up at the stamp).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
+    /// Measured pixels by feature ID; `None` when not seen.
     pub pixels: Vec<Option<Vector2<f64>>>,
+    /// Servo time of the capture, s.
+    pub capture_time_s: f64,
+    /// R_0 from the encoders at the capture.
+    pub flange_rotation: Rotation3<f64>,
 }
 
 impl Frame {
+    /// How many features are seen.
     pub fn visible_count(&self) -> usize {
         self.pixels.iter().filter(|p| p.is_some()).count()
     }
@@ -139,8 +130,14 @@ impl Camera {
     }
 
     /// Applies noise, outliers and quantization to ideal pixels (a feature
-    /// pushed out of the image by noise is not seen).
-    pub fn measure(&mut self, ideal: &[Result<Vector2<f64>, Unseen>]) -> Frame {
+    /// pushed out of the image by noise is not seen), stamped with the capture
+    /// time and the encoder reading of R_0 at that time.
+    pub fn measure(
+        &mut self,
+        ideal: &[Result<Vector2<f64>, Unseen>],
+        capture_time_s: f64,
+        flange_rotation: Rotation3<f64>,
+    ) -> Frame {
         let imp = self.imperfections;
         let pixels = ideal
             .iter()
@@ -166,7 +163,11 @@ impl Camera {
                 self.model.contains(&p).then_some(p)
             })
             .collect();
-        Frame { pixels }
+        Frame {
+            pixels,
+            capture_time_s,
+            flange_rotation,
+        }
     }
 
     /// Pushes this tick's capture and returns the frame the controller gets
@@ -246,8 +247,8 @@ mod tests {
             ..Imperfections::NONE
         };
         let ideal = vec![Ok(Vector2::new(300.0, 200.0)); 20_000];
-        let frame = camera(imperfections).measure(&ideal);
-        let again = camera(imperfections).measure(&ideal);
+        let frame = camera(imperfections).measure(&ideal, 0.0, Rotation3::identity());
+        let again = camera(imperfections).measure(&ideal, 0.0, Rotation3::identity());
         assert_eq!(frame, again, "same seed, same noise");
         let errors: Vec<f64> = frame.pixels.iter().map(|p| p.unwrap().x - 300.0).collect();
         let mean = errors.iter().sum::<f64>() / errors.len() as f64;
@@ -270,7 +271,7 @@ mod tests {
             ..Imperfections::NONE
         };
         let ideal = vec![Ok(Vector2::new(300.3, 200.6)); 2000];
-        let frame = camera(imperfections).measure(&ideal);
+        let frame = camera(imperfections).measure(&ideal, 0.0, Rotation3::identity());
         let mut outliers = 0;
         for p in frame.pixels.iter().map(|p| p.unwrap()) {
             assert_eq!(p, p.map(f64::round));
@@ -289,6 +290,8 @@ mod tests {
     fn latency_delays_by_whole_frames_and_drops_lose_frames() {
         let frame = |i: usize| Frame {
             pixels: vec![Some(Vector2::new(i as f64, 0.0))],
+            capture_time_s: i as f64,
+            flange_rotation: Rotation3::identity(),
         };
         let mut late = camera(Imperfections {
             latency_frames: 2,

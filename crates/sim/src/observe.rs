@@ -6,72 +6,64 @@
 //! calls [`Observer::on_start`] once after teaching (time 0), then
 //! [`Observer::on_tick`] for every tick: tick k's frame is captured at
 //! t = k T and its snapshot taken after the period's physics, at (k + 1) T;
-//! the final tick (always delivered, with `event` set) is taken at the stop
-//! without further physics. Then [`Observer::on_finish`] with the summary.
+//! the tick that stops the run (`event` set) is taken at the stop without
+//! further physics. After a fault the safe stop follows, one snapshot per
+//! camera period with `phase` [`Phase::SafeStop`]. Then
+//! [`Observer::on_finish`] with the summary.
+//!
+//! Observers are fallible sinks of values: a failing observer stops the run at
+//! the tick where it failed (an `observer` fault, then the safe stop). One that
+//! may fail without consequence must say so itself, by returning `Ok`.
 //!
 //! Observers may read ground truth (true poses, V(t)): they are the recorder,
 //! the CSV export and tests, never a controller.
-//!
-//! This interface is stable: the recorder (`crates/record`) builds on it.
 
 use nalgebra::{Isometry3, Vector2, Vector3};
+use servo_control::EndEffectorTwist;
+use servo_scenario::{Config, Scenario};
 use servo_vision::PlanarMotion;
 
-use crate::scenario::Mode;
+pub use crate::simulation::plant::RateResolution;
 use crate::summary::{Fault, PoseError, RunSummary, StopReason};
+
+/// What an observer's failure carries.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Static facts of a run, known once teaching is done.
 #[derive(Debug, Clone)]
 pub struct RunInfo<'a> {
-    pub scenario: &'a crate::Scenario,
+    /// The flat scenario.
+    pub scenario: &'a Scenario,
+    /// Its validated configuration (the true camera, mount, target, rates).
+    pub config: &'a Config,
     /// The robot model the world was built from (links addressed by index).
     pub robot: &'a servo_robot::Robot,
     /// Robot joint indices of the actuated chain, base first.
     pub chain_joints: &'a [usize],
+    /// The controller's name.
     pub controller: &'a str,
-    pub mode: Mode,
-    /// Intrinsics, pixels: `[fx, fy, cx, cy]`, and the resolution.
-    pub intrinsics: [f64; 4],
-    pub resolution: [u32; 2],
-    /// Target frame in the world.
-    pub target_pose: Isometry3<f64>,
     /// Feature positions in the target frame, by ID (index).
     pub features_in_target: &'a [Vector3<f64>],
     /// The desired image p*, by ID.
     pub desired_pixels: &'a [Vector2<f64>],
     /// The taught camera pose (true simulated pose at teach time), world frame.
     pub taught_camera_pose: Isometry3<f64>,
-    /// True mount: camera pose in the flange frame (ground truth).
-    pub mount: Isometry3<f64>,
-    /// Camera period and physics step, seconds.
+    /// Camera period, s.
     pub camera_period_s: f64,
-    pub physics_dt_s: f64,
 }
 
-/// One feature in this tick's image.
+/// One feature in the frame the controller got this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FeatureSample {
+    /// The feature's ID.
     pub id: u32,
     /// Measured pixel (noise, quantization, outliers applied); `None` when not
     /// seen (outside the image, behind the camera, occluded, or frame dropped).
     pub pixel: Option<Vector2<f64>>,
     /// The desired pixel p*.
     pub desired_pixel: Vector2<f64>,
-}
-
-/// What the IK did with this tick's twist.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IkSample {
-    /// Uniform scale applied to the joint velocities (1 = unscaled).
-    pub scale: f64,
-    /// What limited the scale (e.g. `velocity joint 3`, `position joint 5`), `None` when unscaled.
-    pub limited_by: Option<String>,
-    /// Smallest singular value of the Jacobian.
-    pub sigma_min: f64,
-    /// sqrt(det(J J^T)).
-    pub manipulability: f64,
-    /// Damping factor of the least-squares solve (0 when undamped).
-    pub damping: f64,
+    /// Whether the tracker used it (seen and inside its residual gate).
+    pub used: bool,
 }
 
 /// Ground-truth Lyapunov check of the control crate's evaluator.
@@ -81,9 +73,19 @@ pub struct LyapunovSample {
     pub v: f64,
     /// V(0) exp(-lambda_0 t).
     pub v_envelope: f64,
-    /// ||z(t)|| and its envelope sqrt(lambda_4/lambda_3) ||z(0)|| exp(-lambda_0 t / 2).
+    /// ||z(t)||.
     pub z_norm: f64,
+    /// Its envelope sqrt(lambda_4/lambda_3) ||z(0)|| exp(-lambda_0 t / 2) (eqs. 48, 62 corrected).
     pub z_envelope: f64,
+}
+
+/// Which part of the run a snapshot belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// The controller is in charge.
+    Servo,
+    /// After a fault: the servos hold the measured position.
+    SafeStop,
 }
 
 /// Why this tick is special.
@@ -100,53 +102,81 @@ pub struct Snapshot {
     pub tick: u64,
     /// Servo time, seconds.
     pub time_s: f64,
-    /// True camera and flange poses, world frame.
+    /// Servoing or the safe stop after a fault.
+    pub phase: Phase,
+    /// True camera pose, world frame.
     pub camera_pose: Isometry3<f64>,
+    /// True flange pose, world frame.
     pub flange_pose: Isometry3<f64>,
     /// True poses of the simulated robot links, `(robot link index, pose)`
     /// (empty in kinematic mode).
     pub link_poses: Vec<(usize, Isometry3<f64>)>,
     /// True camera pose error against the taught pose.
     pub true_error: PoseError,
-    /// Measured errors of this tick's frame (eqs. 17, 21-24), when vision succeeded.
+    /// Capture time of the frame the controller got this tick (latency: earlier
+    /// than the tick); `None` when the frame was dropped.
+    pub capture_time_s: Option<f64>,
+    /// Measured translation error e_v of that frame (eqs. 21-24), when vision succeeded.
     pub e_v: Option<Vector3<f64>>,
+    /// Measured rotation error e_w = u theta (eq. 17), when vision succeeded.
     pub e_w: Option<Vector3<f64>>,
     /// Whether this tick's frame was dropped (the last twist is held).
     pub frame_dropped: bool,
-    /// Features of the frame the controller used this tick (after latency).
+    /// Whether the tracker rejected this tick's frame (the last twist is held).
+    pub frame_rejected: bool,
+    /// Features of the frame the controller got this tick.
     pub features: Vec<FeatureSample>,
     /// The vision result of that frame.
     pub vision: Option<PlanarMotion>,
-    /// The commanded end-effector twist (base frame: flange origin velocity, angular velocity).
-    pub twist_linear: Vector3<f64>,
-    pub twist_angular: Vector3<f64>,
-    pub ik: Option<IkSample>,
-    /// Joint states: commanded velocity (IK output), servo reference, measured.
+    /// The twist in force (base frame: flange origin velocity, angular velocity).
+    pub twist: EndEffectorTwist,
+    /// What the IK did with it (`None` in kinematic mode).
+    pub ik: Option<RateResolution>,
+    /// Joint states: commanded velocity (IK output), servo reference, measured
+    /// (empty in kinematic mode).
     pub qdot_commanded: Vec<f64>,
+    /// The servo reference.
     pub q_reference: Vec<f64>,
+    /// Encoder positions.
     pub q_measured: Vec<f64>,
+    /// Encoder velocities.
     pub qdot_measured: Vec<f64>,
-    /// Ground-truth Lyapunov function and envelopes (robust law only).
+    /// Ground-truth Lyapunov function and envelopes (robust law only, while its
+    /// assumptions hold).
     pub lyapunov: Option<LyapunovSample>,
-    /// Set on the final tick.
+    /// Set on the tick that stops the run, and on the last safe-stop tick.
     pub event: Option<TickEvent>,
 }
 
-/// Anything that watches a run. All methods have empty defaults.
+/// Anything that watches a run. All methods have defaults that accept.
 pub trait Observer {
-    fn on_start(&mut self, _info: &RunInfo<'_>) {}
-    fn on_tick(&mut self, _snapshot: &Snapshot) {}
-    fn on_finish(&mut self, _summary: &RunSummary) {}
+    /// A short name for fault details ("recorder", "trajectory.csv").
+    fn name(&self) -> &str;
+    /// Once, after teaching.
+    fn on_start(&mut self, _info: &RunInfo<'_>) -> Result<(), ObserverError> {
+        Ok(())
+    }
+    /// Every tick.
+    fn on_tick(&mut self, _snapshot: &Snapshot) -> Result<(), ObserverError> {
+        Ok(())
+    }
+    /// Once, with the summary.
+    fn on_finish(&mut self, _summary: &RunSummary) -> Result<(), ObserverError> {
+        Ok(())
+    }
 }
 
 impl<O: Observer + ?Sized> Observer for &mut O {
-    fn on_start(&mut self, info: &RunInfo<'_>) {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn on_start(&mut self, info: &RunInfo<'_>) -> Result<(), ObserverError> {
         (**self).on_start(info)
     }
-    fn on_tick(&mut self, snapshot: &Snapshot) {
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
         (**self).on_tick(snapshot)
     }
-    fn on_finish(&mut self, summary: &RunSummary) {
+    fn on_finish(&mut self, summary: &RunSummary) -> Result<(), ObserverError> {
         (**self).on_finish(summary)
     }
 }
@@ -158,33 +188,34 @@ pub struct History {
 }
 
 impl Observer for History {
-    fn on_tick(&mut self, snapshot: &Snapshot) {
+    fn name(&self) -> &str {
+        "history"
+    }
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
         self.snapshots.push(snapshot.clone());
+        Ok(())
     }
 }
 
 /// Writes `trajectory.csv`: time; true and measured errors; q, qdot commanded
 /// and measured; the twist; the IK's scale, sigma_min and damping. One row per tick.
+/// A write error stops the run at that tick (an `observer` fault).
 pub struct CsvTrajectory<W: std::io::Write> {
     out: W,
-    error: Option<std::io::Error>,
     header_written: bool,
 }
 
 impl<W: std::io::Write> CsvTrajectory<W> {
+    /// A writer of `trajectory.csv` rows into `out`.
     pub fn new(out: W) -> Self {
         Self {
             out,
-            error: None,
             header_written: false,
         }
     }
 
-    /// The first write error, if any (observers cannot fail mid-run).
+    /// Flushes and returns the writer.
     pub fn finish(mut self) -> std::io::Result<W> {
-        if let Some(e) = self.error.take() {
-            return Err(e);
-        }
         self.out.flush()?;
         Ok(self.out)
     }
@@ -238,7 +269,7 @@ impl<W: std::io::Write> CsvTrajectory<W> {
                 }
             }
         }
-        let (v, w) = (s.twist_linear, s.twist_angular);
+        let (v, w) = (s.twist.linear, s.twist.angular);
         let _ = write!(row, ",{},{},{},{},{},{}", v.x, v.y, v.z, w.x, w.y, w.z);
         match &s.ik {
             Some(ik) => {
@@ -251,11 +282,10 @@ impl<W: std::io::Write> CsvTrajectory<W> {
 }
 
 impl<W: std::io::Write> Observer for CsvTrajectory<W> {
-    fn on_tick(&mut self, snapshot: &Snapshot) {
-        if self.error.is_none() {
-            if let Err(e) = self.write_row(snapshot) {
-                self.error = Some(e);
-            }
-        }
+    fn name(&self) -> &str {
+        "trajectory.csv"
+    }
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
+        Ok(self.write_row(snapshot)?)
     }
 }

@@ -1,16 +1,23 @@
-//! The run summary, `servo.run/1`: what a run ends with, as a user's test or
+//! The run summary, `servo.run/2`: what a run ends with, as a user's test or
 //! `servo run --json` sees it. Every time counts from the start of servoing.
+//! DESIGN.md, "The run summary", documents every field.
+//!
+//! Changes from `servo.run/1`: `warnings`; `robust_law` (the robust law's
+//! assumption checks, envelope and certificate, or `null` for any other law)
+//! replaces `assumptions_held`; `safe_stop`; `vision` (rejected points and
+//! frames, the branch choice); `max_joint_speed_ratio` and
+//! `min_limit_margin_rad` are `null` in kinematic mode.
 
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/1";
+pub const SCHEMA: &str = "servo.run/2";
 
 /// Why a run stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopReason {
-    /// The measured errors stayed under the scenario's thresholds for `stop.hold_s`.
+    /// The measured errors met the convergence rule over a full window.
     Converged,
     /// `duration_s` elapsed first (a failure).
     Timeout,
@@ -26,9 +33,8 @@ pub enum StopReason {
 pub enum FaultKind {
     /// Fewer than 4 features visible, or the reference feature lost.
     FeaturesLost,
-    /// Both decomposition candidates inside the normal cone on the first frame.
-    HomographyAmbiguous,
-    /// No decomposition candidate is physically valid (or none inside the cone).
+    /// No decomposition candidate is physically valid inside the normal cone,
+    /// or the tracker rejected too many frames in a row.
     HomographyNoSolution,
     /// sigma_min below `stop.sigma_min` for longer than `stop.singular_for_s`.
     Singularity,
@@ -39,6 +45,8 @@ pub enum FaultKind {
     /// The controller returned an error or a non-finite twist (a user's own law
     /// can; the shipped laws validate their input up front).
     Controller,
+    /// An observer (a recorder, a CSV writer) failed; the run stops where it did.
+    Observer,
 }
 
 impl FaultKind {
@@ -46,12 +54,12 @@ impl FaultKind {
     pub fn as_str(self) -> &'static str {
         match self {
             FaultKind::FeaturesLost => "features_lost",
-            FaultKind::HomographyAmbiguous => "homography_ambiguous",
             FaultKind::HomographyNoSolution => "homography_no_solution",
             FaultKind::Singularity => "singularity",
             FaultKind::FollowingError => "following_error",
             FaultKind::JointLimit => "joint_limit",
             FaultKind::Controller => "controller",
+            FaultKind::Observer => "observer",
         }
     }
 }
@@ -59,62 +67,182 @@ impl FaultKind {
 /// A fault: its kind, when (servo time) and a human-readable detail.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fault {
+    /// What failed.
     pub kind: FaultKind,
+    /// When it was detected, s.
     pub time_s: f64,
+    /// What happened, in words.
     pub detail: String,
 }
 
 /// True pose error of the camera against the taught pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseError {
+    /// Distance between the camera centres, m.
     pub translation_m: f64,
+    /// Angle between the orientations, deg.
     pub rotation_deg: f64,
 }
 
 /// Mean true pose error over the last `window_s` of the run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WindowError {
+    /// The window, s.
     pub window_s: f64,
+    /// Mean translation error, m.
     pub translation_m: f64,
+    /// Mean rotation error, deg.
     pub rotation_deg: f64,
 }
 
 /// Largest |qdot_i| / qdot_max_i over the run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SpeedRatio {
+    /// Of the commanded velocities (IK output).
     pub commanded: f64,
+    /// Of the measured velocities.
     pub measured: f64,
 }
 
-/// Whether the robust law's assumptions held, from ground truth.
+/// How the arm came to rest after a fault (the servos hold the measured q).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SafeStop {
+    /// Distance the flange origin moved after the fault, m.
+    pub flange_travel_m: f64,
+    /// Angle the flange turned after the fault, deg.
+    pub flange_rotation_deg: f64,
+    /// Largest |qdot_i| after the fault, rad/s.
+    pub peak_joint_speed_rad_s: f64,
+    /// Time from the fault until every |qdot_i| < 1e-3 rad/s; `null` when the arm
+    /// was not at rest within the 2 s allowed.
+    pub time_to_rest_s: Option<f64>,
+}
+
+/// Whether the robust law's assumptions held, judged with ground truth after
+/// the fact; they never decide whether a run may start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AssumptionsHeld {
+    /// The true mount angle is within the user's `theta_0_max_deg`.
     pub theta_0_within_bound: bool,
+    /// The user's `z_max_m` bounds the true z1*.
     pub z_max_bounds_depth: bool,
+    /// The true camera offset is within the user's `t_max_m`.
     pub t_off_within_t_max: bool,
 }
 
-/// The summary of one run (`servo.run/1`). Field order is the JSON order.
+impl AssumptionsHeld {
+    /// Whether all of them held.
+    pub fn all(&self) -> bool {
+        self.theta_0_within_bound && self.z_max_bounds_depth && self.t_off_within_t_max
+    }
+
+    /// The names of those that failed.
+    pub fn failed(&self) -> Vec<&'static str> {
+        [
+            ("theta_0_within_bound", self.theta_0_within_bound),
+            ("z_max_bounds_depth", self.z_max_bounds_depth),
+            ("t_off_within_t_max", self.t_off_within_t_max),
+        ]
+        .into_iter()
+        .filter(|(_, held)| !held)
+        .map(|(name, _)| name)
+        .collect()
+    }
+}
+
+/// The Lyapunov envelope of Theorem 1 against the true V(t).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EnvelopeCheck {
+    /// The true lambda_0 (with the true mount angle and depth), 1/s.
+    pub lambda_0: f64,
+    /// max over the run of V(t) / (V(0) exp(-lambda_0 t)); at most 1 when the
+    /// continuous-time bound held for this sampled, noisy run.
+    pub worst_ratio: f64,
+}
+
+/// What the robust law's gain check covered.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CertificateCoverage {
+    /// The certified decay rate from the user's bounds, 1/s.
+    pub lambda_0: f64,
+    /// The continuous-time conditions (the corrected (49)-(52)) are a proof.
+    pub continuous_time: String,
+    /// What the sampled-loop condition covers, and that it is a heuristic.
+    pub sampled_loop: String,
+    /// Whether frame drops are covered (the hold on a drop is unbounded).
+    pub drops: String,
+}
+
+/// The robust law's own bookkeeping; absent for every other law.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustLawChecks {
+    /// The law's assumptions against the truth.
+    pub assumptions: AssumptionsHeld,
+    /// The envelope check: `null` when an assumption failed (the theorem then
+    /// promises nothing), with the reason in `envelope_absent`.
+    pub envelope: Option<EnvelopeCheck>,
+    /// Why there is no envelope, when there is none.
+    pub envelope_absent: Option<String>,
+    /// The gain certificate and what it covers.
+    pub certificate: CertificateCoverage,
+}
+
+/// What vision did over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VisionStatistics {
+    /// Points the tracker's residual gate rejected, summed over frames.
+    pub rejected_points: u64,
+    /// Frames the tracker rejected (the fit did not converge): the twist was held.
+    pub rejected_frames: u64,
+    /// When the decomposition branch (the plane normal n*) was confirmed by motion, s.
+    pub branch_confirmed_at_s: Option<f64>,
+    /// How often the branch choice was revised before it was confirmed.
+    pub branch_revisions: u32,
+}
+
+/// The summary of one run (`servo.run/2`). Field order is the JSON order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
+    /// [`SCHEMA`].
     pub schema: String,
+    /// The scenario's name.
     pub scenario: String,
+    /// The controller's name.
     pub controller: String,
+    /// The scenario's seed.
     pub seed: u64,
+    /// `--set` overrides applied.
     pub overrides: serde_json::Map<String, serde_json::Value>,
+    /// Doubts about the configuration that did not forbid running.
+    pub warnings: Vec<String>,
+    /// Why the run stopped.
     pub stop_reason: StopReason,
+    /// `stop_reason == converged`.
     pub converged: bool,
+    /// When the convergence rule first held, s.
     pub time_to_converge_s: Option<f64>,
-    /// Instantaneous true error at the stop.
+    /// Instantaneous true error at the stop (at the fault, before the safe stop).
     pub final_error: PoseError,
+    /// Mean true error over the last second before the stop.
     pub final_error_window: WindowError,
+    /// The fault, when one stopped the run.
     pub fault: Option<Fault>,
+    /// How the arm came to rest after the fault.
+    pub safe_stop: Option<SafeStop>,
+    /// Servo time at the stop, s.
     pub sim_time_s: f64,
+    /// Wall time of servoing, s.
     pub wall_time_s: f64,
+    /// `sim_time_s / wall_time_s`.
     pub real_time_factor: f64,
-    pub max_joint_speed_ratio: SpeedRatio,
-    pub min_limit_margin_rad: f64,
-    pub assumptions_held: AssumptionsHeld,
+    /// `null` in kinematic mode (no joints are simulated).
+    pub max_joint_speed_ratio: Option<SpeedRatio>,
+    /// Closest approach of a joint to a position limit, rad; `null` in kinematic mode.
+    pub min_limit_margin_rad: Option<f64>,
+    /// Rejected points and frames, the branch choice.
+    pub vision: VisionStatistics,
+    /// The robust law's checks; `null` for any other law.
+    pub robust_law: Option<RobustLawChecks>,
     /// Where the run was recorded: the `.rrd` file, or the URL of the viewer it was
     /// streamed to (filled by the caller that records).
     pub recording: Option<String>,

@@ -1,0 +1,37 @@
+//! Actuate and advance: the period's physics steps, each one a servo update
+//! (the commanded joint velocities rate-limited and integrated into the
+//! reference the joint motors track) followed by a Rapier step. A following
+//! error stops the period at the step where it appears, as a fault.
+
+use super::judge::RunStatistics;
+use super::run::Run;
+use crate::summary::{Fault, FaultKind};
+
+impl Run<'_> {
+    /// Advances the camera period that starts at `t_frame`; `time` becomes the
+    /// servo time after the last step taken. Returns the fault that cut the
+    /// period short, if any.
+    pub(crate) fn actuate(
+        &mut self,
+        t_frame: f64,
+        time: &mut f64,
+        stats: &mut RunStatistics,
+    ) -> Option<Fault> {
+        let result = self.plant.advance(self.steps_per_frame, self.dt, stats);
+        let steps = match &result {
+            Ok(()) => self.steps_per_frame,
+            Err(fault) => fault.steps_done,
+        };
+        *time = t_frame + steps as f64 * self.dt;
+        let fault = result.err()?;
+        let joint = &self.sim.chain.chain.joints()[fault.error.joint].name;
+        Some(Fault {
+            kind: FaultKind::FollowingError,
+            time_s: *time,
+            detail: format!(
+                "joint `{joint}`: |q_ref - q| = {:.4} rad above {}",
+                fault.error.error_rad, self.config.servo.following_error_rad
+            ),
+        })
+    }
+}

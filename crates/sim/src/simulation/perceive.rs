@@ -1,0 +1,105 @@
+//! Perceive: the delivered frame goes through the control crate's
+//! [`Perceiver`], the one path from image points to a `Measurement` that the
+//! ideal loop shares. The tracker's inlier mask marks which points were used;
+//! a frame the tracker rejects (its fit did not converge) is not used and the
+//! last twist is held, as for a dropped frame, until [`MAX_REJECTED_IN_A_ROW`]
+//! frames in a row make it a fault.
+
+use servo_control::{Perceived, PerceptionError, Perceiver};
+use servo_vision::VisionError;
+
+use super::judge::RunStatistics;
+use super::run::{Run, Taught, TickRecord};
+use crate::camera::Frame;
+use crate::observe::FeatureSample;
+use crate::summary::{Fault, FaultKind};
+
+/// Consecutive rejected frames after which vision has failed: at 30 Hz a third
+/// of a second of holding a stale twist.
+pub const MAX_REJECTED_IN_A_ROW: usize = 10;
+
+impl Run<'_> {
+    /// Perceives one frame delivered at tick time `t_frame`; `None` when it
+    /// yields no measurement (rejected, or a fault recorded in `record`, at `t_frame`).
+    pub(crate) fn perceive(
+        &mut self,
+        frame: &Frame,
+        t_frame: f64,
+        perceiver: &mut Perceiver,
+        taught: &Taught,
+        record: &mut TickRecord,
+        stats: &mut RunStatistics,
+    ) -> Option<Perceived> {
+        record.capture_time_s = Some(frame.capture_time_s);
+        record.features = frame
+            .pixels
+            .iter()
+            .zip(&taught.pixels)
+            .enumerate()
+            .map(|(i, (pixel, desired))| FeatureSample {
+                id: i as u32,
+                pixel: *pixel,
+                desired_pixel: *desired,
+                used: false,
+            })
+            .collect();
+        let t = frame.capture_time_s;
+        match perceiver.perceive(&frame.pixels, &frame.flange_rotation, t, self.period) {
+            Ok(perceived) => {
+                self.rejected_in_a_row = 0;
+                let mut rejected = 0;
+                for (id, inlier) in perceived.used_ids.iter().zip(&perceived.estimate.inliers) {
+                    if let Some(sample) = record.features.get_mut(*id as usize) {
+                        sample.used = *inlier;
+                    }
+                    rejected += usize::from(!inlier);
+                }
+                stats.rejected_points(rejected);
+                stats.vision_status(t, &perceived.estimate.normal_status);
+                record.e_v = Some(perceived.e_v);
+                record.e_w = Some(perceived.e_w);
+                record.vision = Some(perceived.measurement.motion.clone());
+                Some(perceived)
+            }
+            Err(PerceptionError::Vision(VisionError::FitDidNotConverge { .. })) => {
+                self.rejected_in_a_row += 1;
+                stats.rejected_frame();
+                record.frame_rejected = true;
+                if self.rejected_in_a_row >= MAX_REJECTED_IN_A_ROW {
+                    record.fault = Some(Fault {
+                        kind: FaultKind::HomographyNoSolution,
+                        time_s: t_frame,
+                        detail: format!(
+                            "the tracker rejected {MAX_REJECTED_IN_A_ROW} frames in a row (its fit did not converge)"
+                        ),
+                    });
+                }
+                None
+            }
+            Err(error) => {
+                let kind = match &error {
+                    PerceptionError::FeaturesLost { .. } => FaultKind::FeaturesLost,
+                    PerceptionError::Vision(_) => FaultKind::HomographyNoSolution,
+                };
+                let unseen: Vec<String> = frame
+                    .pixels
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| p.is_none())
+                    .map(|(i, _)| i.to_string())
+                    .collect();
+                let detail = if unseen.is_empty() {
+                    error.to_string()
+                } else {
+                    format!("{error}; not seen: features {}", unseen.join(", "))
+                };
+                record.fault = Some(Fault {
+                    kind,
+                    time_s: t_frame,
+                    detail,
+                });
+                None
+            }
+        }
+    }
+}

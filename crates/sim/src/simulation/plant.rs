@@ -1,0 +1,299 @@
+//! The plant: what the loop drives. One interface, so that no stage of the
+//! tick matches on the kind of plant (ViSP's `vpRobot::setVelocity` is the model).
+//!
+//! - [`ArmPlant`]: the Rapier arm, its joint servos and the resolved-rate IK.
+//! - [`FlangePlant`]: the ideal flange of the kinematic mode, moved exactly as
+//!   commanded (the base-frame twist integrated on SE(3) over each physics
+//!   step); no dynamics, no IK, no occlusion.
+
+use nalgebra::{Isometry3, Rotation3, Vector3, Vector6};
+use servo_control::EndEffectorTwist;
+use servo_kinematics::{LimitedBy, ResolvedRate, SerialChain};
+
+use crate::servo::{FollowingError, JointServos, MotorCommand};
+use crate::world::ArmWorld;
+
+/// What the resolved-rate IK did with one twist.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RateResolution {
+    /// Uniform scale applied to the joint velocities (1 = unscaled).
+    pub scale: f64,
+    /// The limit that set the scale.
+    pub limited_by: LimitedBy,
+    /// Smallest singular value of the Jacobian.
+    pub sigma_min: f64,
+    /// sqrt(det(J J^T)).
+    pub manipulability: f64,
+    /// Damping of the least-squares solve (0 when undamped).
+    pub damping: f64,
+}
+
+/// Measured joint state, base first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointState {
+    /// Encoder positions, rad.
+    pub q: Vec<f64>,
+    /// Encoder velocities, rad/s.
+    pub qdot: Vec<f64>,
+    /// The servo reference, rad.
+    pub q_reference: Vec<f64>,
+    /// The commanded velocities (IK output), rad/s.
+    pub qdot_commanded: Vec<f64>,
+}
+
+/// A physics step failed: the servos lost the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepFault {
+    /// The joint and its following error.
+    pub error: FollowingError,
+    /// Physics steps completed before it, in this call.
+    pub steps_done: usize,
+}
+
+/// Watches every physics step's measured joints (statistics of a run).
+pub trait StepWatcher {
+    /// Called after each physics step with the measured positions and velocities.
+    fn after_step(&mut self, q: &[f64], qdot: &[f64]);
+}
+
+/// The loop's view of the thing it moves.
+pub trait Plant {
+    /// True flange pose in the world.
+    fn flange_pose(&self) -> Isometry3<f64>;
+
+    /// R_0 as a real controller knows it: the encoders through forward
+    /// kinematics for the arm; exact for the ideal flange, which has no encoders.
+    fn measured_flange_rotation(&self) -> Rotation3<f64>;
+
+    /// Whether the segment between two world points is blocked by the plant's own
+    /// bodies (not the camera's link, not the plate).
+    fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool;
+
+    /// Turns a base-frame twist into the command the next period follows;
+    /// `None` for a plant that takes the twist as it is.
+    fn resolve_rates(
+        &mut self,
+        twist: &EndEffectorTwist,
+    ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError>;
+
+    /// Advances `steps` physics steps of `dt` under the current command.
+    fn advance(
+        &mut self,
+        steps: usize,
+        dt: f64,
+        watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFault>;
+
+    /// Safe stop: from now on hold the measured position (the arm) or stand
+    /// still (the flange); later commands are ignored.
+    fn hold(&mut self);
+
+    /// Servoing starts: the servos follow commands from the measured position.
+    fn start_servoing(&mut self);
+
+    /// Places the plant at joint positions `q`, at rest, held there.
+    fn place(&mut self, q: &[f64]);
+
+    /// Measured joint state; `None` for a plant without joints.
+    fn joint_state(&self) -> Option<JointState>;
+
+    /// True poses of the simulated robot links, `(robot link index, pose)`.
+    fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)>;
+}
+
+/// The Rapier arm behind its joint servos and the resolved-rate IK.
+pub struct ArmPlant {
+    world: Box<ArmWorld>,
+    servos: JointServos,
+    ik: ResolvedRate,
+    chain: SerialChain,
+    qdot_command: Vec<f64>,
+    motor_commands: Vec<MotorCommand>,
+}
+
+impl ArmPlant {
+    /// An arm world with its servos and IK, holding its current position.
+    pub fn new(world: ArmWorld, servos: JointServos, ik: ResolvedRate) -> Self {
+        let dof = world.dof();
+        let chain = ik.chain().clone();
+        Self {
+            world: Box::new(world),
+            servos,
+            ik,
+            chain,
+            qdot_command: vec![0.0; dof],
+            motor_commands: Vec::with_capacity(dof),
+        }
+    }
+}
+
+impl Plant for ArmPlant {
+    fn flange_pose(&self) -> Isometry3<f64> {
+        self.world.tip_pose()
+    }
+
+    fn measured_flange_rotation(&self) -> Rotation3<f64> {
+        // The chain's joint count is the world's by construction.
+        self.chain
+            .tip_pose(&self.world.positions())
+            .map(|pose| pose.rotation.to_rotation_matrix())
+            .unwrap_or_else(|_| Rotation3::identity())
+    }
+
+    fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
+        self.world.segment_blocked(from, to)
+    }
+
+    fn resolve_rates(
+        &mut self,
+        twist: &EndEffectorTwist,
+    ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError> {
+        let (v, w) = (twist.linear, twist.angular);
+        let twist6 = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+        let solution = self.ik.solve(&self.world.positions(), &twist6)?;
+        self.qdot_command.copy_from_slice(solution.qdot);
+        Ok(Some(RateResolution {
+            scale: solution.scale,
+            limited_by: solution.limited_by,
+            sigma_min: solution.measures.sigma_min,
+            manipulability: solution.measures.manipulability,
+            damping: solution.lambda,
+        }))
+    }
+
+    fn advance(
+        &mut self,
+        steps: usize,
+        dt: f64,
+        watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFault> {
+        for steps_done in 0..steps {
+            let q = self.world.positions();
+            if let Some(error) =
+                self.servos
+                    .step(&self.qdot_command, &q, dt, &mut self.motor_commands)
+            {
+                return Err(StepFault { error, steps_done });
+            }
+            self.world.set_motors(&self.motor_commands);
+            self.world.step();
+            watcher.after_step(&self.world.positions(), &self.world.velocities());
+        }
+        Ok(())
+    }
+
+    fn hold(&mut self) {
+        self.servos.hold(&self.world.positions());
+        self.qdot_command.fill(0.0);
+    }
+
+    fn start_servoing(&mut self) {
+        self.servos.restart(&self.world.positions());
+    }
+
+    fn place(&mut self, q: &[f64]) {
+        self.world.set_positions(q);
+        self.servos.hold(q);
+        self.qdot_command.fill(0.0);
+    }
+
+    fn joint_state(&self) -> Option<JointState> {
+        Some(JointState {
+            q: self.world.positions(),
+            qdot: self.world.velocities(),
+            q_reference: self.servos.reference().to_vec(),
+            qdot_commanded: self.qdot_command.clone(),
+        })
+    }
+
+    fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)> {
+        self.world.link_poses()
+    }
+}
+
+/// The ideal flange of the kinematic mode.
+pub struct FlangePlant {
+    chain: SerialChain,
+    flange: Isometry3<f64>,
+    twist: EndEffectorTwist,
+    holding: bool,
+}
+
+impl FlangePlant {
+    /// The flange at the chain's tip pose for `q`.
+    pub fn new(chain: SerialChain, q: &[f64]) -> Result<Self, servo_kinematics::KinematicsError> {
+        let flange = chain.tip_pose(q)?;
+        Ok(Self {
+            chain,
+            flange,
+            twist: EndEffectorTwist::default(),
+            holding: true,
+        })
+    }
+}
+
+impl Plant for FlangePlant {
+    fn flange_pose(&self) -> Isometry3<f64> {
+        self.flange
+    }
+
+    fn measured_flange_rotation(&self) -> Rotation3<f64> {
+        self.flange.rotation.to_rotation_matrix()
+    }
+
+    fn segment_blocked(&self, _from: &Vector3<f64>, _to: &Vector3<f64>) -> bool {
+        false
+    }
+
+    fn resolve_rates(
+        &mut self,
+        twist: &EndEffectorTwist,
+    ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError> {
+        if !self.holding {
+            self.twist = *twist;
+        }
+        Ok(None)
+    }
+
+    fn advance(
+        &mut self,
+        steps: usize,
+        dt: f64,
+        _watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFault> {
+        for _ in 0..steps {
+            self.flange = servo_geometry::integrate_world_twist(
+                &self.flange,
+                &self.twist.linear,
+                &self.twist.angular,
+                dt,
+            );
+        }
+        Ok(())
+    }
+
+    fn hold(&mut self) {
+        self.twist = EndEffectorTwist::default();
+        self.holding = true;
+    }
+
+    fn start_servoing(&mut self) {
+        self.holding = false;
+    }
+
+    fn place(&mut self, q: &[f64]) {
+        if let Ok(flange) = self.chain.tip_pose(q) {
+            self.flange = flange;
+        }
+        self.twist = EndEffectorTwist::default();
+        self.holding = true;
+    }
+
+    fn joint_state(&self) -> Option<JointState> {
+        None
+    }
+
+    fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)> {
+        Vec::new()
+    }
+}

@@ -1,0 +1,145 @@
+//! Resolving a validated configuration against its robot: the robot file, the
+//! chain, the servo arrays' lengths, and the desired and initial joint values
+//! (a camera placement is solved by pose IK with the true mount: placing the
+//! arm is the simulator's business, not the controller's).
+
+use nalgebra::Isometry3;
+use servo_kinematics::{PoseIk, PoseIkConfig};
+use servo_robot::{LoadOptions, MeshLoading, Robot, RobotChain};
+use servo_scenario::{Config, LoadedScenario, Placement};
+
+use super::{SimError, Simulation};
+
+impl Simulation {
+    /// Resolves a loaded scenario: robot file, chain, servo arrays, placements.
+    pub fn new(loaded: LoadedScenario) -> Result<Simulation, SimError> {
+        let config = &loaded.config;
+        let mut options = LoadOptions::from_env().with_meshes(MeshLoading::Required);
+        for path in &config.robot.package_paths {
+            options = options.with_package_path(path.clone());
+        }
+        let robot = Robot::from_urdf_file(&config.robot.file, &options)?;
+        let chain = robot.chain(
+            Some(&config.robot.base_link),
+            Some(&config.robot.tip_link),
+        )?;
+        let (Some(base), Some(tip)) = (robot.link_index(&chain.base), robot.link_index(&chain.tip))
+        else {
+            return Err(SimError::Placement {
+                key: "robot".into(),
+                message: format!(
+                    "the chain {} -> {} names a link the robot does not have",
+                    chain.base, chain.tip
+                ),
+            });
+        };
+        check_servo_arrays(config, &chain)?;
+        let desired_q = resolve_placement(config, &chain, "desired", &config.desired, None)?;
+        let initial_q = resolve_placement(
+            config,
+            &chain,
+            "initial",
+            &config.initial,
+            Some(&desired_q),
+        )?;
+        Ok(Simulation {
+            loaded,
+            robot,
+            chain,
+            base,
+            tip,
+            desired_q,
+            initial_q,
+        })
+    }
+}
+
+fn check_servo_arrays(config: &Config, chain: &RobotChain) -> Result<(), SimError> {
+    let dof = chain.chain.dof();
+    let s = &config.servo;
+    for (key, values) in [
+        ("servo.stiffness_nm_per_rad", &s.stiffness_nm_per_rad),
+        ("servo.damping_nms_per_rad", &s.damping_nms_per_rad),
+        ("servo.max_acceleration_rad_s2", &s.max_acceleration_rad_s2),
+    ] {
+        if values.len() != dof {
+            return Err(SimError::Placement {
+                key: key.into(),
+                message: format!(
+                    "{} values given; the chain {} -> {} has {dof} joints",
+                    values.len(),
+                    chain.base,
+                    chain.tip
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_joints(chain: &RobotChain, key: &str, q: &[f64]) -> Result<(), SimError> {
+    let joints = chain.chain.joints();
+    if q.len() != joints.len() {
+        return Err(SimError::Placement {
+            key: key.into(),
+            message: format!(
+                "{} values given; the chain has {} joints",
+                q.len(),
+                joints.len()
+            ),
+        });
+    }
+    for (joint, &v) in joints.iter().zip(q) {
+        if !joint.limits.contains(v) {
+            return Err(SimError::Placement {
+                key: key.into(),
+                message: format!(
+                    "joint `{}` = {v} is outside its limits [{}, {}]",
+                    joint.name, joint.limits.lower, joint.limits.upper
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn resolve_placement(
+    config: &Config,
+    chain: &RobotChain,
+    key: &str,
+    placement: &Placement,
+    default_seed: Option<&[f64]>,
+) -> Result<Vec<f64>, SimError> {
+    let (in_target, ik_seed) = match placement {
+        Placement::Joints(q) => {
+            check_joints(chain, &format!("{key}.joints_rad"), q)?;
+            return Ok(q.clone());
+        }
+        Placement::Camera { in_target, ik_seed } => (in_target, ik_seed),
+    };
+    let seed = match (ik_seed, default_seed) {
+        (Some(seed), _) => seed.clone(),
+        (None, Some(seed)) => seed.to_vec(),
+        (None, None) => {
+            return Err(SimError::Placement {
+                key: format!("{key}.ik_seed_rad"),
+                message: "is required with `camera` (the pose IK needs a starting configuration)"
+                    .into(),
+            })
+        }
+    };
+    check_joints(chain, &format!("{key}.ik_seed_rad"), &seed)?;
+    let flange: Isometry3<f64> = config.target.pose * in_target * config.mount.inverse();
+    let mut ik = PoseIk::new(chain.chain.clone(), PoseIkConfig::default()).map_err(|e| {
+        SimError::Placement {
+            key: format!("{key}.camera"),
+            message: e.to_string(),
+        }
+    })?;
+    ik.solve(&flange, &seed)
+        .map(|solution| solution.q)
+        .map_err(|e| SimError::Placement {
+            key: format!("{key}.camera"),
+            message: format!("unreachable camera pose: {e}"),
+        })
+}
