@@ -49,6 +49,7 @@ fn build(vision: bool) -> IdealLoop<Robust25D> {
         camera_period_s: 1.0 / 120.0,
         z_min_m: 0.4,
         reference_offset_max: 0.5,
+        latency_frames: 0,
     };
     let gains = largest_certified_gains(0.5, 1.1, 0.9, &bounds, Some(&sampled)).unwrap();
     let law = Robust25D::new(RobustConfig {

@@ -35,6 +35,7 @@ fn main() {
             camera_period_s: 1.0 / rate,
             z_min_m: z1 / 1.2,
             reference_offset_max: 0.0,
+            latency_frames: 0,
         };
         for factor in [1.1, 1.5, 2.0, 3.0] {
             // k_v chosen so that c_v = c_w (balanced rates): k_v = k_w (1 - 1/factor).
@@ -70,6 +71,7 @@ fn main() {
         camera_period_s: 1.0 / 30.0,
         z_min_m: z1 / 1.2,
         reference_offset_max: 0.0,
+        latency_frames: 0,
     };
     let g = largest_certified_gains(0.5, 1.1, 1.0, &bounds, Some(&s)).expect("certifiable");
     let c = check_gains(&g, &bounds, Some(&s)).expect("accepted");

@@ -10,7 +10,6 @@ use servo_geometry::rotation_angle;
 
 use crate::error_system::{rotation_error, translation_error};
 use crate::robust::{decay_coefficients, lambda_3, lambda_4, RobustBounds, RobustGains};
-use crate::ControlError;
 
 /// Ground truth at one instant, as the simulator knows it.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,32 +109,18 @@ pub struct Envelope {
 }
 
 impl Envelope {
-    /// The constants for `gains` at the true mount angle and desired depth.
-    /// Errors when the true mount violates the law's premise (`theta_0 >= 90 deg`)
-    /// or the gains give no decay (`c_w <= 0`): then Theorem 1 claims nothing.
-    pub fn new(
-        gains: &RobustGains,
-        mount_angle_rad: f64,
-        z1_star: f64,
-    ) -> Result<Self, ControlError> {
+    /// The constants for `gains` at the true mount angle and desired depth, or `None`
+    /// when they give no decay (`cos(theta_0) <= 0` or `c_w <= 0`): then Theorem 1
+    /// claims nothing. Never an error: these are true values, which no message may show.
+    pub fn new(gains: &RobustGains, mount_angle_rad: f64, z1_star: f64) -> Option<Self> {
         let lambda_1 = mount_angle_rad.cos();
         if !(lambda_1 > 0.0) {
-            return Err(ControlError::MountBoundTooLarge {
-                theta0_max_deg: mount_angle_rad.to_degrees(),
-            });
+            return None;
         }
         let (c_w, c_v) = decay_coefficients(gains, lambda_1);
         let lambda_4 = lambda_4(z1_star);
         let lambda_0 = c_w.min(c_v) / lambda_4;
-        if !(lambda_0 > 0.0) {
-            return Err(ControlError::DampingGainTooSmall {
-                k_n1: gains.k_n1,
-                minimum: crate::robust::minimum_k_n1(gains.k_w, lambda_1),
-                k_w: gains.k_w,
-                theta0_max_deg: mount_angle_rad.to_degrees(),
-            });
-        }
-        Ok(Self {
+        (lambda_0 > 0.0).then_some(Self {
             lambda_1,
             lambda_3: lambda_3(z1_star),
             lambda_4,
@@ -156,6 +141,15 @@ pub struct Assumptions {
 }
 
 impl Assumptions {
+    /// The premises of [`RobustBounds`] checked against the true scene.
+    pub fn check(bounds: &RobustBounds, truth: &Truth) -> Self {
+        Self {
+            mount_angle_within_bound: truth.mount_angle_rad() <= bounds.theta0_max_rad,
+            z_max_covers_z1_star: truth.z1_star() <= bounds.z_max_m,
+            offset_within_bound: truth.t_off.norm() <= bounds.t_max_m,
+        }
+    }
+
     /// All premises hold.
     pub fn all(&self) -> bool {
         self.mount_angle_within_bound && self.z_max_covers_z1_star && self.offset_within_bound
@@ -180,7 +174,7 @@ pub struct Evaluation {
     pub translation_error_m: f64,
     /// True camera orientation error, rad.
     pub rotation_error_rad: f64,
-    /// The premises of the law, when bounds were given.
+    /// The premises of the law at this instant, when bounds were given.
     pub assumptions: Option<Assumptions>,
 }
 
@@ -189,7 +183,8 @@ pub struct Evaluation {
 #[derive(Debug, Clone)]
 pub struct Evaluator {
     envelope: Option<Envelope>,
-    bounds: Option<RobustBounds>,
+    /// The law's bounds and its premises in the scene at construction.
+    bounds: Option<(RobustBounds, Assumptions)>,
     start: Option<(f64, f64, f64)>,
 }
 
@@ -204,20 +199,29 @@ impl Evaluator {
     }
 
     /// An evaluator for the robust law with these gains and bounds in this true scene.
-    pub fn for_robust_law(
-        gains: &RobustGains,
-        bounds: &RobustBounds,
-        truth: &Truth,
-    ) -> Result<Self, ControlError> {
-        Ok(Self {
-            envelope: Some(Envelope::new(
-                gains,
-                truth.mount_angle_rad(),
-                truth.z1_star(),
-            )?),
-            bounds: Some(*bounds),
+    ///
+    /// It never decides whether a run may start: a run whose true scene violates the
+    /// law's premises is a legitimate experiment. [`Evaluator::assumptions`] says which
+    /// premise fails, and the envelope is `None` then (Theorem 1 claims nothing), as
+    /// it is when the true constants give no decay.
+    pub fn for_robust_law(gains: &RobustGains, bounds: &RobustBounds, truth: &Truth) -> Self {
+        let assumptions = Assumptions::check(bounds, truth);
+        let envelope = if assumptions.all() {
+            Envelope::new(gains, truth.mount_angle_rad(), truth.z1_star())
+        } else {
+            None
+        };
+        Self {
+            envelope,
+            bounds: Some((*bounds, assumptions)),
             start: None,
-        })
+        }
+    }
+
+    /// The law's premises in the scene the evaluator was built on; `None` for a law
+    /// without bounds ([`Evaluator::without_envelope`]).
+    pub fn assumptions(&self) -> Option<&Assumptions> {
+        self.bounds.as_ref().map(|(_, a)| a)
     }
 
     /// The true constants, if any.
@@ -235,11 +239,7 @@ impl Evaluator {
         let z_envelope = self
             .envelope
             .map(|e| (e.lambda_4 / e.lambda_3).sqrt() * z0 * (-0.5 * e.lambda_0 * t).exp());
-        let assumptions = self.bounds.map(|b| Assumptions {
-            mount_angle_within_bound: truth.mount_angle_rad() <= b.theta0_max_rad,
-            z_max_covers_z1_star: truth.z1_star() <= b.z_max_m,
-            offset_within_bound: truth.t_off.norm() <= b.t_max_m,
-        });
+        let assumptions = self.bounds.map(|(b, _)| Assumptions::check(&b, truth));
         Evaluation {
             time_s: t,
             lyapunov,

@@ -41,8 +41,8 @@ pub use controller::{Controller, Validation};
 pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
 pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
 pub use robust::{
-    check_gains, largest_certified_gains, minimum_k_n1, Certificate, Robust25D, RobustBounds,
-    RobustConfig, RobustGains, SampledLoop, SampledMargins,
+    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Certificate, Claim,
+    Coverage, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins,
 };
 
 /// Everything that can go wrong in configuring or running a law.
@@ -82,11 +82,14 @@ pub enum ControlError {
         /// The mount bound it was derived for, degrees.
         theta0_max_deg: f64,
     },
-    /// The sampled-loop condition `g T <= cos(theta_0_max)` fails.
+    /// The sampled-loop heuristic `g T <= cos((theta_0_max + d pi) / (2d + 1))` fails
+    /// (`cos(theta_0_max)` without latency; [`robust::delayed_loop_limit`]).
     #[error(
         "sampled loop: the {which} loop gain {loop_gain:.4} 1/s times the camera period {camera_period_s:.6} s \
-         is g T = {product:.4}, above the bound cos(theta_0_max) = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg); \
-         lower the gains or use a camera period of at most {max_period_s:.6} s"
+         is g T = {product:.4}, above the heuristic bound cos((theta_0_max + d pi)/(2d + 1)) = {limit:.6} \
+         (theta_0_max = {theta0_max_deg:.3} deg, latency d = {latency_frames} frames; half the exact stability \
+         limit of the frozen delayed loop); lower the gains or the latency, or use a camera period of at most \
+         {max_period_s:.6} s"
     )]
     SampledLoopTooFast {
         /// "translational" or "rotational".
@@ -97,10 +100,12 @@ pub enum ControlError {
         camera_period_s: f64,
         /// `g T`.
         product: f64,
-        /// `cos(theta_0_max)`.
+        /// The heuristic bound on `g T`.
         limit: f64,
         /// The bound, degrees.
         theta0_max_deg: f64,
+        /// The latency the bound models, frames.
+        latency_frames: usize,
         /// The longest period these gains allow, s.
         max_period_s: f64,
     },

@@ -41,6 +41,10 @@ pub struct SampledLoop {
     /// A bound on `|m_1*|` (desired normalized coordinates of the reference feature);
     /// the loop gain grows with it. `compute` refuses a measurement outside it.
     pub reference_offset_max: f64,
+    /// `d`: whole frames between the capture of an image and the use of the twist
+    /// computed from it. The twist from the image captured at frame `k` is held over
+    /// `[t_(k+d), t_(k+d+1))`; 0 applies it at once.
+    pub latency_frames: usize,
 }
 
 /// The full configuration of [`Robust25D`].
@@ -77,8 +81,74 @@ pub struct Certificate {
     pub convergence_time_s: f64,
     /// The sampled-loop margins, when a camera period was given.
     pub sampled: Option<SampledMargins>,
+    /// What the certificate covers: a proof, a heuristic, or nothing, part by part.
+    pub coverage: Coverage,
     /// Near-limit margins.
     pub warnings: Vec<String>,
+}
+
+/// How strongly a part of a [`Certificate`] is backed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Claim {
+    /// A proof: Theorem 1 (eqs. 53-62) with DESIGN.md's corrections.
+    Proof,
+    /// A heuristic, not a proof: half the exact stability limit of the frozen linear
+    /// sampled loop with this delay ([`delayed_loop_limit`]); the neglected couplings
+    /// are what the factor 2 is kept for, unproven.
+    Heuristic {
+        /// The delay modelled, frames ([`SampledLoop::latency_frames`]).
+        latency_frames: usize,
+    },
+    /// Not covered by any check.
+    NotCovered,
+}
+
+/// What a [`Certificate`] covers, so that a summary can say it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Coverage {
+    /// The continuous-time loop: always [`Claim::Proof`].
+    pub continuous_time: Claim,
+    /// Sampling, zero-order hold and latency: [`Claim::Heuristic`] when a
+    /// [`SampledLoop`] was given, [`Claim::NotCovered`] otherwise.
+    pub sampled: Claim,
+    /// Dropped frames (the last twist held): always [`Claim::NotCovered`]. A hold can
+    /// last arbitrarily long with a positive probability, so no gain bounds it.
+    pub drops: Claim,
+}
+
+impl Coverage {
+    fn new(sampled: Option<&SampledLoop>) -> Self {
+        Self {
+            continuous_time: Claim::Proof,
+            sampled: sampled.map_or(Claim::NotCovered, |s| Claim::Heuristic {
+                latency_frames: s.latency_frames,
+            }),
+            drops: Claim::NotCovered,
+        }
+    }
+}
+
+impl std::fmt::Display for Claim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Claim::Proof => write!(f, "proof"),
+            Claim::Heuristic { latency_frames } => write!(
+                f,
+                "heuristic ({latency_frames} frames latency, half the exact limit of the frozen linear loop)"
+            ),
+            Claim::NotCovered => write!(f, "not covered"),
+        }
+    }
+}
+
+impl std::fmt::Display for Coverage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "continuous time: {}; sampled loop: {}; dropped frames: {}",
+            self.continuous_time, self.sampled, self.drops
+        )
+    }
 }
 
 /// The sampled-loop quantities of [`check_gains`].
@@ -88,7 +158,10 @@ pub struct SampledMargins {
     pub translational_loop_gain: f64,
     /// `k_w`, the rotational loop gain, 1/s.
     pub rotational_loop_gain: f64,
-    /// `max(g, k_w) T / lambda_1`: must not exceed 1.
+    /// The heuristic bound on `max(g, k_w) T`: `cos((theta_0_max + d pi) / (2d + 1))`,
+    /// half of [`delayed_loop_limit`] (`cos(theta_0_max)` without latency).
+    pub limit: f64,
+    /// `max(g, k_w) T / limit`: must not exceed 1.
     pub utilization: f64,
 }
 
@@ -126,6 +199,31 @@ pub fn lambda_4(z1_star: f64) -> f64 {
     (0.5f64).max(0.5 * z1_star)
 }
 
+/// The exact stability limit of `h` in the frozen sampled loop with `d` frames of delay,
+/// `e_(k+1) = e_k - h mu e_(k-d)`, for every eigenvalue `mu` of `R_off^T` (1 and
+/// `e^(+-i theta_0)`) and every mount angle `theta_0 <= theta`:
+/// `h* = 2 cos((theta + d pi) / (2d + 1)) = 2 sin((pi/2 - theta) / (2d + 1))`.
+///
+/// Derivation. The characteristic polynomial is `z^(d+1) - z^d + h mu`. For small
+/// `h > 0` its roots are near 0 (d of them) and `1 - h mu` (inside the unit circle as
+/// `Re mu > 0`), so the loop is stable until a root reaches the unit circle. A root
+/// `z = e^(i w)` needs `h mu = z^d (1 - z) = 2 sin(w/2) e^(i ((d + 1/2) w - pi/2))`:
+/// `h = 2 sin(w/2)` with `(d + 1/2) w = pi/2 + theta (mod 2 pi)` for `mu = e^(i theta)`
+/// (`e^(-i theta)` gives the conjugate roots). The smallest such `h` is at
+/// `w = 2 pi - (pi/2 - theta) / (d + 1/2)`, which is `h*`. It falls as `theta` grows, so
+/// the worst admissible mount is `theta_0_max`. With `d = 0` it is `2 cos(theta)`.
+pub fn delayed_loop_limit(theta_rad: f64, latency_frames: usize) -> f64 {
+    let d = latency_frames as f64;
+    // This form (not the sine) gives exactly 2 cos(theta) at d = 0.
+    2.0 * ((theta_rad + d * std::f64::consts::PI) / (2.0 * d + 1.0)).cos()
+}
+
+/// The sampled-loop heuristic's bound on `g T`: half of [`delayed_loop_limit`] at
+/// `theta_0_max` (the margin policy of [`translational_loop_gain`]).
+fn sampled_bound(theta0_max_rad: f64, latency_frames: usize) -> f64 {
+    0.5 * delayed_loop_limit(theta0_max_rad, latency_frames)
+}
+
 /// The translational loop gain of the sampled-loop condition, 1/s:
 /// `g = (k_v / f + k_n1 k_w^2 rho'^2) / (3 f z_min)` at `|m_1*| = offset`, `alpha_1 = 1`.
 ///
@@ -149,6 +247,14 @@ pub fn lambda_4(z1_star: f64) -> f64 {
 /// kept in hand covers the neglected couplings (rotation during the hold, the
 /// change of `L_v`, `alpha_1 != 1`). The rotation loop `e_w' = -k_w L_w R_off^T e_w`
 /// gives the same condition with `G = k_w`, `L = I`: `k_w T <= lambda_1`.
+///
+/// With `d` frames of latency the frozen loop is `e_(k+1) = e_k - h M e_(k-d)`, and the
+/// same policy keeps half of its exact limit along the eigenvalue directions of
+/// `R_off^T`, [`delayed_loop_limit`]: `max(g, k_w) T <= cos((theta_0_max + d pi) / (2d + 1))`,
+/// which is the condition above at `d = 0`. This is a heuristic, not a proof: the
+/// factor 2 is assumed, not shown, to cover the neglected couplings; for `m_1* != 0`
+/// the delayed loop is bounded through `||L||^2` only; and dropped frames (a hold of
+/// random length) are not modelled at all ([`Coverage`]).
 pub fn translational_loop_gain(
     gains: &RobustGains,
     bounds: &RobustBounds,
@@ -161,9 +267,10 @@ pub fn translational_loop_gain(
 }
 
 /// Checks gains and bounds: positive gains, `theta_0_max < 90 deg`,
-/// `k_n1 > 1/(4 lambda_1^2 k_w)`, and with a camera period the sampled-loop condition
-/// `max(g, k_w) T <= cos(theta_0_max)` (see [`translational_loop_gain`]).
-/// Returns the certificate; margins within 10% of a limit are warnings.
+/// `k_n1 > 1/(4 lambda_1^2 k_w)` (the continuous-time conditions of Theorem 1, a proof),
+/// and with a camera the sampled-loop heuristic
+/// `max(g, k_w) T <= cos((theta_0_max + d pi) / (2d + 1))` (see [`translational_loop_gain`]).
+/// Returns the certificate with its [`Coverage`]; margins within 10% of a limit are warnings.
 pub fn check_gains(
     gains: &RobustGains,
     bounds: &RobustBounds,
@@ -227,7 +334,8 @@ pub fn check_gains(
             let g = translational_loop_gain(gains, bounds, s);
             let worst = g.max(gains.k_w);
             let product = worst * s.camera_period_s;
-            if product > lambda_1 {
+            let limit = sampled_bound(theta_max, s.latency_frames);
+            if product > limit {
                 let which = if g >= gains.k_w {
                     "translational"
                 } else {
@@ -238,20 +346,22 @@ pub fn check_gains(
                     loop_gain: worst,
                     camera_period_s: s.camera_period_s,
                     product,
-                    limit: lambda_1,
+                    limit,
                     theta0_max_deg: theta_max.to_degrees(),
-                    max_period_s: lambda_1 / worst,
+                    latency_frames: s.latency_frames,
+                    max_period_s: limit / worst,
                 });
             }
-            if product > WARN_FRACTION * lambda_1 {
+            if product > WARN_FRACTION * limit {
                 warnings.push(format!(
-                    "sampled loop: g T = {product:.4} is within 10% of its limit cos(theta_0_max) = {lambda_1:.4}"
+                    "sampled loop: g T = {product:.4} is within 10% of its heuristic bound {limit:.4}"
                 ));
             }
             Some(SampledMargins {
                 translational_loop_gain: g,
                 rotational_loop_gain: gains.k_w,
-                utilization: product / lambda_1,
+                limit,
+                utilization: product / limit,
             })
         }
     };
@@ -267,12 +377,13 @@ pub fn check_gains(
         lambda_0,
         convergence_time_s: 1e6f64.ln() / lambda_0,
         sampled: sampled_margins,
+        coverage: Coverage::new(sampled),
         warnings,
     })
 }
 
 /// The largest `k = k_v = k_w` (capped at `k_cap`) with `k_n1 = k_n1_factor * 1/(4 lambda_1^2 k)`
-/// that uses at most `fraction` of the sampled-loop limit (`fraction <= 1`).
+/// that uses at most `fraction` of the sampled-loop bound (`fraction <= 1`).
 ///
 /// With `k_n1 k_w^2 = k_n1_factor k / (4 lambda_1^2)` the loop gain is linear in `k`:
 /// `g = k (1/f + k_n1_factor rho'^2 / (4 lambda_1^2)) / (3 f z_min)`, so the answer is closed-form.
@@ -301,7 +412,9 @@ pub fn largest_certified_gains(
                 k_n1: minimum_k_n1(1.0, lambda_1) * k_n1_factor,
             };
             let g_per_k = translational_loop_gain(&unit, bounds, s).max(1.0);
-            k_cap.min(fraction * lambda_1 / (g_per_k * s.camera_period_s))
+            let limit = sampled_bound(bounds.theta0_max_rad, s.latency_frames);
+            // 1e-12 below the closed form: its round-off may land an ulp above the bound.
+            k_cap.min(fraction * limit / (g_per_k * s.camera_period_s) * (1.0 - 1e-12))
         }
     };
     let gains = RobustGains {

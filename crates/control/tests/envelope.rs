@@ -120,7 +120,7 @@ fn printed_envelope_exponent_fails_and_the_corrected_one_holds() {
         law,
     )
     .unwrap();
-    let mut evaluator = Evaluator::for_robust_law(&gains, &bounds, &ideal.truth()).unwrap();
+    let mut evaluator = Evaluator::for_robust_law(&gains, &bounds, &ideal.truth());
     let envelope = *evaluator.envelope().unwrap();
     let first = evaluator.observe(0.0, &ideal.truth());
     let mut printed_violated = false;
@@ -140,5 +140,98 @@ fn printed_envelope_exponent_fails_and_the_corrected_one_holds() {
     assert!(
         printed_violated,
         "the printed exponent of (48)/(62) was expected to fail"
+    );
+}
+
+/// The evaluator never decides whether a run may start: with a premise of the law
+/// violated by the true scene it names that premise, gives no envelope, and is built
+/// all the same (before, `for_robust_law` failed and quoted the true mount angle).
+#[test]
+fn the_evaluator_names_the_violated_premise_and_gives_no_envelope() {
+    use servo_control::{Assumptions, Envelope, Evaluator, RobustGains, Truth};
+    let gains = RobustGains {
+        k_v: 0.5,
+        k_w: 0.5,
+        k_n1: 10.0,
+    };
+    let start =
+        StartSampler::default().sample(&mut ChaCha8Rng::seed_from_u64(7001), &common::plate(false));
+    let truth = |angle_deg: f64, t_off: Vector3<f64>| {
+        let mount = common::mount(angle_deg.to_radians(), &Vector3::x(), t_off);
+        Truth::from_poses(
+            &start,
+            &common::desired_camera(),
+            &common::plate(false)[0].position,
+            &mount,
+        )
+    };
+    let bounds = common::scene_bounds(30f64.to_radians());
+    let all = Assumptions {
+        mount_angle_within_bound: true,
+        z_max_covers_z1_star: true,
+        offset_within_bound: true,
+    };
+    let cases = [
+        (truth(20.0, Vector3::zeros()), bounds, all),
+        (
+            truth(60.0, Vector3::zeros()),
+            bounds,
+            Assumptions {
+                mount_angle_within_bound: false,
+                ..all
+            },
+        ),
+        // Beyond 90 deg the true constants do not even exist.
+        (
+            truth(95.0, Vector3::zeros()),
+            bounds,
+            Assumptions {
+                mount_angle_within_bound: false,
+                ..all
+            },
+        ),
+        (
+            truth(20.0, Vector3::zeros()),
+            servo_control::RobustBounds {
+                z_max_m: 0.9 * common::Z1_STAR,
+                ..bounds
+            },
+            Assumptions {
+                z_max_covers_z1_star: false,
+                ..all
+            },
+        ),
+        (
+            truth(20.0, Vector3::new(0.0, 0.0, 0.01)),
+            bounds,
+            Assumptions {
+                offset_within_bound: false,
+                ..all
+            },
+        ),
+    ];
+    for (truth, bounds, expected) in cases {
+        let mut evaluator = Evaluator::for_robust_law(&gains, &bounds, &truth);
+        assert_eq!(evaluator.assumptions(), Some(&expected));
+        let eval = evaluator.observe(0.0, &truth);
+        assert_eq!(eval.assumptions, Some(expected));
+        if expected.all() {
+            let envelope = Envelope::new(&gains, truth.mount_angle_rad(), truth.z1_star());
+            assert!(envelope.is_some());
+            assert_eq!(evaluator.envelope(), envelope.as_ref());
+            assert!(eval.lyapunov_envelope.is_some() && eval.z_envelope.is_some());
+        } else {
+            assert_eq!(evaluator.envelope(), None, "{expected:?}");
+            assert!(eval.lyapunov_envelope.is_none() && eval.z_envelope.is_none());
+        }
+    }
+    // Other laws: no premises at all.
+    let mut other = Evaluator::without_envelope();
+    assert_eq!(other.assumptions(), None);
+    assert_eq!(
+        other
+            .observe(0.0, &truth(20.0, Vector3::zeros()))
+            .assumptions,
+        None
     );
 }

@@ -4,12 +4,14 @@
 #[path = "../examples/common/mod.rs"]
 mod common;
 
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{
-    check_gains, largest_certified_gains, minimum_k_n1, ControlError, Controller, ReferenceFeature,
-    Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop,
+    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Claim, ControlError,
+    Controller, Coverage, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains,
+    SampledLoop,
 };
 
 const T_30HZ: f64 = 1.0 / 30.0;
@@ -185,22 +187,214 @@ fn refuses_gains_that_break_the_sampled_loop_condition_at_30_hz() {
     );
     assert!(
         message.ends_with(
-            "is g T = 0.9338, above the bound cos(theta_0_max) = 0.069756 (theta_0_max = 86.000 deg); \
-             lower the gains or use a camera period of at most 0.002490 s"
+            "is g T = 0.9338, above the heuristic bound cos((theta_0_max + d pi)/(2d + 1)) = 0.069756 \
+             (theta_0_max = 86.000 deg, latency d = 0 frames; half the exact stability limit of the frozen \
+             delayed loop); lower the gains or the latency, or use a camera period of at most 0.002490 s"
         ),
         "{message}"
     );
-    // The rotational loop alone: k_w T > lambda_1 needs k_w > 2.09 1/s at 30 Hz and 86 deg.
-    let fast_rotation = RobustGains {
+}
+
+/// The rotational loop alone limits: with a small mount bound (30 deg) the translational
+/// gain `g = (3 k_v + k_n1 k_w^2 z_max^2) / z_min ~ 0.22 k_w` stays below `k_w`, so
+/// `k_w T <= cos(30 deg)` binds first: `k_w <= 25.98 1/s` at 30 Hz.
+#[test]
+fn the_rotational_loop_alone_limits_when_the_mount_bound_is_small() {
+    let b = bounds(30.0);
+    let lambda_1 = 30f64.to_radians().cos();
+    let s = common::scene_sampled_loop(T_30HZ);
+    let gains = |k_w: f64| RobustGains {
         k_v: 1e-3,
-        k_w: 3.0,
-        k_n1: 1.1 * minimum_k_n1(3.0, lambda_1),
+        k_w,
+        k_n1: 1.1 * minimum_k_n1(k_w, lambda_1),
     };
-    let mut tiny_depth_error = common::scene_sampled_loop(T_30HZ);
-    tiny_depth_error.z_min_m = 0.6; // = z_max: the smallest translational gain
-    let err = check_gains(&fast_rotation, &b, Some(&tiny_depth_error)).unwrap_err();
-    assert!(
-        err.to_string().contains("the translational") || err.to_string().contains("the rotational")
+    let accepted = check_gains(&gains(25.0), &b, Some(&s)).unwrap();
+    let margins = accepted.sampled.unwrap();
+    assert!(margins.translational_loop_gain < margins.rotational_loop_gain);
+    assert!((margins.utilization - 25.0 * T_30HZ / lambda_1).abs() < 1e-12);
+    let err = check_gains(&gains(30.0), &b, Some(&s)).unwrap_err();
+    let ControlError::SampledLoopTooFast {
+        which,
+        loop_gain,
+        max_period_s,
+        ..
+    } = err
+    else {
+        panic!("{err}");
+    };
+    assert_eq!(which, "rotational");
+    assert_eq!(loop_gain, 30.0);
+    assert!((max_period_s - lambda_1 / 30.0).abs() < 1e-15);
+}
+
+/// `ln(|e_N| / |e_(N/2)|)` (each the largest of the last `d + 1` values) of the scalar
+/// delayed recursion `e_(k+1) = e_k - h mu e_(k-d)`, `mu = e^(i theta)`: negative iff it
+/// decays. The state is rescaled as it goes (the logarithm accumulates) so that neither
+/// underflow nor overflow hides the trend.
+fn delayed_recursion_growth(h: f64, theta: f64, d: usize, steps: usize) -> f64 {
+    let (c, s) = (theta.cos(), theta.sin());
+    // Complex numbers as (re, im); history e_(k-d) .. e_k, oldest first.
+    let mut history = vec![(1.0f64, 0.0f64); d + 1];
+    let size = |h: &[(f64, f64)]| h.iter().map(|(a, b)| a.hypot(*b)).fold(0.0, f64::max);
+    let mut log_size = 0.0;
+    let mut half = 0.0;
+    for k in 0..steps {
+        if k % 64 == 0 {
+            let scale = size(&history);
+            log_size += scale.ln();
+            history
+                .iter_mut()
+                .for_each(|e| *e = (e.0 / scale, e.1 / scale));
+        }
+        if k == steps / 2 {
+            half = log_size;
+        }
+        let (er, ei) = history[d];
+        let (dr, di) = history[0];
+        let next = (er - h * (c * dr - s * di), ei - h * (c * di + s * dr));
+        history.remove(0);
+        history.push(next);
+    }
+    log_size + size(&history).ln() - half
+}
+
+/// The exact limit of [`servo_control::delayed_loop_limit`] against brute-force simulation:
+/// 2% below it the recursion decays for every mount angle up to the bound (and both
+/// signs of the angle), 2% above it grows at the bound.
+#[test]
+fn the_delayed_loop_limit_matches_brute_force_simulation() {
+    for d in 0..=3 {
+        for theta_deg in [0.0, 20.0, 45.0, 70.0, 86.0] {
+            let theta = f64::to_radians(theta_deg);
+            let limit = delayed_loop_limit(theta, d);
+            // The closed form's other expression, 2 sin((pi/2 - theta) / (2d + 1)).
+            let sine = 2.0 * ((std::f64::consts::FRAC_PI_2 - theta) / (2 * d + 1) as f64).sin();
+            assert!((limit - sine).abs() < 1e-14, "d = {d}, {theta_deg} deg");
+            // Slow modes near the limit: enough steps for the dominant root to show.
+            let steps = 400_000;
+            for j in 0..=4 {
+                let theta_0 = theta * f64::from(j) / 4.0;
+                for sign in [1.0, -1.0] {
+                    let growth = delayed_recursion_growth(0.98 * limit, sign * theta_0, d, steps);
+                    assert!(
+                        growth < 0.0,
+                        "d = {d}, bound {theta_deg} deg, theta_0 = {:.1} deg: h = 0.98 h* grows by {growth}",
+                        sign * theta_0.to_degrees()
+                    );
+                }
+            }
+            let growth = delayed_recursion_growth(1.02 * limit, theta, d, steps);
+            assert!(
+                growth > 0.0,
+                "d = {d}, {theta_deg} deg: h = 1.02 h* decays ({growth})"
+            );
+        }
+    }
+}
+
+/// Without latency the delayed check is today's `max(g, k_w) T <= cos(theta_0_max)`, bit for
+/// bit: the same bound, the same decisions on random gains, the same utilization.
+#[test]
+fn without_latency_the_check_is_the_old_condition() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let s = common::scene_sampled_loop(T_30HZ);
+    let (mut accepted, mut refused) = (0, 0);
+    for _ in 0..2000 {
+        let theta = rng.random_range(0.0..89.0f64).to_radians();
+        let lambda_1 = theta.cos();
+        assert_eq!(delayed_loop_limit(theta, 0), 2.0 * lambda_1);
+        let k_w = 10f64.powf(rng.random_range(-3.0..1.5));
+        let gains = RobustGains {
+            k_v: 10f64.powf(rng.random_range(-3.0..1.5)),
+            k_w,
+            k_n1: rng.random_range(1.01..5.0) * minimum_k_n1(k_w, lambda_1),
+        };
+        let b = common::scene_bounds(theta);
+        let old = servo_control::robust::translational_loop_gain(&gains, &b, &s).max(k_w)
+            * s.camera_period_s
+            <= lambda_1;
+        match check_gains(&gains, &b, Some(&s)) {
+            Ok(c) => {
+                assert!(old);
+                let m = c.sampled.unwrap();
+                assert_eq!(m.limit, lambda_1);
+                accepted += 1;
+            }
+            Err(ControlError::SampledLoopTooFast { limit, .. }) => {
+                assert!(!old);
+                assert_eq!(limit, lambda_1);
+                refused += 1;
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+    assert!(accepted > 100 && refused > 100, "{accepted} / {refused}");
+}
+
+/// Latency tightens the check by the ratio of the delayed limits, and the certificate
+/// says what it covers: a proof in continuous time, a heuristic with this latency for
+/// the sampled loop, nothing for dropped frames.
+#[test]
+fn latency_tightens_the_check_and_the_certificate_states_its_coverage() {
+    let b = bounds(30.0);
+    let mut s = common::scene_sampled_loop(T_30HZ);
+    let continuous = check_gains(
+        &RobustGains {
+            k_v: 0.5,
+            k_w: 0.5,
+            k_n1: 10.0,
+        },
+        &b,
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        continuous.coverage,
+        Coverage {
+            continuous_time: Claim::Proof,
+            sampled: Claim::NotCovered,
+            drops: Claim::NotCovered,
+        }
+    );
+    let mut previous = f64::INFINITY;
+    for d in 0..=3 {
+        s.latency_frames = d;
+        let gains = largest_certified_gains(100.0, 1.1, 1.0, &b, Some(&s)).unwrap();
+        let c = check_gains(&gains, &b, Some(&s)).unwrap();
+        let limit = 0.5 * delayed_loop_limit(b.theta0_max_rad, d);
+        assert_eq!(c.sampled.unwrap().limit, limit);
+        assert!(gains.k_w < previous, "d = {d}");
+        previous = gains.k_w;
+        assert_eq!(
+            c.coverage,
+            Coverage {
+                continuous_time: Claim::Proof,
+                sampled: Claim::Heuristic { latency_frames: d },
+                drops: Claim::NotCovered,
+            }
+        );
+        // 1% faster is refused, and the refusal names the latency.
+        let faster = RobustGains {
+            k_v: gains.k_v * 1.01,
+            k_w: gains.k_w * 1.01,
+            k_n1: gains.k_n1 / 1.01,
+        };
+        let err = check_gains(&faster, &b, Some(&s)).unwrap_err();
+        assert!(
+            matches!(err, ControlError::SampledLoopTooFast { latency_frames, .. } if latency_frames == d)
+        );
+        assert!(
+            err.to_string().contains(&format!("latency d = {d} frames")),
+            "{err}"
+        );
+    }
+    assert_eq!(
+        check_gains(&largest_certified_gains(100.0, 1.1, 1.0, &b, Some(&s)).unwrap(), &b, Some(&s))
+            .unwrap()
+            .coverage
+            .to_string(),
+        "continuous time: proof; sampled loop: heuristic (3 frames latency, half the exact limit of \
+         the frozen linear loop); dropped frames: not covered"
     );
 }
 
@@ -228,7 +422,7 @@ fn the_30_hz_80_deg_bound_86_case() {
     assert!(certificate
         .warnings
         .iter()
-        .any(|w| w.contains("within 10% of its limit")));
+        .any(|w| w.contains("within 10% of its heuristic bound")));
     // lambda_0 = lambda_1 k_w (1 - 1/1.1) / lambda_4 with lambda_4 = 1/2 (z_max < 1).
     let lambda_0 = lambda_1 * gains.k_w * (1.0 - 1.0 / 1.1) / 0.5;
     assert!((certificate.lambda_0 - lambda_0).abs() < 1e-12);

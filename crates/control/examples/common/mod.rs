@@ -46,6 +46,7 @@ pub fn scene_sampled_loop(period_s: f64) -> SampledLoop {
         camera_period_s: period_s,
         z_min_m: Z1_STAR / 1.2,
         reference_offset_max: 0.0,
+        latency_frames: 0,
     }
 }
 
@@ -274,6 +275,7 @@ fn loop_gain_now(law: &Robust25D, m_norm: f64, alpha: f64) -> f64 {
         camera_period_s: 1.0,
         z_min_m: Z1_STAR,
         reference_offset_max: m_norm,
+        latency_frames: 0,
     };
     translational_loop_gain(&c.gains, &bounds, &sampled).max(c.gains.k_w)
 }
@@ -291,9 +293,11 @@ fn run_once(
     let scene = scene(&case.start_camera, mount, false, false);
     let mut ideal = IdealLoop::new(scene, Timing::Continuous { step_s }, Perception::Exact, law)
         .map_err(|e| e.to_string())?;
-    let mut evaluator =
-        Evaluator::for_robust_law(&gains, &bounds, &ideal.truth()).map_err(|e| e.to_string())?;
-    let lambda_0 = evaluator.envelope().expect("robust").lambda_0;
+    let mut evaluator = Evaluator::for_robust_law(&gains, &bounds, &ideal.truth());
+    let lambda_0 = evaluator
+        .envelope()
+        .ok_or_else(|| format!("assumptions violated: {:?}", evaluator.assumptions()))?
+        .lambda_0;
     let mut out = EnvelopeOutcome {
         worst_v_ratio: 0.0,
         worst_z_ratio: 0.0,
