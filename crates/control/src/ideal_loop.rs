@@ -24,10 +24,11 @@ use nalgebra::{
     Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
 };
 use servo_geometry::integrate_world_twist;
-use servo_vision::{HomographyTracker, Intrinsics, PlanarMotion, VisionError};
+use servo_vision::{HomographyTracker, Intrinsics, PlanarMotion};
 
 use crate::evaluator::Truth;
 use crate::measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
+use crate::perception::{Perceiver, PerceptionError};
 use crate::{ControlError, Controller};
 
 /// One point of the planar target, in the world (base) frame.
@@ -89,8 +90,16 @@ impl Timing {
 pub enum Perception {
     /// Computed exactly from the ground truth (isolates the law from vision).
     Exact,
-    /// The homography tracker of the vision crate on the projected points.
+    /// The projected pixels through a [`Perceiver`] with this tracker, the scene's
+    /// intrinsics and the desired image: the sandbox's path from pixels to a measurement.
     Vision(Box<HomographyTracker>),
+}
+
+/// The loop's own form of [`Perception`].
+#[derive(Debug)]
+enum Eye {
+    Exact,
+    Vision(Box<Perceiver>),
 }
 
 /// What can end an ideal-loop run.
@@ -129,13 +138,13 @@ pub enum LoopError {
         /// The law's error.
         source: ControlError,
     },
-    /// Vision failed on a frame.
-    #[error("vision at t = {time_s} s: {source}")]
-    Vision {
+    /// Perception (the tracker) failed on a frame.
+    #[error("perception at t = {time_s} s: {source}")]
+    Perception {
         /// Time, s.
         time_s: f64,
-        /// The vision error.
-        source: VisionError,
+        /// The perception error.
+        source: PerceptionError,
     },
     /// The law returned a non-finite twist.
     #[error("controller returned a non-finite twist at t = {time_s} s")]
@@ -175,10 +184,9 @@ pub struct IdealLoop<C> {
     scene: Scene,
     plane: Plane,
     desired: Vec<(Vector2<f64>, Vector2<f64>)>,
-    desired_homogeneous: Vec<Vector3<f64>>,
     reference_index: usize,
     timing: Timing,
-    perception: Perception,
+    eye: Eye,
     controller: C,
     flange: Isometry3<f64>,
     time_s: f64,
@@ -213,7 +221,21 @@ impl<C: Controller> IdealLoop<C> {
             let pixel = project(&scene, point.id, &local.coords, 0.0)?;
             desired.push((pixel, Vector2::new(local.x / local.z, local.y / local.z)));
         }
-        let desired_homogeneous = desired.iter().map(|(_, m)| m.push(1.0)).collect();
+        let eye = match perception {
+            Perception::Exact => Eye::Exact,
+            Perception::Vision(tracker) => {
+                let taught: Vec<(u32, Vector2<f64>)> = scene
+                    .points
+                    .iter()
+                    .zip(&desired)
+                    .map(|(p, (pixel, _))| (p.id, *pixel))
+                    .collect();
+                let perceiver =
+                    Perceiver::new(scene.intrinsics, &taught, scene.truth_reference, *tracker)
+                        .map_err(|e| LoopError::Scene(e.to_string()))?;
+                Eye::Vision(Box::new(perceiver))
+            }
+        };
         let reference_id = scene
             .truth_reference
             .resolve(
@@ -236,10 +258,9 @@ impl<C: Controller> IdealLoop<C> {
             scene,
             plane,
             desired,
-            desired_homogeneous,
             reference_index,
             timing,
-            perception,
+            eye,
             controller,
             time_s: 0.0,
         })
@@ -255,9 +276,13 @@ impl<C: Controller> IdealLoop<C> {
         &self.controller
     }
 
-    /// The perception (e.g. to reuse an established vision tracker in another loop).
-    pub fn perception(&self) -> &Perception {
-        &self.perception
+    /// The perception in its current state (e.g. to reuse an established vision
+    /// tracker in another loop).
+    pub fn perception(&self) -> Perception {
+        match &self.eye {
+            Eye::Exact => Perception::Exact,
+            Eye::Vision(perceiver) => Perception::Vision(Box::new(perceiver.tracker().clone())),
+        }
     }
 
     /// Current time, s.
@@ -315,17 +340,17 @@ impl<C: Controller> IdealLoop<C> {
             current.push((pixel, Vector2::new(local.x / local.z, local.y / local.z)));
             local_points.push(local);
         }
-        let (motion, alpha) = match &mut self.perception {
-            Perception::Exact => self.exact_motion(&camera, &local_points),
-            Perception::Vision(tracker) => {
-                let current_h: Vec<Vector3<f64>> =
-                    current.iter().map(|(_, m)| m.push(1.0)).collect();
-                let estimate = tracker
-                    .update(&self.desired_homogeneous, &current_h)
-                    .map_err(|source| LoopError::Vision { time_s, source })?;
-                (estimate.motion, estimate.alpha)
-            }
-        };
+        let flange_rotation = flange.rotation.to_rotation_matrix();
+        let camera_period_s = self.timing.step_s();
+        if let Eye::Vision(perceiver) = &mut self.eye {
+            let pixels: Vec<Option<Vector2<f64>>> = current.iter().map(|(p, _)| Some(*p)).collect();
+            // The ideal camera has no latency: capture time is the current time.
+            return perceiver
+                .perceive(&pixels, &flange_rotation, time_s, camera_period_s)
+                .map(|perceived| perceived.measurement)
+                .map_err(|source| LoopError::Perception { time_s, source });
+        }
+        let (motion, alpha) = self.exact_motion(&camera, &local_points);
         let features = self
             .scene
             .points
@@ -344,9 +369,9 @@ impl<C: Controller> IdealLoop<C> {
         Ok(Measurement {
             features,
             motion,
-            flange_rotation: flange.rotation.to_rotation_matrix(),
+            flange_rotation,
             time_s,
-            camera_period_s: self.timing.step_s(),
+            camera_period_s,
         })
     }
 

@@ -13,11 +13,15 @@
 //! Public API, by layer:
 //! - [`Measurement`] (what a controller may see) and [`ReferenceFeature`]; the
 //!   [`Controller`] trait (`name`, `validate`, `compute -> EndEffectorTwist`).
+//! - [`perception`]: [`Perceiver::perceive`], the one path from a frame's pixels to a
+//!   [`Measurement`] (believed intrinsics, tracker, taught image) -> [`Perceived`].
 //! - [`error_system`]: `rotation_error` (17), `translation_error` (21)-(24), `l_v` (30),
 //!   `l_vw` (31), `l_w` (32)-(33), `f_bound` (41), `rho` (43), `rho_prime`, `open_loop_rates` (28)-(29).
 //! - [`Robust25D`] (39)-(42) with [`RobustConfig`] = [`RobustGains`] + [`RobustBounds`] +
-//!   optional [`SampledLoop`]; [`check_gains`] / [`largest_certified_gains`] return a
-//!   [`Certificate`] (lambda_0, convergence time, margins, warnings) or a typed refusal.
+//!   optional [`SampledLoop`] (camera period, latency); [`check_gains`] /
+//!   [`largest_certified_gains`] return a [`Certificate`] (lambda_0, convergence time,
+//!   margins, [`Coverage`]: what is proven, what heuristic, what not covered, warnings)
+//!   or a typed refusal.
 //! - Baselines: [`Classic25D`], [`Ibvs`] ([`InteractionAt`]), [`Pbvs`].
 //! - [`evaluator`]: [`Truth`] (ground truth, never given to a controller), [`Envelope`],
 //!   [`Evaluator::observe`] -> [`Evaluation`] (V, envelopes, pose errors, assumptions).
@@ -34,12 +38,14 @@ pub mod error_system;
 pub mod evaluator;
 pub mod ideal_loop;
 pub mod measurement;
+pub mod perception;
 pub mod robust;
 
 pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
 pub use controller::{Controller, Validation};
 pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
 pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
+pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{
     check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Certificate, Claim,
     Coverage, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins,

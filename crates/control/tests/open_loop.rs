@@ -204,7 +204,7 @@ fn established_tracker(prior: nalgebra::Unit<Vector3<f64>>) -> Perception {
             continue;
         };
         if ideal.measure().is_ok() {
-            return ideal.perception().clone();
+            return ideal.perception();
         }
     }
     panic!("no unambiguous teach frame");
@@ -249,7 +249,7 @@ fn open_loop_through_the_vision_pipeline_with_16_points() {
                 skipped += 1;
                 continue;
             }
-            ideal.perception().clone()
+            ideal.perception()
         };
         let errors_at = |t: f64| -> Option<(Vector3<f64>, Vector3<f64>, Measurement)> {
             let camera = moved(&start, &v_c, &w_c, t);

@@ -1,0 +1,270 @@
+//! One path from image points to a [`Measurement`], for every camera (ViSP's
+//! `vpFeatureBuilder` is the model): the sandbox's rendered or simulated camera and
+//! the vision path of [`crate::ideal_loop`] both hand the pixels of a delivered
+//! frame to a [`Perceiver`], which converts them to normalized coordinates with the
+//! believed intrinsics, runs the homography tracker and pairs every seen feature with
+//! its taught (desired) image point.
+//!
+//! Time rule: a [`Measurement`] carries the CAPTURE time of its image, never the time
+//! it reaches the controller, and the flange rotation `R_0` handed in with it must be
+//! the one the encoders read at that capture. `R_0` and the image then describe the
+//! same instant, as (39)-(40) assume; latency is the caller's to model (the gain
+//! check's [`crate::SampledLoop::latency_frames`]).
+
+use nalgebra::{Rotation3, Vector2, Vector3};
+use servo_vision::{FrameEstimate, HomographyTracker, Intrinsics, VisionError};
+
+use crate::error_system::{rotation_error, translation_error};
+use crate::measurement::{FeatureObservation, Measurement, ReferenceFeature};
+
+/// The homography needs at least this many points.
+const MIN_FEATURES: usize = 4;
+
+/// One feature of the taught (desired) image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaughtFeature {
+    /// The feature's identity.
+    pub id: u32,
+    /// Desired image point `(u_i*, v_i*)`, px (eq. 8).
+    pub pixel: Vector2<f64>,
+    /// Desired normalized coordinates `m_i*` from the believed intrinsics (eq. 7).
+    pub normalized: Vector2<f64>,
+}
+
+/// What a [`Perceiver`] makes of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Perceived {
+    /// What the controller receives; `time_s` is the capture time.
+    pub measurement: Measurement,
+    /// The tracker's estimate; its `alpha[k]` belongs to `ids[k]`.
+    pub estimate: FrameEstimate,
+    /// The feature playing `O_1`.
+    pub reference_id: u32,
+    /// `e_v` of the reference feature, eqs. (21)-(24).
+    pub e_v: Vector3<f64>,
+    /// `e_w = u theta = log R`, eq. (17).
+    pub e_w: Vector3<f64>,
+    /// The IDs of the features the tracker used, in taught order.
+    pub ids: Vec<u32>,
+}
+
+/// Why a frame gave no [`Measurement`], or a taught image no [`Perceiver`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PerceptionError {
+    /// The taught image is unusable.
+    #[error("taught image: {0}")]
+    TaughtImage(String),
+    /// A frame whose slots do not match the taught image.
+    #[error("the frame has {got} feature slots; the taught image has {expected}")]
+    FrameSize {
+        /// Features in the taught image.
+        expected: usize,
+        /// Slots in the frame.
+        got: usize,
+    },
+    /// Fewer than 4 features seen, or the reference feature not seen.
+    #[error(
+        "features lost: {visible} of {taught} visible (at least 4 needed), reference feature {reference_id} {}; not seen: {lost:?}",
+        if *reference_visible { "visible" } else { "lost" }
+    )]
+    FeaturesLost {
+        /// Features seen.
+        visible: usize,
+        /// Features in the taught image.
+        taught: usize,
+        /// The reference feature.
+        reference_id: u32,
+        /// Whether the reference feature was seen.
+        reference_visible: bool,
+        /// The IDs not seen, in taught order.
+        lost: Vec<u32>,
+    },
+    /// The tracker failed on the frame (it keeps its last good state).
+    #[error("vision: {0}")]
+    Vision(#[from] VisionError),
+}
+
+/// From delivered pixels to a [`Measurement`]: owns the taught image, the believed
+/// intrinsics, the homography tracker and the resolved reference feature.
+#[derive(Debug, Clone)]
+pub struct Perceiver {
+    intrinsics: Intrinsics,
+    taught: Vec<TaughtFeature>,
+    reference_slot: usize,
+    tracker: HomographyTracker,
+}
+
+impl Perceiver {
+    /// A perceiver for the taught image `(id, desired pixel)` (slot `k` of every later
+    /// frame is feature `taught[k]`; with IDs `0..n` a frame is indexed by ID), the
+    /// believed intrinsics, the reference choice (resolved here, once, on the taught
+    /// image) and a tracker. Refuses fewer than 4 features, repeated IDs, non-finite
+    /// pixels and a reference ID that is not taught.
+    pub fn new(
+        intrinsics: Intrinsics,
+        taught: &[(u32, Vector2<f64>)],
+        reference: ReferenceFeature,
+        tracker: HomographyTracker,
+    ) -> Result<Self, PerceptionError> {
+        if taught.len() < MIN_FEATURES {
+            return Err(PerceptionError::TaughtImage(format!(
+                "{} features; the homography needs at least {MIN_FEATURES}",
+                taught.len()
+            )));
+        }
+        for (k, (id, pixel)) in taught.iter().enumerate() {
+            if taught[..k].iter().any(|(other, _)| other == id) {
+                return Err(PerceptionError::TaughtImage(format!(
+                    "feature id {id} appears twice"
+                )));
+            }
+            if !pixel.iter().all(|x| x.is_finite()) {
+                return Err(PerceptionError::TaughtImage(format!(
+                    "feature {id} has a non-finite pixel ({}, {})",
+                    pixel.x, pixel.y
+                )));
+            }
+        }
+        let taught: Vec<TaughtFeature> = taught
+            .iter()
+            .map(|&(id, pixel)| TaughtFeature {
+                id,
+                pixel,
+                normalized: normalize(&intrinsics, &pixel),
+            })
+            .collect();
+        let reference_id = reference
+            .resolve(taught.iter().map(|f| (f.id, &f.normalized)))
+            .ok_or_else(|| {
+                PerceptionError::TaughtImage(format!(
+                    "the reference feature {reference:?} is not taught"
+                ))
+            })?;
+        let reference_slot = taught
+            .iter()
+            .position(|f| f.id == reference_id)
+            .expect("resolved on these features");
+        Ok(Self {
+            intrinsics,
+            taught,
+            reference_slot,
+            tracker,
+        })
+    }
+
+    /// The taught image, in slot order.
+    pub fn taught(&self) -> &[TaughtFeature] {
+        &self.taught
+    }
+
+    /// The believed intrinsics.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.intrinsics
+    }
+
+    /// The ID of the feature playing `O_1`.
+    pub fn reference_id(&self) -> u32 {
+        self.taught[self.reference_slot].id
+    }
+
+    /// The tracker (e.g. to carry an established `n*` to another run).
+    pub fn tracker(&self) -> &HomographyTracker {
+        &self.tracker
+    }
+
+    /// One delivered frame: `pixels[k]` is the pixel of taught feature `k`, `None` when
+    /// not seen; `flange_rotation` is `R_0` read at `capture_time_s` (the module's time
+    /// rule). Needs at least 4 seen features including the reference; the tracker
+    /// (eqs. 11-13) fits the seen ones, and the reference gives `e_v` (21)-(24) and
+    /// `e_w` (17).
+    pub fn perceive(
+        &mut self,
+        pixels: &[Option<Vector2<f64>>],
+        flange_rotation: &Rotation3<f64>,
+        capture_time_s: f64,
+        camera_period_s: f64,
+    ) -> Result<Perceived, PerceptionError> {
+        if pixels.len() != self.taught.len() {
+            return Err(PerceptionError::FrameSize {
+                expected: self.taught.len(),
+                got: pixels.len(),
+            });
+        }
+        let seen: Vec<(&TaughtFeature, Vector2<f64>)> = self
+            .taught
+            .iter()
+            .zip(pixels)
+            .filter_map(|(taught, pixel)| pixel.map(|p| (taught, p)))
+            .collect();
+        let reference_visible = pixels[self.reference_slot].is_some();
+        if seen.len() < MIN_FEATURES || !reference_visible {
+            return Err(PerceptionError::FeaturesLost {
+                visible: seen.len(),
+                taught: self.taught.len(),
+                reference_id: self.reference_id(),
+                reference_visible,
+                lost: self
+                    .taught
+                    .iter()
+                    .zip(pixels)
+                    .filter(|(_, pixel)| pixel.is_none())
+                    .map(|(taught, _)| taught.id)
+                    .collect(),
+            });
+        }
+        let current: Vec<Vector2<f64>> = seen
+            .iter()
+            .map(|(_, pixel)| normalize(&self.intrinsics, pixel))
+            .collect();
+        let desired_h: Vec<Vector3<f64>> = seen
+            .iter()
+            .map(|(taught, _)| taught.normalized.push(1.0))
+            .collect();
+        let current_h: Vec<Vector3<f64>> = current.iter().map(|m| m.push(1.0)).collect();
+        let estimate = self.tracker.update(&desired_h, &current_h)?;
+        let features: Vec<FeatureObservation> = seen
+            .iter()
+            .zip(&current)
+            .zip(&estimate.alpha)
+            .map(|(((taught, pixel), m), &alpha)| FeatureObservation {
+                id: taught.id,
+                pixel: *pixel,
+                desired_pixel: taught.pixel,
+                normalized: *m,
+                desired_normalized: taught.normalized,
+                alpha,
+            })
+            .collect();
+        let reference_id = self.reference_id();
+        let reference = features
+            .iter()
+            .find(|f| f.id == reference_id)
+            .expect("the reference feature is seen");
+        let e_v = translation_error(
+            &reference.normalized,
+            &reference.desired_normalized,
+            reference.alpha,
+        );
+        let ids = features.iter().map(|f| f.id).collect();
+        Ok(Perceived {
+            e_w: rotation_error(&estimate.motion.rotation),
+            e_v,
+            reference_id,
+            ids,
+            measurement: Measurement {
+                features,
+                motion: estimate.motion.clone(),
+                flange_rotation: *flange_rotation,
+                time_s: capture_time_s,
+                camera_period_s,
+            },
+            estimate,
+        })
+    }
+}
+
+/// Pixel to normalized coordinates, the first two entries of `A^-1 p` (eq. 5): the
+/// only place a pixel becomes a normalized point (believed lens distortion goes here).
+fn normalize(intrinsics: &Intrinsics, pixel: &Vector2<f64>) -> Vector2<f64> {
+    intrinsics.pixel_to_normalized(pixel).xy()
+}
