@@ -13,11 +13,15 @@
 //! Public API, by layer:
 //! - [`Measurement`] (what a controller may see) and [`ReferenceFeature`]; the
 //!   [`Controller`] trait (`name`, `validate`, `compute -> EndEffectorTwist`).
+//! - [`perception`]: [`Perceiver::perceive`], the one path from a frame's pixels to a
+//!   [`Measurement`] (believed intrinsics, tracker, taught image) -> [`Perceived`].
 //! - [`error_system`]: `rotation_error` (17), `translation_error` (21)-(24), `l_v` (30),
 //!   `l_vw` (31), `l_w` (32)-(33), `f_bound` (41), `rho` (43), `rho_prime`, `open_loop_rates` (28)-(29).
 //! - [`Robust25D`] (39)-(42) with [`RobustConfig`] = [`RobustGains`] + [`RobustBounds`] +
-//!   optional [`SampledLoop`]; [`check_gains`] / [`largest_certified_gains`] return a
-//!   [`Certificate`] (lambda_0, convergence time, margins, warnings) or a typed refusal.
+//!   optional [`SampledLoop`] (camera period, latency); [`check_gains`] /
+//!   [`largest_certified_gains`] return a [`Certificate`] (lambda_0, convergence time,
+//!   margins, [`Coverage`]: what is proven, what heuristic, what not covered, warnings)
+//!   or a typed refusal.
 //! - Baselines: [`Classic25D`], [`Ibvs`] ([`InteractionAt`]), [`Pbvs`].
 //! - [`evaluator`]: [`Truth`] (ground truth, never given to a controller), [`Envelope`],
 //!   [`Evaluator::observe`] -> [`Evaluation`] (V, envelopes, pose errors, assumptions).
@@ -34,15 +38,17 @@ pub mod error_system;
 pub mod evaluator;
 pub mod ideal_loop;
 pub mod measurement;
+pub mod perception;
 pub mod robust;
 
 pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
 pub use controller::{Controller, Validation};
 pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
 pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
+pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{
-    check_gains, largest_certified_gains, minimum_k_n1, Certificate, Robust25D, RobustBounds,
-    RobustConfig, RobustGains, SampledLoop, SampledMargins,
+    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Certificate, Claim,
+    Coverage, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins,
 };
 
 /// Everything that can go wrong in configuring or running a law.
@@ -82,11 +88,14 @@ pub enum ControlError {
         /// The mount bound it was derived for, degrees.
         theta0_max_deg: f64,
     },
-    /// The sampled-loop condition `g T <= cos(theta_0_max)` fails.
+    /// The sampled-loop heuristic `g T <= cos((theta_0_max + d pi) / (2d + 1))` fails
+    /// (`cos(theta_0_max)` without latency; [`robust::delayed_loop_limit`]).
     #[error(
         "sampled loop: the {which} loop gain {loop_gain:.4} 1/s times the camera period {camera_period_s:.6} s \
-         is g T = {product:.4}, above the bound cos(theta_0_max) = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg); \
-         lower the gains or use a camera period of at most {max_period_s:.6} s"
+         is g T = {product:.4}, above the heuristic bound cos((theta_0_max + d pi)/(2d + 1)) = {limit:.6} \
+         (theta_0_max = {theta0_max_deg:.3} deg, latency d = {latency_frames} frames; half the exact stability \
+         limit of the frozen delayed loop); lower the gains or the latency, or use a camera period of at most \
+         {max_period_s:.6} s"
     )]
     SampledLoopTooFast {
         /// "translational" or "rotational".
@@ -97,10 +106,12 @@ pub enum ControlError {
         camera_period_s: f64,
         /// `g T`.
         product: f64,
-        /// `cos(theta_0_max)`.
+        /// The heuristic bound on `g T`.
         limit: f64,
         /// The bound, degrees.
         theta0_max_deg: f64,
+        /// The latency the bound models, frames.
+        latency_frames: usize,
         /// The longest period these gains allow, s.
         max_period_s: f64,
     },
