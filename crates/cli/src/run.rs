@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use servo_record::{Destination, RecordOptions, Recorder};
-use servo_sim::observe::{CsvTrajectory, Observer, Snapshot};
+use servo_sim::observe::{CsvTrajectory, Observer, ObserverError, Snapshot};
 use servo_sim::scenario::Mode;
 use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
 
@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
-    /// Print the summary as one JSON object (`servo.run/1`) on stdout, and nothing else.
+    /// Print the summary as one JSON object (`servo.run/2`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
@@ -60,7 +60,10 @@ struct Progress {
 }
 
 impl Observer for Progress {
-    fn on_tick(&mut self, snapshot: &Snapshot) {
+    fn name(&self) -> &str {
+        "progress"
+    }
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
         // Only runs longer than a couple of seconds show anything.
         if !self.shown && self.started.elapsed().as_secs_f64() > 2.0 {
             self.bar
@@ -77,6 +80,7 @@ impl Observer for Progress {
                 snapshot.true_error.rotation_deg
             ));
         }
+        Ok(())
     }
 }
 
@@ -86,10 +90,14 @@ impl Observer for Progress {
 struct StartError(Option<servo_sim::summary::PoseError>);
 
 impl Observer for StartError {
-    fn on_tick(&mut self, snapshot: &Snapshot) {
+    fn name(&self) -> &str {
+        "start error"
+    }
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
         if snapshot.tick == 0 {
             self.0 = Some(snapshot.true_error);
         }
+        Ok(())
     }
 }
 
@@ -151,7 +159,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
         Progress {
             bar,
-            duration_s: simulation.scenario().duration_s,
+            duration_s: simulation.config().duration_s,
             started: std::time::Instant::now(),
             shown: false,
         }
@@ -164,7 +172,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
         Some(destination) => Some(
             Recorder::new(
                 destination,
-                &simulation.scenario().name,
+                &simulation.config().name,
                 RecordOptions::default(),
             )
             .map_err(BadInput::new)?,
@@ -205,7 +213,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
     } else {
         human_summary(
             &summary,
-            simulation.scenario().mode,
+            simulation.config().mode,
             start.0,
             args.out.as_deref(),
             destination.as_ref(),
@@ -267,25 +275,71 @@ fn human_summary(
         "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
         s.sim_time_s, s.wall_time_s, s.real_time_factor
     ));
-    lines.push(match mode {
-        Mode::Dynamic => format!(
+    lines.push(match (mode, s.max_joint_speed_ratio, s.min_limit_margin_rad) {
+        (Mode::Dynamic, Some(speed), Some(margin)) => format!(
             "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
-            s.max_joint_speed_ratio.commanded * 100.0,
-            s.max_joint_speed_ratio.measured * 100.0,
-            s.min_limit_margin_rad
+            speed.commanded * 100.0,
+            speed.measured * 100.0,
+            margin
         ),
-        Mode::Kinematic => {
-            "  joints: not simulated (kinematic mode: the flange moves exactly as commanded)"
-                .to_owned()
-        }
+        _ => "  joints: not simulated (kinematic mode: the flange moves exactly as commanded)"
+            .to_owned(),
     });
-    let a = &s.assumptions_held;
-    lines.push(format!(
-        "  robust-law assumptions (ground truth): mount angle within bound {}, z_max bounds depth {}, t_off within t_max {}",
-        yes(a.theta_0_within_bound),
-        yes(a.z_max_bounds_depth),
-        yes(a.t_off_within_t_max)
-    ));
+    if let Some(stop) = &s.safe_stop {
+        lines.push(format!(
+            "  safe stop: {} after the fault; the flange moved {:.3} mm and turned {:.4} deg, peak joint speed {:.4} rad/s",
+            match stop.time_to_rest_s {
+                Some(t) => format!("at rest {t:.3} s"),
+                None => format!(
+                    "NOT at rest {:.0} s",
+                    servo_sim::simulation::SAFE_STOP_MAX_S
+                ),
+            },
+            stop.flange_travel_m * 1e3,
+            stop.flange_rotation_deg,
+            stop.peak_joint_speed_rad_s
+        ));
+    }
+    let v = &s.vision;
+    if v.rejected_points + v.rejected_frames > 0 {
+        lines.push(format!(
+            "  vision: {} points rejected by the residual gate, {} frames rejected (twist held)",
+            v.rejected_points, v.rejected_frames
+        ));
+    }
+    lines.push(match &s.robust_law {
+        Some(checks) => {
+            let a = &checks.assumptions;
+            let mut line = format!(
+                "  robust-law assumptions (ground truth): mount angle within bound {}, z_max bounds depth {}, t_off within t_max {}",
+                yes(a.theta_0_within_bound),
+                yes(a.z_max_bounds_depth),
+                yes(a.t_off_within_t_max)
+            );
+            match (&checks.envelope, &checks.envelope_absent) {
+                (Some(e), _) => line.push_str(&format!(
+                    "; V(t) reached {:.3} of its envelope at most",
+                    e.worst_ratio
+                )),
+                (None, Some(why)) => line.push_str(&format!("; no envelope: {why}")),
+                (None, None) => {}
+            }
+            line.push_str(&format!(
+                "\n  gain certificate: {}; sampled loop {}; dropped frames {}",
+                checks.certificate.continuous_time,
+                checks.certificate.sampled_loop,
+                checks.certificate.drops
+            ));
+            line
+        }
+        None => format!(
+            "  law checks: none (`{}` is not the scenario's robust law: no envelope, no assumption checks)",
+            s.controller
+        ),
+    });
+    for warning in &s.warnings {
+        lines.push(format!("  warning: {warning}"));
+    }
     if !s.overrides.is_empty() {
         lines.push(format!(
             "  overrides: {}",

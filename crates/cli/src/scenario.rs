@@ -35,16 +35,19 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
     match args.action {
         ScenarioAction::Check(target) => {
             let loaded = load_checked(&target.scenario, &target.overrides)?;
-            print_line(format!(
+            let config = &loaded.config;
+            let mut lines = vec![format!(
                 "ok: scenario `{}` ({} s, controller {}, {} mode)",
-                loaded.scenario.name,
-                loaded.scenario.duration_s,
-                loaded.scenario.controller.name,
-                match loaded.scenario.mode {
+                config.name,
+                config.duration_s,
+                config.controller.name(),
+                match config.mode {
                     servo_sim::scenario::Mode::Dynamic => "dynamic",
                     servo_sim::scenario::Mode::Kinematic => "kinematic",
                 }
-            ))?;
+            )];
+            lines.extend(config.warnings.iter().map(|w| format!("  warning: {w}")));
+            print_line(lines.join("\n"))?;
         }
         ScenarioAction::Print(target) => {
             let loaded = load_checked(&target.scenario, &target.overrides)?;

@@ -5,7 +5,8 @@ use std::time::{Duration, Instant};
 use nalgebra::Isometry3;
 use rerun::RecordingStream;
 use servo_robot::Robot;
-use servo_sim::observe::{Observer, RunInfo, Snapshot, TickEvent};
+use servo_kinematics::LimitedBy;
+use servo_sim::observe::{Observer, ObserverError, RunInfo, Snapshot, TickEvent};
 use servo_sim::scenario::Mode;
 use servo_sim::{RunSummary, StopReason};
 
@@ -51,10 +52,11 @@ impl Default for RecordOptions {
 /// Writes a run to Rerun. Hand it to the simulation as an observer; call
 /// [`Recorder::finish`] after the run to flush and close the recording (a
 /// dropped recorder flushes too, so a run that panics still leaves its data).
+/// An error while recording is returned to the loop at the tick where it
+/// happens, which stops the run there (an `observer` fault).
 pub struct Recorder {
     stream: RecordingStream,
     options: RecordOptions,
-    error: Option<RecordError>,
     scene: Option<Scene>,
     last_flush: Instant,
     buffered_ticks: usize,
@@ -85,7 +87,7 @@ struct Scene {
     ik_scale: ScalarColumn,
     sigma_min: ScalarColumn,
     ik_damping: ScalarColumn,
-    limited_by: Option<String>,
+    limited_by: LimitedBy,
 }
 
 struct RobotScene {
@@ -113,7 +115,6 @@ impl Recorder {
         Ok(Self {
             stream,
             options,
-            error: None,
             scene: None,
             last_flush: Instant::now(),
             buffered_ticks: 0,
@@ -121,63 +122,48 @@ impl Recorder {
         })
     }
 
-    /// Flushes everything buffered, closes the recording (an `.rrd` file gets
-    /// its footer) and reports the first error met while recording.
+    /// Flushes everything buffered and closes the recording (an `.rrd` file
+    /// gets its footer).
     pub fn finish(mut self) -> Result<(), RecordError> {
-        self.flush();
-        if let Err(err) = self.stream.flush_blocking() {
-            self.error
-                .get_or_insert(RecordError::Flush(err.to_string()));
-        }
+        self.flush()?;
+        self.stream
+            .flush_blocking()
+            .map_err(|err| RecordError::Flush(err.to_string()))?;
         self.stream.disconnect();
-        match self.error.take() {
-            Some(err) => Err(err),
-            None => Ok(()),
-        }
+        Ok(())
     }
 
-    fn keep<T>(&mut self, result: Result<T, RecordError>) {
-        if let Err(err) = result {
-            tracing::warn!("recording: {err}");
-            self.error.get_or_insert(err);
-        }
-    }
-
-    fn flush(&mut self) {
-        let result = match self.scene.as_mut() {
-            Some(scene) => scene.flush(&self.stream),
-            None => Ok(()),
-        };
-        self.keep(result);
+    fn flush(&mut self) -> Result<(), RecordError> {
         self.last_flush = Instant::now();
         self.buffered_ticks = 0;
+        match self.scene.as_mut() {
+            Some(scene) => scene.flush(&self.stream),
+            None => Ok(()),
+        }
     }
 
     /// A text event at a tick (always timed: an untimed log would be static,
     /// and static entries overwrite each other).
-    fn event(&mut self, (tick, time): (u64, f64), level: &str, text: String) {
+    fn event(&self, (tick, time): (u64, f64), level: &str, text: String) -> Result<(), RecordError> {
         let stream = &self.stream;
-        let result = (|| {
-            stream.set_time_sequence(paths::TIMELINE_TICK, tick as i64);
-            stream.set_duration_secs(paths::TIMELINE_SIM_TIME, time);
-            stream.log(
-                paths::EVENTS,
-                &rerun::TextLog::new(text).with_level(level.to_owned()),
-            )?;
-            stream.reset_time();
-            Ok::<(), RecordError>(())
-        })();
-        self.keep(result);
+        stream.set_time_sequence(paths::TIMELINE_TICK, tick as i64);
+        stream.set_duration_secs(paths::TIMELINE_SIM_TIME, time);
+        stream.log(
+            paths::EVENTS,
+            &rerun::TextLog::new(text).with_level(level.to_owned()),
+        )?;
+        stream.reset_time();
+        Ok(())
     }
 
     fn start(&mut self, info: &RunInfo<'_>) -> Result<Vec<String>, RecordError> {
         let stream = &self.stream;
         world_scene::log_world(stream)?;
         world_scene::log_feature_annotations(stream, info.features_in_target.len())?;
-        let target = &info.scenario.target;
+        let target = &info.config.target;
         world_scene::log_target(
             stream,
-            &info.target_pose,
+            &target.pose,
             target.size_m,
             target.thickness_m,
             info.features_in_target,
@@ -193,7 +179,7 @@ impl Recorder {
         log_series_styles(stream, info)?;
 
         let mut warnings = Vec::new();
-        let robot = if info.mode == Mode::Kinematic {
+        let robot = if info.config.mode == Mode::Kinematic {
             warnings.push(
                 "kinematic mode: no arm is simulated, so the robot is not drawn (the camera pose is integrated exactly)"
                     .to_owned(),
@@ -202,7 +188,7 @@ impl Recorder {
         } else {
             let robot = info.robot.clone();
             let base_link = robot
-                .link_index(&info.scenario.robot.base_link)
+                .link_index(&info.config.robot.base_link)
                 .unwrap_or(robot.root);
             let tree = LinkTree::new(&robot);
             warnings.extend(robot_scene::log_robot(stream, &robot, base_link, &tree)?);
@@ -263,7 +249,7 @@ impl Recorder {
             ik_scale: ScalarColumn::new(paths::IK_SCALE, 1),
             sigma_min: ScalarColumn::new(paths::IK_SIGMA_MIN, 1),
             ik_damping: ScalarColumn::new(paths::IK_DAMPING, 1),
-            limited_by: None,
+            limited_by: LimitedBy::Nothing,
             joint_names,
             joint_limits,
         });
@@ -284,7 +270,7 @@ impl Recorder {
         let change = scene.push(snapshot);
         self.buffered_ticks += 1;
         if let Some(text) = change {
-            self.event((snapshot.tick, snapshot.time_s), "INFO", text);
+            self.event((snapshot.tick, snapshot.time_s), "INFO", text)?;
         }
         if let Some(TickEvent::Stopped(reason, fault)) = &snapshot.event {
             let (level, text) = match (reason, fault) {
@@ -313,56 +299,55 @@ impl Recorder {
                     format!("fault at t = {:.3} s (safe stop)", snapshot.time_s),
                 ),
             };
-            self.event((snapshot.tick, snapshot.time_s), level, text.clone());
+            self.event((snapshot.tick, snapshot.time_s), level, text.clone())?;
             self.event(
                 (snapshot.tick, snapshot.time_s),
                 level,
                 format!(
-                    "final true error: {:.6} m, {:.6} deg",
+                    "true error: {:.6} m, {:.6} deg",
                     snapshot.true_error.translation_m, snapshot.true_error.rotation_deg
                 ),
-            );
+            )?;
         }
         if self.buffered_ticks >= FLUSH_TICKS || self.last_flush.elapsed() >= FLUSH_INTERVAL {
-            self.flush();
+            self.flush()?;
         }
         Ok(())
     }
 }
 
 impl Observer for Recorder {
-    fn on_start(&mut self, info: &RunInfo<'_>) {
-        let result = self.start(info);
-        match result {
-            Ok(warnings) => {
-                for warning in warnings {
-                    self.event((0, 0.0), "WARN", warning);
-                }
-                self.event(
-                    (0, 0.0),
-                    "INFO",
-                    format!(
-                        "taught: {} features averaged into p*; servoing with `{}` ({} mode)",
-                        info.desired_pixels.len(),
-                        info.controller,
-                        match info.mode {
-                            Mode::Dynamic => "dynamic",
-                            Mode::Kinematic => "ideal kinematic",
-                        }
-                    ),
-                );
-            }
-            Err(err) => self.keep::<()>(Err(err)),
+    fn name(&self) -> &str {
+        "recorder"
+    }
+
+    fn on_start(&mut self, info: &RunInfo<'_>) -> Result<(), ObserverError> {
+        let warnings = self.start(info)?;
+        for warning in warnings {
+            self.event((0, 0.0), "WARN", warning)?;
         }
+        self.event(
+            (0, 0.0),
+            "INFO",
+            format!(
+                "taught: {} features averaged into p*; servoing with `{}` ({} mode)",
+                info.desired_pixels.len(),
+                info.controller,
+                match info.config.mode {
+                    Mode::Dynamic => "dynamic",
+                    Mode::Kinematic => "ideal kinematic",
+                }
+            ),
+        )?;
+        Ok(())
     }
 
-    fn on_tick(&mut self, snapshot: &Snapshot) {
-        let result = self.tick(snapshot);
-        self.keep(result);
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
+        Ok(self.tick(snapshot)?)
     }
 
-    fn on_finish(&mut self, summary: &RunSummary) {
-        self.flush();
+    fn on_finish(&mut self, summary: &RunSummary) -> Result<(), ObserverError> {
+        self.flush()?;
         let text = format!(
             "summary: stop_reason {:?}, final error {:.6} m / {:.6} deg, window {:.6} m / {:.6} deg, {:.1}x real time",
             summary.stop_reason,
@@ -372,14 +357,16 @@ impl Observer for Recorder {
             summary.final_error_window.rotation_deg,
             summary.real_time_factor,
         );
-        self.event(self.latest, "INFO", text);
+        self.event(self.latest, "INFO", text)?;
+        Ok(())
     }
 }
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        // `finish` takes the scene's buffers; after a panic this is the last chance.
-        self.flush();
+        // `finish` takes the scene's buffers; after a panic this is the last chance,
+        // and a drop has nobody to tell of a failure.
+        let _ = self.flush();
     }
 }
 
@@ -448,11 +435,21 @@ impl Scene {
             self.sigma_min.push(tick, t, &[ik.sigma_min]);
             self.ik_damping.push(tick, t, &[ik.damping]);
             if ik.limited_by != self.limited_by {
-                change = Some(match &ik.limited_by {
-                    Some(by) => format!("IK scaled to {:.3}, limited by {by}", ik.scale),
-                    None => "IK no longer scaled".to_owned(),
+                let joint = |k: usize| self.joint_names.get(k).map_or("?", String::as_str);
+                change = Some(match ik.limited_by {
+                    LimitedBy::Velocity { joint: k } => format!(
+                        "IK scaled to {:.3}, limited by the speed limit of {}",
+                        ik.scale,
+                        joint(k)
+                    ),
+                    LimitedBy::Position { joint: k } => format!(
+                        "IK scaled to {:.3}, limited by a position limit of {}",
+                        ik.scale,
+                        joint(k)
+                    ),
+                    LimitedBy::Nothing => "IK no longer scaled".to_owned(),
                 });
-                self.limited_by.clone_from(&ik.limited_by);
+                self.limited_by = ik.limited_by;
             }
         }
         change
@@ -545,8 +542,10 @@ fn log_pinhole(
     info: &RunInfo<'_>,
     rgb: [u8; 3],
 ) -> Result<(), RecordError> {
-    let [fx, fy, cx, cy] = info.intrinsics;
-    let [width, height] = info.resolution;
+    let camera = &info.config.camera;
+    let a = &camera.intrinsics;
+    let (fx, fy, cx, cy) = (a.fx(), a.fy(), a.cx(), a.cy());
+    let (width, height) = (camera.width_px, camera.height_px);
     stream.log_static(
         path,
         &rerun::Pinhole::from_focal_length_and_resolution(
@@ -567,7 +566,10 @@ fn log_pinhole(
 /// and the error segment share its colour but not its label.
 fn log_feature_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(), RecordError> {
     // The image border, so that a feature at the edge reads as one.
-    let [width, height] = info.resolution.map(|n| n as f32);
+    let (width, height) = (
+        info.config.camera.width_px as f32,
+        info.config.camera.height_px as f32,
+    );
     stream.log_static(
         paths::IMAGE_BORDER,
         &rerun::LineStrips2D::new([[
@@ -624,7 +626,7 @@ fn log_series_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(),
     names(paths::ERROR_E_W_NORM, &["||e_w|| (rad)"])?;
     names(paths::ERROR_TRANSLATION, &["true translation error (m)"])?;
     names(paths::ERROR_ROTATION, &["true rotation error (deg)"])?;
-    let (v_name, z_name) = match info.mode {
+    let (v_name, z_name) = match info.config.mode {
         Mode::Kinematic => (
             "V(t): theorem check (ideal kinematic mode), must stay under the envelope",
             "||z(t)||: theorem check (ideal kinematic mode)",

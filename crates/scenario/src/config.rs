@@ -222,9 +222,7 @@ impl ControllerConfig {
                 camera_period_s,
                 z_min_m,
                 reference_offset_max,
-            })
-            .inspect(|_| {
-                let _ = latency_frames; // MERGE: SampledLoop gains latency_frames
+                latency_frames,
             }),
             _ => None,
         }

@@ -9,40 +9,35 @@
 //! per physics step, to compare with the arm-alone step.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::Isometry3;
 use servo_sim::observe::Observer;
 use servo_sim::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 use servo_sim::{Simulation, StopFlag};
 
 fn arm_alone(c: &mut Criterion) {
     let simulation = Simulation::load("default", &[]).expect("the default scenario loads");
-    let s = simulation.scenario();
+    let config = simulation.config();
     let robot = simulation.robot();
     let chain = simulation.chain();
     let (desired, _) = simulation.configurations();
     let base = robot.link_index(&chain.base).unwrap();
     let tip = robot.link_index(&chain.tip).unwrap();
     let plate = PlateGeometry {
-        pose: Isometry3::translation(
-            s.target.position_m[0],
-            s.target.position_m[1],
-            s.target.position_m[2],
-        ),
-        size_m: s.target.size_m,
-        thickness_m: s.target.thickness_m,
+        pose: config.target.pose,
+        size_m: config.target.size_m,
+        thickness_m: config.target.thickness_m,
     };
     let settings = PhysicsSettings {
-        dt_s: 1.0 / s.physics.rate_hz,
-        solver_iterations: s.physics.solver_iterations,
-        gravity_m_s2: s.physics.gravity_m_s2,
+        dt_s: config.physics.dt_s,
+        solver_iterations: config.physics.solver_iterations,
+        gravity_m_s2: config.physics.gravity_m_s2,
     };
     let mut world =
         ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings).unwrap();
     // Motors holding the start, as the servos set them (stiffness, damping of the scenario).
     let targets: Vec<_> = desired
         .iter()
-        .zip(&s.servo.stiffness_nm_per_rad)
-        .zip(&s.servo.damping_nms_per_rad)
+        .zip(&config.servo.stiffness_nm_per_rad)
+        .zip(&config.servo.damping_nms_per_rad)
         .map(|((&q, &k), &d)| (q, 0.0, k, d))
         .collect();
     world.set_motors(&targets);
@@ -52,14 +47,21 @@ fn arm_alone(c: &mut Criterion) {
 /// Counts the servo ticks (camera frames) of a run.
 struct Ticks(u64);
 impl Observer for Ticks {
-    fn on_tick(&mut self, _: &servo_sim::observe::Snapshot) {
+    fn name(&self) -> &str {
+        "ticks"
+    }
+    fn on_tick(
+        &mut self,
+        _: &servo_sim::observe::Snapshot,
+    ) -> Result<(), servo_sim::observe::ObserverError> {
         self.0 += 1;
+        Ok(())
     }
 }
 
 fn closed_loop(c: &mut Criterion) {
     let simulation = Simulation::load("default", &[]).expect("the default scenario loads");
-    let steps_per_frame = simulation.scenario().steps_per_frame() as f64;
+    let steps_per_frame = simulation.config().steps_per_frame() as f64;
     let mut group = c.benchmark_group("default_closed_loop");
     group.sample_size(10);
     group.bench_function("run", |b| {

@@ -3,17 +3,18 @@
 //! It builds a Rapier multibody world from the `robot` crate's model, drives
 //! the joints through velocity-interface servos, captures the target with a
 //! flange camera, and runs the teach-and-servo loop of DESIGN.md with any
-//! controller, ending in a [`RunSummary`].
+//! controller, ending in a [`RunSummary`]. Scenarios are the `servo-scenario`
+//! crate's, re-exported as [`scenario`].
 
 pub mod camera;
 mod convert;
 pub mod observe;
-pub mod scenario;
 pub mod servo;
 pub mod simulation;
 pub mod summary;
 pub mod world;
 
-pub use scenario::{LoadedScenario, Scenario, ScenarioError};
+pub use servo_scenario as scenario;
+pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
 pub use simulation::{SimError, Simulation, StopFlag};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};

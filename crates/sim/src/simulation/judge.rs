@@ -287,12 +287,12 @@ impl RunStatistics {
             envelope_absent,
             certificate: CertificateCoverage {
                 lambda_0: c.lambda_0,
-                continuous_time: "proof: Theorem 1 with the corrected (49)-(52), under the user's bounds".into(),
-                sampled_loop: c.coverage.sampled_loop_description(),
+                continuous_time: c.coverage.continuous_time.to_string(),
+                sampled_loop: c.coverage.sampled.to_string(),
                 drops: if drop_probability > 0.0 {
-                    "not covered: a dropped frame holds the twist for a random, unbounded time".into()
+                    c.coverage.drops.to_string()
                 } else {
-                    "none occur in this scenario".into()
+                    format!("{} (none occur in this scenario)", c.coverage.drops)
                 },
             },
         }

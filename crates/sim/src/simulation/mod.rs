@@ -180,7 +180,7 @@ impl Simulation {
         stop: &StopFlag,
     ) -> Result<RunSummary, SimError> {
         let mut controller = self.controller()?;
-        let checks = run::LawChecks::of_scenario(self.config());
+        let checks = run::LawChecks::of_scenario(self.config())?;
         run::Run::prepare(self)?.execute(&mut *controller, checks, observers, stop)
     }
 

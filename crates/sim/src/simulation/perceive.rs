@@ -48,7 +48,7 @@ impl Run<'_> {
             Ok(perceived) => {
                 self.rejected_in_a_row = 0;
                 let mut rejected = 0;
-                for (id, inlier) in perceived.used_ids.iter().zip(&perceived.estimate.inliers) {
+                for (id, inlier) in perceived.ids.iter().zip(&perceived.estimate.inliers) {
                     if let Some(sample) = record.features.get_mut(*id as usize) {
                         sample.used = *inlier;
                     }
@@ -81,22 +81,10 @@ impl Run<'_> {
                     PerceptionError::FeaturesLost { .. } => FaultKind::FeaturesLost,
                     PerceptionError::Vision(_) => FaultKind::HomographyNoSolution,
                 };
-                let unseen: Vec<String> = frame
-                    .pixels
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, p)| p.is_none())
-                    .map(|(i, _)| i.to_string())
-                    .collect();
-                let detail = if unseen.is_empty() {
-                    error.to_string()
-                } else {
-                    format!("{error}; not seen: features {}", unseen.join(", "))
-                };
                 record.fault = Some(Fault {
                     kind,
                     time_s: t_frame,
-                    detail,
+                    detail: error.to_string(),
                 });
                 None
             }

@@ -6,8 +6,8 @@ use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_control::{
-    ControlError, Controller, EndEffectorTwist, Evaluator, Perceiver, RobustBounds, RobustGains,
-    Truth,
+    check_gains, Certificate, ControlError, Controller, EndEffectorTwist, Evaluator, Perceiver,
+    RobustBounds, RobustGains, Truth,
 };
 use servo_scenario::{Config, Law, Mode};
 use servo_vision::HomographyTracker;
@@ -24,10 +24,12 @@ use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 
 /// The robust law's bookkeeping: its gains and bounds, for the ground-truth
 /// envelope and assumption checks. Other laws have none.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct RobustChecks {
     pub gains: RobustGains,
     pub bounds: RobustBounds,
+    /// The gain check's result for the scenario's camera.
+    pub certificate: Certificate,
 }
 
 /// Which checks belong to the law that runs.
@@ -35,11 +37,20 @@ pub(crate) struct LawChecks;
 
 impl LawChecks {
     /// The robust law's checks when the scenario runs it.
-    pub(crate) fn of_scenario(config: &Config) -> Option<RobustChecks> {
-        match config.controller.law {
-            Law::Robust { gains, bounds, .. } => Some(RobustChecks { gains, bounds }),
-            _ => None,
-        }
+    pub(crate) fn of_scenario(config: &Config) -> Result<Option<RobustChecks>, ControlError> {
+        let Law::Robust { gains, bounds, .. } = config.controller.law else {
+            return Ok(None);
+        };
+        let sampled = config.controller.sampled_loop(
+            config.camera_period_s(),
+            config.camera.imperfections.latency_frames,
+        );
+        let certificate = check_gains(&gains, &bounds, sampled.as_ref())?;
+        Ok(Some(RobustChecks {
+            gains,
+            bounds,
+            certificate,
+        }))
     }
 }
 
@@ -103,10 +114,10 @@ impl<'s> Run<'s> {
         let c = &config.camera;
         let a = c.intrinsics;
         let model = Pinhole {
-            fx: a.fx,
-            fy: a.fy,
-            cx: a.cx,
-            cy: a.cy,
+            fx: a.fx(),
+            fy: a.fy(),
+            cx: a.cx(),
+            cy: a.cy(),
             width: c.width_px,
             height: c.height_px,
         };
@@ -150,25 +161,6 @@ impl<'s> Run<'s> {
         stop: &StopFlag,
     ) -> Result<RunSummary, SimError> {
         let taught = self.teach()?;
-        let desired_normalized: Vec<Vector2<f64>> = taught
-            .pixels
-            .iter()
-            .map(|p| self.config.camera.intrinsics.pixel_to_normalized(p).xy())
-            .collect();
-        let reference_id = self
-            .config
-            .controller
-            .reference
-            .resolve(
-                desired_normalized
-                    .iter()
-                    .enumerate()
-                    .map(|(i, m)| (i as u32, m)),
-            )
-            .ok_or_else(|| SimError::Placement {
-                key: "controller.reference_feature".into(),
-                message: "names no feature of the target".into(),
-            })?;
         let vision = &self.config.vision;
         let tracker = HomographyTracker::new(vision.normal_prior, vision.normal_cone_rad)
             .map_err(|e| SimError::Placement {
@@ -176,18 +168,22 @@ impl<'s> Run<'s> {
                 message: e.to_string(),
             })?
             .with_intrinsics(self.config.camera.intrinsics);
+        let taught_ids: Vec<(u32, Vector2<f64>)> = taught
+            .pixels
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i as u32, *p))
+            .collect();
         let mut perceiver = Perceiver::new(
-            taught.pixels.clone(),
             self.config.camera.intrinsics,
+            &taught_ids,
+            self.config.controller.reference,
             tracker,
-            reference_id,
         )
-        .map_err(|e| SimError::Placement {
-            key: "controller.reference_feature".into(),
-            message: e.to_string(),
-        })?;
+        .map_err(|e| SimError::Teach(e.to_string()))?;
 
-        let reference_world = Point3::from(self.features_world[reference_id as usize]);
+        let reference_world =
+            Point3::from(self.features_world[perceiver.reference_id() as usize]);
         let mount = self.config.mount;
         let truth =
             move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {

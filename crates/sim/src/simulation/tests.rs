@@ -1,0 +1,264 @@
+//! Unit tests of the loop's stages: the convergence window's edges, fault
+//! timing, the held twist on a dropped frame, which frame the controller gets
+//! under latency, the pairing of the encoder rotation with its image, and the
+//! convergence rule against a chattering controller.
+
+use nalgebra::Vector3;
+use servo_control::{ControlError, Controller, EndEffectorTwist, Measurement, Validation};
+use servo_scenario::ConvergenceRule;
+
+use super::{ConvergenceWindow, Simulation, StopFlag};
+use crate::observe::{History, Observer, Phase};
+use crate::summary::{FaultKind, StopReason};
+
+const PERIOD: f64 = 0.032;
+
+fn rule(hold_s: f64) -> ConvergenceRule {
+    ConvergenceRule {
+        mean_image_error: 1e-3,
+        mean_rotation_rad: 1e-3,
+        max_image_error: 1e-2,
+        max_rotation_rad: 1e-2,
+        hold_s,
+    }
+}
+
+#[test]
+fn the_window_is_full_once_its_frames_cover_hold_s_and_judges_only_a_fresh_frame() {
+    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
+    let small = Vector3::new(1e-4, 0.0, 0.0);
+    // Frames captured in the last hold_s: ages 0 .. 0.992 s, 32 frames; the
+    // window covers hold_s once the oldest is hold_s - T old (k = 31).
+    for k in 0..31 {
+        window.push(k as f64 * PERIOD, &small, &small);
+        assert!(!window.converged(k as f64 * PERIOD), "frame {k}: not full yet");
+    }
+    window.push(31.0 * PERIOD, &small, &small);
+    assert!(window.converged(31.0 * PERIOD));
+    assert_eq!(window.len(), 32);
+    // A verdict is given on the frame just delivered only.
+    assert!(!window.converged(32.0 * PERIOD));
+    // Old frames leave: the window stays 32 frames long.
+    window.push(32.0 * PERIOD, &small, &small);
+    assert_eq!(window.len(), 32);
+    assert!(window.converged(32.0 * PERIOD));
+}
+
+#[test]
+fn one_frame_above_the_maximum_or_a_mean_above_its_bound_is_not_converged() {
+    let small = Vector3::new(1e-4, 0.0, 0.0);
+    let fill = |window: &mut ConvergenceWindow, from: usize, to: usize, e: &Vector3<f64>| {
+        for k in from..to {
+            window.push(k as f64 * PERIOD, e, &small);
+        }
+    };
+    // Zero-mean chatter of +-5e-3 stays under the 1e-2 maximum and converges;
+    // +-2e-2 has the same zero mean but every frame is above it.
+    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
+    for k in 0..32 {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        window.push(k as f64 * PERIOD, &Vector3::new(5e-3 * sign, 0.0, 0.0), &small);
+    }
+    assert!(window.converged(31.0 * PERIOD));
+    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
+    for k in 0..32 {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        window.push(k as f64 * PERIOD, &Vector3::new(2e-2 * sign, 0.0, 0.0), &small);
+    }
+    assert!(!window.converged(31.0 * PERIOD), "chatter above the maximum");
+    // A single bad frame, then it ages out after hold_s.
+    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
+    fill(&mut window, 0, 10, &small);
+    fill(&mut window, 10, 11, &Vector3::new(2e-2, 0.0, 0.0));
+    fill(&mut window, 11, 32, &small);
+    assert!(!window.converged(31.0 * PERIOD));
+    fill(&mut window, 32, 42, &small);
+    assert!(!window.converged(41.0 * PERIOD), "frame 10 is 31 periods old");
+    fill(&mut window, 42, 43, &small);
+    assert!(window.converged(42.0 * PERIOD), "frame 10 has left");
+    // A biased mean under the maximum.
+    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
+    fill(&mut window, 0, 32, &Vector3::new(2e-3, 0.0, 0.0));
+    assert!(!window.converged(31.0 * PERIOD), "mean 2e-3 above 1e-3");
+}
+
+/// The paper's setting (ideal flange, no noise) with overrides: fast and exact.
+fn kinematic(overrides: &[&str]) -> Simulation {
+    let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+    Simulation::load("paper-ideal", &overrides).expect("paper-ideal loads")
+}
+
+/// Wraps the scenario's law and keeps every measurement it was given.
+struct Recording {
+    inner: Box<dyn Controller + Send>,
+    seen: Vec<Measurement>,
+    fail_on_call: Option<usize>,
+}
+
+impl Controller for Recording {
+    fn name(&self) -> &str {
+        "recording"
+    }
+    fn validate(&self) -> Result<Validation, ControlError> {
+        self.inner.validate()
+    }
+    fn compute(&mut self, m: &Measurement) -> Result<EndEffectorTwist, ControlError> {
+        self.seen.push(m.clone());
+        if self.fail_on_call == Some(self.seen.len()) {
+            return Err(ControlError::BadMeasurement("planned failure".into()));
+        }
+        self.inner.compute(m)
+    }
+}
+
+fn recording(sim: &Simulation) -> Recording {
+    Recording {
+        inner: sim.controller().unwrap(),
+        seen: Vec::new(),
+        fail_on_call: None,
+    }
+}
+
+fn run_with_history(sim: &Simulation, controller: &mut dyn Controller) -> (crate::RunSummary, History) {
+    let mut history = History::default();
+    let summary = {
+        let mut observers: Vec<&mut dyn Observer> = vec![&mut history];
+        sim.run(controller, &mut observers, &StopFlag::new()).unwrap()
+    };
+    (summary, history)
+}
+
+#[test]
+fn a_controller_error_is_a_fault_at_the_tick_of_its_frame() {
+    let sim = kinematic(&["duration_s=2.0"]);
+    let mut law = recording(&sim);
+    law.fail_on_call = Some(5);
+    let (summary, history) = run_with_history(&sim, &mut law);
+    let fault = summary.fault.expect("a fault");
+    assert_eq!(fault.kind, FaultKind::Controller);
+    // Calls 1..5 are ticks 0..4: the fifth frame was captured at 4 T.
+    assert!((fault.time_s - 4.0 * PERIOD).abs() < 1e-12, "{}", fault.time_s);
+    assert_eq!(summary.stop_reason, StopReason::Fault);
+    let servo: Vec<_> = history
+        .snapshots
+        .iter()
+        .filter(|s| s.phase == Phase::Servo)
+        .collect();
+    assert_eq!(servo.len(), 5, "ticks 0..4, the last without physics");
+    assert!(servo[4].event.is_some());
+    // The ideal flange stops at once: no travel after the fault.
+    let stop = summary.safe_stop.expect("a safe stop");
+    assert_eq!(stop.flange_travel_m, 0.0);
+    assert_eq!(stop.time_to_rest_s, Some(0.0));
+}
+
+#[test]
+fn a_dropped_frame_holds_the_last_twist_and_reaches_no_controller() {
+    let sim = kinematic(&["duration_s=3.0", "camera.drop_probability=0.4"]);
+    let mut law = recording(&sim);
+    let (_, history) = run_with_history(&sim, &mut law);
+    let ticks = &history.snapshots;
+    let dropped = ticks.iter().filter(|s| s.frame_dropped).count();
+    assert!(dropped > 10, "{dropped} frames dropped of {}", ticks.len());
+    assert_eq!(law.seen.len(), ticks.len() - dropped, "one call per delivered frame");
+    for pair in ticks.windows(2) {
+        if pair[1].frame_dropped {
+            assert_eq!(pair[1].twist, pair[0].twist, "tick {}", pair[1].tick);
+            assert!(pair[1].capture_time_s.is_none());
+        }
+    }
+}
+
+#[test]
+fn under_latency_the_controller_gets_the_frame_captured_latency_ticks_earlier_with_its_encoder_reading(
+) {
+    let latency = 2;
+    let sim = kinematic(&["duration_s=2.0", "camera.latency_frames=2"]);
+    let mut law = recording(&sim);
+    let (_, history) = run_with_history(&sim, &mut law);
+    let ticks = &history.snapshots;
+    for (k, (m, snapshot)) in law.seen.iter().zip(ticks).enumerate() {
+        // Before the queue fills the first frame is repeated.
+        let captured_at = k.saturating_sub(latency);
+        let expected = captured_at as f64 * PERIOD;
+        assert!((m.time_s - expected).abs() < 1e-12, "tick {k}: {}", m.time_s);
+        assert_eq!(snapshot.capture_time_s, Some(m.time_s));
+        // R_0 read at the capture: the flange pose at the start of tick
+        // `captured_at` is the pose the previous tick ended with.
+        if captured_at > 0 {
+            let at_capture = ticks[captured_at - 1].flange_pose.rotation;
+            let angle = m.flange_rotation.angle_to(&at_capture.to_rotation_matrix());
+            assert!(angle < 1e-12, "tick {k}: R_0 is {angle} rad off the capture's");
+            if k > latency {
+                let now = ticks[k - 1].flange_pose.rotation.to_rotation_matrix();
+                assert!(
+                    m.flange_rotation.angle_to(&now) > 1e-9,
+                    "tick {k}: R_0 must not be the delivery time's"
+                );
+            }
+        }
+    }
+}
+
+/// Adds a rotation about the optical axis that flips sign every frame.
+struct Chattering {
+    inner: Box<dyn Controller + Send>,
+    amplitude_rad_s: f64,
+    calls: u64,
+}
+
+impl Controller for Chattering {
+    fn name(&self) -> &str {
+        "chattering"
+    }
+    fn validate(&self) -> Result<Validation, ControlError> {
+        self.inner.validate()
+    }
+    fn compute(&mut self, m: &Measurement) -> Result<EndEffectorTwist, ControlError> {
+        let mut twist = self.inner.compute(m)?;
+        self.calls += 1;
+        let sign = if self.calls % 2 == 0 { 1.0 } else { -1.0 };
+        // About the flange z axis, which is close to the optical axis here.
+        twist.angular += m.flange_rotation * Vector3::z() * (sign * self.amplitude_rad_s);
+        Ok(twist)
+    }
+}
+
+#[test]
+fn a_controller_that_chatters_with_zero_mean_above_the_maxima_does_not_converge() {
+    // Chatter of 0.02 rad/s over one period moves the camera by +-0.04 deg about
+    // the goal, the measured rotation flips between about 0 and 0.04 deg: its
+    // window mean (0.02 deg) is under a 0.05 deg mean bound, its maximum above
+    // a 0.03 deg per-frame bound.
+    let chatter = |sets: &[&str]| {
+        let mut all = vec![
+            "duration_s=60.0",
+            "stop.image_error=1e-3",
+            "stop.rotation_deg=0.05",
+        ];
+        all.extend_from_slice(sets);
+        let sim = kinematic(&all);
+        let mut law = Chattering {
+            inner: sim.controller().unwrap(),
+            amplitude_rad_s: 0.02,
+            calls: 0,
+        };
+        sim.run(&mut law, &mut [], &StopFlag::new()).unwrap()
+    };
+    let strict = chatter(&["stop.image_error_max=1e-3", "stop.rotation_deg_max=0.03"]);
+    assert_eq!(strict.stop_reason, StopReason::Timeout, "{strict:?}");
+    // The same run judged on the mean alone (maxima far above the chatter) converges:
+    // the maxima are what refuse it.
+    let lax = chatter(&["stop.image_error_max=1.0", "stop.rotation_deg_max=10.0"]);
+    assert_eq!(lax.stop_reason, StopReason::Converged, "{lax:?}");
+}
+
+#[test]
+fn a_users_own_controller_gets_no_robust_law_bookkeeping() {
+    let sim = kinematic(&["duration_s=1.0"]);
+    let mut law = recording(&sim);
+    let (summary, _) = run_with_history(&sim, &mut law);
+    assert!(summary.robust_law.is_none());
+    let own = sim.run_default(&mut [], &StopFlag::new()).unwrap();
+    assert!(own.robust_law.is_some());
+}
