@@ -84,6 +84,15 @@ pub enum VisionError {
     /// No physically valid candidate lies within the prior cone.
     #[error("no valid solution within the {cone_deg:.1} deg prior cone (closest valid normal at {closest_deg:.1} deg); check the normal prior")]
     NoSolutionInCone { closest_deg: f64, cone_deg: f64 },
+    /// An iterative fit hit its iteration cap before its stopping rule held, or
+    /// reached a non-finite cost; its result is not used.
+    #[error("the fit did not converge ({iterations} iterations, cost {cost:.3e}); the last good estimate is kept")]
+    FitDidNotConverge {
+        /// Linearizations spent.
+        iterations: usize,
+        /// The cost reached (sum of squared residuals, units of the fit's metric).
+        cost: f64,
+    },
     /// The estimated motion puts a point on or behind the current camera.
     #[error("the estimated motion puts desired point {index} behind the current camera ((H m*)_3 = {value:.3e})")]
     PointBehindCurrent { index: usize, value: f64 },

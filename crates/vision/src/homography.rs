@@ -15,7 +15,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::optimize::{levenberg_marquardt, solve_full_pivot, LeastSquares};
+use crate::optimize::{levenberg_marquardt, solve_full_pivot, LeastSquares, Stopping};
 use crate::{View, VisionError};
 
 /// Points closer than this fraction of the RMS spread are the same point.
@@ -198,7 +198,11 @@ pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> R
             iterations: 0,
         };
     };
-    let result = levenberg_marquardt(&problem, seed, MAX_REFINEMENT_ITERATIONS);
+    let result = levenberg_marquardt(
+        &problem,
+        seed,
+        Stopping::to_round_off(MAX_REFINEMENT_ITERATIONS),
+    );
     let refined = ns_denormalize(&nd, &ns, &from_parameters(&result.state));
     let sign = if (refined.component_mul(h)).sum() < 0.0 {
         -1.0

@@ -18,9 +18,11 @@
 //! - [`euclidean_homography`] (`H = A^-1 G A`), [`decompose`] (all solutions of
 //!   `H = R + x_h n*^T` with validity), [`depth_ratios`] (`alpha_i`),
 //!   [`select_by_prior`].
-//! - [`HomographyTracker`]: `new(prior, cone)`, `with_intrinsics`, `update(desired,
-//!   current) -> FrameEstimate`, on normalized coordinates `m_i*`, `m_i`;
-//!   [`fit_fixed_normal`] and [`fixed_normal_information`] for the 6-parameter fit.
+//! - [`HomographyTracker`]: `from_config(TrackerConfig)`, `update(desired,
+//!   current) -> FrameEstimate` (with the inlier mask and the [`NormalStatus`] of
+//!   the branch), on normalized coordinates `m_i*`, `m_i`;
+//!   [`fit_fixed_normal`], [`fixed_normal_information`] and [`normal_standard_error`]
+//!   for the 6-parameter fit and the observability of `n*`.
 //! - [`synthetic`]: random planar scenes with ground truth (tests, benches, tables).
 //! - [`VisionError`]: every failure, typed, with a conditioning figure where the
 //!   geometry is degenerate.
@@ -33,6 +35,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
 pub mod camera;
 pub mod decomposition;
 pub mod error;
+pub mod fixed_normal;
 pub mod homography;
 mod optimize;
 pub mod synthetic;
@@ -44,12 +47,16 @@ pub use decomposition::{
     Candidate, Decomposition, Selection,
 };
 pub use error::{View, VisionError};
+pub use fixed_normal::{
+    fit_fixed_normal, fixed_normal_information, normal_standard_error, FixedNormalFit,
+};
 pub use homography::{
     estimate_homography, refine, reprojection_errors, transfer, validate_correspondences,
     HomographyEstimate, Method, Refinement, RobustOptions,
 };
 pub use tracking::{
-    fit_fixed_normal, fixed_normal_information, FixedNormalFit, FrameEstimate, HomographyTracker,
+    FrameEstimate, HomographyTracker, NormalStatus, TrackerConfig, DEFAULT_NOISE_PX,
+    DEFAULT_NORMAL_CONE_DEG, DEFAULT_OUTLIER_GATE,
 };
 
 /// One solution of the decomposition `H = R + x_h n*^T` (eq. 13).

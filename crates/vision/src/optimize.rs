@@ -22,6 +22,28 @@ pub(crate) struct Minimized<S> {
     pub initial_cost: f64,
     pub cost: f64,
     pub iterations: usize,
+    /// A stopping rule ended the iterations (not the cap).
+    pub converged: bool,
+}
+
+/// When the driver stops, besides the round-off floor.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stopping {
+    /// Linearizations at most; reaching it unconverged gives `converged = false`.
+    pub max_iterations: usize,
+    /// Stop once the Gauss-Newton decrement `g^T (J^T J)^-1 g` (the cost decrease
+    /// a full step predicts, in cost units) is at most this; 0 disables the rule.
+    pub decrement_tolerance: f64,
+}
+
+impl Stopping {
+    /// Only the relative-gradient rule and the round-off floor.
+    pub fn to_round_off(max_iterations: usize) -> Self {
+        Self {
+            max_iterations,
+            decrement_tolerance: 0.0,
+        }
+    }
 }
 
 /// Relative stationarity at which the driver stops: `|J^T r| <= GRADIENT_TOL |J|_F |r|`,
@@ -38,25 +60,29 @@ const COST_RESOLUTION: f64 = 1e-10;
 /// Gauss-Newton step whose cost change is below [`COST_RESOLUTION`] is accepted
 /// if it shrinks the gradient. The final cost therefore never exceeds the initial
 /// one by more than that resolution (and is far below it whenever the seed is
-/// not already optimal). Stops when the relative gradient is below [`GRADIENT_TOL`],
-/// when no damped step lowers the cost (the round-off floor), or after
-/// `max_iterations` linearizations.
+/// not already optimal). Stops (converged) when the relative gradient is below
+/// [`GRADIENT_TOL`], when an accepted undamped step's predicted decrease is within
+/// [`Stopping::decrement_tolerance`], or when no damped step lowers the cost
+/// (the round-off floor); unconverged after `max_iterations` linearizations or
+/// on a non-finite cost.
 pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
     problem: &L,
     initial: L::State,
-    max_iterations: usize,
+    stopping: Stopping,
 ) -> Minimized<L::State> {
     let mut state = initial;
     let mut lambda = 0.0; // start as Gauss-Newton: the seeds are close to the optimum
     let mut iterations = 0;
     let (mut cost, mut jtj, mut jtr) = problem.linearize(&state);
     let initial_cost = cost;
+    let mut converged = false;
     let mut previous: Option<(f64, f64)> = None; // (cost, |J^T r|) one iteration back
-    while iterations < max_iterations {
+    while iterations < stopping.max_iterations && cost.is_finite() {
         iterations += 1;
         let jacobian_norm = jtj.trace().sqrt();
         let gradient = jtr.norm();
         if gradient <= GRADIENT_TOL * jacobian_norm * cost.sqrt() || cost == 0.0 {
+            converged = true;
             break;
         }
         // Stalled at the round-off floor: the last step neither lowered the cost
@@ -65,11 +91,13 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             if previous_cost - cost <= COST_RESOLUTION * previous_cost
                 && gradient > 0.9 * previous_gradient
             {
+                converged = true;
                 break;
             }
         }
         previous = Some((cost, gradient));
         let mut accepted = false;
+        let mut within_tolerance = false;
         let mut relinearized = None;
         while lambda <= 1e12 {
             let mut damped = jtj;
@@ -85,7 +113,12 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             let candidate_cost = problem.cost(&candidate);
             let negligible = delta.amax() <= 1e-15;
             if candidate_cost <= cost {
+                // The undamped step's predicted decrease, g^T (J^T J)^-1 g = -delta . g.
+                within_tolerance = lambda == 0.0
+                    && stopping.decrement_tolerance > 0.0
+                    && -delta.dot(&jtr) <= stopping.decrement_tolerance;
                 state = candidate;
+                cost = candidate_cost;
                 accepted = !negligible;
                 lambda = if lambda < 1e-9 { 0.0 } else { lambda * 0.1 };
                 break;
@@ -106,8 +139,11 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             }
             lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
         }
-        if !accepted {
-            break; // no damped step keeps the cost, or the step is negligible: converged
+        if !accepted || within_tolerance {
+            // No damped step keeps the cost, the step is negligible, or what is left
+            // is below the caller's resolution: converged.
+            converged = true;
+            break;
         }
         (cost, jtj, jtr) = relinearized.unwrap_or_else(|| problem.linearize(&state));
     }
@@ -116,6 +152,7 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
         initial_cost,
         cost,
         iterations,
+        converged,
     }
 }
 

@@ -1,385 +1,763 @@
-//! Solution tracking over a sequence of frames (DESIGN.md, selection policy):
-//! the first frame is decomposed freely and chosen by a normal prior with a
-//! cone; afterwards `n*` is held fixed and `(R, x_h)` (6 parameters) is
-//! estimated by minimising the reprojection error, which stays well defined at
-//! `H ~ I` where a free decomposition under noise often has no valid candidate.
+//! Solution tracking over a sequence of frames with one desired image
+//! (DESIGN.md, selection policy).
+//!
+//! The decomposition of eq. (13) has two physically valid branches. The true
+//! `n*` is the same in every frame, while the false branch's normal moves as the
+//! camera moves, so the branch is told by fitting each with its normal held fixed:
+//!
+//! 1. **Establishing.** A frame is decomposed freely: RANSAC homography
+//!    ([`Method::Robust`]) in pixels, `H = A^-1 G A` (eq. 12), decomposition (eq.
+//!    13). Every physically valid candidate whose normal lies within the cone of
+//!    the prior becomes a hypothesis, nearest the prior first (the leader); none
+//!    is [`VisionError::NoSolutionInCone`] (or [`VisionError::NoValidSolution`]).
+//!    While the normal is unobservable (`x_h ~ 0`: at the goal, pure rotation;
+//!    criterion: the leader's [`crate::normal_standard_error`] above
+//!    [`MAX_NORMAL_STANDARD_ERROR_DEG`]) the prior is used as `n*`, `(R, x_h)` is
+//!    fitted with it, the status is [`NormalStatus::Prior`], and the next frame
+//!    is decomposed again.
+//! 2. **Tentative.** Each later frame fits every live hypothesis with its own
+//!    normal fixed ([`crate::fit_fixed_normal`]-style, gated, warm-started from its own
+//!    last state) and compares the costs on their common inliers. The loop is
+//!    given the leader's estimate.
+//! 3. **Confirmed** once the rival is rejected, or **Revised** (the estimate jumps
+//!    to the rival's branch in that frame) when the leader is rejected; from then
+//!    on one hypothesis, the 6-parameter update only.
+//!
+//! The branch test: with `C_l`, `C_r` the leader's and the rival's costs (px^2)
+//! over the `n_c` common inliers and `k = 2 n_c - 6` residual degrees of freedom,
+//! if the rival were the true branch, `C_r / sigma^2` would be chi-square with
+//! `k` degrees of freedom, and `C_l >= 0`, so `(C_r - C_l) / sigma^2 <= C_r / sigma^2`
+//! exceeds the chi-square quantile at tail [`BRANCH_TEST_TAIL`] with at most that
+//! probability: the rival is rejected. Symmetrically for the leader. `sigma^2` is
+//! the configured noise variance, or the better fit's own residual variance
+//! `min(C_l, C_r) / k` when larger (which absorbs the model error of a normal
+//! frozen with an estimation error, and real noise above the configured one).
 
-use nalgebra::{
-    Matrix2, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, SVector, Unit, Vector2, Vector3,
-};
-use servo_geometry::{log_rotation, skew};
+use nalgebra::{Rotation3, Unit, Vector2, Vector3};
+use servo_geometry::{log_rotation, vector_angle};
 
-use crate::decomposition::{decompose, euclidean_homography, select_by_prior};
-use crate::homography::{estimate_homography, validate_correspondences, Method};
-use crate::optimize::{levenberg_marquardt, LeastSquares};
-use crate::{image_plane, Intrinsics, PlanarMotion, View, VisionError};
+use crate::decomposition::{decompose, euclidean_homography};
+use crate::fixed_normal::{gated_fit, masked_cost, normal_standard_error, GateSettings};
+use crate::homography::{estimate_homography, validate_correspondences, Method, RobustOptions};
+use crate::{Intrinsics, PlanarMotion, View, VisionError};
 
-/// Iteration cap of the fixed-normal fit; from the previous frame it needs 1-4.
-const MAX_FIT_ITERATIONS: usize = 50;
+/// Default half-angle of the normal-prior cone (deg). A taught view may look at
+/// the plate up to about 40 deg obliquely (beyond that, features foreshorten
+/// badly), and a normal at the observability limit is within 2 standard errors,
+/// `2 * MAX_NORMAL_STANDARD_ERROR_DEG = 20` deg, of the truth with probability
+/// `1 - exp(-2) = 86%` (more for better-conditioned first frames): 40 + 20 = 60 deg. A wide cone costs nothing but a second hypothesis, which
+/// the branch test resolves.
+pub const DEFAULT_NORMAL_CONE_DEG: f64 = 60.0;
+
+/// Default noise scale (px, standard deviation per coordinate of the current
+/// image points): above pixel quantization (`1 / sqrt(12) = 0.29` px) and
+/// sub-pixel corner noise. The robust scale raises it when the residuals show more.
+pub const DEFAULT_NOISE_PX: f64 = 0.5;
+
+/// Default outlier gate, in robust standard deviations: an inlier's 2D residual
+/// exceeds `g sigma` with probability `exp(-g^2 / 2)` (Rayleigh), `3.4e-4` at `g = 4`.
+pub const DEFAULT_OUTLIER_GATE: f64 = 4.0;
+
+/// The normal is taken as observable, and hypotheses are formed, once the
+/// leading candidate's [`crate::normal_standard_error`] is at most this (deg):
+/// a normal known to 10 deg still separates the branches, whose normals differ
+/// by tens of degrees unless the camera moves along the normal (where both give
+/// nearly the same motion); a worse one is closer to a guess than the prior.
+pub const MAX_NORMAL_STANDARD_ERROR_DEG: f64 = 10.0;
+
+/// Tail probability of the branch test, per frame and direction: over a run of
+/// 1000 frames, a wrong rejection has probability at most 2e-3.
+pub const BRANCH_TEST_TAIL: f64 = 1e-6;
+
+/// Seed of the first frame's RANSAC sampler (the tracker is deterministic).
+const RANSAC_SEED: u64 = 0x5eed;
+
+/// How the tracker is set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerConfig {
+    /// The plane normal expected in F* (the user's prior; `(0, 0, 1)`: the plate faces the taught camera).
+    pub normal_prior: Unit<Vector3<f64>>,
+    /// Half-angle (rad, in `(0, pi)`) of the cone around the prior that
+    /// admits candidates ([`DEFAULT_NORMAL_CONE_DEG`]).
+    pub normal_cone: f64,
+    /// The camera: residuals are minimised and gated in pixels.
+    pub intrinsics: Intrinsics,
+    /// Standard deviation of the image noise per coordinate (px, > 0): the floor
+    /// of the robust scale, the RANSAC threshold's unit and the branch test's
+    /// noise ([`DEFAULT_NOISE_PX`]).
+    pub noise_px: f64,
+    /// Residual gate in robust standard deviations ([`DEFAULT_OUTLIER_GATE`]).
+    pub outlier_gate: f64,
+    /// Iteration cap of each fixed-normal fit; reaching it is
+    /// [`VisionError::FitDidNotConverge`] ([`crate::fixed_normal::MAX_FIT_ITERATIONS`]).
+    pub max_fit_iterations: usize,
+}
+
+impl TrackerConfig {
+    /// The defaults around a prior and a camera.
+    pub fn new(normal_prior: Unit<Vector3<f64>>, intrinsics: Intrinsics) -> Self {
+        Self {
+            normal_prior,
+            normal_cone: DEFAULT_NORMAL_CONE_DEG.to_radians(),
+            intrinsics,
+            noise_px: DEFAULT_NOISE_PX,
+            outlier_gate: DEFAULT_OUTLIER_GATE,
+            max_fit_iterations: crate::fixed_normal::MAX_FIT_ITERATIONS,
+        }
+    }
+}
+
+/// Where the tracker stands on the plane normal, reported every frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NormalStatus {
+    /// `n*` is not observable yet (`x_h ~ 0`): the estimate uses the prior as
+    /// `n*`, and the next frame is decomposed again.
+    Prior,
+    /// Two branches still fit; the estimate is the leader's (nearest the prior
+    /// when formed).
+    Tentative {
+        /// The other branch's normal in F*.
+        rival: Unit<Vector3<f64>>,
+        /// `(C_rival - C_leader) / sigma^2` this frame (0 on the frame that formed them).
+        evidence: f64,
+        /// The chi-square quantile `|evidence|` must exceed to decide.
+        threshold: f64,
+    },
+    /// One branch: the rival was rejected (or none was valid inside the cone).
+    Confirmed,
+    /// This frame the leader was rejected and the rival's branch taken: the
+    /// estimate jumps (`R`, `x_h` and `n*` all change). Confirmed from here on.
+    Revised {
+        /// The normal of the branch given up.
+        rejected: Unit<Vector3<f64>>,
+    },
+}
 
 /// One frame's estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameEstimate {
-    /// `R`, `x_h` and the (fixed after the first frame) `n*`.
+    /// `R`, `x_h` and `n*` of the leading branch.
     pub motion: PlanarMotion,
-    /// `alpha_i = 1 / (H m_i*)_3` with `H = R + x_h n*^T`, one per point (eqs. 10-11).
+    /// `alpha_i = 1 / (H m_i*)_3` with `H = R + x_h n*^T`, one per input point (eqs. 10-11).
     pub alpha: Vec<f64>,
     /// `u theta = log(R)` (eqs. 17-19, 25-26), robust at 0 and pi.
     pub theta_u: Vector3<f64>,
-    /// RMS reprojection distance `|pi(H m_i*) - m_i|` in normalized units.
+    /// RMS over the inliers of the reprojection distance `|pi(H m_i*) - m_i|`, normalized units.
     pub reprojection_rms: f64,
-    /// The same in pixels, when the tracker knows the intrinsics.
-    pub reprojection_rms_px: Option<f64>,
-    /// `true` for the frame that established `n*` (free decomposition and prior selection).
+    /// The same in pixels.
+    pub reprojection_rms_px: f64,
+    /// Which input points the estimate used (same order as the input): the
+    /// residual gate's mask (RANSAC's on a decomposed frame).
+    pub inliers: Vec<bool>,
+    /// The branch state of `n*`.
+    pub normal_status: NormalStatus,
+    /// `true` when this frame was decomposed freely (first frame, or the normal still unobservable).
     pub initial: bool,
     /// Levenberg-Marquardt iterations spent on this frame.
     pub iterations: usize,
 }
 
-/// Tracks `(R, x_h, n*)` over a sequence of frames with the same desired image.
+/// One branch: a fixed normal and its last motion.
+#[derive(Debug, Clone, PartialEq)]
+struct Hypothesis {
+    normal: Unit<Vector3<f64>>,
+    rotation: Rotation3<f64>,
+    x_h: Vector3<f64>,
+}
+
+impl Hypothesis {
+    fn motion(&self) -> PlanarMotion {
+        PlanarMotion {
+            rotation: self.rotation,
+            x_h: self.x_h,
+            normal: self.normal,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Branch {
+    /// Nothing seen yet, or the normal not observable yet (the last motion with the prior).
+    Establishing(Option<Hypothesis>),
+    /// Hypotheses formed; the rival is dropped once decided.
+    Tracking {
+        leader: Hypothesis,
+        rival: Option<Hypothesis>,
+    },
+}
+
+/// Per-frame buffers, kept to avoid allocating in the update.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Scratch {
+    desired: Vec<Vector2<f64>>,
+    current: Vec<Vector2<f64>>,
+    rival_inliers: Vec<bool>,
+    common_inliers: Vec<bool>,
+    distances: Vec<f64>,
+}
+
+/// Tracks `(R, x_h, n*)` over a sequence of frames with the same desired image
+/// (see the module documentation for the branch rule).
 #[derive(Debug, Clone, PartialEq)]
 pub struct HomographyTracker {
-    prior: Unit<Vector3<f64>>,
-    cone: f64,
-    intrinsics: Option<Intrinsics>,
-    state: Option<PlanarMotion>,
+    config: TrackerConfig,
+    branch: Branch,
+    scratch: Scratch,
 }
 
 impl HomographyTracker {
-    /// A tracker whose first frame picks the candidate with its normal within
-    /// `cone` (rad, in `(0, pi)`) of `prior` (the plane normal expected in F*).
-    pub fn new(prior: Unit<Vector3<f64>>, cone: f64) -> Result<Self, VisionError> {
-        if !prior.iter().all(|c| c.is_finite()) {
+    /// A tracker, once the configuration is checked (finite unit prior, cone in
+    /// `(0, pi)`, noise and gate finite and > 0, at least one iteration).
+    pub fn from_config(config: TrackerConfig) -> Result<Self, VisionError> {
+        let prior = config.normal_prior;
+        if !(prior.iter().all(|c| c.is_finite()) && (prior.norm() - 1.0).abs() < 1e-9) {
             return Err(VisionError::InvalidParameter {
                 name: "normal prior",
-                value: f64::NAN,
+                value: prior.norm(),
                 requirement: "the normal prior must be a finite unit vector",
             });
         }
-        if !(cone > 0.0 && cone < std::f64::consts::PI) {
-            return Err(VisionError::InvalidParameter {
-                name: "prior cone (rad)",
-                value: cone,
-                requirement: "the cone half-angle must lie in (0, pi)",
-            });
+        let checks = [
+            (
+                "prior cone (rad)",
+                config.normal_cone,
+                config.normal_cone > 0.0 && config.normal_cone < std::f64::consts::PI,
+                "the cone half-angle must lie in (0, pi)",
+            ),
+            (
+                "noise (px)",
+                config.noise_px,
+                config.noise_px > 0.0 && config.noise_px.is_finite(),
+                "the noise scale must be finite and > 0",
+            ),
+            (
+                "outlier gate (sigmas)",
+                config.outlier_gate,
+                config.outlier_gate > 0.0 && config.outlier_gate.is_finite(),
+                "the gate must be finite and > 0",
+            ),
+            (
+                "max fit iterations",
+                config.max_fit_iterations as f64,
+                config.max_fit_iterations > 0,
+                "at least one iteration",
+            ),
+        ];
+        for (name, value, ok, requirement) in checks {
+            if !ok {
+                return Err(VisionError::InvalidParameter {
+                    name,
+                    value,
+                    requirement,
+                });
+            }
         }
         Ok(Self {
-            prior,
-            cone,
-            intrinsics: None,
-            state: None,
+            config,
+            branch: Branch::Establishing(None),
+            scratch: Scratch::default(),
         })
     }
 
-    /// Minimise reprojection errors in pixels (exactly: on `z = 1` pixels are an
-    /// affine image of normalized coordinates) and report them in px too.
-    pub fn with_intrinsics(mut self, intrinsics: Intrinsics) -> Self {
-        self.intrinsics = Some(intrinsics);
-        self
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
     }
 
-    /// The established plane normal `n*`, once a first frame succeeded.
+    /// The leading branch's normal once hypotheses are formed (`None` while the
+    /// normal is unobservable or before the first frame).
     pub fn normal(&self) -> Option<Unit<Vector3<f64>>> {
-        self.state.as_ref().map(|s| s.normal)
+        match &self.branch {
+            Branch::Tracking { leader, .. } => Some(leader.normal),
+            Branch::Establishing(_) => None,
+        }
     }
 
-    /// The last estimate of `(R, x_h, n*)`.
-    pub fn motion(&self) -> Option<&PlanarMotion> {
-        self.state.as_ref()
+    /// The last estimate of `(R, x_h, n*)` (the prior as `n*` while unobservable).
+    pub fn motion(&self) -> Option<PlanarMotion> {
+        match &self.branch {
+            Branch::Tracking { leader, .. } => Some(leader.motion()),
+            Branch::Establishing(last) => last.as_ref().map(Hypothesis::motion),
+        }
     }
 
-    /// Forgets `n*` and the last motion: the next frame is a first frame again.
+    /// Forgets the hypotheses and the last motion: the next frame is a first frame again.
     pub fn reset(&mut self) {
-        self.state = None;
+        self.branch = Branch::Establishing(None);
     }
 
     /// Processes one frame: normalized points `m_i*` (desired) and `m_i`
     /// (current), third component 1 (any positive third component is divided
     /// out), in corresponding order.
     ///
-    /// A failed first frame (ambiguous, no solution in the cone, degenerate
-    /// points) leaves the tracker unestablished; a failed later frame keeps the
-    /// last good state.
+    /// Any error leaves the tracker's state as it was (a failed first frame
+    /// leaves it unestablished): degenerate points, no candidate in the cone,
+    /// fewer than 4 inliers, a fit that does not converge
+    /// ([`VisionError::FitDidNotConverge`]), or a point put behind the camera.
     pub fn update(
         &mut self,
         desired: &[Vector3<f64>],
         current: &[Vector3<f64>],
     ) -> Result<FrameEstimate, VisionError> {
-        let desired_2d = image_plane(View::Desired, desired)?;
-        let current_2d = image_plane(View::Current, current)?;
-        validate_correspondences(&desired_2d, &current_2d)?;
-        let desired_m: Vec<Vector3<f64>> = desired_2d
-            .iter()
-            .map(|p| Vector3::new(p.x, p.y, 1.0))
-            .collect();
-        let metric = self
-            .intrinsics
-            .map_or_else(Matrix2::identity, |a| a.pixel_metric());
-        let (motion, iterations, initial) = match &self.state {
-            None => {
-                let (h, iterations) = match &self.intrinsics {
-                    Some(a) => {
-                        let to_px =
-                            |m: &Vector2<f64>| a.normalized_to_pixel(&Vector3::new(m.x, m.y, 1.0));
-                        let src: Vec<_> = desired_2d.iter().map(to_px).collect();
-                        let dst: Vec<_> = current_2d.iter().map(to_px).collect();
-                        let g = estimate_homography(&src, &dst, Method::Refined)?;
-                        (euclidean_homography(&g.matrix, a), g.iterations)
-                    }
-                    None => {
-                        let h = estimate_homography(&desired_2d, &current_2d, Method::Refined)?;
-                        (h.matrix, h.iterations)
-                    }
-                };
-                let current_m: Vec<Vector3<f64>> = current_2d
-                    .iter()
-                    .map(|p| Vector3::new(p.x, p.y, 1.0))
-                    .collect();
-                let decomposition = decompose(&h, &desired_m, &current_m)?;
-                let selection = select_by_prior(&decomposition, &self.prior, self.cone)?;
-                (selection.motion, iterations, true)
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let result = self.process(desired, current, &mut scratch);
+        self.scratch = scratch;
+        result
+    }
+
+    fn process(
+        &mut self,
+        desired: &[Vector3<f64>],
+        current: &[Vector3<f64>],
+        scratch: &mut Scratch,
+    ) -> Result<FrameEstimate, VisionError> {
+        to_image_plane(View::Desired, desired, &mut scratch.desired)?;
+        to_image_plane(View::Current, current, &mut scratch.current)?;
+        validate_correspondences(&scratch.desired, &scratch.current)?;
+        let mut inliers = Vec::with_capacity(desired.len());
+        let (branch, status, iterations, initial) = match &self.branch {
+            Branch::Establishing(last) => {
+                let (branch, status, iterations) =
+                    match self.establish(last.as_ref(), scratch, &mut inliers) {
+                        Ok(established) => established,
+                        // While unobservable, a frame without a usable decomposition
+                        // is fitted with the prior from the last motion.
+                        Err(
+                            VisionError::NoSolutionInCone { .. }
+                            | VisionError::NoValidSolution { .. },
+                        ) if last.is_some() => {
+                            let last = last.as_ref().expect("checked");
+                            self.fit_prior(last.rotation, last.x_h, scratch, &mut inliers)?
+                        }
+                        Err(error) => return Err(error),
+                    };
+                (branch, status, iterations, true)
             }
-            Some(last) => {
-                let fit = fit_fixed_normal(
-                    &desired_2d,
-                    &current_2d,
-                    &last.normal,
-                    &last.rotation,
-                    &last.x_h,
-                    &metric,
-                );
-                let motion = PlanarMotion {
-                    rotation: fit.rotation,
-                    x_h: fit.x_h,
-                    normal: last.normal,
-                };
-                (motion, fit.iterations, false)
+            Branch::Tracking { leader, rival } => {
+                let (branch, status, iterations) =
+                    self.track(leader, rival.as_ref(), scratch, &mut inliers)?;
+                (branch, status, iterations, false)
             }
         };
+        let motion = match &branch {
+            Branch::Tracking { leader, .. } => leader.motion(),
+            Branch::Establishing(last) => last
+                .as_ref()
+                .expect("an unobservable frame keeps its motion")
+                .motion(),
+        };
+        let estimate = self.estimate(motion, inliers, status, initial, iterations, scratch)?;
+        self.branch = branch;
+        Ok(estimate)
+    }
+
+    /// A frame decomposed freely: hypotheses, or the prior while unobservable.
+    fn establish(
+        &self,
+        last: Option<&Hypothesis>,
+        scratch: &Scratch,
+        inliers: &mut Vec<bool>,
+    ) -> Result<(Branch, NormalStatus, usize), VisionError> {
+        let config = &self.config;
+        let a = &config.intrinsics;
+        let to_px = |m: &Vector2<f64>| a.normalized_to_pixel(&Vector3::new(m.x, m.y, 1.0));
+        let src: Vec<_> = scratch.desired.iter().map(to_px).collect();
+        let dst: Vec<_> = scratch.current.iter().map(to_px).collect();
+        let options = RobustOptions::new(config.outlier_gate * config.noise_px, RANSAC_SEED);
+        let g = estimate_homography(&src, &dst, Method::Robust(options))?;
+        inliers.clone_from(&g.inliers);
+        let homogeneous = |points: &[Vector2<f64>]| -> Vec<Vector3<f64>> {
+            points
+                .iter()
+                .zip(&g.inliers)
+                .filter(|(_, &inlier)| inlier)
+                .map(|(p, _)| Vector3::new(p.x, p.y, 1.0))
+                .collect()
+        };
+        let decomposition = decompose(
+            &euclidean_homography(&g.matrix, a),
+            &homogeneous(&scratch.desired),
+            &homogeneous(&scratch.current),
+        )?;
+        let valid = decomposition.valid();
+        if valid.is_empty() {
+            return Err(VisionError::NoValidSolution {
+                candidates: decomposition.candidates.len(),
+            });
+        }
+        let prior = config.normal_prior;
+        let angle = |k: &usize| {
+            decomposition.candidates[*k]
+                .normal
+                .map_or(0.0, |n| vector_angle(&n, &prior))
+        };
+        let mut inside: Vec<usize> = valid
+            .iter()
+            .copied()
+            .filter(|k| angle(k) <= config.normal_cone)
+            .collect();
+        if inside.is_empty() {
+            return Err(VisionError::NoSolutionInCone {
+                closest_deg: valid
+                    .iter()
+                    .map(angle)
+                    .fold(f64::INFINITY, f64::min)
+                    .to_degrees(),
+                cone_deg: config.normal_cone.to_degrees(),
+            });
+        }
+        inside.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+        let inlier_desired: Vec<Vector2<f64>> = scratch
+            .desired
+            .iter()
+            .zip(&g.inliers)
+            .filter(|(_, &inlier)| inlier)
+            .map(|(p, _)| *p)
+            .collect();
+        let metric = a.pixel_metric();
+        let hypotheses: Vec<Hypothesis> = inside
+            .iter()
+            .map(|&k| {
+                let candidate = &decomposition.candidates[k];
+                Hypothesis {
+                    normal: candidate.normal.unwrap_or(prior),
+                    rotation: candidate.rotation,
+                    x_h: candidate.x_h,
+                }
+            })
+            .collect();
+        let leader = &hypotheses[0];
+        let observable = decomposition.candidates[inside[0]].normal.is_some()
+            && normal_standard_error(
+                &inlier_desired,
+                &leader.normal,
+                &leader.rotation,
+                &leader.x_h,
+                &metric,
+                config.noise_px,
+            ) <= MAX_NORMAL_STANDARD_ERROR_DEG.to_radians();
+        if !observable {
+            // (R, x_h) with the prior as n*, from the last such frame or this
+            // frame's candidate, whichever fits better.
+            let start = last
+                .map(|h| (h.rotation, h.x_h))
+                .into_iter()
+                .chain([(leader.rotation, leader.x_h)])
+                .min_by(|a, b| {
+                    let cost = |s| {
+                        masked_cost(
+                            &scratch.desired,
+                            &scratch.current,
+                            inliers,
+                            &prior,
+                            s,
+                            &metric,
+                        )
+                    };
+                    cost(a).total_cmp(&cost(b))
+                })
+                .expect("at least the candidate");
+            let (branch, status, iterations) =
+                self.fit_prior(start.0, start.1, scratch, inliers)?;
+            return Ok((branch, status, g.iterations + iterations));
+        }
+        let mut hypotheses = hypotheses.into_iter();
+        let leader = hypotheses.next().expect("one inside the cone");
+        let rival = hypotheses.next();
+        let status = match &rival {
+            Some(r) => NormalStatus::Tentative {
+                rival: r.normal,
+                evidence: 0.0,
+                threshold: chi_square_quantile(
+                    2 * inlier_desired.len().saturating_sub(3),
+                    BRANCH_TEST_TAIL,
+                ),
+            },
+            None => NormalStatus::Confirmed,
+        };
+        Ok((Branch::Tracking { leader, rival }, status, g.iterations))
+    }
+
+    /// `(R, x_h)` with the prior as the (unobservable) normal, gated, from a start.
+    fn fit_prior(
+        &self,
+        rotation: Rotation3<f64>,
+        x_h: Vector3<f64>,
+        scratch: &Scratch,
+        inliers: &mut Vec<bool>,
+    ) -> Result<(Branch, NormalStatus, usize), VisionError> {
+        let prior = self.config.normal_prior;
+        let mut distances = Vec::new();
+        let fit = gated_fit(
+            &scratch.desired,
+            &scratch.current,
+            &prior,
+            (rotation, x_h),
+            &self.config.intrinsics.pixel_metric(),
+            &self.gate_settings(),
+            inliers,
+            &mut distances,
+        )?;
+        let hypothesis = Hypothesis {
+            normal: prior,
+            rotation: fit.rotation,
+            x_h: fit.x_h,
+        };
+        Ok((
+            Branch::Establishing(Some(hypothesis)),
+            NormalStatus::Prior,
+            fit.iterations,
+        ))
+    }
+
+    /// A later frame: every live hypothesis fitted with its normal fixed, then the branch test.
+    fn track(
+        &self,
+        leader: &Hypothesis,
+        rival: Option<&Hypothesis>,
+        scratch: &mut Scratch,
+        inliers: &mut Vec<bool>,
+    ) -> Result<(Branch, NormalStatus, usize), VisionError> {
+        let metric = self.config.intrinsics.pixel_metric();
+        let settings = self.gate_settings();
+        let Scratch {
+            desired,
+            current,
+            rival_inliers,
+            common_inliers,
+            distances,
+        } = scratch;
+        let fit = |h: &Hypothesis, mask: &mut Vec<bool>, distances: &mut Vec<f64>| {
+            gated_fit(
+                desired,
+                current,
+                &h.normal,
+                (h.rotation, h.x_h),
+                &metric,
+                &settings,
+                mask,
+                distances,
+            )
+            .map(|f| {
+                let moved = Hypothesis {
+                    normal: h.normal,
+                    rotation: f.rotation,
+                    x_h: f.x_h,
+                };
+                (moved, f.iterations)
+            })
+        };
+        let leader_fit = fit(leader, inliers, distances);
+        let Some(rival) = rival else {
+            let (leader, iterations) = leader_fit?;
+            return Ok((
+                Branch::Tracking {
+                    leader,
+                    rival: None,
+                },
+                NormalStatus::Confirmed,
+                iterations,
+            ));
+        };
+        let rival_fit = fit(rival, rival_inliers, distances);
+        let (leader_fit, rival_fit) = match (leader_fit, rival_fit) {
+            (Ok(l), Ok(r)) => (l, r),
+            // A branch that cannot explain the frame is given up for one that can.
+            (Ok((leader, iterations)), Err(_)) => {
+                return Ok((
+                    Branch::Tracking {
+                        leader,
+                        rival: None,
+                    },
+                    NormalStatus::Confirmed,
+                    iterations,
+                ))
+            }
+            (Err(_), Ok((rival_moved, iterations))) => {
+                inliers.clone_from(rival_inliers);
+                return Ok((
+                    Branch::Tracking {
+                        leader: rival_moved,
+                        rival: None,
+                    },
+                    NormalStatus::Revised {
+                        rejected: leader.normal,
+                    },
+                    iterations,
+                ));
+            }
+            (Err(error), Err(_)) => return Err(error),
+        };
+        let iterations = leader_fit.1 + rival_fit.1;
+        let (leader_moved, rival_moved) = (leader_fit.0, rival_fit.0);
+        // Both costs over the common inliers, at each branch's own fit.
+        common_inliers.clear();
+        common_inliers.extend(inliers.iter().zip(rival_inliers.iter()).map(|(l, r)| l & r));
+        let common: &[bool] = common_inliers;
+        let cost = |h: &Hypothesis| {
+            masked_cost(
+                desired,
+                current,
+                common,
+                &h.normal,
+                &(h.rotation, h.x_h),
+                &metric,
+            )
+        };
+        let (leader_cost, rival_cost) = (cost(&leader_moved), cost(&rival_moved));
+        let shared = common.iter().filter(|&&c| c).count();
+        let freedom = 2 * shared.saturating_sub(3);
+        let threshold = chi_square_quantile(freedom, BRANCH_TEST_TAIL);
+        let variance = self
+            .config
+            .noise_px
+            .powi(2)
+            .max(leader_cost.min(rival_cost) / freedom.max(1) as f64);
+        let evidence = (rival_cost - leader_cost) / variance;
+        Ok(if freedom > 0 && evidence > threshold {
+            (
+                Branch::Tracking {
+                    leader: leader_moved,
+                    rival: None,
+                },
+                NormalStatus::Confirmed,
+                iterations,
+            )
+        } else if freedom > 0 && -evidence > threshold {
+            let rejected = leader_moved.normal;
+            inliers.clone_from(rival_inliers);
+            (
+                Branch::Tracking {
+                    leader: rival_moved,
+                    rival: None,
+                },
+                NormalStatus::Revised { rejected },
+                iterations,
+            )
+        } else {
+            let status = NormalStatus::Tentative {
+                rival: rival_moved.normal,
+                evidence,
+                threshold,
+            };
+            (
+                Branch::Tracking {
+                    leader: leader_moved,
+                    rival: Some(rival_moved),
+                },
+                status,
+                iterations,
+            )
+        })
+    }
+
+    fn gate_settings(&self) -> GateSettings {
+        GateSettings {
+            noise: self.config.noise_px,
+            gate: self.config.outlier_gate,
+            max_iterations: self.config.max_fit_iterations,
+        }
+    }
+
+    /// The reported estimate of a motion: `alpha` (eqs. 10-11), `u theta`, residuals.
+    fn estimate(
+        &self,
+        motion: PlanarMotion,
+        inliers: Vec<bool>,
+        normal_status: NormalStatus,
+        initial: bool,
+        iterations: usize,
+        scratch: &Scratch,
+    ) -> Result<FrameEstimate, VisionError> {
         let h = motion.homography();
-        for (index, m) in desired_m.iter().enumerate() {
-            let value = (h.row(2) * m)[0];
-            if !(value > 0.0) {
-                return Err(VisionError::PointBehindCurrent { index, value });
+        let metric = self.config.intrinsics.pixel_metric();
+        let mut alpha = Vec::with_capacity(scratch.desired.len());
+        let (mut square, mut square_px, mut count) = (0.0, 0.0, 0usize);
+        for (index, ((m_star, m), &inlier)) in scratch
+            .desired
+            .iter()
+            .zip(&scratch.current)
+            .zip(&inliers)
+            .enumerate()
+        {
+            let q = h * Vector3::new(m_star.x, m_star.y, 1.0);
+            if !(q.z > 0.0) {
+                return Err(VisionError::PointBehindCurrent { index, value: q.z });
+            }
+            alpha.push(1.0 / q.z);
+            if inlier {
+                let r = Vector2::new(q.x / q.z - m.x, q.y / q.z - m.y);
+                square += r.norm_squared();
+                square_px += (metric * r).norm_squared();
+                count += 1;
             }
         }
-        let alpha = crate::decomposition::depth_ratios(&h, &desired_m);
-        let (mut square, mut square_px) = (0.0, 0.0);
-        for (m_star, m) in desired_m.iter().zip(&current_2d) {
-            let q = h * m_star;
-            let r = Vector2::new(q.x / q.z - m.x, q.y / q.z - m.y);
-            square += r.norm_squared();
-            square_px += (metric * r).norm_squared();
-        }
-        let count = desired.len() as f64;
-        let estimate = FrameEstimate {
+        let count = count.max(1) as f64;
+        Ok(FrameEstimate {
             theta_u: log_rotation(&motion.rotation),
             alpha,
             reprojection_rms: (square / count).sqrt(),
-            reprojection_rms_px: self.intrinsics.map(|_| (square_px / count).sqrt()),
+            reprojection_rms_px: (square_px / count).sqrt(),
+            inliers,
+            normal_status,
             initial,
             iterations,
-            motion: motion.clone(),
-        };
-        self.state = Some(motion);
-        Ok(estimate)
+            motion,
+        })
     }
 }
 
-/// The result of [`fit_fixed_normal`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FixedNormalFit {
-    pub rotation: Rotation3<f64>,
-    pub x_h: Vector3<f64>,
-    /// `sum_i |L (pi(H m_i*) - m_i)|^2` before and after.
-    pub initial_cost: f64,
-    pub cost: f64,
-    pub iterations: usize,
+/// Normalized points into image-plane coordinates in a reused buffer (see [`crate::image_plane`]).
+fn to_image_plane(
+    view: View,
+    points: &[Vector3<f64>],
+    out: &mut Vec<Vector2<f64>>,
+) -> Result<(), VisionError> {
+    out.clear();
+    for (index, m) in points.iter().enumerate() {
+        let p = Vector2::new(m.x / m.z, m.y / m.z);
+        if !(m.z > 0.0 && p.x.is_finite() && p.y.is_finite()) {
+            return Err(VisionError::NonFinite { view, index });
+        }
+        out.push(p);
+    }
+    Ok(())
 }
 
-/// `(R, x_h)` with `n*` held fixed (6 parameters, update `R <- exp(w) R`,
-/// `x_h <- x_h + dx`) minimising `sum_i |L (pi((R + x_h n*^T) m_i*) - m_i)|^2`,
-/// with `L` the metric of the residuals (identity: normalized units;
-/// [`Intrinsics::pixel_metric`]: pixels). Points are image-plane coordinates
-/// `(x/z, y/z)`. Never increases the cost.
-pub fn fit_fixed_normal(
-    desired: &[Vector2<f64>],
-    current: &[Vector2<f64>],
-    normal: &Unit<Vector3<f64>>,
-    rotation: &Rotation3<f64>,
-    x_h: &Vector3<f64>,
-    metric: &Matrix2<f64>,
-) -> FixedNormalFit {
-    let problem = FixedNormal {
-        desired,
-        current,
-        normal: normal.into_inner(),
-        metric: *metric,
+/// The upper quantile of the chi-square distribution with an even number
+/// `freedom` of degrees of freedom at tail probability `tail`, by bisection on
+/// the closed-form survival function `exp(-x/2) sum_{j < k/2} (x/2)^j / j!`.
+pub(crate) fn chi_square_quantile(freedom: usize, tail: f64) -> f64 {
+    let half = freedom.div_ceil(2);
+    let survival = |x: f64| {
+        let (mut log_term, mut sum) = (-0.5 * x, 0.0);
+        for j in 0..half {
+            sum += log_term.exp();
+            log_term += (0.5 * x).ln() - ((j + 1) as f64).ln();
+        }
+        sum
     };
-    let result = levenberg_marquardt(&problem, (*rotation, *x_h), MAX_FIT_ITERATIONS);
-    FixedNormalFit {
-        rotation: result.state.0,
-        x_h: result.state.1,
-        initial_cost: result.initial_cost,
-        cost: result.cost,
-        iterations: result.iterations,
-    }
-}
-
-/// `J^T J` of the fixed-normal fit at `(rotation, x_h)` (tangent order
-/// `[w; dx]`): with residual noise of standard deviation `sigma` (in the units
-/// of `metric`) per coordinate, the estimate's covariance is about
-/// `sigma^2 (J^T J)^-1`.
-pub fn fixed_normal_information(
-    desired: &[Vector2<f64>],
-    normal: &Unit<Vector3<f64>>,
-    rotation: &Rotation3<f64>,
-    x_h: &Vector3<f64>,
-    metric: &Matrix2<f64>,
-) -> Matrix6<f64> {
-    let mut information = Matrix6::zeros();
-    for m in desired {
-        let (_, jacobian) = fixed_normal_point(m, &normal.into_inner(), rotation, x_h, metric);
-        information += jacobian.transpose() * jacobian;
-    }
-    information
-}
-
-/// The prediction `L pi(H m*)` of one desired point and its Jacobian with respect to `[w; dx]`.
-pub(crate) fn fixed_normal_point(
-    m_star: &Vector2<f64>,
-    normal: &Vector3<f64>,
-    rotation: &Rotation3<f64>,
-    x_h: &Vector3<f64>,
-    metric: &Matrix2<f64>,
-) -> (Vector2<f64>, SMatrix<f64, 2, 6>) {
-    let m = Vector3::new(m_star.x, m_star.y, 1.0);
-    let rm = rotation * m;
-    let depth = normal.dot(&m);
-    let q = rm + x_h * depth;
-    let w = 1.0 / q.z;
-    let (u, v) = (q.x * w, q.y * w);
-    let d_pi = Matrix2x3::new(w, 0.0, -u * w, 0.0, w, -v * w);
-    // d q / d w = -[R m*]_x (left perturbation), d q / d dx = (n . m*) I.
-    let dq_dw: Matrix3<f64> = -skew(&rm);
-    let mut jacobian = SMatrix::<f64, 2, 6>::zeros();
-    jacobian
-        .fixed_view_mut::<2, 3>(0, 0)
-        .copy_from(&(metric * d_pi * dq_dw));
-    jacobian
-        .fixed_view_mut::<2, 3>(0, 3)
-        .copy_from(&(metric * d_pi * depth));
-    (metric * Vector2::new(u, v), jacobian)
-}
-
-struct FixedNormal<'a> {
-    desired: &'a [Vector2<f64>],
-    current: &'a [Vector2<f64>],
-    normal: Vector3<f64>,
-    metric: Matrix2<f64>,
-}
-
-impl LeastSquares<6> for FixedNormal<'_> {
-    type State = (Rotation3<f64>, Vector3<f64>);
-
-    fn cost(&self, (rotation, x_h): &Self::State) -> f64 {
-        let h = rotation.matrix() + x_h * self.normal.transpose();
-        let mut cost = 0.0;
-        for (s, d) in self.desired.iter().zip(self.current) {
-            let q = h * Vector3::new(s.x, s.y, 1.0);
-            let r = self.metric * Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y);
-            cost += r.norm_squared();
-        }
-        if cost.is_finite() {
-            cost
+    let (mut low, mut high) = (0.0, 2.0 * freedom as f64 + 100.0 - 4.0 * tail.ln());
+    for _ in 0..100 {
+        let middle = 0.5 * (low + high);
+        if survival(middle) > tail {
+            low = middle;
         } else {
-            f64::INFINITY
+            high = middle;
         }
     }
-
-    fn linearize(&self, (rotation, x_h): &Self::State) -> (f64, Matrix6<f64>, SVector<f64, 6>) {
-        let (mut cost, mut jtj, mut jtr) = (0.0, Matrix6::zeros(), SVector::<f64, 6>::zeros());
-        for (s, d) in self.desired.iter().zip(self.current) {
-            let (predicted, jacobian) =
-                fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
-            let r = predicted - self.metric * d;
-            cost += r.norm_squared();
-            jtj += jacobian.transpose() * jacobian;
-            jtr += jacobian.transpose() * r;
-        }
-        (cost, jtj, jtr)
-    }
-
-    fn retract(&self, (rotation, x_h): &Self::State, delta: &SVector<f64, 6>) -> Self::State {
-        let w = Vector3::new(delta[0], delta[1], delta[2]);
-        let dx = Vector3::new(delta[3], delta[4], delta[5]);
-        (Rotation3::new(w) * rotation, x_h + dx)
-    }
+    high
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synthetic::{random_scene, SceneConfig};
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
 
     #[test]
-    fn jacobian_matches_finite_differences_on_the_manifold() {
-        let mut rng = ChaCha8Rng::seed_from_u64(80);
-        let scene = random_scene(&mut rng, &SceneConfig::with_points(6));
-        let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
-        let metric = scene.intrinsics.pixel_metric();
-        let (rotation, x_h, normal) = (scene.rotation, scene.x_h(), scene.normal.into_inner());
-        let step = 1e-7;
-        for m in &desired {
-            let (_, jacobian) = fixed_normal_point(m, &normal, &rotation, &x_h, &metric);
-            for k in 0..6 {
-                let mut delta = SVector::<f64, 6>::zeros();
-                delta[k] = step;
-                let moved = |d: SVector<f64, 6>| {
-                    let w = Vector3::new(d[0], d[1], d[2]);
-                    let dx = Vector3::new(d[3], d[4], d[5]);
-                    fixed_normal_point(
-                        m,
-                        &normal,
-                        &(Rotation3::new(w) * rotation),
-                        &(x_h + dx),
-                        &metric,
-                    )
-                    .0
-                };
-                let fd = (moved(delta) - moved(-delta)) / (2.0 * step);
-                // Pixels ~1e3 per unit: truncation ~1e3 * step^2, round-off ~1e3 * 1e-16 / step.
-                assert!(
-                    (fd - jacobian.column(k)).norm() < 1e-5,
-                    "column {k}: {fd} vs {}",
-                    jacobian.column(k)
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn fixed_normal_fit_recovers_the_truth_from_a_perturbed_start() {
-        let mut rng = ChaCha8Rng::seed_from_u64(81);
-        for _ in 0..200 {
-            let scene = random_scene(&mut rng, &SceneConfig::with_points(4));
-            let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
-            let current = image_plane(View::Current, &scene.current_normalized()).unwrap();
-            let start = Rotation3::new(Vector3::new(0.03, -0.02, 0.05)) * scene.rotation;
-            let fit = fit_fixed_normal(
-                &desired,
-                &current,
-                &scene.normal,
-                &start,
-                &(scene.x_h() * 1.05),
-                &Matrix2::identity(),
-            );
-            assert!(fit.cost <= fit.initial_cost);
-            // Noise-free with the true normal: the truth to round-off.
-            assert!(servo_geometry::rotation_angle_between(&fit.rotation, &scene.rotation) < 1e-10);
-            assert!((fit.x_h - scene.x_h()).norm() < 1e-10);
-        }
+    fn chi_square_quantiles_match_tables() {
+        // k = 2: exactly -2 ln(tail); k = 10 at 1e-3: 29.588 (tables).
+        assert!((chi_square_quantile(2, 1e-6) - (-2.0 * 1e-6f64.ln())).abs() < 1e-9);
+        assert!((chi_square_quantile(10, 1e-3) - 29.588).abs() < 1e-3);
+        assert!((chi_square_quantile(4, 0.05) - 9.488).abs() < 1e-3);
     }
 }

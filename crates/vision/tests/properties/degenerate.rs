@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use servo_vision::synthetic::{random_scene, SceneConfig};
 use servo_vision::{
     decompose, estimate_homography, select_by_prior, HomographyTracker, Method, RobustOptions,
-    View, VisionError,
+    TrackerConfig, View, VisionError,
 };
 
 fn square() -> Vec<Vector2<f64>> {
@@ -131,7 +131,11 @@ fn nan_and_infinite_coordinates() {
         })
     );
     // Normalized points for the tracker: a non-positive third component is not an image point.
-    let mut tracker = HomographyTracker::new(Unit::new_normalize(Vector3::z()), 0.5).unwrap();
+    let mut tracker = HomographyTracker::from_config(TrackerConfig::new(
+        Unit::new_normalize(Vector3::z()),
+        SceneConfig::default().intrinsics(),
+    ))
+    .unwrap();
     let desired: Vec<_> = square()
         .iter()
         .map(|p| Vector3::new(p.x / 800.0, p.y / 800.0, 1.0))
@@ -227,23 +231,69 @@ fn robust_parameters_and_no_consensus() {
 
 #[test]
 fn tracker_parameters() {
-    let bad = Unit::new_unchecked(Vector3::new(f64::NAN, 0.0, 1.0));
-    assert!(matches!(
-        HomographyTracker::new(bad, 0.5),
-        Err(VisionError::InvalidParameter {
-            name: "normal prior",
-            ..
-        })
-    ));
+    let config = TrackerConfig::new(
+        Unit::new_normalize(Vector3::z()),
+        SceneConfig::default().intrinsics(),
+    );
+    for bad in [
+        Vector3::new(f64::NAN, 0.0, 1.0),
+        Vector3::new(0.0, 0.0, 2.0),
+    ] {
+        assert!(matches!(
+            HomographyTracker::from_config(TrackerConfig {
+                normal_prior: Unit::new_unchecked(bad),
+                ..config.clone()
+            }),
+            Err(VisionError::InvalidParameter {
+                name: "normal prior",
+                ..
+            })
+        ));
+    }
     for cone in [0.0, -0.1, 4.0, f64::NAN] {
         assert!(matches!(
-            HomographyTracker::new(Unit::new_normalize(Vector3::z()), cone),
+            HomographyTracker::from_config(TrackerConfig {
+                normal_cone: cone,
+                ..config.clone()
+            }),
             Err(VisionError::InvalidParameter {
                 name: "prior cone (rad)",
                 ..
             })
         ));
     }
+    for noise in [0.0, -1.0, f64::INFINITY] {
+        assert!(matches!(
+            HomographyTracker::from_config(TrackerConfig {
+                noise_px: noise,
+                ..config.clone()
+            }),
+            Err(VisionError::InvalidParameter {
+                name: "noise (px)",
+                ..
+            })
+        ));
+    }
+    assert!(matches!(
+        HomographyTracker::from_config(TrackerConfig {
+            outlier_gate: f64::NAN,
+            ..config.clone()
+        }),
+        Err(VisionError::InvalidParameter {
+            name: "outlier gate (sigmas)",
+            ..
+        })
+    ));
+    assert!(matches!(
+        HomographyTracker::from_config(TrackerConfig {
+            max_fit_iterations: 0,
+            ..config
+        }),
+        Err(VisionError::InvalidParameter {
+            name: "max fit iterations",
+            ..
+        })
+    ));
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Property tests of the vision crate on random planar scenes (fixed seeds,
 //! the distribution of `servo_vision::synthetic`), one test binary.
 
+mod branches;
 mod camera;
 mod degenerate;
 mod noise_free;

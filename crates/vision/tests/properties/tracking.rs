@@ -31,7 +31,8 @@ use rand_chacha::ChaCha8Rng;
 use servo_geometry::{log_rotation, rotation_angle_between};
 use servo_vision::synthetic::{add_noise, normalize, random_scene, SceneConfig};
 use servo_vision::{
-    fit_fixed_normal, fixed_normal_information, image_plane, HomographyTracker, View, VisionError,
+    fit_fixed_normal, fixed_normal_information, image_plane, HomographyTracker, TrackerConfig,
+    View, VisionError,
 };
 
 use crate::perturbed_prior;
@@ -45,7 +46,7 @@ const CHI2_8: f64 = 45.0;
 fn sequences(points: usize, count: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let config = SceneConfig::with_points(points);
-    let (mut frames, mut ambiguous_starts, mut outside_cone_starts) = (0usize, 0usize, 0usize);
+    let (mut frames, mut outside_cone_starts) = (0usize, 0usize);
     let (mut worst_ratio, mut worst_rotation_deg, mut worst_x_h) = (0.0f64, 0.0f64, 0.0f64);
     let (mut worst_converged_deg, mut worst_converged_bound_deg, mut worst_converged_ratio) =
         (0.0f64, 0.0f64, 0.0f64);
@@ -53,9 +54,12 @@ fn sequences(points: usize, count: usize, seed: u64) {
     while run < count {
         let start = random_scene(&mut rng, &config);
         let prior = perturbed_prior(&mut rng, &start.normal, 10f64.to_radians());
-        let mut tracker = HomographyTracker::new(prior, 30f64.to_radians())
-            .unwrap()
-            .with_intrinsics(start.intrinsics);
+        let mut tracker = HomographyTracker::from_config(TrackerConfig {
+            normal_cone: 30f64.to_radians(),
+            noise_px: SIGMA_PX,
+            ..TrackerConfig::new(prior, start.intrinsics)
+        })
+        .unwrap();
         let log_r0 = log_rotation(&start.rotation);
         let centre0 = start.current_centre();
         let desired = start.desired_normalized();
@@ -75,10 +79,6 @@ fn sequences(points: usize, count: usize, seed: u64) {
                 Ok(estimate) => estimate,
                 // A first frame the prior cannot settle is redrawn and counted: the
                 // selection policy's faults, not tracking failures.
-                Err(VisionError::Ambiguous { .. }) if k == 0 => {
-                    ambiguous_starts += 1;
-                    break;
-                }
                 Err(VisionError::NoSolutionInCone { .. }) if k == 0 => {
                     outside_cone_starts += 1;
                     break;
@@ -160,7 +160,7 @@ fn sequences(points: usize, count: usize, seed: u64) {
         }
     }
     println!(
-        "tracking, {points} points: {frames} frames in {count} sequences ({ambiguous_starts} ambiguous and {outside_cone_starts} outside-the-cone first frames redrawn); \
+        "tracking, {points} points: {frames} frames in {count} sequences ({outside_cone_starts} outside-the-cone first frames redrawn); \
          worst measured / bound {worst_ratio:.3}, worst rotation error {worst_rotation_deg:.4} deg, worst |x_h error| {worst_x_h:.2e}; \
          at H = I: worst rotation error {worst_converged_deg:.4} deg, largest Wald extent {worst_converged_bound_deg:.4} deg, worst error / extent {worst_converged_ratio:.3}"
     );
@@ -174,32 +174,4 @@ fn four_point_sequences_stay_within_the_noise_bound() {
 #[test]
 fn sixteen_point_sequences_stay_within_the_noise_bound() {
     sequences(16, 120, 71);
-}
-
-#[test]
-fn a_first_frame_at_the_goal_takes_the_prior_as_the_unobservable_normal() {
-    let mut rng = ChaCha8Rng::seed_from_u64(72);
-    let scene = random_scene(&mut rng, &SceneConfig::with_points(4));
-    let at_goal = scene.moved_to(Rotation3::identity(), nalgebra::Vector3::zeros());
-    let desired = at_goal.desired_normalized();
-    let prior = perturbed_prior(&mut rng, &scene.normal, 10f64.to_radians());
-    let mut tracker = HomographyTracker::new(prior, 30f64.to_radians()).unwrap();
-    // H = I: x_h = 0 and n* does not enter H, so the tracker keeps the prior.
-    let first = tracker
-        .update(&desired, &at_goal.current_normalized())
-        .unwrap();
-    assert!(first.initial);
-    assert!(rotation_angle_between(&first.motion.rotation, &Rotation3::identity()) < 1e-12);
-    assert!(first.motion.x_h.norm() < 1e-12);
-    assert_eq!(first.motion.normal, prior);
-    assert!(first.alpha.iter().all(|a| (a - 1.0).abs() < 1e-12));
-    // Moving away afterwards is tracked with that normal (6-parameter fit, no failure).
-    let moved = scene.moved_to(
-        Rotation3::new(nalgebra::Vector3::new(0.0, 0.02, 0.0)),
-        nalgebra::Vector3::new(0.01, 0.0, 0.0),
-    );
-    let next = tracker
-        .update(&desired, &moved.current_normalized())
-        .unwrap();
-    assert!(!next.initial);
 }
