@@ -299,6 +299,8 @@ pub struct VisionConfig {
     pub normal_prior: Unit<Vector3<f64>>,
     /// Half-angle of the admitted cone around it, rad.
     pub normal_cone_rad: f64,
+    /// The pixel noise the user expects, px.
+    pub noise_px: f64,
 }
 
 /// When a run has converged: over a full window of `hold_s`, the norm of the

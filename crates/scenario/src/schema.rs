@@ -269,6 +269,10 @@ pub struct VisionSpec {
     /// branches are admitted on the first frame; motion then confirms one.
     #[serde(default = "default_normal_cone_deg")]
     pub normal_cone_deg: f64,
+    /// The pixel noise the user expects (standard deviation per coordinate): the
+    /// floor of the tracker's robust scale and the unit of its branch test.
+    #[serde(default = "default_noise_px")]
+    pub noise_px: f64,
 }
 
 impl Default for VisionSpec {
@@ -276,6 +280,7 @@ impl Default for VisionSpec {
         Self {
             normal_prior: default_normal_prior(),
             normal_cone_deg: default_normal_cone_deg(),
+            noise_px: default_noise_px(),
         }
     }
 }
@@ -284,10 +289,14 @@ fn default_normal_prior() -> [f64; 3] {
     [0.0, 0.0, 1.0]
 }
 
-/// Wide enough for plates tilted up to about 50 deg from the taught optical axis;
-/// the false branch inside it is rejected by motion, not by the cone.
+/// The vision crate's default: wide, because the false branch inside the cone
+/// is rejected by motion, not by the cone.
 fn default_normal_cone_deg() -> f64 {
-    60.0
+    servo_vision::DEFAULT_NORMAL_CONE_DEG
+}
+
+fn default_noise_px() -> f64 {
+    servo_vision::DEFAULT_NOISE_PX
 }
 
 /// Convergence and fault thresholds, on measured quantities only.

@@ -532,9 +532,11 @@ fn vision(v: &schema::VisionSpec) -> Result<VisionConfig, ScenarioError> {
             )
         },
     )?;
+    positive("vision.noise_px", v.noise_px)?;
     Ok(VisionConfig {
         normal_prior,
         normal_cone_rad: v.normal_cone_deg.to_radians(),
+        noise_px: v.noise_px,
     })
 }
 

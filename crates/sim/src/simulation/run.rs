@@ -10,7 +10,7 @@ use servo_control::{
     RobustBounds, RobustGains, Truth,
 };
 use servo_scenario::{Config, Law, Mode};
-use servo_vision::HomographyTracker;
+use servo_vision::{HomographyTracker, TrackerConfig};
 
 use super::judge::{ConvergenceWindow, RunStatistics};
 use super::observe::lyapunov_sample;
@@ -162,12 +162,16 @@ impl<'s> Run<'s> {
     ) -> Result<RunSummary, SimError> {
         let taught = self.teach()?;
         let vision = &self.config.vision;
-        let tracker = HomographyTracker::new(vision.normal_prior, vision.normal_cone_rad)
-            .map_err(|e| SimError::Placement {
-                key: "vision".into(),
-                message: e.to_string(),
-            })?
-            .with_intrinsics(self.config.camera.intrinsics);
+        let tracker = HomographyTracker::from_config(TrackerConfig {
+            normal_prior: vision.normal_prior,
+            normal_cone: vision.normal_cone_rad,
+            noise_px: vision.noise_px,
+            ..TrackerConfig::new(vision.normal_prior, self.config.camera.intrinsics)
+        })
+        .map_err(|e| SimError::Placement {
+            key: "vision".into(),
+            message: e.to_string(),
+        })?;
         let taught_ids: Vec<(u32, Vector2<f64>)> = taught
             .pixels
             .iter()
