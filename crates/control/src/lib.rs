@@ -19,7 +19,7 @@
 //!   `l_vw` (31), `l_w` (32)-(33), `f_bound` (41), `rho` (43), `rho_prime`, `open_loop_rates` (28)-(29).
 //! - [`Robust25D`] (39)-(42) with [`RobustConfig`] = [`RobustGains`] + [`RobustBounds`] +
 //!   optional [`SampledLoop`] (camera period, latency); [`check_gains`] /
-//!   [`largest_certified_gains`] return a [`Certificate`] (lambda_0, convergence time,
+//!   [`largest_certified_gains`] / [`fastest_certified_gains`] return a [`Certificate`] (lambda_0, convergence time,
 //!   margins, [`Coverage`]: what is proven, what heuristic, what not covered, warnings)
 //!   or a typed refusal.
 //! - Baselines: [`Classic25D`], [`Ibvs`] ([`InteractionAt`]), [`Pbvs`].
@@ -47,8 +47,9 @@ pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
 pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
 pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{
-    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Certificate, Claim,
-    Coverage, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins,
+    check_gains, delayed_loop_limit, fastest_certified_gains, largest_certified_gains,
+    minimum_k_n1, Certificate, CertifiedGains, Claim, Coverage, Robust25D, RobustBounds,
+    RobustConfig, RobustGains, SampledLoop, SampledMargins,
 };
 
 /// Everything that can go wrong in configuring or running a law.

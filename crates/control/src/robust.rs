@@ -266,6 +266,44 @@ pub fn translational_loop_gain(
     (gains.k_v / f + gains.k_n1 * gains.k_w * gains.k_w * rho * rho) / (3.0 * f * sampled.z_min_m)
 }
 
+/// Checks the bounds alone: `z_max > 0`, `t_max >= 0`, `0 <= theta_0_max < 90 deg`, and
+/// for a camera a positive period, `0 < z_min <= z_max` and `|m_1*|` bound `>= 0`.
+fn check_bounds(bounds: &RobustBounds, sampled: Option<&SampledLoop>) -> Result<(), ControlError> {
+    positive("z_max_m", bounds.z_max_m)?;
+    if !(bounds.t_max_m.is_finite() && bounds.t_max_m >= 0.0) {
+        return Err(ControlError::InvalidParameter {
+            name: "t_max_m",
+            value: bounds.t_max_m,
+            requirement: "must be finite and non-negative (0 for a camera at the flange origin)"
+                .into(),
+        });
+    }
+    if !(0.0..std::f64::consts::FRAC_PI_2).contains(&bounds.theta0_max_rad) {
+        return Err(ControlError::MountBoundTooLarge {
+            theta0_max_deg: bounds.theta0_max_rad.to_degrees(),
+        });
+    }
+    if let Some(s) = sampled {
+        positive("camera_period_s", s.camera_period_s)?;
+        positive("z_min_m", s.z_min_m)?;
+        if s.z_min_m > bounds.z_max_m {
+            return Err(ControlError::InvalidParameter {
+                name: "z_min_m",
+                value: s.z_min_m,
+                requirement: format!("must not exceed z_max_m = {}", bounds.z_max_m),
+            });
+        }
+        if !(s.reference_offset_max.is_finite() && s.reference_offset_max >= 0.0) {
+            return Err(ControlError::InvalidParameter {
+                name: "reference_offset_max",
+                value: s.reference_offset_max,
+                requirement: "must be finite and non-negative".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Checks gains and bounds: positive gains, `theta_0_max < 90 deg`,
 /// `k_n1 > 1/(4 lambda_1^2 k_w)` (the continuous-time conditions of Theorem 1, a proof),
 /// and with a camera the sampled-loop heuristic
@@ -279,21 +317,8 @@ pub fn check_gains(
     positive("k_v", gains.k_v)?;
     positive("k_w", gains.k_w)?;
     positive("k_n1", gains.k_n1)?;
-    positive("z_max_m", bounds.z_max_m)?;
-    if !(bounds.t_max_m.is_finite() && bounds.t_max_m >= 0.0) {
-        return Err(ControlError::InvalidParameter {
-            name: "t_max_m",
-            value: bounds.t_max_m,
-            requirement: "must be finite and non-negative (0 for a camera at the flange origin)"
-                .into(),
-        });
-    }
+    check_bounds(bounds, sampled)?;
     let theta_max = bounds.theta0_max_rad;
-    if !(0.0..std::f64::consts::FRAC_PI_2).contains(&theta_max) {
-        return Err(ControlError::MountBoundTooLarge {
-            theta0_max_deg: theta_max.to_degrees(),
-        });
-    }
     let lambda_1 = theta_max.cos();
     let k_n1_min = minimum_k_n1(gains.k_w, lambda_1);
     if gains.k_n1 <= k_n1_min {
@@ -315,22 +340,6 @@ pub fn check_gains(
     let sampled_margins = match sampled {
         None => None,
         Some(s) => {
-            positive("camera_period_s", s.camera_period_s)?;
-            positive("z_min_m", s.z_min_m)?;
-            if s.z_min_m > bounds.z_max_m {
-                return Err(ControlError::InvalidParameter {
-                    name: "z_min_m",
-                    value: s.z_min_m,
-                    requirement: format!("must not exceed z_max_m = {}", bounds.z_max_m),
-                });
-            }
-            if !(s.reference_offset_max.is_finite() && s.reference_offset_max >= 0.0) {
-                return Err(ControlError::InvalidParameter {
-                    name: "reference_offset_max",
-                    value: s.reference_offset_max,
-                    requirement: "must be finite and non-negative".into(),
-                });
-            }
             let g = translational_loop_gain(gains, bounds, s);
             let worst = g.max(gains.k_w);
             let product = worst * s.camera_period_s;
@@ -424,6 +433,100 @@ pub fn largest_certified_gains(
     };
     check_gains(&gains, bounds, sampled)?;
     Ok(gains)
+}
+
+/// Gains with their certificate, from [`fastest_certified_gains`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CertifiedGains {
+    /// The gains.
+    pub gains: RobustGains,
+    /// Their certificate, as [`check_gains`] returns it.
+    pub certificate: Certificate,
+}
+
+/// Relative margin kept below the sampled-loop bound, so that round-off in the
+/// closed form cannot make [`check_gains`] refuse the optimum.
+const OPTIMUM_BACKOFF: f64 = 1e-9;
+
+/// The gains with the fastest certified rate `lambda_0` (corrected eq. 52) that the
+/// sampled-loop heuristic accepts for these bounds and this camera (period, `z_min`,
+/// reference offset, latency), with their certificate. Issue 14, item 6.
+///
+/// Derivation. With `G = bound / T` (the bound of [`check_gains`]) the constraints
+/// are `a k_v + b k_n1 k_w^2 <= G` (`g` of [`translational_loop_gain`] is linear in
+/// `k_v` and in `k_n1 k_w^2`: `a = 1/(3 f^2 z_min)`, `b = rho'^2 / (3 f z_min)`) and
+/// `k_w <= G`. At the optimum `c_v = c_w` (else lowering the faster one frees budget
+/// for the slower) and the `g` constraint is active. Write `u = 1/(4 lambda_1 k_n1)`, so
+/// `c = lambda_1 k_v = lambda_1 k_w - u`: the constraint becomes
+/// `(a/lambda_1) u^2 + (G - a k_w) u - b k_w^2 / (4 lambda_1) >= 0`, whose positive root
+/// `u*(k_w)` is the least `u`. The feasible set of `(k_w, u)` is convex (`k_w^2 / u` is
+/// jointly convex), so `c(k_w) = lambda_1 k_w - u*(k_w)` is concave on `(0, G]` and a
+/// golden-section search finds its maximum. `lambda_0 = c / lambda_4`.
+///
+/// The optimum lies `1e-9` (relative) inside the bound; the certificate is only as
+/// strong as its [`Coverage`] (the sampled part is a heuristic).
+pub fn fastest_certified_gains(
+    bounds: &RobustBounds,
+    sampled: &SampledLoop,
+) -> Result<CertifiedGains, ControlError> {
+    check_bounds(bounds, Some(sampled))?;
+    let lambda_1 = bounds.theta0_max_rad.cos();
+    let budget = sampled_bound(bounds.theta0_max_rad, sampled.latency_frames)
+        / sampled.camera_period_s
+        * (1.0 - OPTIMUM_BACKOFF);
+    // The coefficients of g, from the formula the check uses.
+    let a = translational_loop_gain(
+        &RobustGains {
+            k_v: 1.0,
+            k_w: 0.0,
+            k_n1: 0.0,
+        },
+        bounds,
+        sampled,
+    );
+    let b = translational_loop_gain(
+        &RobustGains {
+            k_v: 0.0,
+            k_w: 1.0,
+            k_n1: 1.0,
+        },
+        bounds,
+        sampled,
+    );
+    let least_u = |k_w: f64| {
+        let (qa, qb, qc) = (
+            a / lambda_1,
+            budget - a * k_w,
+            b * k_w * k_w / (4.0 * lambda_1),
+        );
+        let root = (qb * qb + 4.0 * qa * qc).sqrt();
+        // The cancellation-free form of the positive root for either sign of qb.
+        if qb >= 0.0 {
+            2.0 * qc / (qb + root)
+        } else {
+            (root - qb) / (2.0 * qa)
+        }
+    };
+    let rate = |k_w: f64| lambda_1 * k_w - least_u(k_w);
+    let (mut lo, mut hi) = (0.0, budget);
+    let ratio = 0.5 * (5f64.sqrt() - 1.0);
+    while hi - lo > 1e-13 * budget {
+        let (x1, x2) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
+        if rate(x1) < rate(x2) {
+            lo = x1;
+        } else {
+            hi = x2;
+        }
+    }
+    let k_w = 0.5 * (lo + hi);
+    let u = least_u(k_w);
+    let gains = RobustGains {
+        k_v: rate(k_w) / lambda_1,
+        k_w,
+        k_n1: 1.0 / (4.0 * lambda_1 * u),
+    };
+    let certificate = check_gains(&gains, bounds, Some(sampled))?;
+    Ok(CertifiedGains { gains, certificate })
 }
 
 /// The robust 2.5D visual servo law, eqs. (39)-(42):

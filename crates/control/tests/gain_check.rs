@@ -529,3 +529,90 @@ fn the_law_refuses_measurements_outside_its_validated_configuration() {
         "{err}"
     );
 }
+
+/// Issue 14, item 6: the fastest certified gains pass the check, and no nearby gains
+/// with a higher certified rate do; a brute-force grid over the gains finds nothing
+/// faster; latency slows the optimum down.
+#[test]
+fn the_fastest_certified_gains_pass_the_check_and_nothing_nearby_is_faster() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mut previous_lambda_0 = f64::INFINITY;
+    for (theta_deg, offset, latency) in [
+        (86.0, 0.0, 0),
+        (30.0, 0.0, 0),
+        (60.0, 0.3, 0),
+        (60.0, 0.3, 1),
+        (60.0, 0.3, 3),
+    ] {
+        let b = bounds(theta_deg);
+        let mut s = common::scene_sampled_loop(T_30HZ);
+        s.reference_offset_max = offset;
+        s.latency_frames = latency;
+        let best = servo_control::fastest_certified_gains(&b, &s).unwrap();
+        assert_eq!(
+            check_gains(&best.gains, &b, Some(&s)).unwrap(),
+            best.certificate
+        );
+        let lambda_0 = best.certificate.lambda_0;
+        let case = format!("{theta_deg} deg, |m*| <= {offset}, d = {latency}: {best:?}");
+        // Balanced rates at the optimum, on the sampled-loop bound.
+        assert!(
+            (best.certificate.c_v - best.certificate.c_w).abs() < 1e-9 * lambda_0,
+            "{case}"
+        );
+        assert!(
+            best.certificate.sampled.unwrap().utilization > 1.0 - 1e-8,
+            "{case}"
+        );
+        let mut faster = 0;
+        for _ in 0..2000 {
+            let mut nudge = || (1e-4 * rng.random_range(-1.0..1.0f64)).exp();
+            let near = RobustGains {
+                k_v: best.gains.k_v * nudge(),
+                k_w: best.gains.k_w * nudge(),
+                k_n1: best.gains.k_n1 * nudge(),
+            };
+            let (c_w, c_v) =
+                servo_control::robust::decay_coefficients(&near, b.theta0_max_rad.cos());
+            if c_w.min(c_v) / best.certificate.lambda_4 > lambda_0 * (1.0 + 1e-9) {
+                faster += 1;
+                assert!(
+                    check_gains(&near, &b, Some(&s)).is_err(),
+                    "{case}: {near:?} passes"
+                );
+            }
+        }
+        assert!(
+            faster > 100,
+            "{case}: only {faster} faster neighbours tried"
+        );
+        // Brute force: k_w over a grid, k_n1 as a multiple of its minimum, k_v balanced
+        // or not; the best accepted rate does not beat the optimum and comes close to it.
+        let lambda_1 = b.theta0_max_rad.cos();
+        let mut grid_best: f64 = 0.0;
+        for i in 1..=60 {
+            let k_w = best.gains.k_w * 3.0 * f64::from(i) / 60.0;
+            for j in 1..=60 {
+                let k_n1 = minimum_k_n1(k_w, lambda_1) * (1.0 + 0.2 * f64::from(j));
+                for r in [0.6, 0.8, 0.9, 1.0, 1.1, 1.25] {
+                    let k_v = r * best.gains.k_v * k_w / best.gains.k_w;
+                    if let Ok(c) = check_gains(&RobustGains { k_v, k_w, k_n1 }, &b, Some(&s)) {
+                        grid_best = grid_best.max(c.lambda_0);
+                    }
+                }
+            }
+        }
+        assert!(
+            grid_best <= lambda_0 * (1.0 + 1e-9),
+            "{case}: grid {grid_best}"
+        );
+        assert!(
+            grid_best > 0.9 * lambda_0,
+            "{case}: grid {grid_best} vs {lambda_0}"
+        );
+        if theta_deg == 60.0 {
+            assert!(lambda_0 < previous_lambda_0, "{case}");
+            previous_lambda_0 = lambda_0;
+        }
+    }
+}
