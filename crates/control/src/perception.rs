@@ -177,6 +177,43 @@ impl Perceiver {
     /// rule). Needs at least 4 seen features including the reference; the tracker
     /// (eqs. 11-13) fits the seen ones, and the reference gives `e_v` (21)-(24) and
     /// `e_w` (17).
+    ///
+    /// # Example
+    ///
+    /// ```
+    /// use nalgebra::{Isometry3, Point3, Rotation3, Unit, Vector2, Vector3};
+    /// use servo_control::{Perceiver, PerceptionError, ReferenceFeature};
+    /// use servo_vision::{HomographyTracker, Intrinsics};
+    ///
+    /// let a = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).unwrap();
+    /// // A plate 0.5 m ahead of the taught camera: centre (ID 0) and four corners.
+    /// let plate = [(0.0, 0.0), (-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)]
+    ///     .map(|(x, y)| Point3::new(x, y, 0.5));
+    /// let seen_from = |camera: &Isometry3<f64>| -> Vec<Vector2<f64>> {
+    ///     plate.iter().map(|p| a.project(&camera.inverse_transform_point(p).coords).unwrap()).collect()
+    /// };
+    /// let taught: Vec<(u32, Vector2<f64>)> =
+    ///     seen_from(&Isometry3::identity()).into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect();
+    /// let tracker = HomographyTracker::new(Unit::new_normalize(Vector3::z()), 0.3).unwrap();
+    /// let mut perceiver =
+    ///     Perceiver::new(a, &taught, ReferenceFeature::NearestDesiredPrincipalPoint, tracker).unwrap();
+    ///
+    /// // The camera moved; the frame delivered now was captured at t = 2.0 s.
+    /// let camera = Isometry3::new(Vector3::new(0.05, -0.03, -0.1), Vector3::new(0.1, 0.2, 0.05));
+    /// let mut frame: Vec<Option<Vector2<f64>>> = seen_from(&camera).into_iter().map(Some).collect();
+    /// let r_0 = Rotation3::identity(); // read from the encoders at the capture
+    /// let perceived = perceiver.perceive(&frame, &r_0, 2.0, 1.0 / 30.0).unwrap();
+    /// assert_eq!(perceived.measurement.time_s, 2.0);
+    /// assert_eq!(perceived.reference_id, 0);
+    /// // e_w = log R: the camera turned by |(0.1, 0.2, 0.05)| rad.
+    /// assert!((perceived.e_w.norm() - Vector3::new(0.1f64, 0.2, 0.05).norm()).abs() < 1e-9);
+    ///
+    /// // Two corners hidden: too few features for the homography.
+    /// frame[1] = None;
+    /// frame[3] = None;
+    /// let lost = perceiver.perceive(&frame, &r_0, 2.1, 1.0 / 30.0).unwrap_err();
+    /// assert!(matches!(lost, PerceptionError::FeaturesLost { visible: 3, .. }));
+    /// ```
     pub fn perceive(
         &mut self,
         pixels: &[Option<Vector2<f64>>],
