@@ -1,6 +1,8 @@
 //! The ideal kinematic loop: a flange that moves exactly as commanded, a camera
 //! rigidly attached to it by the mount `(R_off, t_off)`, features projected
-//! analytically, vision run on every frame, an optional field-of-view check.
+//! analytically, vision run on every frame through the sandbox's own path from
+//! pixels to a measurement ([`crate::perception::Perceiver`]), an optional
+//! field-of-view check.
 //!
 //! It checks the theory in isolation from an arm (no dynamics, no IK) and feeds
 //! this crate's tests, benches and tables. The sandbox's kinematic mode

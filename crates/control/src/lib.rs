@@ -26,7 +26,7 @@
 //! - [`evaluator`]: [`Truth`] (ground truth, never given to a controller), [`Envelope`],
 //!   [`Evaluator::observe`] -> [`Evaluation`] (V, envelopes, pose errors, assumptions).
 //! - [`ideal_loop`]: `Scene` + `Timing` (zero-order hold at a camera period, or RK4
-//!   continuous) + `Perception` (exact or the vision tracker) + a controller ->
+//!   continuous) + `Perception` (exact, or the vision tracker through a [`Perceiver`]) + a controller ->
 //!   `IdealLoop::step() -> Snapshot`; `truth()`, `measure()`, `camera()`, `flange()`.
 
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they reject NaN too.
