@@ -14,7 +14,6 @@ fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// A scenario file derived from a shipped one with `edit` applied to its text.
 /// Exit 2 with a message on stderr naming every one of `names`.
 fn assert_bad_input(o: &std::process::Output, names: &[&str]) {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
@@ -24,12 +23,15 @@ fn assert_bad_input(o: &std::process::Output, names: &[&str]) {
     }
 }
 
-fn scenario_file(name: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
-    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(format!("assets/scenarios/{name}.toml"));
-    let text = edit(std::fs::read_to_string(&shipped).expect("shipped scenario"));
-    // Same directory, so the relative robot path still resolves.
-    let path = shipped.with_file_name(format!(".e2e-{}-{}.toml", std::process::id(), text.len()));
+/// A scenario file in the test's own temporary directory, `text` with the
+/// shipped scenarios' relative robot path made absolute.
+fn scenario_file(test: &str, text: &str) -> std::path::PathBuf {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let robot = root.join("urdf/servo_arm.urdf");
+    let dir = std::env::temp_dir().join(format!("servo-e2e-{test}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temporary directory");
+    let path = dir.join(format!("{test}.toml"));
+    let text = text.replace("../../urdf/servo_arm.urdf", &robot.display().to_string());
     std::fs::write(&path, text).expect("write scenario");
     path
 }
@@ -102,12 +104,9 @@ fn scenario_print_round_trips_through_check() {
     let printed = String::from_utf8(o.stdout).unwrap();
     assert!(printed.contains("angle_deg = 120.0"), "{printed}");
     // The printed scenario is complete: a file of it checks again (robot path made absolute).
-    let robot = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/servo_arm.urdf");
-    let path = scenario_file("large-rotation", |_| {
-        printed.replace("../../urdf/servo_arm.urdf", &robot.display().to_string())
-    });
+    let path = scenario_file("print-round-trip", &printed);
     let o = servo(&["scenario", "check", path.to_str().unwrap()]);
-    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
@@ -168,25 +167,28 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     assert_eq!(csv.lines().count() - 1, 189);
     let _ = std::fs::remove_dir_all(&dir);
 
-    // The schema of issue 5: exactly these keys, in this order on stdout.
+    // The schema `servo.run/2`: exactly these keys, in this order on stdout.
     let expected = [
         "schema",
         "scenario",
         "controller",
         "seed",
         "overrides",
+        "warnings",
         "stop_reason",
         "converged",
         "time_to_converge_s",
         "final_error",
         "final_error_window",
         "fault",
+        "safe_stop",
         "sim_time_s",
         "wall_time_s",
         "real_time_factor",
         "max_joint_speed_ratio",
         "min_limit_margin_rad",
-        "assumptions_held",
+        "vision",
+        "robust_law",
         "recording",
     ];
     let mut keys: Vec<&str> = a.as_object().unwrap().keys().map(String::as_str).collect();
@@ -206,7 +208,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         positions.windows(2).all(|w| w[0] < w[1]),
         "keys out of order: {text}"
     );
-    assert_eq!(a["schema"], "servo.run/1");
+    assert_eq!(a["schema"], "servo.run/2");
     assert_eq!(a["overrides"]["duration_s"], 6.0);
 }
 

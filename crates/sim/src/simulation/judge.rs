@@ -11,9 +11,10 @@
 //!   `stop.rotation_deg_max` (so a loop that chatters with zero mean is not
 //!   declared converged).
 //!
-//! The window holds frames by capture time; it is full when its frames span
-//! `hold_s` (N frames of period T span (N - 1) T, so a full window of
-//! `hold_s = N T` holds N frames), and it is judged only on a tick that
+//! The window holds the frames captured less than `hold_s` before the newest
+//! one; it is full when they cover `hold_s` of camera time, each frame one
+//! period T (its oldest frame is at least `hold_s - T` old: ceil(hold_s / T)
+//! frames when none is dropped), and it is judged only on a tick that
 //! delivered a new frame.
 
 use std::collections::VecDeque;
@@ -59,9 +60,11 @@ impl ConvergenceWindow {
     /// older than the window.
     pub fn push(&mut self, capture_time_s: f64, e_v: &Vector3<f64>, e_w: &Vector3<f64>) {
         self.frames.push_back((capture_time_s, *e_v, *e_w));
-        while self.frames.front().is_some_and(|(t, _, _)| {
-            capture_time_s - t > self.rule.hold_s - self.period_s + TIME_SLACK_S
-        }) {
+        while self
+            .frames
+            .front()
+            .is_some_and(|(t, _, _)| capture_time_s - t >= self.rule.hold_s - TIME_SLACK_S)
+        {
             self.frames.pop_front();
         }
     }

@@ -79,7 +79,11 @@ impl Run<'_> {
             Err(error) => {
                 let kind = match &error {
                     PerceptionError::FeaturesLost { .. } => FaultKind::FeaturesLost,
-                    PerceptionError::Vision(_) => FaultKind::HomographyNoSolution,
+                    // The taught image and the frames come from the same camera: a
+                    // mismatch cannot happen, and would be vision's fault if it did.
+                    PerceptionError::Vision(_)
+                    | PerceptionError::TaughtImage(_)
+                    | PerceptionError::FrameSize { .. } => FaultKind::HomographyNoSolution,
                 };
                 record.fault = Some(Fault {
                     kind,

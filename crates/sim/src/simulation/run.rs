@@ -193,7 +193,7 @@ impl<'s> Run<'s> {
             move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {
                 Truth::from_poses(camera, taught, &reference_world, &mount)
             };
-        let mut evaluator = match checks {
+        let mut evaluator = match &checks {
             Some(c) => Evaluator::for_robust_law(
                 &c.gains,
                 &c.bounds,
@@ -236,7 +236,7 @@ impl<'s> Run<'s> {
             let mut record = TickRecord::default();
             let delivered = self.capture(t_frame);
             let measured = match &delivered {
-                Some(frame) => self.perceive(frame, &mut perceiver, &taught, &mut record, &mut stats),
+                Some(frame) => self.perceive(frame, t_frame, &mut perceiver, &taught, &mut record, &mut stats),
                 None => {
                     record.frame_dropped = true;
                     record.features = self.unseen_features(&taught);
