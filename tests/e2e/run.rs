@@ -86,6 +86,49 @@ fn gains_refused_by_the_validator_are_bad_input() {
 }
 
 #[test]
+fn a_laws_warnings_reach_run_and_check() {
+    // k_n1 = 1.8 is within 10% of its minimum 1/(4 cos^2(45 deg) 0.3) = 1.67.
+    let set = ["--set", "controller.k_n1=1.8", "--set", "duration_s=0.5"];
+    let mut args = vec!["run", "default", "--json"];
+    args.extend_from_slice(&set);
+    let o = servo(&args);
+    let summary: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let warnings = summary["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{summary:#}");
+    assert!(warnings[0].as_str().unwrap().contains("k_n1 = 1.8"), "{warnings:?}");
+    let mut args = vec!["run", "default"];
+    args.extend_from_slice(&set);
+    let human = String::from_utf8(servo(&args).stdout).unwrap();
+    assert!(human.contains("warning: controller (robust): k_n1"), "{human}");
+    let mut args = vec!["scenario", "check", "default"];
+    args.extend_from_slice(&set);
+    let o = servo(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let checked = String::from_utf8(o.stdout).unwrap();
+    assert!(checked.contains("warning: controller (robust): k_n1"), "{checked}");
+}
+
+#[test]
+fn a_violated_assumption_is_no_reason_to_refuse_a_scenario() {
+    // The true mount (70 deg) is beyond the law's bound (45 deg): check and run
+    // accept it alike (the run itself is in the scenarios test); no error names it.
+    let o = servo(&["scenario", "check", "default", "--set", "mount.angle_deg=70.0"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // A refusal quotes the user's bound, never the true mount.
+    let o = servo(&[
+        "scenario",
+        "check",
+        "default",
+        "--set",
+        "mount.angle_deg=70.0",
+        "--set",
+        "controller.k_n1=1.0",
+    ]);
+    assert_bad_input(&o, &["k_n1 = 1", "theta_0_max = 45.000 deg"]);
+    assert!(!stderr(&o).contains("70"), "{}", stderr(&o));
+}
+
+#[test]
 fn unreachable_desired_pose_is_bad_input() {
     let o = servo(&[
         "scenario",

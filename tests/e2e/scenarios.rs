@@ -1,7 +1,8 @@
-//! The shipped scenarios reach the outcomes issue 5 states, run as a user runs
-//! them (`servo run NAME --json`). All runs go in parallel threads from one
-//! test: together they take about 15 s of wall time on 2 cores, mount-80
-//! (400 s simulated at a 200 Hz camera) being the longest.
+//! The shipped scenarios reach the outcomes the README's scenario table prints
+//! (each figure to within 10%), run as a user runs them (`servo run NAME
+//! --json`). All runs go in parallel threads from one test: together they take
+//! about 20 s of wall time on 2 cores, mount-80 (205 s simulated at a 200 Hz
+//! camera) being the longest.
 
 use std::thread;
 
@@ -61,31 +62,49 @@ fn f(v: &Value, path: &[&str]) -> f64 {
         .unwrap_or_else(|| panic!("{path:?} is not a number in {v}"))
 }
 
-fn assert_converged(r: &Run, window_m: f64, window_deg: f64) {
+/// A figure of the README's scenario table, asserted to within 10%.
+fn assert_near(label: &str, what: &str, measured: f64, printed: f64) {
+    assert!(
+        (measured - printed).abs() <= 0.1 * printed.abs(),
+        "{label}: {what} = {measured}, the README prints {printed} (10% allowed)"
+    );
+}
+
+/// Converged, with the README's mean window errors (and time, when it prints one).
+fn assert_converged(r: &Run, window_m: f64, window_deg: f64, time_s: Option<f64>) {
     let s = &r.summary;
     assert_eq!(s["stop_reason"], "converged", "{}: {s:#}", r.label);
     assert_eq!(s["converged"], true, "{}", r.label);
     assert_eq!(r.exit, Some(0), "{}", r.label);
-    let (t, d) = (
-        f(s, &["final_error_window", "translation_m"]),
-        f(s, &["final_error_window", "rotation_deg"]),
-    );
-    assert!(
-        t <= window_m && d <= window_deg,
-        "{}: window error {t} m, {d} deg (limits {window_m} m, {window_deg} deg)",
-        r.label
-    );
+    let window = |key: &str| f(s, &["final_error_window", key]);
+    assert_near(r.label, "window translation (m)", window("translation_m"), window_m);
+    assert_near(r.label, "window rotation (deg)", window("rotation_deg"), window_deg);
+    if let Some(t) = time_s {
+        assert_near(r.label, "time to converge (s)", f(s, &["time_to_converge_s"]), t);
+    }
 }
 
+/// `default`'s stop keys, for a run of another scenario judged as `default` is.
+const DEFAULT_STOP: [&str; 4] = [
+    "stop.image_error=1e-4",
+    "stop.rotation_deg=0.025",
+    "stop.image_error_max=5e-3",
+    "stop.rotation_deg_max=2.0",
+];
+
 #[test]
-fn shipped_scenarios_reach_their_stated_outcomes() {
-    // Noise off by --set, and stop thresholds tightened to match: 1e-5 on ||mean e_v||
-    // (0.008 px) and 0.002 deg on the mean rotation, a decade under the 0.1 mm / 0.01 deg asked.
+fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
+    // Noise off by --set, and stop thresholds tightened to match (noise-free maxima:
+    // five times the bounds on the mean, as in the noise-free shipped scenarios).
     let noise_free_default = [
         "camera.noise_px=0.0",
         "stop.image_error=1e-5",
         "stop.rotation_deg=0.002",
+        "stop.image_error_max=5e-5",
+        "stop.rotation_deg_max=0.01",
     ];
+    let mut noisy_large_rotation = vec!["camera.noise_px=0.3"];
+    noisy_large_rotation.extend_from_slice(&DEFAULT_STOP);
     let jobs: Vec<(&'static str, Vec<String>, bool)> = vec![
         ("default", args("default", &[]), false),
         (
@@ -95,10 +114,25 @@ fn shipped_scenarios_reach_their_stated_outcomes() {
         ),
         ("paper-ideal", args("paper-ideal", &[]), false),
         ("large-rotation", args("large-rotation", &[]), false),
+        (
+            "large-rotation-noisy",
+            args("large-rotation", &noisy_large_rotation),
+            false,
+        ),
         ("near-singularity", args("near-singularity", &[]), true),
         ("mount-80", args("mount-80", &[]), false),
         ("latency-drops", args("latency-drops", &[]), false),
         ("target-lost", args("target-lost", &[]), false),
+        (
+            "default-outliers",
+            args("default", &["camera.outlier_probability=0.05"]),
+            false,
+        ),
+        (
+            "default-mount-70",
+            args("default", &["mount.angle_deg=70.0"]),
+            false,
+        ),
     ];
     let handles: Vec<_> = jobs
         .into_iter()
@@ -110,16 +144,49 @@ fn shipped_scenarios_reach_their_stated_outcomes() {
         .collect();
     let get = |label: &str| runs.iter().find(|r| r.label == label).expect("ran");
 
-    assert_converged(get("default"), 1e-3, 0.1);
-    assert_converged(get("default-noise-free"), 1e-4, 0.01);
-    assert_converged(get("paper-ideal"), 1e-6, 1e-5);
-    assert_converged(get("large-rotation"), 1e-4, 0.01);
-    assert_converged(get("mount-80"), 1e-3, 0.1);
-    assert!(f(&get("mount-80").summary, &["sim_time_s"]) <= 400.0);
-    assert_converged(get("latency-drops"), 2e-3, 0.2);
+    // The README's scenario table, figure by figure.
+    assert_converged(get("default"), 0.68e-3, 0.091, Some(35.55));
+    assert_converged(get("default-noise-free"), 0.017e-3, 0.002, None);
+    assert_converged(get("paper-ideal"), 6.5e-11, 9.9e-9, None);
+    assert_converged(get("large-rotation"), 1.1e-5, 0.002, None);
+    assert_converged(get("mount-80"), 7e-5, 0.010, Some(205.0));
+    assert_converged(get("latency-drops"), 0.26e-3, 0.037, Some(70.0));
+
+    // With 0.3 px noise the 120 deg start converges under default's stop keys,
+    // with no oracle for the first frame's branch.
+    let noisy = get("large-rotation-noisy");
+    assert_eq!(noisy.summary["stop_reason"], "converged", "{:#}", noisy.summary);
+    assert!(f(&noisy.summary, &["final_error_window", "translation_m"]) <= 1e-3);
+    assert!(f(&noisy.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
+
+    // 5% outliers of up to 20 px: the tracker's gate keeps them out.
+    let outliers = get("default-outliers");
+    assert_eq!(outliers.summary["stop_reason"], "converged", "{:#}", outliers.summary);
+    assert!(f(&outliers.summary, &["final_error_window", "translation_m"]) <= 1e-3);
+    assert!(f(&outliers.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
+    assert!(f(&outliers.summary, &["vision", "rejected_points"]) > 0.0);
+
+    // The law's assumption violated (70 deg against a bound of 45): the run runs,
+    // and its summary names the broken assumption and gives no envelope.
+    let violated = get("default-mount-70");
+    let checks = &violated.summary["robust_law"];
+    assert!(matches!(violated.exit, Some(0 | 1)), "{:#}", violated.summary);
+    assert_eq!(checks["assumptions"]["theta_0_within_bound"], false, "{checks:#}");
+    assert_eq!(checks["assumptions"]["z_max_bounds_depth"], true, "{checks:#}");
+    assert!(checks["envelope"].is_null(), "{checks:#}");
+    assert!(
+        checks["envelope_absent"]
+            .as_str()
+            .unwrap()
+            .contains("theta_0_within_bound"),
+        "{checks:#}"
+    );
+    let default_checks = &get("default").summary["robust_law"];
+    assert_eq!(default_checks["assumptions"]["theta_0_within_bound"], true);
+    assert!(default_checks["envelope"].is_object(), "{default_checks:#}");
 
     let near = get("near-singularity");
-    assert_converged(near, 1e-4, 0.01);
+    assert_converged(near, 1.4e-5, 0.002, None);
     // The IK never commands a joint beyond its speed limit (uniform scaling), and the
     // servos track it: measured speeds stay under 1.1 times the limit.
     assert!(f(&near.summary, &["max_joint_speed_ratio", "commanded"]) <= 1.0);

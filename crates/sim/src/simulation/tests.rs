@@ -5,6 +5,7 @@
 
 use nalgebra::Vector3;
 use servo_control::{ControlError, Controller, EndEffectorTwist, Measurement, Validation};
+use servo_geometry::rotation_angle_between;
 use servo_scenario::ConvergenceRule;
 
 use super::{ConvergenceWindow, Simulation, StopFlag};
@@ -173,7 +174,13 @@ fn a_dropped_frame_holds_the_last_twist_and_reaches_no_controller() {
 fn under_latency_the_controller_gets_the_frame_captured_latency_ticks_earlier_with_its_encoder_reading(
 ) {
     let latency = 2;
-    let sim = kinematic(&["duration_s=2.0", "camera.latency_frames=2"]);
+    // Halved gains: the sampled-loop check models the delay (see latency-drops).
+    let sim = kinematic(&[
+        "duration_s=2.0",
+        "camera.latency_frames=2",
+        "controller.k_v=0.15",
+        "controller.k_w=0.15",
+    ]);
     let mut law = recording(&sim);
     let (_, history) = run_with_history(&sim, &mut law);
     let ticks = &history.snapshots;
@@ -187,12 +194,12 @@ fn under_latency_the_controller_gets_the_frame_captured_latency_ticks_earlier_wi
         // `captured_at` is the pose the previous tick ended with.
         if captured_at > 0 {
             let at_capture = ticks[captured_at - 1].flange_pose.rotation;
-            let angle = m.flange_rotation.angle_to(&at_capture.to_rotation_matrix());
+            let angle = rotation_angle_between(&m.flange_rotation, &at_capture.to_rotation_matrix());
             assert!(angle < 1e-12, "tick {k}: R_0 is {angle} rad off the capture's");
             if k > latency {
                 let now = ticks[k - 1].flange_pose.rotation.to_rotation_matrix();
                 assert!(
-                    m.flange_rotation.angle_to(&now) > 1e-9,
+                    rotation_angle_between(&m.flange_rotation, &now) > 1e-9,
                     "tick {k}: R_0 must not be the delivery time's"
                 );
             }
@@ -226,26 +233,27 @@ impl Controller for Chattering {
 
 #[test]
 fn a_controller_that_chatters_with_zero_mean_above_the_maxima_does_not_converge() {
-    // Chatter of 0.02 rad/s over one period moves the camera by +-0.04 deg about
-    // the goal, the measured rotation flips between about 0 and 0.04 deg: its
-    // window mean (0.02 deg) is under a 0.05 deg mean bound, its maximum above
-    // a 0.03 deg per-frame bound.
+    // Chatter of 0.04 rad/s held over one period turns the camera by 0.073 deg,
+    // one way then back; the law centres it on the goal, so the measured
+    // rotation is about 0.037 deg in every frame, alternating in sign: the
+    // window mean is about 0, under a 0.01 deg bound on the mean, and every
+    // frame is above a 0.02 deg per-frame bound.
     let chatter = |sets: &[&str]| {
         let mut all = vec![
             "duration_s=60.0",
-            "stop.image_error=1e-3",
-            "stop.rotation_deg=0.05",
+            "stop.image_error=5e-3",
+            "stop.rotation_deg=0.01",
         ];
         all.extend_from_slice(sets);
         let sim = kinematic(&all);
         let mut law = Chattering {
             inner: sim.controller().unwrap(),
-            amplitude_rad_s: 0.02,
+            amplitude_rad_s: 0.04,
             calls: 0,
         };
         sim.run(&mut law, &mut [], &StopFlag::new()).unwrap()
     };
-    let strict = chatter(&["stop.image_error_max=1e-3", "stop.rotation_deg_max=0.03"]);
+    let strict = chatter(&["stop.image_error_max=5e-3", "stop.rotation_deg_max=0.02"]);
     assert_eq!(strict.stop_reason, StopReason::Timeout, "{strict:?}");
     // The same run judged on the mean alone (maxima far above the chatter) converges:
     // the maxima are what refuse it.
