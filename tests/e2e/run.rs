@@ -2,6 +2,8 @@
 //! object with `--json`), `--out`, determinism, and the library API used the
 //! way a user's own test would use it.
 
+use std::f64::consts::PI;
+
 use serde_json::Value;
 
 use crate::servo;
@@ -349,5 +351,22 @@ fn a_controller_failing_at_run_time_is_a_controller_fault_with_a_safe_stop() {
             "fails-on-frame"
         };
         assert!(detail.contains(expected), "{detail}");
+        // The safe stop is simulated: the servos hold the measured q and the arm
+        // comes to rest (every |qdot| < 1e-3 rad/s) well inside the 2 s allowed
+        // (servo time constant D/K = 10 ms). It was moving at the fault, never
+        // faster than during the run, and the flange travels at most what that
+        // speed over the time to rest gives on a 1 m reach, summed over 6 joints.
+        let stop = &json["safe_stop"];
+        let rest = stop["time_to_rest_s"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("not at rest: {json}"));
+        assert!(rest > 0.0 && rest < 0.1, "{stop}");
+        let peak = stop["peak_joint_speed_rad_s"].as_f64().unwrap();
+        let run_peak = json["max_joint_speed_ratio"]["measured"].as_f64().unwrap() * PI;
+        assert!(peak > 1e-3 && peak <= run_peak, "{stop}, run peak {run_peak} rad/s");
+        let travel = stop["flange_travel_m"].as_f64().unwrap();
+        assert!(travel > 0.0 && travel <= 6.0 * peak * rest * 1.0, "{stop}");
+        // The final error is the one at the fault, before the safe stop moved the arm.
+        assert!(json["final_error"]["translation_m"].as_f64().unwrap() > 0.0);
     }
 }
