@@ -69,6 +69,9 @@ fn missing_tip_link_is_bad_input_naming_the_link() {
         "robot.tip_link=\"tool0\"",
     ]);
     assert_bad_input(&o, &["tool0"]);
+    // One error text per error: the cause is not repeated after its own quote.
+    let message = stderr(&o);
+    assert_eq!(message.matches("is not defined").count(), 1, "{message}");
 }
 
 #[test]

@@ -123,7 +123,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<Outcome> {
             if crate::exit::is_bad_input(error) {
                 let object = serde_json::json!({
                     "schema": "servo.error/1",
-                    "error": format!("{error:#}"),
+                    "error": crate::exit::one_line(error),
                 });
                 // The error itself is the result; a failure to print it changes nothing.
                 let _ = print_line(object.to_string());
