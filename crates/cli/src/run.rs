@@ -318,14 +318,14 @@ fn human_summary(
             );
             match (&checks.envelope, &checks.envelope_absent) {
                 (Some(e), _) => line.push_str(&format!(
-                    "; V(t) reached {:.3} of its envelope at most",
+                    "; V(t) at most {:.3}x its envelope",
                     e.worst_ratio
                 )),
                 (None, Some(why)) => line.push_str(&format!("; no envelope: {why}")),
                 (None, None) => {}
             }
             line.push_str(&format!(
-                "\n  gain certificate: {}; sampled loop {}; dropped frames {}",
+                "\n  gain check: continuous time {}; sampled loop {}; dropped frames {}",
                 checks.certificate.continuous_time,
                 checks.certificate.sampled_loop,
                 checks.certificate.drops
