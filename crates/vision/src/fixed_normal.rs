@@ -11,8 +11,10 @@ use servo_geometry::skew;
 use crate::optimize::{levenberg_marquardt, LeastSquares, Stopping};
 use crate::VisionError;
 
-/// Iteration cap of [`fit_fixed_normal`]; from the previous frame the fit needs 1-4.
-pub const MAX_FIT_ITERATIONS: usize = 50;
+/// Iteration cap of [`fit_fixed_normal`]: from the previous frame the fit needs
+/// 1-4; weakly observable 4-point scenes converge linearly and need tens (as the
+/// homography refinement).
+pub const MAX_FIT_ITERATIONS: usize = 100;
 
 /// Fewest inliers the gated fit accepts: 6 parameters need 3 points, and a 4th
 /// leaves residual degrees of freedom to judge a gate by.
@@ -173,7 +175,8 @@ pub(crate) struct GatedFit {
 /// standard deviation of the estimate (in the metric `J^T J / noise^2`).
 ///
 /// `inliers` and `distances` are caller-owned buffers (no allocation per frame);
-/// on return they hold the mask and `|L r_i|` of every point.
+/// on return they hold the mask and `|L r_i|` of every point (`distances` holds
+/// a reordered copy after them, the median's work space).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gated_fit(
     desired: &[Vector2<f64>],
@@ -212,7 +215,10 @@ pub(crate) fn gated_fit(
         }
         state = (fit.rotation, fit.x_h);
         problem.distances(&state, distances);
-        let scale = settings.noise.max(median(distances) / RAYLEIGH_MEDIAN);
+        distances.extend_from_within(..count);
+        let scale = settings
+            .noise
+            .max(median(&mut distances[count..]) / RAYLEIGH_MEDIAN);
         let gate = settings.gate * scale;
         let worst = (0..count)
             .filter(|&k| inliers[k] && distances[k] > gate)
@@ -525,5 +531,46 @@ mod tests {
     fn median_of_odd_and_even_lists() {
         assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+    }
+}
+
+#[cfg(test)]
+mod gate_tests {
+    use super::*;
+    use crate::synthetic::{add_noise, normalize, random_scene, SceneConfig};
+    use crate::{image_plane, View};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_gate_drops_one_gross_outlier_with_the_true_normal() {
+        let mut rng = ChaCha8Rng::seed_from_u64(83);
+        for _ in 0..50 {
+            let scene = random_scene(&mut rng, &SceneConfig::with_points(16));
+            let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+            let mut pixels = add_noise(&mut rng, &scene.current_px, 0.3);
+            pixels[5] += Vector2::new(12.0, -9.0);
+            let current =
+                image_plane(View::Current, &normalize(&scene.intrinsics, &pixels)).unwrap();
+            let settings = GateSettings {
+                noise: 0.3,
+                gate: 4.0,
+                max_iterations: 50,
+            };
+            let (mut mask, mut distances) = (Vec::new(), Vec::new());
+            gated_fit(
+                &desired,
+                &current,
+                &scene.normal,
+                (scene.rotation, scene.x_h()),
+                &scene.intrinsics.pixel_metric(),
+                &settings,
+                &mut mask,
+                &mut distances,
+            )
+            .unwrap();
+            let expected: Vec<bool> = (0..16).map(|k| k != 5).collect();
+            assert_eq!(mask, expected, "distances {distances:?}");
+        }
     }
 }

@@ -228,7 +228,8 @@ mod tests {
         assert!((solved - x).norm() < 1e-14);
         assert!(rcond > 0.1 && rcond <= 1.0);
         let singular = Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0);
-        assert!(solve_full_pivot(singular, Vector3::new(1.0, 2.0, 3.0))
-            .map_or(true, |(_, r)| r < 1e-15));
+        assert!(
+            solve_full_pivot(singular, Vector3::new(1.0, 2.0, 3.0)).is_none_or(|(_, r)| r < 1e-15)
+        );
     }
 }

@@ -93,6 +93,7 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
         wrong_first += usize::from(!leader_right);
         let mut confirmed_at = matches!(first.normal_status, NormalStatus::Confirmed).then_some(0);
         let mut was_revised = false;
+        let mut last_status = first.normal_status.clone();
         for k in 1..70 {
             let scene = towards_goal(&start, schedule(k));
             let estimate = tracker
@@ -112,6 +113,7 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
                 }
                 NormalStatus::Prior => panic!("sequence {sequences}: the start is observable"),
             }
+            last_status = estimate.normal_status.clone();
             let error = vector_angle(&estimate.motion.normal, &start.normal);
             if confirmed_at.is_some() {
                 assert!(
@@ -124,7 +126,9 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
             }
         }
         let confirmed_at = confirmed_at
-            .unwrap_or_else(|| panic!("sequence {sequences} never confirmed its normal"));
+            .unwrap_or_else(|| {
+                panic!("sequence {sequences} ({points} points) never confirmed its normal: last {last_status:?}, first leader right {leader_right}, tolerance {:.2} deg", tolerance.to_degrees())
+            });
         confirmation_frames.push(confirmed_at);
         if !leader_right {
             assert!(
