@@ -8,7 +8,7 @@ use servo_control::ideal_loop::{IdealLoop, Perception, Scene, TargetPoint, Timin
 use servo_control::{
     largest_certified_gains, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, SampledLoop,
 };
-use servo_vision::{HomographyTracker, Intrinsics};
+use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
 
 fn build(vision: bool) -> IdealLoop<Robust25D> {
     let down = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
@@ -59,7 +59,11 @@ fn build(vision: bool) -> IdealLoop<Robust25D> {
     })
     .unwrap();
     let prior = Unit::new_normalize(desired.rotation.inverse() * -Vector3::z());
-    let tracker = HomographyTracker::new(prior, 0.5).unwrap();
+    let tracker = HomographyTracker::from_config(TrackerConfig {
+        normal_cone: 0.5,
+        ..TrackerConfig::new(prior, scene.intrinsics)
+    })
+    .unwrap();
     IdealLoop::new(
         scene,
         Timing::ZeroOrderHold {

@@ -12,7 +12,7 @@ use servo_control::{
     ReferenceFeature, Validation,
 };
 use servo_geometry::{integrate_world_twist, rotation_angle_between};
-use servo_vision::HomographyTracker;
+use servo_vision::{HomographyTracker, TrackerConfig};
 
 #[derive(Debug)]
 struct ConstantTwist(EndEffectorTwist);
@@ -154,7 +154,11 @@ fn vision_perception_agrees_with_the_exact_one() {
             law(),
         )
         .unwrap();
-        let tracker = HomographyTracker::new(prior, 0.1).unwrap();
+        let tracker = HomographyTracker::from_config(TrackerConfig {
+            normal_cone: 0.1,
+            ..TrackerConfig::new(prior, common::intrinsics())
+        })
+        .unwrap();
         let mut vision = IdealLoop::new(
             common::scene(&s, mount, false, false),
             timing,

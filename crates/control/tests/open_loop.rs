@@ -12,7 +12,7 @@ use servo_control::error_system::open_loop_rates;
 use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{ControlError, Controller, EndEffectorTwist, Measurement, Truth, Validation};
 use servo_geometry::integrate_world_twist;
-use servo_vision::HomographyTracker;
+use servo_vision::{HomographyTracker, TrackerConfig};
 
 fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -189,7 +189,11 @@ fn established_tracker(prior: nalgebra::Unit<Vector3<f64>>) -> Perception {
                 Vector3::new(0.12, -0.05, 0.08),
                 Vector3::new(0.1, angle, -0.1),
             );
-        let tracker = HomographyTracker::new(prior, 0.1).expect("valid prior");
+        let tracker = HomographyTracker::from_config(TrackerConfig {
+            normal_cone: 0.1,
+            ..TrackerConfig::new(prior, common::intrinsics())
+        })
+        .expect("valid prior");
         let Ok(mut ideal) = IdealLoop::new(
             common::scene(&teach, identity, true, false),
             Timing::ZeroOrderHold {
