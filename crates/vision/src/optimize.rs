@@ -61,10 +61,24 @@ const COST_RESOLUTION: f64 = 1e-10;
 /// if it shrinks the gradient. The final cost therefore never exceeds the initial
 /// one by more than that resolution (and is far below it whenever the seed is
 /// not already optimal). Stops (converged) when the relative gradient is below
-/// [`GRADIENT_TOL`], when an accepted undamped step's predicted decrease is within
+/// [`GRADIENT_TOL`], when after an accepted step (damped or not) the
+/// Gauss-Newton decrement `g^T (J^T J)^-1 g` is within
 /// [`Stopping::decrement_tolerance`], or when no damped step lowers the cost
 /// (the round-off floor); unconverged after `max_iterations` linearizations or
 /// on a non-finite cost.
+///
+/// The damping starts at 0 (Gauss-Newton) and follows Nielsen's rule: after an
+/// accepted step it is scaled by `max(1/3, 1 - (2 rho - 1)^3)` with `rho` the
+/// ratio of the actual to the predicted decrease, after a rejected one it grows
+/// by 2, 4, 8, ... Where the residuals are large and a direction is weakly
+/// observed (4-point scenes: 2 residual degrees of freedom), the undamped step
+/// overshoots on every iteration, so the damping may never return to 0 and the
+/// decrement rule must not wait for an undamped step. The factor-10 damping grid
+/// used before alternated there between a step that overshoots (`1e-7`) and one
+/// damped ten times too much (`1e-6`): linear convergence at rate 0.95, into the
+/// iteration cap at a cost 1e-3 sigma^2 above the optimum, with the decrement
+/// rule never reached (tracking test `four_point_sequences_stay_within_the_noise_bound`,
+/// sequence 83). With this rule the slowest tracker fit of the property tests takes 54.
 pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
     problem: &L,
     initial: L::State,
@@ -72,6 +86,7 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
 ) -> Minimized<L::State> {
     let mut state = initial;
     let mut lambda = 0.0; // start as Gauss-Newton: the seeds are close to the optimum
+    let mut growth = 2.0;
     let mut iterations = 0;
     let (mut cost, mut jtj, mut jtr) = problem.linearize(&state);
     let initial_cost = cost;
@@ -113,14 +128,28 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             let candidate_cost = problem.cost(&candidate);
             let negligible = delta.amax() <= 1e-15;
             if candidate_cost <= cost {
-                // The undamped step's predicted decrease, g^T (J^T J)^-1 g = -delta . g.
-                within_tolerance = lambda == 0.0
-                    && stopping.decrement_tolerance > 0.0
-                    && -delta.dot(&jtr) <= stopping.decrement_tolerance;
+                // The undamped (Gauss-Newton) step's predicted decrease
+                // g^T (J^T J)^-1 g, whatever damping the accepted step needed
+                // (= -delta . g when undamped).
+                within_tolerance = stopping.decrement_tolerance > 0.0
+                    && if lambda == 0.0 {
+                        -delta.dot(&jtr)
+                    } else {
+                        jtj.cholesky()
+                            .map_or(f64::INFINITY, |c| jtr.dot(&c.solve(&jtr)))
+                    } <= stopping.decrement_tolerance;
+                // Nielsen's rule: the damping follows the gain ratio (actual over
+                // predicted decrease of the damped linear model).
+                let predicted = -2.0 * delta.dot(&jtr) - (jtj * delta).dot(&delta);
+                let gain = (cost - candidate_cost) / predicted;
                 state = candidate;
                 cost = candidate_cost;
                 accepted = !negligible;
-                lambda = if lambda < 1e-9 { 0.0 } else { lambda * 0.1 };
+                lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
+                if lambda < 1e-9 {
+                    lambda = 0.0;
+                }
+                growth = 2.0;
                 break;
             }
             // At the round-off floor the computed cost cannot see the remaining
@@ -137,7 +166,12 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
                     break;
                 }
             }
-            lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
+            if lambda == 0.0 {
+                lambda = 1e-6;
+            } else {
+                lambda *= growth;
+                growth *= 2.0;
+            }
         }
         if !accepted || within_tolerance {
             // No damped step keeps the cost, the step is negligible, or what is left
