@@ -4,11 +4,14 @@
 //! and the residual gate that makes the fit survive outliers.
 
 use nalgebra::{
-    Matrix2, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, SVector, Unit, Vector2, Vector3,
+    Matrix2, Matrix2x3, Matrix3, Matrix4, Matrix6, Rotation3, SMatrix, SVector, Unit, Vector2,
+    Vector3, Vector4,
 };
 use servo_geometry::skew;
+use std::ops::SubAssign;
 
 use crate::optimize::{levenberg_marquardt, LeastSquares, Stopping};
+use crate::tracking::chi_square_quantile;
 use crate::VisionError;
 
 /// Iteration cap of [`fit_fixed_normal`]: from the previous frame the fit needs
@@ -21,8 +24,7 @@ pub const MAX_FIT_ITERATIONS: usize = 100;
 pub const MIN_INLIERS: usize = 4;
 
 /// The median of `|r|` for a 2D residual with i.i.d. `N(0, sigma^2)` coordinates
-/// is `sigma sqrt(2 ln 2)` (Rayleigh distribution): the robust scale is
-/// `median |r_i| / RAYLEIGH_MEDIAN`.
+/// is `sigma sqrt(2 ln 2)` (Rayleigh distribution).
 const RAYLEIGH_MEDIAN: f64 = 1.177_410_022_515_474_7;
 
 /// The result of [`fit_fixed_normal`].
@@ -165,18 +167,41 @@ pub(crate) struct GatedFit {
 }
 
 /// The fixed-normal fit with a residual gate: fit the points of `inliers`
-/// (all at the start), measure every point's reprojection distance `|L r_i|`,
-/// take the robust scale `s = max(noise, median |L r_i| / sqrt(2 ln 2))`, then
-/// drop the worst inlier beyond `gate * s` and re-admit every rejected point
-/// within it; re-fit and repeat until the mask is stable (at most once per
-/// point). One point per round: a gross outlier drags the fit, and the largest
-/// residual is the most likely culprit. The fit stops once the Gauss-Newton
-/// decrement is below `(0.01 noise)^2`, i.e. the remaining step is 1% of a
-/// standard deviation of the estimate (in the metric `J^T J / noise^2`).
+/// (all at the start), measure every point by its leave-one-out distance `d_k`
+/// (below), and drop the inlier of largest `d_k` if `d_k > gate * s_(k)`, where
+/// `s_(k)^2 = max(noise^2, (C - d_k^2) / (2 (n - 1) - 6))` is the residual
+/// variance of the other `n - 1` inliers (`C` the fit's cost); re-admit every
+/// rejected point with `d_j <= gate * s`, `s^2 = max(noise^2, C / (2 n - 6))`;
+/// re-fit and repeat until the mask is stable (at most once per point). One
+/// point per round: a gross outlier drags the fit, and the largest distance is
+/// the most likely culprit. A point is dropped only while more than
+/// [`MIN_INLIERS`] remain: with 4 points the 2 residual degrees of freedom are
+/// shared by all four, so a bad point can be seen (a large cost) but not told
+/// from the others.
+///
+/// Why leave-one-out, with the others' scale (the externally studentized
+/// residual of regression diagnostics): a point's own residual is shrunk by its
+/// leverage (with 8 points and 6 parameters to about `1 - 6/8 = 1/4` of its
+/// displacement), and a gross outlier's pull inflates every other residual, so a
+/// scale taken from the contaminated fit (the median of the residuals, as
+/// before) hid 43% of 20 px outliers at 8 points. To first order (exactly for a
+/// linear model), with `e_k` the point's residual, `J_k` its 2x6 Jacobian and
+/// `H_kk = J_k (J^T J)^-1 J_k^T` its block of the hat matrix over the inliers,
+/// the point's prediction error by the fit of the others is `(I - H_kk)^-1 e_k`
+/// with covariance `sigma^2 (I - H_kk)^-1`, so `d_k^2 = e_k^T (I - H_kk)^-1 e_k`
+/// is `sigma^2 chi-square(2)`, and deleting the point lowers the cost by exactly
+/// `d_k^2`. With the scale floored at the configured noise, an inlier is dropped
+/// with probability at most `exp(-gate^2 / 2)` (per round) whenever the
+/// configured noise is not below the real one. A rejected point is not in the
+/// fit: its error has covariance `sigma^2 (I + H_kk)`, `d_k^2 = e_k^T (I + H_kk)^-1 e_k`.
+/// Cost: one pass over the points per round, no extra fit.
+///
+/// The fit stops once the Gauss-Newton decrement is below `(0.01 noise)^2`,
+/// i.e. the remaining step is 1% of a standard deviation of the estimate (in the
+/// metric `J^T J / noise^2`).
 ///
 /// `inliers` and `distances` are caller-owned buffers (no allocation per frame);
-/// on return they hold the mask and `|L r_i|` of every point (`distances` holds
-/// a reordered copy after them, the median's work space).
+/// on return they hold the mask and `d_i` of every point.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gated_fit(
     desired: &[Vector2<f64>],
@@ -214,19 +239,59 @@ pub(crate) fn gated_fit(
             });
         }
         state = (fit.rotation, fit.x_h);
-        problem.distances(&state, distances);
-        distances.extend_from_within(..count);
-        let scale = settings
-            .noise
-            .max(median(&mut distances[count..]) / RAYLEIGH_MEDIAN);
-        let gate = settings.gate * scale;
+        problem.deleted_distances(&state, distances);
+        let kept = inliers.iter().filter(|&&inlier| inlier).count();
+        let noise2 = settings.noise.powi(2);
+        let gate2 = settings.gate.powi(2);
+        // The robust scale: the median leave-one-out distance of the inliers
+        // (Rayleigh under the noise); it resists several outliers where the
+        // variance of the others does not, and that variance resists the pull of
+        // one gross outlier on few points, where the median does not.
+        for k in 0..count {
+            if inliers[k] {
+                distances.push(distances[k]);
+            }
+        }
+        let robust2 = (median(&mut distances[count..]) / RAYLEIGH_MEDIAN).powi(2);
+        distances.truncate(count);
+        // The residual variance of the inliers, floored at the configured noise.
+        let variance = |cost: f64, points: usize| {
+            let freedom = (2 * points).saturating_sub(6);
+            if freedom > 0 {
+                noise2.max(robust2.min(cost / freedom as f64))
+            } else {
+                noise2
+            }
+        };
+        // Deleting the worst inlier lowers the cost by d_k^2 (exactly, for a
+        // linear model): the scale it is judged by is that of the others.
         let worst = (0..count)
-            .filter(|&k| inliers[k] && distances[k] > gate)
-            .max_by(|&a, &b| distances[a].total_cmp(&distances[b]));
+            .filter(|&k| inliers[k])
+            .max_by(|&a, &b| distances[a].total_cmp(&distances[b]))
+            .filter(|&k| {
+                let d2 = distances[k].powi(2);
+                kept > MIN_INLIERS && d2 > gate2 * variance((fit.cost - d2).max(0.0), kept - 1)
+            });
+        // Two outliers mask each other on few points (each inflates the scale the
+        // other is judged by): when no single point goes but the cost is
+        // implausible at the gate's own tail, the pair whose deletion lowers the
+        // cost most, each of its points judged as above by the other n - 2.
+        let pair = if worst.is_none()
+            && kept > MIN_INLIERS + 2
+            && fit.cost > noise2 * chi_square_quantile(2 * kept - 6, (-0.5 * gate2).exp())
+        {
+            problem.best_pair(&state).filter(|pair| {
+                let scale2 = variance((fit.cost - pair.reduction).max(0.0), kept - 2);
+                pair.distances2.iter().all(|&d2| d2 > gate2 * scale2)
+            })
+        } else {
+            None
+        };
+        let scale2 = variance(fit.cost, kept);
         let readmitted: Vec<usize> = (0..count)
-            .filter(|&k| !inliers[k] && distances[k] <= gate)
+            .filter(|&k| !inliers[k] && distances[k].powi(2) <= gate2 * scale2)
             .collect();
-        if worst.is_none() && readmitted.is_empty() {
+        if worst.is_none() && pair.is_none() && readmitted.is_empty() {
             return Ok(GatedFit {
                 rotation: state.0,
                 x_h: state.1,
@@ -238,6 +303,11 @@ pub(crate) fn gated_fit(
         }
         if let Some(k) = worst {
             inliers[k] = false;
+        }
+        if let Some(pair) = pair {
+            for k in pair.points {
+                inliers[k] = false;
+            }
         }
         let kept = inliers.iter().filter(|&&inlier| inlier).count();
         if kept < MIN_INLIERS {
@@ -389,15 +459,119 @@ impl FixedNormal<'_> {
             .filter(move |(k, _)| inliers.is_none_or(|mask| mask[*k]))
             .map(|(_, pair)| pair)
     }
+}
 
-    /// `|L (pi(H m_i*) - m_i)|` of every point, inlier or not, into `out`.
-    fn distances(&self, (rotation, x_h): &(Rotation3<f64>, Vector3<f64>), out: &mut Vec<f64>) {
-        let h = rotation.matrix() + x_h * self.normal.transpose();
+/// The pair of inliers whose deletion lowers the cost most (see [`gated_fit`]).
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    points: [usize; 2],
+    /// `e_S^T (I - H_SS)^-1 e_S`, the cost the deletion removes (first order).
+    reduction: f64,
+    /// Each point's `d^2` against the fit of the other `n - 2`:
+    /// `u_j^T [(I - H_SS)^-1]_jj^-1 u_j` with `u = (I - H_SS)^-1 e_S`.
+    distances2: [f64; 2],
+}
+
+impl FixedNormal<'_> {
+    /// Leave-two-out over every pair of inliers (only on the rare frames where
+    /// the cost is implausible: it allocates and costs `O(n^2)` 4x4 solves).
+    fn best_pair(&self, (rotation, x_h): &(Rotation3<f64>, Vector3<f64>)) -> Option<Pair> {
+        let mut information = Matrix6::zeros();
+        let mut points = Vec::new();
+        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
+            if self.inliers.is_none_or(|mask| mask[k]) {
+                let (predicted, jacobian) =
+                    fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
+                information += jacobian.transpose() * jacobian;
+                points.push((k, predicted - self.metric * d, jacobian));
+            }
+        }
+        let cholesky = information.cholesky()?;
+        let gains: Vec<SMatrix<f64, 6, 2>> = points
+            .iter()
+            .map(|(_, _, jacobian)| cholesky.solve(&jacobian.transpose()))
+            .collect();
+        let mut best: Option<Pair> = None;
+        for a in 0..points.len() {
+            for b in a + 1..points.len() {
+                let (ka, ea, ja) = &points[a];
+                let (kb, eb, jb) = &points[b];
+                let mut block = Matrix4::identity();
+                block
+                    .fixed_view_mut::<2, 2>(0, 0)
+                    .sub_assign(&(ja * gains[a]));
+                block
+                    .fixed_view_mut::<2, 2>(0, 2)
+                    .sub_assign(&(ja * gains[b]));
+                block
+                    .fixed_view_mut::<2, 2>(2, 0)
+                    .sub_assign(&(jb * gains[a]));
+                block
+                    .fixed_view_mut::<2, 2>(2, 2)
+                    .sub_assign(&(jb * gains[b]));
+                let Some(inverse) = block.try_inverse() else {
+                    continue;
+                };
+                let e = Vector4::new(ea.x, ea.y, eb.x, eb.y);
+                let u = inverse * e;
+                let reduction = e.dot(&u);
+                if best.is_some_and(|p| p.reduction >= reduction) || !(reduction >= 0.0) {
+                    continue;
+                }
+                let distance2 = |at: usize| {
+                    let v = u.fixed_rows::<2>(at).into_owned();
+                    inverse
+                        .fixed_view::<2, 2>(at, at)
+                        .into_owned()
+                        .try_inverse()
+                        .map_or(0.0, |w| v.dot(&(w * v)))
+                };
+                best = Some(Pair {
+                    points: [*ka, *kb],
+                    reduction,
+                    distances2: [distance2(0), distance2(2)],
+                });
+            }
+        }
+        best
+    }
+
+    /// The leave-one-out distance of every point into `out` (see [`gated_fit`]):
+    /// `sqrt(e_k^T (I -+ H_kk)^-1 e_k)`, `-` for the points of the fit, `+` for the
+    /// others. A point the fit cannot do without (`I - H_kk` singular: leverage 1)
+    /// gets its own residual's length.
+    fn deleted_distances(
+        &self,
+        (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
+        out: &mut Vec<f64>,
+    ) {
+        let mut information = Matrix6::zeros();
+        for (s, _) in self.pairs() {
+            let (_, jacobian) = fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
+            information += jacobian.transpose() * jacobian;
+        }
+        let cholesky = information.cholesky();
         out.clear();
-        out.extend(self.desired.iter().zip(self.current).map(|(s, d)| {
-            let q = h * Vector3::new(s.x, s.y, 1.0);
-            (self.metric * Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y)).norm()
-        }));
+        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
+            let (predicted, jacobian) =
+                fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
+            let e = predicted - self.metric * d;
+            let inlier = self.inliers.is_none_or(|mask| mask[k]);
+            let distance = cholesky.as_ref().and_then(|c| {
+                let hat = jacobian * c.solve(&jacobian.transpose());
+                let block = if inlier {
+                    Matrix2::identity() - hat
+                } else {
+                    Matrix2::identity() + hat
+                };
+                // Leverage within 1e-9 of 1: the deleted residual is not determined.
+                (block.determinant() > 1e-9)
+                    .then(|| block.try_inverse())
+                    .flatten()
+                    .map(|inverse| e.dot(&(inverse * e)).max(0.0).sqrt())
+            });
+            out.push(distance.unwrap_or_else(|| e.norm()));
+        }
     }
 }
 
@@ -508,6 +682,12 @@ mod tests {
     }
 
     #[test]
+    fn median_of_odd_and_even_lists() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+    }
+
+    #[test]
     fn the_normal_is_unobservable_without_translation_and_sharpens_with_it() {
         let mut rng = ChaCha8Rng::seed_from_u64(82);
         let scene = random_scene(&mut rng, &SceneConfig::with_points(8));
@@ -525,12 +705,6 @@ mod tests {
             "ratio {}",
             smaller / small
         );
-    }
-
-    #[test]
-    fn median_of_odd_and_even_lists() {
-        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
     }
 }
 
