@@ -5,8 +5,9 @@
 //! `n*` is the same in every frame, while the false branch's normal moves as the
 //! camera moves, so the branch is told by fitting each with its normal held fixed:
 //!
-//! 1. **Establishing.** A frame is decomposed freely: RANSAC homography
-//!    ([`Method::Robust`]) in pixels, `H = A^-1 G A` (eq. 12), decomposition (eq.
+//! 1. **Establishing.** A frame is decomposed freely: the homography in pixels
+//!    (DLT + refinement on every point, or RANSAC, [`Method::Robust`], when a
+//!    point lies beyond the inlier threshold of that fit), `H = A^-1 G A` (eq. 12), decomposition (eq.
 //!    13). Every physically valid candidate whose normal lies within the cone of
 //!    the prior becomes a hypothesis, nearest the prior first (the leader); none
 //!    is [`VisionError::NoSolutionInCone`] (or [`VisionError::NoValidSolution`]).
@@ -38,7 +39,9 @@ use servo_geometry::{log_rotation, vector_angle};
 
 use crate::decomposition::{decompose, euclidean_homography};
 use crate::fixed_normal::{gated_fit, masked_cost, normal_standard_error, GateSettings};
-use crate::homography::{estimate_homography, validate_correspondences, Method, RobustOptions};
+use crate::homography::{
+    estimate_homography, reprojection_errors, validate_correspondences, Method, RobustOptions,
+};
 use crate::{Intrinsics, PlanarMotion, View, VisionError};
 
 /// Default half-angle of the normal-prior cone (deg). A taught view may look at
@@ -147,7 +150,7 @@ pub struct FrameEstimate {
     /// The same in pixels.
     pub reprojection_rms_px: f64,
     /// Which input points the estimate used (same order as the input): the
-    /// residual gate's mask (RANSAC's on a decomposed frame).
+    /// residual gate's mask (on a decomposed frame, RANSAC's, or all points when the plain fit kept every point within its threshold).
     pub inliers: Vec<bool>,
     /// The branch state of `n*`.
     pub normal_status: NormalStatus,
@@ -363,8 +366,27 @@ impl HomographyTracker {
         let to_px = |m: &Vector2<f64>| a.normalized_to_pixel(&Vector3::new(m.x, m.y, 1.0));
         let src: Vec<_> = scratch.desired.iter().map(to_px).collect();
         let dst: Vec<_> = scratch.current.iter().map(to_px).collect();
-        let options = RobustOptions::new(config.outlier_gate * config.noise_px, RANSAC_SEED);
-        let g = estimate_homography(&src, &dst, Method::Robust(options))?;
+        // The plain fit on every point first: when each point lies within RANSAC's
+        // inlier threshold of it, the full set is a consensus set and is what
+        // RANSAC's local optimisation converges to from it (the refined fit on
+        // all points), so RANSAC, 5x the cost at 16 points, runs only when some
+        // point is beyond the threshold (or the plain fit fails).
+        let threshold = config.outlier_gate * config.noise_px;
+        let plain = estimate_homography(&src, &dst, Method::Refined)
+            .ok()
+            .filter(|g| {
+                reprojection_errors(&g.matrix, &src, &dst)
+                    .iter()
+                    .all(|&e| e < threshold)
+            });
+        let g = match plain {
+            Some(g) => g,
+            None => estimate_homography(
+                &src,
+                &dst,
+                Method::Robust(RobustOptions::new(threshold, RANSAC_SEED)),
+            )?,
+        };
         inliers.clone_from(&g.inliers);
         let homogeneous = |points: &[Vector2<f64>]| -> Vec<Vector3<f64>> {
             points
