@@ -276,9 +276,14 @@ pub(crate) fn gated_fit(
         // other is judged by): when no single point goes but the cost is
         // implausible at the gate's own tail, the pair whose deletion lowers the
         // cost most, each of its points judged as above by the other n - 2.
+        // (The quantile, a bisection, only past the mean plus two standard
+        // deviations of the chi-square, which it always exceeds at this tail.)
+        let freedom = (2 * kept).saturating_sub(6);
+        let statistic = fit.cost / noise2;
         let pair = if worst.is_none()
             && kept > MIN_INLIERS + 2
-            && fit.cost > noise2 * chi_square_quantile(2 * kept - 6, (-0.5 * gate2).exp())
+            && statistic > freedom as f64 + 2.0 * (2.0 * freedom as f64).sqrt()
+            && statistic > chi_square_quantile(freedom, (-0.5 * gate2).exp())
         {
             problem.best_pair(&state).filter(|pair| {
                 let scale2 = variance((fit.cost - pair.reduction).max(0.0), kept - 2);

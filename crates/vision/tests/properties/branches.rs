@@ -175,11 +175,16 @@ fn percentile(values: &mut [f64], q: f64) -> f64 {
 
 /// 5% outliers of up to 20 px on 0.3 px noise, in the confirmed state.
 ///
-/// Expected: an outlier displaced by less than the gate (4 robust sigmas, about
-/// 1.2 px, shrunk further by the leverage the fit gives it) cannot be told from
-/// noise, which is `(1.2 / 20)^2 = 0.4%` of a uniform disk: the catch rate should
-/// be about 99%; an inlier exceeds the gate with probability `exp(-8) = 3.4e-4`
-/// (more where the robust scale is below the true one on a few points).
+/// Expected: the gate judges each point by its prediction error from the fit of
+/// the others (leave-one-out, and leave-two-out when two outliers mask each
+/// other), which keeps about `sqrt(1 - h)` of the displacement (`h` the
+/// leverage, about 6/n); with 4 standard deviations of 0.3 px, displacements
+/// below about 2.4 px at 8 points (1.7 px at 16) cannot be told from noise:
+/// `(2.4 / 20)^2 = 1.4%` of a uniform disk, so the catch rate should be about
+/// 98%, less where three outliers fall on 8 points (0.6% of frames). An inlier
+/// exceeds the gate with probability `exp(-8) = 3.4e-4` when the fit is clean,
+/// more on frames whose outliers drag the fit. Measured (this seed): 8 points
+/// 97.4% caught, 0.41% of inliers rejected; 16 points 99.1%, 0.087%.
 /// The uncaught outliers sit within the gate, so they act as noise of at most
 /// 4 sigma on 5% of the points: the estimate's error quantiles should be within
 /// a few percent of those of the fit on the true inliers only; asserted within 25%
