@@ -23,6 +23,11 @@
 //!   the branch), on normalized coordinates `m_i*`, `m_i`;
 //!   [`fit_fixed_normal`], [`fixed_normal_information`] and [`normal_standard_error`]
 //!   for the 6-parameter fit and the observability of `n*`.
+//! - Pixels: [`CameraModel`] (intrinsics + Brown-Conrady [`Distortion`]: pixel to
+//!   undistorted normalized point in one call), [`detect`] (marker centroids from an
+//!   RGB8 image, or why not), [`perspective`] (a disc's image centroid is not its
+//!   centre's projection: the bias in closed form, and exact moments through the
+//!   lens), [`raster`] (coverage-weighted plate renderer).
 //! - [`synthetic`]: random planar scenes with ground truth (tests, benches, tables).
 //! - [`VisionError`]: every failure, typed, with a conditioning figure where the
 //!   geometry is degenerate.
@@ -34,10 +39,14 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
 
 pub mod camera;
 pub mod decomposition;
+pub mod detect;
+pub mod distortion;
 pub mod error;
 pub mod fixed_normal;
 pub mod homography;
 mod optimize;
+pub mod perspective;
+pub mod raster;
 pub mod synthetic;
 pub mod tracking;
 
@@ -46,6 +55,11 @@ pub use decomposition::{
     decompose, depth_ratios, euclidean_homography, projective_homography, select_by_prior,
     Candidate, Decomposition, Selection,
 };
+pub use detect::{
+    Detection, Detector, DetectorConfig, ExpectedMarker, ImageView, MarkerReport, MarkerStatus,
+    PALETTE,
+};
+pub use distortion::{CameraModel, Distortion, LensError};
 pub use error::{View, VisionError};
 pub use fixed_normal::{
     fit_fixed_normal, fixed_normal_information, normal_standard_error, FixedNormalFit,
@@ -54,6 +68,8 @@ pub use homography::{
     estimate_homography, refine, reprojection_errors, transfer, validate_correspondences,
     HomographyEstimate, Method, Refinement, RobustOptions,
 };
+pub use perspective::{centre_from_centroid, projected_disc, DiscInCamera, ProjectedDisc};
+pub use raster::{Disc, Plate, PlateScene, RenderOptions, Renderer, RgbImage};
 pub use tracking::{
     FrameEstimate, HomographyTracker, NormalStatus, TrackerConfig, DEFAULT_NOISE_PX,
     DEFAULT_NORMAL_CONE_DEG, DEFAULT_OUTLIER_GATE,
