@@ -1,9 +1,11 @@
 //! One path from image points to a [`Measurement`], for every camera (ViSP's
 //! `vpFeatureBuilder` is the model): the sandbox's rendered or simulated camera and
 //! the vision path of [`crate::ideal_loop`] both hand the pixels of a delivered
-//! frame to a [`Perceiver`], which converts them to normalized coordinates with the
-//! believed intrinsics, runs the homography tracker and pairs every seen feature with
-//! its taught (desired) image point.
+//! frame to a [`Perceiver`], which converts them to undistorted normalized
+//! coordinates with the believed camera model (intrinsics and lens distortion), runs
+//! the homography tracker and pairs every seen feature with its taught (desired)
+//! image point. Vision and the controller only ever see undistorted normalized
+//! points; the measurement's pixels stay the delivered (distorted) ones.
 //!
 //! Time rule: a [`Measurement`] carries the CAPTURE time of its image, never the time
 //! it reaches the controller, and the flange rotation `R_0` handed in with it must be
@@ -12,7 +14,9 @@
 //! check's [`crate::SampledLoop::latency_frames`]).
 
 use nalgebra::{Rotation3, Vector2, Vector3};
-use servo_vision::{FrameEstimate, HomographyTracker, Intrinsics, VisionError};
+use servo_vision::{
+    CameraModel, FrameEstimate, HomographyTracker, Intrinsics, LensError, VisionError,
+};
 
 use crate::error_system::{rotation_error, translation_error};
 use crate::measurement::{FeatureObservation, Measurement, ReferenceFeature};
@@ -27,7 +31,8 @@ pub struct TaughtFeature {
     pub id: u32,
     /// Desired image point `(u_i*, v_i*)`, px (eq. 8).
     pub pixel: Vector2<f64>,
-    /// Desired normalized coordinates `m_i*` from the believed intrinsics (eq. 7).
+    /// Desired normalized coordinates `m_i*` from the believed camera model (eq. 7,
+    /// lens undone).
     pub normalized: Vector2<f64>,
 }
 
@@ -79,16 +84,25 @@ pub enum PerceptionError {
         /// The IDs not seen, in taught order.
         lost: Vec<u32>,
     },
+    /// A delivered pixel that the believed lens maps to no ray (outside the lens
+    /// model's invertible region).
+    #[error("feature {id}: {error}")]
+    Undistortion {
+        /// The feature.
+        id: u32,
+        /// Why the pixel has no ray.
+        error: LensError,
+    },
     /// The tracker failed on the frame (it keeps its last good state).
     #[error("vision: {0}")]
     Vision(#[from] VisionError),
 }
 
 /// From delivered pixels to a [`Measurement`]: owns the taught image, the believed
-/// intrinsics, the homography tracker and the resolved reference feature.
+/// camera model, the homography tracker and the resolved reference feature.
 #[derive(Debug, Clone)]
 pub struct Perceiver {
-    intrinsics: Intrinsics,
+    camera: CameraModel,
     taught: Vec<TaughtFeature>,
     reference_slot: usize,
     tracker: HomographyTracker,
@@ -97,11 +111,24 @@ pub struct Perceiver {
 impl Perceiver {
     /// A perceiver for the taught image `(id, desired pixel)` (slot `k` of every later
     /// frame is feature `taught[k]`; with IDs `0..n` a frame is indexed by ID), the
-    /// believed intrinsics, the reference choice (resolved here, once, on the taught
-    /// image) and a tracker. Refuses fewer than 4 features, repeated IDs, non-finite
-    /// pixels and a reference ID that is not taught.
+    /// believed intrinsics of a distortion-free camera, the reference choice
+    /// (resolved here, once, on the taught image) and a tracker:
+    /// [`Perceiver::with_camera`] with [`CameraModel::pinhole`].
     pub fn new(
         intrinsics: Intrinsics,
+        taught: &[(u32, Vector2<f64>)],
+        reference: ReferenceFeature,
+        tracker: HomographyTracker,
+    ) -> Result<Self, PerceptionError> {
+        Self::with_camera(CameraModel::pinhole(intrinsics), taught, reference, tracker)
+    }
+
+    /// As [`Perceiver::new`], with the believed camera model: every pixel, taught or
+    /// delivered, is undistorted by it (`m = D^-1(A^-1 p)`, eqs. 5, 7). Refuses fewer
+    /// than 4 features, repeated IDs, non-finite pixels, taught pixels the lens maps
+    /// to no ray and a reference ID that is not taught.
+    pub fn with_camera(
+        camera: CameraModel,
         taught: &[(u32, Vector2<f64>)],
         reference: ReferenceFeature,
         tracker: HomographyTracker,
@@ -127,12 +154,17 @@ impl Perceiver {
         }
         let taught: Vec<TaughtFeature> = taught
             .iter()
-            .map(|&(id, pixel)| TaughtFeature {
-                id,
-                pixel,
-                normalized: normalize(&intrinsics, &pixel),
+            .map(|&(id, pixel)| {
+                let normalized = camera.pixel_to_normalized(&pixel).map_err(|error| {
+                    PerceptionError::TaughtImage(format!("feature {id}: {error}"))
+                })?;
+                Ok(TaughtFeature {
+                    id,
+                    pixel,
+                    normalized,
+                })
             })
-            .collect();
+            .collect::<Result<_, PerceptionError>>()?;
         let reference_id = reference
             .resolve(taught.iter().map(|f| (f.id, &f.normalized)))
             .ok_or_else(|| {
@@ -145,7 +177,7 @@ impl Perceiver {
             .position(|f| f.id == reference_id)
             .expect("resolved on these features");
         Ok(Self {
-            intrinsics,
+            camera,
             taught,
             reference_slot,
             tracker,
@@ -159,7 +191,12 @@ impl Perceiver {
 
     /// The believed intrinsics.
     pub fn intrinsics(&self) -> &Intrinsics {
-        &self.intrinsics
+        self.camera.intrinsics()
+    }
+
+    /// The believed camera model (intrinsics and lens).
+    pub fn camera(&self) -> &CameraModel {
+        &self.camera
     }
 
     /// The ID of the feature playing `O_1`.
@@ -183,7 +220,7 @@ impl Perceiver {
     /// ```
     /// use nalgebra::{Isometry3, Point3, Rotation3, Unit, Vector2, Vector3};
     /// use servo_control::{Perceiver, PerceptionError, ReferenceFeature};
-    /// use servo_vision::{HomographyTracker, Intrinsics};
+    /// use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
     ///
     /// let a = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).unwrap();
     /// // A plate 0.5 m ahead of the taught camera: centre (ID 0) and four corners.
@@ -194,7 +231,11 @@ impl Perceiver {
     /// };
     /// let taught: Vec<(u32, Vector2<f64>)> =
     ///     seen_from(&Isometry3::identity()).into_iter().enumerate().map(|(i, p)| (i as u32, p)).collect();
-    /// let tracker = HomographyTracker::new(Unit::new_normalize(Vector3::z()), 0.3).unwrap();
+    /// let tracker = HomographyTracker::from_config(TrackerConfig {
+    ///     normal_cone: 0.3,
+    ///     ..TrackerConfig::new(Unit::new_normalize(Vector3::z()), a)
+    /// })
+    /// .unwrap();
     /// let mut perceiver =
     ///     Perceiver::new(a, &taught, ReferenceFeature::NearestDesiredPrincipalPoint, tracker).unwrap();
     ///
@@ -249,10 +290,18 @@ impl Perceiver {
                     .collect(),
             });
         }
+        // The only place a delivered pixel becomes a normalized point.
         let current: Vec<Vector2<f64>> = seen
             .iter()
-            .map(|(_, pixel)| normalize(&self.intrinsics, pixel))
-            .collect();
+            .map(|(taught, pixel)| {
+                self.camera.pixel_to_normalized(pixel).map_err(|error| {
+                    PerceptionError::Undistortion {
+                        id: taught.id,
+                        error,
+                    }
+                })
+            })
+            .collect::<Result<_, _>>()?;
         let desired_h: Vec<Vector3<f64>> = seen
             .iter()
             .map(|(taught, _)| taught.normalized.push(1.0))
@@ -298,10 +347,4 @@ impl Perceiver {
             estimate,
         })
     }
-}
-
-/// Pixel to normalized coordinates, the first two entries of `A^-1 p` (eq. 5): the
-/// only place a pixel becomes a normalized point (believed lens distortion goes here).
-fn normalize(intrinsics: &Intrinsics, pixel: &Vector2<f64>) -> Vector2<f64> {
-    intrinsics.pixel_to_normalized(pixel).xy()
 }

@@ -12,7 +12,7 @@ use servo_control::{
     Controller, EndEffectorTwist, Measurement, Perceiver, PerceptionError, ReferenceFeature, Truth,
     Validation,
 };
-use servo_vision::HomographyTracker;
+use servo_vision::{CameraModel, Distortion, HomographyTracker, TrackerConfig};
 
 /// A law that never moves (the ideal loop needs one).
 struct Still;
@@ -34,7 +34,11 @@ impl Controller for Still {
 
 fn tracker() -> HomographyTracker {
     let prior = Unit::new_normalize(common::desired_camera().rotation.inverse() * -Vector3::z());
-    HomographyTracker::new(prior, 0.1).expect("valid prior")
+    HomographyTracker::from_config(TrackerConfig {
+        normal_cone: 0.1,
+        ..TrackerConfig::new(prior, common::intrinsics())
+    })
+    .expect("valid prior")
 }
 
 /// The plate's pixels seen from a camera pose, by feature ID (0 = centre, 1-4 corners).
@@ -230,4 +234,97 @@ fn the_ideal_loop_vision_path_is_the_perceiver() {
     };
     assert_eq!(tracker.normal(), perceiver.tracker().normal());
     assert!(tracker.normal().is_some());
+}
+
+/// A strong but realistic lens (barrel, with tangential terms).
+fn lens() -> Distortion {
+    Distortion::new(-0.28, 0.09, 0.0015, -0.0012, 0.01).expect("finite")
+}
+
+/// The plate's pixels through a distorting camera, by feature ID.
+fn distorted_pixels(camera: &Isometry3<f64>) -> Vec<Option<Vector2<f64>>> {
+    let model = CameraModel::new(common::intrinsics(), lens());
+    common::plate(false)
+        .iter()
+        .map(|p| {
+            let local = camera.inverse_transform_point(&p.position).coords;
+            Some(model.project(&local).expect("in front"))
+        })
+        .collect()
+}
+
+fn distorted_perceiver(believed: CameraModel) -> Perceiver {
+    let taught: Vec<(u32, Vector2<f64>)> = distorted_pixels(&common::desired_camera())
+        .into_iter()
+        .enumerate()
+        .map(|(id, p)| (id as u32, p.expect("seen")))
+        .collect();
+    Perceiver::with_camera(
+        believed,
+        &taught,
+        ReferenceFeature::NearestDesiredPrincipalPoint,
+        tracker(),
+    )
+    .expect("valid taught image")
+}
+
+/// Pixels from a distorting camera, perceived with the same believed lens, give the
+/// undistorted truth to 1e-9 (normalized points, depth ratios, errors); the
+/// measurement keeps the delivered pixels. Ignoring the lens misses by far more.
+#[test]
+fn a_believed_lens_is_undone_before_vision_sees_the_points() {
+    let believed = CameraModel::new(common::intrinsics(), lens());
+    let camera = start(3);
+    let frame = distorted_pixels(&camera);
+    let r0 = Rotation3::identity();
+    let p = distorted_perceiver(believed)
+        .perceive(&frame, &r0, 0.5, 0.01)
+        .unwrap();
+    let desired = common::desired_camera();
+    for (f, point) in p.measurement.features.iter().zip(common::plate(false)) {
+        assert_eq!(Some(f.pixel), frame[f.id as usize]);
+        let now = camera.inverse_transform_point(&point.position);
+        let goal = desired.inverse_transform_point(&point.position);
+        assert!((f.normalized - now.coords.xy() / now.z).norm() < 1e-9);
+        assert!((f.desired_normalized - goal.coords.xy() / goal.z).norm() < 1e-9);
+        assert!((f.alpha - goal.z / now.z).abs() < 1e-9);
+    }
+    let truth = Truth::from_poses(
+        &camera,
+        &desired,
+        &common::plate(false)[0].position,
+        &Isometry3::identity(),
+    );
+    let (e_w, e_v) = truth.errors();
+    assert!((p.e_w - e_w).norm() < 1e-9, "{} vs {e_w}", p.e_w);
+    assert!((p.e_v - e_v).norm() < 1e-9, "{} vs {e_v}", p.e_v);
+
+    // The same pixels read as a pinhole: the lens's error reaches the measurement.
+    let ignored = distorted_perceiver(CameraModel::pinhole(common::intrinsics()))
+        .perceive(&frame, &r0, 0.5, 0.01)
+        .unwrap();
+    let miss = ignored.measurement.features[1].normalized - p.measurement.features[1].normalized;
+    assert!(
+        miss.norm() > 1e-3,
+        "ignoring the lens changed m by only {miss}"
+    );
+}
+
+/// A delivered pixel beyond the believed lens's fold has no ray: a typed error.
+#[test]
+fn a_pixel_the_lens_cannot_undistort_is_refused() {
+    // Pure barrel k1 = -0.3: image radii beyond 0.703 (normalized) have no ray.
+    let fold = Distortion::new(-0.3, 0.0, 0.0, 0.0, 0.0).expect("finite");
+    let believed = CameraModel::new(common::intrinsics(), fold);
+    let mut perceiver = distorted_perceiver(believed);
+    let mut frame = distorted_pixels(&start(4));
+    // Normalized radius 1.5 at f = 800 px: beyond the barrel's largest image radius.
+    frame[2] = Some(Vector2::new(319.5 + 1200.0, 239.5));
+    let err = perceiver
+        .perceive(&frame, &Rotation3::identity(), 0.0, 0.01)
+        .unwrap_err();
+    assert!(
+        matches!(err, PerceptionError::Undistortion { id: 2, .. }),
+        "{err}"
+    );
 }
