@@ -1,0 +1,209 @@
+//! Random views of the marker plate with exact references, shared by the
+//! detection-accuracy example, its test and the detection bench.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+use rand::Rng;
+use servo_vision::detect::{Detector, ExpectedMarker, MarkerStatus, PALETTE};
+use servo_vision::perspective::{projected_disc, DiscInCamera, ProjectedDisc};
+use servo_vision::raster::{Disc, Plate, RenderOptions, Renderer};
+use servo_vision::{CameraModel, Distortion, Intrinsics};
+
+/// Image size.
+pub const WIDTH: usize = 640;
+pub const HEIGHT: usize = 480;
+/// The default scenario's 8 features (assets/scenarios/default.toml), m, spread by
+/// [`SPREAD`] so that discs of 20 px at 0.8 m keep a gap.
+pub const SPREAD: f64 = 1.5;
+pub const LAYOUT: [[f64; 2]; 8] = [
+    [-0.080, -0.070],
+    [0.070, -0.080],
+    [0.085, 0.060],
+    [-0.060, 0.080],
+    [0.000, -0.030],
+    [0.030, 0.025],
+    [-0.035, 0.010],
+    [0.050, -0.045],
+];
+
+/// The cameras the cases cycle through: a pinhole and three lenses spanning the
+/// realistic range (strong barrel, strong pincushion, mixed with tangential terms).
+pub fn cameras() -> Vec<CameraModel> {
+    let a = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).expect("valid");
+    [
+        Distortion::none(),
+        Distortion::new(-0.3, 0.1, 0.0, 0.0, 0.0).expect("finite"),
+        Distortion::new(0.3, -0.1, 0.0, 0.0, 0.02).expect("finite"),
+        Distortion::new(-0.15, 0.05, 0.002, -0.002, -0.02).expect("finite"),
+    ]
+    .map(|lens| CameraModel::new(a, lens))
+    .to_vec()
+}
+
+/// A renderer per camera, 8 x 8 supersampling.
+pub fn renderers() -> Vec<Renderer> {
+    cameras()
+        .into_iter()
+        .map(|camera| {
+            Renderer::new(camera, WIDTH, HEIGHT, RenderOptions::default()).expect("valid")
+        })
+        .collect()
+}
+
+/// One random view.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Index into [`cameras`].
+    pub camera: usize,
+    /// Camera pose in the plate frame.
+    pub pose: Isometry3<f64>,
+    pub plate: Plate,
+    /// The discs' nominal image radius `f r / d`, px (d: distance to the aim point).
+    pub radius_px: f64,
+    /// Angle between the optical axis and the plate normal, degrees.
+    pub tilt_deg: f64,
+}
+
+/// A view of the 8-marker plate: distance 0.3-0.8 m to an aim point within 3 cm of
+/// the plate centre, tilt 0-60 degrees about a random axis, random roll, disc
+/// radius such that the nominal image radius is 5-20 px.
+pub fn random_case(rng: &mut impl Rng, camera: usize) -> Case {
+    let f = 800.0;
+    let distance = rng.random_range(0.3..0.8);
+    let radius_px = rng.random_range(5.0..20.0);
+    let tilt = rng.random_range(0.0f64..60.0).to_radians();
+    let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
+    let aim = Vector3::new(
+        rng.random_range(-0.03..0.03),
+        rng.random_range(-0.03..0.03),
+        0.0,
+    );
+    let axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
+    let position = aim + Rotation3::from_scaled_axis(axis * tilt) * Vector3::z() * distance;
+    // Look at the aim point; camera x from a random direction in the plate plane.
+    let z = (aim - position).normalize();
+    let roll = rng.random_range(0.0..std::f64::consts::TAU);
+    let x = (Vector3::new(roll.cos(), roll.sin(), 0.0)
+        - z * z.dot(&Vector3::new(roll.cos(), roll.sin(), 0.0)))
+    .normalize();
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
+    let pose = Isometry3::from_parts(
+        Translation3::from(position),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    );
+    let radius = radius_px * distance / f;
+    let plate = Plate {
+        size: Vector2::new(0.36, 0.36),
+        colour: [230, 230, 230],
+        discs: LAYOUT
+            .iter()
+            .zip(PALETTE)
+            .map(|(&[x, y], colour)| Disc {
+                centre: Vector2::new(x, y) * SPREAD,
+                radius,
+                colour,
+            })
+            .collect(),
+    };
+    Case {
+        camera,
+        pose,
+        plate,
+        radius_px,
+        tilt_deg: tilt.to_degrees(),
+    }
+}
+
+/// Where a marker's exact image lies relative to the image frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Placement {
+    /// Wholly inside, 2 px from every border.
+    Inside,
+    /// Wholly outside by 2 px.
+    Outside,
+    /// Near or across a border: either status is legitimate.
+    Border,
+}
+
+/// One marker of one case: truth and what the detector said.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub id: u32,
+    pub truth: ProjectedDisc,
+    pub placement: Placement,
+    pub status: MarkerStatus,
+}
+
+/// The exact image of every marker, where it lies, and the detector's report.
+/// Returns `None` for a case where some disc is not wholly in front of the camera.
+pub fn run(case: &Case, renderer: &Renderer, detector: &Detector) -> Option<Vec<Outcome>> {
+    let camera = renderer.camera();
+    let truths: Vec<ProjectedDisc> = case
+        .plate
+        .discs
+        .iter()
+        .map(|d| {
+            projected_disc(
+                camera,
+                &DiscInCamera::seen_from(&case.pose, &d.centre, d.radius),
+            )
+        })
+        .collect::<Option<_>>()?;
+    let image = renderer
+        .scene(&case.plate, &case.pose)
+        .expect("valid")
+        .render();
+    let expected: Vec<ExpectedMarker> = truths
+        .iter()
+        .enumerate()
+        .map(|(id, t)| ExpectedMarker {
+            id: id as u32,
+            area_px: t.area_px,
+        })
+        .collect();
+    let reports = detector.detect(&image.view(), &expected).expect("valid");
+    Some(
+        reports
+            .into_iter()
+            .zip(&truths)
+            .zip(&case.plate.discs)
+            .map(|((report, truth), disc)| Outcome {
+                id: report.id,
+                truth: *truth,
+                placement: placement(case, camera, disc),
+                status: report.status,
+            })
+            .collect(),
+    )
+}
+
+/// Inside / outside / border from 256 boundary points of the exact image.
+fn placement(case: &Case, camera: &CameraModel, disc: &Disc) -> Placement {
+    let (mut inside, mut outside) = (true, true);
+    for k in 0..256 {
+        let t = std::f64::consts::TAU * k as f64 / 256.0;
+        let p = disc.centre + disc.radius * Vector2::new(t.cos(), t.sin());
+        let local = case
+            .pose
+            .inverse_transform_point(&p.push(0.0).into())
+            .coords;
+        let pixel = camera.project(&local).expect("in front");
+        let margin = 2.0;
+        let (lo, hi) = (
+            Vector2::repeat(-0.5 + margin),
+            Vector2::new(WIDTH as f64, HEIGHT as f64) - Vector2::repeat(0.5 + margin),
+        );
+        inside &= pixel.x > lo.x && pixel.y > lo.y && pixel.x < hi.x && pixel.y < hi.y;
+        let (lo, hi) = (
+            Vector2::repeat(-0.5 - margin),
+            Vector2::new(WIDTH as f64, HEIGHT as f64) + Vector2::repeat(margin - 0.5),
+        );
+        outside &= pixel.x < lo.x || pixel.y < lo.y || pixel.x > hi.x || pixel.y > hi.y;
+    }
+    if inside {
+        Placement::Inside
+    } else if outside {
+        Placement::Outside
+    } else {
+        Placement::Border
+    }
+}
