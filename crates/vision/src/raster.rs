@@ -335,6 +335,18 @@ impl DiscBounds {
     }
 }
 
+/// [`Corner::outside`] bit: the corner's ray misses the plane (or has no ray).
+const BEHIND: u8 = 1 << 4;
+
+/// A pixel corner on the plate: `M m`, its plate point, and which of the plate's
+/// edges `-x, +x, -y, +y` (bits 0-3) it lies beyond, or [`BEHIND`].
+#[derive(Debug, Clone, Copy)]
+struct Corner {
+    h: Vector3<f64>,
+    p: Vector2<f64>,
+    outside: u8,
+}
+
 /// What covers a whole pixel, or that it needs samples.
 enum Cover {
     Background,
@@ -390,17 +402,15 @@ impl PlateScene<'_> {
             "rows past the image"
         );
         let mut top = self.corner_row(first_row);
-        let mut bottom = Vec::with_capacity(width + 1);
         let mut candidates = Vec::with_capacity(self.discs.len());
         let mut near = Vec::with_capacity(self.discs.len());
         for (row, pixels) in out.chunks_exact_mut(stride).enumerate() {
             let j = first_row + row;
-            bottom.clear();
-            bottom.extend(self.corner_row(j + 1));
+            let bottom = self.corner_row(j + 1);
             candidates.clear();
             candidates.extend((0..self.discs.len()).filter(|&k| self.discs[k].has_row(j)));
             for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
-                let quad = [top[i], top[i + 1], bottom[i], bottom[i + 1]];
+                let quad = [&top[i], &top[i + 1], &bottom[i], &bottom[i + 1]];
                 near.clear();
                 near.extend(
                     candidates
@@ -416,7 +426,7 @@ impl PlateScene<'_> {
                 };
                 pixel.copy_from_slice(&colour);
             }
-            std::mem::swap(&mut top, &mut bottom);
+            top = bottom;
         }
     }
 
@@ -429,7 +439,7 @@ impl PlateScene<'_> {
         for j in 0..height {
             let bottom = self.corner_row(j + 1);
             for i in 0..width {
-                let h = (top[i] + top[i + 1] + bottom[i] + bottom[i + 1]) / 4.0;
+                let h = (top[i].h + top[i + 1].h + bottom[i].h + bottom[i + 1].h) / 4.0;
                 depth.push(if self.on_plate(&h) {
                     (self.camera_height / h.z) as f32
                 } else {
@@ -441,12 +451,25 @@ impl PlateScene<'_> {
         depth
     }
 
-    /// `M m` for the corners of row `j` (corner `(i, j)` at pixel `(i - 0.5, j - 0.5)`).
-    fn corner_row(&self, j: usize) -> Vec<Vector3<f64>> {
+    /// The corners of row `j` (corner `(i, j)` at pixel `(i - 0.5, j - 0.5)`).
+    fn corner_row(&self, j: usize) -> Vec<Corner> {
         let width = self.renderer.width;
+        let half = self.half_size;
         self.renderer.corners[j * (width + 1)..(j + 1) * (width + 1)]
             .iter()
-            .map(|m| self.to_plate * m.push(1.0))
+            .map(|m| {
+                let h = self.to_plate * m.push(1.0);
+                let p = Vector2::new(h.x / h.z, h.y / h.z);
+                let outside = if h.z > 0.0 {
+                    u8::from(p.x < -half.x)
+                        | u8::from(p.x > half.x) << 1
+                        | u8::from(p.y < -half.y) << 2
+                        | u8::from(p.y > half.y) << 3
+                } else {
+                    BEHIND
+                };
+                Corner { h, p, outside }
+            })
             .collect()
     }
 
@@ -457,26 +480,24 @@ impl PlateScene<'_> {
 
     /// Classifies a pixel by its corners' plate points (the pixel's footprint lies in
     /// their convex hull: the samples interpolate them, and `M` keeps lines straight).
-    fn cover(&self, quad: &[Vector3<f64>; 4], near: &[usize]) -> Cover {
-        if !quad.iter().all(|h| h.z > 0.0) {
-            return Cover::Mixed;
+    fn cover(&self, quad: &[&Corner; 4], near: &[usize]) -> Cover {
+        let any = quad.iter().fold(0, |acc, c| acc | c.outside);
+        if any != 0 {
+            let all = quad.iter().fold(!0, |acc, c| acc & c.outside);
+            // All four beyond one edge of the plate (and in front): off the plate.
+            return if any & BEHIND == 0 && all != 0 {
+                Cover::Background
+            } else {
+                Cover::Mixed
+            };
         }
-        let points = quad.map(|h| Vector2::new(h.x / h.z, h.y / h.z));
-        let s = self.half_size;
-        if points.iter().all(|p| p.x < -s.x)
-            || points.iter().all(|p| p.x > s.x)
-            || points.iter().all(|p| p.y < -s.y)
-            || points.iter().all(|p| p.y > s.y)
-        {
-            return Cover::Background;
+        if near.is_empty() {
+            return Cover::Plate;
         }
-        if !points.iter().all(|p| p.x.abs() <= s.x && p.y.abs() <= s.y) {
-            return Cover::Mixed;
-        }
-        let centre = points.iter().sum::<Vector2<f64>>() / 4.0;
-        let reach = points
+        let centre = quad.iter().map(|c| c.p).sum::<Vector2<f64>>() / 4.0;
+        let reach = quad
             .iter()
-            .map(|p| (p - centre).norm())
+            .map(|c| (c.p - centre).norm())
             .fold(0.0, f64::max);
         let mut cover = Cover::Plate;
         for &k in near {
@@ -492,13 +513,13 @@ impl PlateScene<'_> {
     }
 
     /// The mean colour of an `N x N` grid of samples in the pixel, rounded.
-    fn supersample(&self, quad: &[Vector3<f64>; 4], near: &[usize]) -> [u8; 3] {
+    fn supersample(&self, quad: &[&Corner; 4], near: &[usize]) -> [u8; 3] {
         let n = self.renderer.options.samples_per_axis;
         let mut sum = [0u32; 3];
         for b in 0..n {
             let t = (b as f64 + 0.5) / n as f64;
-            let left = quad[0] * (1.0 - t) + quad[2] * t;
-            let right = quad[1] * (1.0 - t) + quad[3] * t;
+            let left = quad[0].h * (1.0 - t) + quad[2].h * t;
+            let right = quad[1].h * (1.0 - t) + quad[3].h * t;
             for a in 0..n {
                 let s = (a as f64 + 0.5) / n as f64;
                 let h = left * (1.0 - s) + right * s;
