@@ -82,6 +82,7 @@ impl Run<'_> {
                     // The taught image and the frames come from the same camera: a
                     // mismatch cannot happen, and would be vision's fault if it did.
                     PerceptionError::Vision(_)
+                    | PerceptionError::Undistortion { .. }
                     | PerceptionError::TaughtImage(_)
                     | PerceptionError::FrameSize { .. } => FaultKind::HomographyNoSolution,
                 };

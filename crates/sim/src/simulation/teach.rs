@@ -2,12 +2,47 @@
 //! noisy frames into p* (noise would otherwise become a permanent bias of the
 //! final pose), take the true camera pose as the taught pose, then place the
 //! arm at the initial configuration and settle again.
+//!
+//! The average is robust, as a user teaching a real camera would make it: per
+//! feature, the samples farther than [`TEACH_GATE`] robust standard deviations
+//! from their median are left out (the camera's outliers), then the rest are
+//! averaged.
 
 use nalgebra::Vector2;
 
 use super::plant::StepWatcher;
 use super::run::{Run, Taught};
 use super::SimError;
+
+/// Gate of the taught average, in robust standard deviations: an inlier of
+/// Gaussian noise is left out with probability exp(-g^2 / 2) = 3.4e-4 (Rayleigh).
+pub const TEACH_GATE: f64 = 4.0;
+
+/// The robust mean of one feature's samples: the median, then the mean of the
+/// samples within [`TEACH_GATE`] robust standard deviations of it (the scale
+/// from the median distance to it, a Rayleigh median: sigma sqrt(2 ln 2)).
+fn robust_mean(samples: &[Vector2<f64>]) -> Vector2<f64> {
+    let median = |values: &mut Vec<f64>| {
+        values.sort_by(f64::total_cmp);
+        let n = values.len();
+        if n % 2 == 1 {
+            values[n / 2]
+        } else {
+            0.5 * (values[n / 2 - 1] + values[n / 2])
+        }
+    };
+    let centre = Vector2::new(
+        median(&mut samples.iter().map(|p| p.x).collect()),
+        median(&mut samples.iter().map(|p| p.y).collect()),
+    );
+    let sigma = median(&mut samples.iter().map(|p| (p - centre).norm()).collect())
+        / (2.0 * std::f64::consts::LN_2).sqrt();
+    let kept: Vec<&Vector2<f64>> = samples
+        .iter()
+        .filter(|p| (*p - centre).norm() <= TEACH_GATE * sigma)
+        .collect();
+    kept.iter().copied().sum::<Vector2<f64>>() / kept.len() as f64
+}
 
 /// Watches nothing: teaching and settling are not part of the run's statistics.
 struct Unwatched;
@@ -38,7 +73,7 @@ impl Run<'_> {
         self.settle()?;
         let n = self.features_world.len();
         let frames = self.config.teach_frames;
-        let mut sums = vec![Vector2::zeros(); n];
+        let mut samples = vec![Vec::with_capacity(frames); n];
         for _ in 0..frames {
             self.hold_for(self.steps_per_frame)?;
             let ideal = self.ideal_pixels();
@@ -54,16 +89,16 @@ impl Run<'_> {
             let frame = self
                 .camera
                 .measure(&ideal, 0.0, self.plant.measured_flange_rotation());
-            for (i, (pixel, sum)) in frame.pixels.iter().zip(&mut sums).enumerate() {
+            for (i, (pixel, feature)) in frame.pixels.iter().zip(&mut samples).enumerate() {
                 let pixel = pixel.ok_or_else(|| {
                     SimError::Teach(format!("feature {i} left the image under pixel noise at the desired pose; move it away from the border"))
                 })?;
-                *sum += pixel;
+                feature.push(pixel);
             }
         }
         let taught = Taught {
             pose: self.camera_pose(),
-            pixels: sums.iter().map(|s| s / frames as f64).collect(),
+            pixels: samples.iter().map(|s| robust_mean(s)).collect(),
         };
         let initial = self.sim.initial_q.clone();
         self.plant.place(&initial);
