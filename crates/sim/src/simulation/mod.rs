@@ -88,11 +88,9 @@ pub enum SimError {
     #[error("desired: {0}")]
     Teach(String),
     /// An observer failed before the run started or after it ended.
-    #[error("{observer}: {message}")]
+    #[error("{message}")]
     Observer {
-        /// Which observer.
-        observer: String,
-        /// Its error.
+        /// `observer: error`.
         message: String,
     },
 }

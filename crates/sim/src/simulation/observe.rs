@@ -5,8 +5,41 @@ use servo_control::Evaluation;
 use servo_geometry::rotation_angle_between;
 
 use super::run::{Run, Taught, TickRecord};
-use crate::observe::{LyapunovSample, Phase, Snapshot, TickEvent};
+use crate::observe::{LyapunovSample, Observer, ObserverError, Phase, Snapshot, TickEvent};
 use crate::summary::{Fault, PoseError, StopReason};
+
+/// The run's observers. One that fails is told nothing more; the others keep
+/// receiving every snapshot, the failing tick's included.
+pub(crate) struct Observers<'o, 'a> {
+    list: &'o mut [&'a mut dyn Observer],
+    failed: Vec<bool>,
+}
+
+impl<'o, 'a> Observers<'o, 'a> {
+    pub(crate) fn new(list: &'o mut [&'a mut dyn Observer]) -> Self {
+        let failed = vec![false; list.len()];
+        Self { list, failed }
+    }
+
+    /// Calls `call` on every observer that has not failed; returns the first
+    /// new failure as `observer: error`.
+    pub(crate) fn each(
+        &mut self,
+        mut call: impl FnMut(&mut dyn Observer) -> Result<(), ObserverError>,
+    ) -> Option<String> {
+        let mut first = None;
+        for (observer, failed) in self.list.iter_mut().zip(&mut self.failed) {
+            if *failed {
+                continue;
+            }
+            if let Err(e) = call(&mut **observer) {
+                *failed = true;
+                first.get_or_insert_with(|| format!("{}: {e}", observer.name()));
+            }
+        }
+        first
+    }
+}
 
 /// The evaluator's V(t) against its envelopes, when it has them.
 pub(crate) fn lyapunov_sample(evaluation: &Evaluation) -> Option<LyapunovSample> {

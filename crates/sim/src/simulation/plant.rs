@@ -133,11 +133,11 @@ impl Plant for ArmPlant {
     }
 
     fn measured_flange_rotation(&self) -> Rotation3<f64> {
-        // The chain's joint count is the world's by construction.
         self.chain
             .tip_pose(&self.world.positions())
-            .map(|pose| pose.rotation.to_rotation_matrix())
-            .unwrap_or_else(|_| Rotation3::identity())
+            .expect("the world is built from this chain: the joint counts agree")
+            .rotation
+            .to_rotation_matrix()
     }
 
     fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
@@ -282,9 +282,10 @@ impl Plant for FlangePlant {
     }
 
     fn place(&mut self, q: &[f64]) {
-        if let Ok(flange) = self.chain.tip_pose(q) {
-            self.flange = flange;
-        }
+        self.flange = self
+            .chain
+            .tip_pose(q)
+            .expect("placements are checked against this chain when the simulation is set up");
         self.twist = EndEffectorTwist::default();
         self.holding = true;
     }

@@ -13,7 +13,7 @@ use servo_scenario::{Config, Law, Mode};
 use servo_vision::{HomographyTracker, TrackerConfig};
 
 use super::judge::{ConvergenceWindow, RunStatistics};
-use super::observe::lyapunov_sample;
+use super::observe::{lyapunov_sample, Observers};
 use super::plant::{ArmPlant, FlangePlant, Plant, RateResolution};
 use super::{SimError, Simulation, StopFlag};
 use crate::camera::{Camera, Pinhole};
@@ -213,13 +213,9 @@ impl<'s> Run<'s> {
             taught_camera_pose: taught.pose,
             camera_period_s: self.period,
         };
-        for observer in observers.iter_mut() {
-            observer
-                .on_start(&info)
-                .map_err(|e| SimError::Observer {
-                    observer: observer.name().to_owned(),
-                    message: e.to_string(),
-                })?;
+        let mut observers = Observers::new(observers);
+        if let Some(message) = observers.each(|o| o.on_start(&info)) {
+            return Err(SimError::Observer { message });
         }
         let controller_name = controller.name().to_owned();
 
@@ -284,7 +280,16 @@ impl<'s> Run<'s> {
                 outcome.as_ref(),
             );
             stats.observe(&snapshot, &evaluation);
-            let observed = self.notify(observers, &snapshot, time);
+            let observed = observers.each(|o| o.on_tick(&snapshot)).map(|detail| {
+                (
+                    StopReason::Fault,
+                    Some(Fault {
+                        kind: FaultKind::Observer,
+                        time_s: time,
+                        detail,
+                    }),
+                )
+            });
             if let Some(outcome) = outcome.or(observed) {
                 break outcome;
             }
@@ -293,7 +298,7 @@ impl<'s> Run<'s> {
         let final_error = stats.final_error();
         let safe_stop = fault
             .as_ref()
-            .map(|f| self.safe_stop(tick, time, f, &taught, observers));
+            .map(|f| self.safe_stop(tick, time, f, &taught, &mut observers));
         let wall_time_s = wall.elapsed().as_secs_f64();
         let summary = stats.summary(super::judge::SummaryInputs {
             controller: controller_name,
@@ -307,37 +312,10 @@ impl<'s> Run<'s> {
             checks,
             drop_probability: self.config.camera.imperfections.drop_probability,
         });
-        for observer in observers.iter_mut() {
-            observer
-                .on_finish(&summary)
-                .map_err(|e| SimError::Observer {
-                    observer: observer.name().to_owned(),
-                    message: e.to_string(),
-                })?;
+        match observers.each(|o| o.on_finish(&summary)) {
+            Some(message) => Err(SimError::Observer { message }),
+            None => Ok(summary),
         }
-        Ok(summary)
-    }
-
-    /// Hands the snapshot to every observer; a failure stops the run there.
-    fn notify(
-        &self,
-        observers: &mut [&mut dyn Observer],
-        snapshot: &crate::observe::Snapshot,
-        time: f64,
-    ) -> Option<(StopReason, Option<Fault>)> {
-        for observer in observers.iter_mut() {
-            if let Err(e) = observer.on_tick(snapshot) {
-                return Some((
-                    StopReason::Fault,
-                    Some(Fault {
-                        kind: FaultKind::Observer,
-                        time_s: time,
-                        detail: format!("{}: {e}", observer.name()),
-                    }),
-                ));
-            }
-        }
-        None
     }
 }
 

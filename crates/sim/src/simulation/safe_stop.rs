@@ -9,7 +9,8 @@ use servo_geometry::rotation_angle_between;
 
 use super::plant::StepWatcher;
 use super::run::{Run, Taught, TickRecord};
-use crate::observe::{Observer, Phase, TickEvent};
+use super::observe::Observers;
+use crate::observe::{Phase, TickEvent};
 use crate::summary::{Fault, SafeStop, StopReason};
 
 /// Joint speed under which the arm is at rest, rad/s.
@@ -42,7 +43,7 @@ impl Run<'_> {
         fault_time: f64,
         fault: &Fault,
         taught: &Taught,
-        observers: &mut [&mut dyn Observer],
+        observers: &mut Observers<'_, '_>,
     ) -> SafeStop {
         self.plant.hold();
         self.twist = EndEffectorTwist::default();
@@ -57,14 +58,13 @@ impl Run<'_> {
         };
         let mut steps = 0;
         let mut tick = tick;
-        let mut observing = true;
         while !watcher.at_rest && steps < max_steps {
             if self.plant.advance(1, self.dt, &mut watcher).is_err() {
                 break;
             }
             steps += 1;
             let done = watcher.at_rest || steps == max_steps;
-            if observing && (steps % self.steps_per_frame == 0 || done) {
+            if steps % self.steps_per_frame == 0 || done {
                 tick += 1;
                 let mut snapshot = self.snapshot(
                     tick,
@@ -81,8 +81,8 @@ impl Run<'_> {
                 if done {
                     snapshot.event = Some(TickEvent::Stopped(StopReason::Fault, Some(fault.clone())));
                 }
-                // The arm must stop whatever an observer does: a failing one is not told more.
-                observing = observers.iter_mut().all(|o| o.on_tick(&snapshot).is_ok());
+                // The arm must stop whatever an observer does: a failing one is told no more.
+                let _ = observers.each(|o| o.on_tick(&snapshot));
             }
         }
         let end = self.plant.flange_pose();

@@ -270,3 +270,43 @@ fn a_users_own_controller_gets_no_robust_law_bookkeeping() {
     let own = sim.run_default(&mut [], &StopFlag::new()).unwrap();
     assert!(own.robust_law.is_some());
 }
+
+/// Fails on its `fail_on`-th tick.
+struct FailingObserver {
+    ticks: u64,
+    fail_on: u64,
+}
+
+impl Observer for FailingObserver {
+    fn name(&self) -> &str {
+        "failing"
+    }
+    fn on_tick(&mut self, _: &crate::observe::Snapshot) -> Result<(), crate::observe::ObserverError> {
+        self.ticks += 1;
+        if self.ticks == self.fail_on {
+            return Err("disk full".into());
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn a_failing_observer_stops_the_run_at_its_tick_and_is_told_no_more() {
+    let sim = kinematic(&["duration_s=5.0"]);
+    let mut failing = FailingObserver {
+        ticks: 0,
+        fail_on: 3,
+    };
+    let mut history = History::default();
+    let summary = {
+        let mut observers: Vec<&mut dyn Observer> = vec![&mut failing, &mut history];
+        sim.run_default(&mut observers, &StopFlag::new()).unwrap()
+    };
+    let fault = summary.fault.expect("an observer fault");
+    assert_eq!(fault.kind, FaultKind::Observer);
+    assert!(fault.detail.contains("failing: disk full"), "{}", fault.detail);
+    // Tick 2 (the third) ended after its physics, at 3 T.
+    assert!((fault.time_s - 3.0 * PERIOD).abs() < 1e-12, "{}", fault.time_s);
+    assert_eq!(failing.ticks, 3, "the failing observer is not called again");
+    assert_eq!(history.snapshots.last().unwrap().tick, 2);
+}
