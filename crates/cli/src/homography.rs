@@ -1,98 +1,32 @@
-//! `servo homography [FILE|-]`: estimate and decompose the homography between a
-//! desired and a current image, a debugging tool with a stable JSON interface.
-//!
-//! Input (JSON, unknown keys rejected; image points and intrinsics in pixels,
-//! `(0, 0)` = centre of the top-left pixel; correspondence by index):
-//! `{"intrinsics": {"fx", "fy", "cx", "cy", "skew" (optional, 0)},
-//!   "desired": [[u, v], ...], "current": [[u, v], ...],
-//!   "normal_prior": [x, y, z] (optional, the plane normal expected in F*),
-//!   "prior_cone_deg": 30 (optional, needs normal_prior),
-//!   "method": "exact4" | "dlt" | "refined" | "ransac" (optional; exact4 for 4
-//!   points, refined for more), "ransac_threshold_px": 5 (optional, ransac only),
-//!   "seed": 0 (optional, ransac only)}`.
-//!
-//! Output (schema `servo.homography/1`, matrices as arrays of rows):
-//! `G` (p ~ G p*, scaled to g33 = 1 as in eq. 15), `H` (A^-1 G A, scaled by its
-//! middle singular value, signed so (H m*)_3 > 0), `solutions` (every
-//! `H = R + x_h n^T`: R maps F* to F, x_h = x_f / d*, n in F* or null for a pure
-//! rotation, `valid` = all points in front of both cameras), `selected` (index,
-//! or null), `ambiguous` (two valid solutions the input cannot tell apart),
-//! `alpha` (z_i*/z_i per point), `theta_u_rad` (u theta of the selected R, or
-//! null), `inliers`, `reprojection_rms_px` (over the inliers), `condition`
-//! (reciprocal condition estimate of the linear solve, 1 = perfect).
-//!
-//! Exit 0 when a solution is selected or the result is ambiguous, 1 when no
-//! valid solution (within the cone) exists, 2 for bad input.
+//! `servo homography [FILE|-]`: a debugging tool with a stable JSON interface;
+//! the interface itself (schema `servo.homography/1`, documented there) is the
+//! `servo-homography` crate. Exit 0 when a solution is selected or the result
+//! is ambiguous, 1 when no valid solution (within the cone) exists, 2 for bad input.
 
 use std::io::Read;
 use std::path::PathBuf;
 
 use anyhow::anyhow;
-use nalgebra::{Matrix3, Unit, Vector2, Vector3};
-use serde::Deserialize;
-use serde_json::{json, Value};
-use servo_geometry::log_rotation;
-use servo_vision::{
-    decompose, estimate_homography, euclidean_homography, select_by_prior, Intrinsics, Method,
-    RobustOptions, VisionError,
-};
+use servo_homography::Verdict;
 
 use crate::{BadInput, Outcome};
-
-/// Default half-angle of the prior cone.
-const DEFAULT_CONE_DEG: f64 = 30.0;
-/// Default RANSAC threshold: 5 sigma of the transferred error for ~0.5 px point noise.
-const DEFAULT_RANSAC_THRESHOLD_PX: f64 = 5.0;
 
 /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input JSON (see `servo homography --help` in the docs of crates/cli/src/homography.rs), or `-` for stdin.
+    /// Input JSON (schema in the docs of the servo-homography crate), or `-` for stdin.
     #[arg(value_name = "FILE|-", default_value = "-")]
     input: PathBuf,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Input {
-    intrinsics: IntrinsicsInput,
-    // Shapes are checked after parsing: serde's fixed-size arrays report a
-    // wrong length as "trailing characters", which names nothing.
-    desired: Vec<Vec<f64>>,
-    current: Vec<Vec<f64>>,
-    normal_prior: Option<Vec<f64>>,
-    prior_cone_deg: Option<f64>,
-    method: Option<MethodName>,
-    ransac_threshold_px: Option<f64>,
-    seed: Option<u64>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct IntrinsicsInput {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    skew: f64,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum MethodName {
-    Exact4,
-    Dlt,
-    Refined,
-    Ransac,
-}
-
 pub fn run(args: Args) -> anyhow::Result<Outcome> {
-    let name = match args.input.to_str() {
-        Some("-") => "stdin".to_string(),
-        _ => args.input.display().to_string(),
+    let stdin = args.input.to_str() == Some("-");
+    let name = if stdin {
+        "stdin".to_string()
+    } else {
+        args.input.display().to_string()
     };
-    let text = if args.input.to_str() == Some("-") {
+    let text = if stdin {
         let mut text = String::new();
         std::io::stdin()
             .read_to_string(&mut text)
@@ -102,201 +36,13 @@ pub fn run(args: Args) -> anyhow::Result<Outcome> {
         std::fs::read_to_string(&args.input)
             .map_err(|e| BadInput::new(anyhow!("{name}: cannot read: {e}")))?
     };
-    let input: Input = serde_json::from_str(&text)
-        .map_err(|e| BadInput::new(anyhow!("{name}: invalid input: {e}")))?;
-    let (output, outcome) = compute(&input).map_err(|e| BadInput::new(e.context(name.clone())))?;
-    crate::output::print_line(render(&output))?;
-    Ok(outcome)
-}
-
-fn bad(error: VisionError) -> anyhow::Error {
-    anyhow!("{error}")
-}
-
-fn compute(input: &Input) -> anyhow::Result<(Vec<(&'static str, Value)>, Outcome)> {
-    let i = &input.intrinsics;
-    let intrinsics = Intrinsics::new(i.fx, i.fy, i.cx, i.cy, i.skew).map_err(bad)?;
-    let desired = points("desired", &input.desired)?;
-    let current = points("current", &input.current)?;
-    let method = input.method.unwrap_or(if desired.len() == 4 {
-        MethodName::Exact4
-    } else {
-        MethodName::Refined
-    });
-    if !matches!(method, MethodName::Ransac)
-        && (input.ransac_threshold_px.is_some() || input.seed.is_some())
-    {
-        return Err(anyhow!(
-            "ransac_threshold_px and seed apply only to \"method\": \"ransac\"; remove them or choose ransac"
-        ));
+    let report = servo_homography::run(&text).map_err(|e| BadInput::new(anyhow!("{name}: {e}")))?;
+    for warning in &report.warnings {
+        tracing::warn!("{warning}");
     }
-    let method = match method {
-        MethodName::Exact4 => Method::Exact4,
-        MethodName::Dlt => Method::Dlt,
-        MethodName::Refined => Method::Refined,
-        MethodName::Ransac => Method::Robust(RobustOptions::new(
-            input
-                .ransac_threshold_px
-                .unwrap_or(DEFAULT_RANSAC_THRESHOLD_PX),
-            input.seed.unwrap_or(0),
-        )),
-    };
-    let prior = match (&input.normal_prior, input.prior_cone_deg) {
-        (None, Some(_)) => {
-            return Err(anyhow!(
-                "prior_cone_deg needs normal_prior; give both or neither"
-            ))
-        }
-        (None, None) => None,
-        (Some(n), cone) => {
-            let [x, y, z] = n.as_slice() else {
-                return Err(anyhow!(
-                    "normal_prior: a normal is [x, y, z], got {} numbers",
-                    n.len()
-                ));
-            };
-            let n = Vector3::new(*x, *y, *z);
-            let norm = n.norm();
-            if !(norm.is_finite() && norm > 0.0) {
-                return Err(anyhow!(
-                    "normal_prior must be a non-zero finite vector, got {n:?}"
-                ));
-            }
-            let cone = cone.unwrap_or(DEFAULT_CONE_DEG);
-            if !(cone > 0.0 && cone < 180.0) {
-                return Err(anyhow!("prior_cone_deg = {cone}: must lie in (0, 180)"));
-            }
-            Some((Unit::new_normalize(n), cone.to_radians()))
-        }
-    };
-
-    let estimate = estimate_homography(&desired, &current, method).map_err(bad)?;
-    let h = euclidean_homography(&estimate.matrix, &intrinsics);
-    let desired_m: Vec<Vector3<f64>> = desired
-        .iter()
-        .map(|p| intrinsics.pixel_to_normalized(p))
-        .collect();
-    let current_m: Vec<Vector3<f64>> = current
-        .iter()
-        .map(|p| intrinsics.pixel_to_normalized(p))
-        .collect();
-    // Validity is judged on the inliers only: an outlier says nothing about the plane.
-    let inlier = |points: &[Vector3<f64>]| -> Vec<Vector3<f64>> {
-        points
-            .iter()
-            .zip(&estimate.inliers)
-            .filter(|(_, &m)| m)
-            .map(|(p, _)| *p)
-            .collect()
-    };
-    let decomposition = decompose(&h, &inlier(&desired_m), &inlier(&current_m)).map_err(bad)?;
-    let valid = decomposition.valid();
-    let (selected, ambiguous, outcome) = match &prior {
-        Some((normal, cone)) => match select_by_prior(&decomposition, normal, *cone) {
-            Ok(selection) => (Some(selection.index), false, Outcome::Success),
-            Err(VisionError::Ambiguous { .. }) => (None, true, Outcome::Success),
-            Err(error) => {
-                tracing::warn!("{error}");
-                (None, false, Outcome::Failed)
-            }
-        },
-        None => match valid.as_slice() {
-            [index] => (Some(*index), false, Outcome::Success),
-            [] => {
-                tracing::warn!(
-                    "{}",
-                    VisionError::NoValidSolution {
-                        candidates: decomposition.candidates.len()
-                    }
-                );
-                (None, false, Outcome::Failed)
-            }
-            _ => (None, true, Outcome::Success),
-        },
-    };
-    if ambiguous {
-        tracing::warn!(
-            "two valid solutions remain; give a normal_prior (and prior_cone_deg) to choose"
-        );
-    }
-    let g = estimate.matrix;
-    let g = if g[(2, 2)].abs() > 1e-12 * g.norm() {
-        g / g[(2, 2)]
-    } else {
-        g
-    };
-    let solutions: Vec<Value> = decomposition
-        .candidates
-        .iter()
-        .map(|c| {
-            json!({
-                "R": rows(c.rotation.matrix()),
-                "x_h": c.x_h.as_slice(),
-                "n": c.normal.map(|n| n.as_slice().to_vec()),
-                "valid": c.valid,
-            })
-        })
-        .collect();
-    let output = vec![
-        ("schema", json!("servo.homography/1")),
-        ("G", json!(rows(&g))),
-        ("H", json!(rows(&decomposition.homography))),
-        ("solutions", Value::Array(solutions)),
-        ("selected", json!(selected)),
-        ("ambiguous", json!(ambiguous)),
-        ("alpha", json!(decomposition.alpha(&desired_m))),
-        (
-            "theta_u_rad",
-            json!(
-                selected.map(|k| log_rotation(&decomposition.candidates[k].rotation)
-                    .as_slice()
-                    .to_vec())
-            ),
-        ),
-        ("inliers", json!(estimate.inliers)),
-        ("reprojection_rms_px", json!(estimate.rms)),
-        ("condition", json!(estimate.rcond)),
-    ];
-    Ok((output, outcome))
-}
-
-/// One JSON object, keys in schema order, one key per line (matrices and
-/// vectors compact on their line, one solution per line): valid JSON that reads
-/// like a table.
-fn render(fields: &[(&str, Value)]) -> String {
-    let mut out = String::from("{\n");
-    for (k, (key, value)) in fields.iter().enumerate() {
-        let separator = if k + 1 < fields.len() { "," } else { "" };
-        match value {
-            Value::Array(items) if items.iter().all(Value::is_object) && !items.is_empty() => {
-                out += &format!("  \"{key}\": [\n");
-                for (j, item) in items.iter().enumerate() {
-                    let comma = if j + 1 < items.len() { "," } else { "" };
-                    out += &format!("    {item}{comma}\n");
-                }
-                out += &format!("  ]{separator}\n");
-            }
-            _ => out += &format!("  \"{key}\": {value}{separator}\n"),
-        }
-    }
-    out + "}"
-}
-
-/// `[[u, v], ...]` as pixels, each point checked for its two coordinates.
-fn points(key: &str, values: &[Vec<f64>]) -> anyhow::Result<Vec<Vector2<f64>>> {
-    values
-        .iter()
-        .enumerate()
-        .map(|(index, p)| match p.as_slice() {
-            [u, v] => Ok(Vector2::new(*u, *v)),
-            _ => Err(anyhow!(
-                "{key}[{index}]: a point is [u, v] in pixels, got {} numbers",
-                p.len()
-            )),
-        })
-        .collect()
-}
-
-fn rows(m: &Matrix3<f64>) -> Vec<[f64; 3]> {
-    (0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]).collect()
+    crate::output::print_line(report.json)?;
+    Ok(match report.verdict {
+        Verdict::Selected | Verdict::Ambiguous => Outcome::Success,
+        Verdict::NoSolution => Outcome::Failed,
+    })
 }

@@ -7,13 +7,16 @@ use std::collections::BTreeMap;
 use crate::schema::Scenario;
 use crate::ScenarioError;
 
+/// The `key -> value` pairs applied, in key order.
+pub(crate) type Applied = BTreeMap<String, toml::Value>;
+
 /// Applies `overrides` in order to `table`; returns the scenario they give and
-/// the applied `key -> value` pairs. Each assignment must leave a well-formed
-/// scenario, so that an error names the assignment that caused it.
+/// the applied pairs (`None` without overrides). Each assignment must leave a
+/// well-formed scenario, so that an error names the assignment that caused it.
 pub(crate) fn apply(
     table: &mut toml::Table,
     overrides: &[String],
-) -> Result<Option<(Scenario, BTreeMap<String, toml::Value>)>, ScenarioError> {
+) -> Result<Option<(Scenario, Applied)>, ScenarioError> {
     let mut applied = BTreeMap::new();
     let mut scenario = None;
     for assignment in overrides {
@@ -86,4 +89,3 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
     current.insert(last.to_owned(), value);
     Ok(())
 }
-

@@ -7,9 +7,9 @@
 use servo_control::EndEffectorTwist;
 use servo_geometry::rotation_angle_between;
 
+use super::observe::Observers;
 use super::plant::StepWatcher;
 use super::run::{Run, Taught, TickRecord};
-use super::observe::Observers;
 use crate::observe::{Phase, TickEvent};
 use crate::summary::{Fault, SafeStop, StopReason};
 
@@ -79,7 +79,8 @@ impl Run<'_> {
                 );
                 snapshot.phase = Phase::SafeStop;
                 if done {
-                    snapshot.event = Some(TickEvent::Stopped(StopReason::Fault, Some(fault.clone())));
+                    snapshot.event =
+                        Some(TickEvent::Stopped(StopReason::Fault, Some(fault.clone())));
                 }
                 // The arm must stop whatever an observer does: a failing one is told no more.
                 let _ = observers.each(|o| o.on_tick(&snapshot));
