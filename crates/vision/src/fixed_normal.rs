@@ -1,14 +1,13 @@
 //! The 6-parameter fit of `(R, x_h)` with the plane normal `n*` held fixed
 //! (reprojection error of `H = R + x_h n*^T`, eq. 13, through the projection of
 //! eqs. 3-4 and 9), its information matrix, the observability of the normal,
-//! and the residual gate that makes the fit survive outliers.
+//! the residual gate that makes the fit survive outliers, and the running
+//! estimate of a constant normal over frames (an information filter on `n*`).
 
 use nalgebra::{
-    Matrix2, Matrix2x3, Matrix3, Matrix4, Matrix6, Rotation3, SMatrix, SVector, Unit, Vector2,
-    Vector3, Vector4,
+    Matrix2, Matrix4, Matrix6, Rotation3, SMatrix, SVector, Unit, Vector2, Vector3, Vector4,
+    Vector6,
 };
-use servo_geometry::skew;
-use std::ops::SubAssign;
 
 use crate::optimize::{levenberg_marquardt, LeastSquares, Stopping};
 use crate::tracking::chi_square_quantile;
@@ -26,6 +25,10 @@ pub const MIN_INLIERS: usize = 4;
 /// The median of `|r|` for a 2D residual with i.i.d. `N(0, sigma^2)` coordinates
 /// is `sigma sqrt(2 ln 2)` (Rayleigh distribution).
 const RAYLEIGH_MEDIAN: f64 = 1.177_410_022_515_474_7;
+
+/// A leverage within this of 1 (`det(I - H_kk)` below it): the point's deleted
+/// residual is not determined by the others.
+const DETERMINED_LEVERAGE: f64 = 1e-9;
 
 /// The result of [`fit_fixed_normal`].
 #[derive(Debug, Clone, PartialEq)]
@@ -58,18 +61,21 @@ pub fn fit_fixed_normal(
     x_h: &Vector3<f64>,
     metric: &Matrix2<f64>,
 ) -> FixedNormalFit {
-    let problem = FixedNormal {
-        desired,
-        current,
-        inliers: None,
-        normal: normal.into_inner(),
-        metric: *metric,
-    };
-    minimize(
-        &problem,
+    let mut rows = Vec::with_capacity(desired.len());
+    let mut problem = FixedNormal::new(desired, current, None, normal, metric, &mut rows);
+    let result = levenberg_marquardt(
+        &mut problem,
         (*rotation, *x_h),
         Stopping::to_round_off(MAX_FIT_ITERATIONS),
-    )
+    );
+    FixedNormalFit {
+        rotation: result.state.0,
+        x_h: result.state.1,
+        initial_cost: result.initial_cost,
+        cost: result.cost,
+        iterations: result.iterations,
+        converged: result.converged,
+    }
 }
 
 /// `J^T J` of the fixed-normal fit at `(rotation, x_h)` (tangent order
@@ -83,12 +89,12 @@ pub fn fixed_normal_information(
     x_h: &Vector3<f64>,
     metric: &Matrix2<f64>,
 ) -> Matrix6<f64> {
-    let mut information = Matrix6::zeros();
+    let mut information = Upper6::default();
     for m in desired {
-        let (_, jacobian) = fixed_normal_point(m, &normal.into_inner(), rotation, x_h, metric);
-        information += jacobian.transpose() * jacobian;
+        let p = Projection::of(m, normal, rotation, x_h, metric);
+        information.add(&p.jacobian());
     }
-    information
+    information.to_matrix()
 }
 
 /// The standard error (rad, largest axis) of the plane normal that one frame
@@ -106,39 +112,25 @@ pub fn normal_standard_error(
     metric: &Matrix2<f64>,
     sigma: f64,
 ) -> f64 {
-    let n = normal.into_inner();
-    // An orthonormal basis of the tangent plane of the normal.
-    let helper = if n.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let b1 = n.cross(&helper).normalize();
-    let b2 = n.cross(&b1);
-    let mut information = SMatrix::<f64, 8, 8>::zeros();
-    for m_star in desired {
-        let p = Projection::of(m_star, &n, rotation, x_h, metric);
-        let mut jacobian = SMatrix::<f64, 2, 8>::zeros();
-        jacobian
-            .fixed_view_mut::<2, 6>(0, 0)
-            .copy_from(&p.jacobian());
-        // d q / d dn = x_h (m*^T b_k): the normal only enters through x_h n*^T.
-        let m = Vector3::new(m_star.x, m_star.y, 1.0);
-        for (column, b) in [(6, b1), (7, b2)] {
-            jacobian
-                .column_mut(column)
-                .copy_from(&(p.metric_d_pi * x_h * m.dot(&b)));
-        }
-        information += jacobian.transpose() * jacobian;
-    }
-    let motion_block = information.fixed_view::<6, 6>(0, 0).into_owned();
-    let cross = information.fixed_view::<6, 2>(0, 6).into_owned();
-    let normal_block = information.fixed_view::<2, 2>(6, 6).into_owned();
-    let Some(cholesky) = motion_block.cholesky() else {
-        return f64::INFINITY;
-    };
-    let schur = normal_block - cross.transpose() * cholesky.solve(&cross);
-    let smallest = schur.symmetric_eigen().eigenvalues.min();
+    let chart = NormalChart::at(normal);
+    let information = free_normal_information(
+        desired,
+        None,
+        &chart,
+        &(*rotation, *x_h, Vector2::zeros()),
+        metric,
+    );
+    schur_complement(&information).map_or(f64::INFINITY, |s| standard_error(&s, sigma))
+}
+
+/// `sigma / sqrt(lambda_min(information))` (rad), infinite when not positive definite.
+fn standard_error(information: &Matrix2<f64>, sigma: f64) -> f64 {
+    let (a, b, c) = (
+        information[(0, 0)],
+        information[(0, 1)],
+        information[(1, 1)],
+    );
+    let smallest = 0.5 * (a + c) - (0.25 * (a - c).powi(2) + b * b).sqrt();
     if smallest > 0.0 {
         sigma / smallest.sqrt()
     } else {
@@ -157,6 +149,18 @@ pub(crate) struct GateSettings {
     pub max_iterations: usize,
 }
 
+impl GateSettings {
+    /// The fits' stopping rule: the Gauss-Newton decrement below `(0.01 noise)^2`,
+    /// i.e. the remaining step is 1% of a standard deviation of the estimate (in
+    /// the metric `J^T J / noise^2`).
+    pub fn stopping(&self) -> Stopping {
+        Stopping {
+            max_iterations: self.max_iterations,
+            decrement_tolerance: (0.01 * self.noise).powi(2),
+        }
+    }
+}
+
 /// A gated fit: the motion (the mask is in the caller's buffer).
 #[derive(Debug, Clone)]
 pub(crate) struct GatedFit {
@@ -164,6 +168,15 @@ pub(crate) struct GatedFit {
     pub x_h: Vector3<f64>,
     /// Linearizations over all rounds.
     pub iterations: usize,
+}
+
+/// Caller-owned buffers of [`gated_fit`] (no allocation per frame once warm).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct GateWork {
+    /// `d_i` of every point on return (and the median's workspace).
+    pub distances: Vec<f64>,
+    /// Every point's linearization at the last fit.
+    rows: Vec<PointRow>,
 }
 
 /// The fixed-normal fit with a residual gate: fit the points of `inliers`
@@ -190,18 +203,20 @@ pub(crate) struct GatedFit {
 /// the point's prediction error by the fit of the others is `(I - H_kk)^-1 e_k`
 /// with covariance `sigma^2 (I - H_kk)^-1`, so `d_k^2 = e_k^T (I - H_kk)^-1 e_k`
 /// is `sigma^2 chi-square(2)`, and deleting the point lowers the cost by exactly
-/// `d_k^2`. With the scale floored at the configured noise, an inlier is dropped
+/// `d_k^2` (the Sherman-Morrison-Woodbury downdate of `J^T J` by `J_k^T J_k`).
+/// With the scale floored at the configured noise, an inlier is dropped
 /// with probability at most `exp(-gate^2 / 2)` (per round) whenever the
 /// configured noise is not below the real one. A rejected point is not in the
 /// fit: its error has covariance `sigma^2 (I + H_kk)`, `d_k^2 = e_k^T (I + H_kk)^-1 e_k`.
-/// Cost: one pass over the points per round, no extra fit.
 ///
-/// The fit stops once the Gauss-Newton decrement is below `(0.01 noise)^2`,
-/// i.e. the remaining step is 1% of a standard deviation of the estimate (in the
-/// metric `J^T J / noise^2`).
+/// Cost: no pass over the points beyond the fit's own. The fit stops at a
+/// linearization ([`GateSettings::stopping`]), whose rows `(e_k, J_k)` of every
+/// point and `J^T J` of the inliers it keeps; one Cholesky factor `L L^T = J^T J`
+/// then gives each `H_kk = Z^T Z` with `Z = L^-1 J_k^T` (two triangular solves
+/// of size 6 per point).
 ///
-/// `inliers` and `distances` are caller-owned buffers (no allocation per frame);
-/// on return they hold the mask and `d_i` of every point.
+/// `inliers` and `work` are caller-owned buffers (no allocation per frame);
+/// on return `inliers` holds the mask and `work.distances` the `d_i` of every point.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gated_fit(
     desired: &[Vector2<f64>],
@@ -211,26 +226,21 @@ pub(crate) fn gated_fit(
     metric: &Matrix2<f64>,
     settings: &GateSettings,
     inliers: &mut Vec<bool>,
-    distances: &mut Vec<f64>,
+    work: &mut GateWork,
 ) -> Result<GatedFit, VisionError> {
     let count = desired.len();
     inliers.clear();
     inliers.resize(count, true);
-    let stopping = Stopping {
-        max_iterations: settings.max_iterations,
-        decrement_tolerance: (0.01 * settings.noise).powi(2),
-    };
+    let stopping = settings.stopping();
+    let noise2 = settings.noise.powi(2);
+    let gate2 = settings.gate.powi(2);
     let mut state = start;
     let mut iterations = 0;
     for _ in 0..=count {
-        let problem = FixedNormal {
-            desired,
-            current,
-            inliers: Some(inliers),
-            normal: normal.into_inner(),
-            metric: *metric,
-        };
-        let fit = minimize(&problem, state, stopping);
+        let GateWork { distances, rows } = &mut *work;
+        let mut problem =
+            FixedNormal::new(desired, current, Some(&inliers[..]), normal, metric, rows);
+        let fit = levenberg_marquardt(&mut problem, state, stopping);
         iterations += fit.iterations;
         if !fit.converged || !fit.cost.is_finite() {
             return Err(VisionError::FitDidNotConverge {
@@ -238,22 +248,32 @@ pub(crate) fn gated_fit(
                 cost: fit.cost,
             });
         }
-        state = (fit.rotation, fit.x_h);
-        problem.deleted_distances(&state, distances);
+        state = fit.state;
+        // The rows at the final state (the driver stops at a linearization
+        // except after a rejected round-off step).
+        let information = problem.information_at(&state);
+        let cholesky = Cholesky6::of(&information);
+        leave_one_out(problem.rows, problem.inliers, cholesky.as_ref(), distances);
         let kept = inliers.iter().filter(|&&inlier| inlier).count();
-        let noise2 = settings.noise.powi(2);
-        let gate2 = settings.gate.powi(2);
         // The robust scale: the median leave-one-out distance of the inliers
         // (Rayleigh under the noise); it resists several outliers where the
         // variance of the others does not, and that variance resists the pull of
-        // one gross outlier on few points, where the median does not.
-        for k in 0..count {
-            if inliers[k] {
-                distances.push(distances[k]);
+        // one gross outlier on few points, where the median does not. It is
+        // needed only where the residual variance exceeds the noise floor.
+        let freedom = (2 * kept).saturating_sub(6);
+        let robust2 = if freedom > 0 && fit.cost > noise2 * freedom.saturating_sub(2).max(1) as f64
+        {
+            for k in 0..count {
+                if inliers[k] {
+                    distances.push(distances[k]);
+                }
             }
-        }
-        let robust2 = (median(&mut distances[count..]) / RAYLEIGH_MEDIAN).powi(2);
-        distances.truncate(count);
+            let robust = median(&mut distances[count..]) / RAYLEIGH_MEDIAN;
+            distances.truncate(count);
+            robust * robust
+        } else {
+            noise2
+        };
         // The residual variance of the inliers, floored at the configured noise.
         let variance = |cost: f64, points: usize| {
             let freedom = (2 * points).saturating_sub(6);
@@ -278,41 +298,43 @@ pub(crate) fn gated_fit(
         // cost most, each of its points judged as above by the other n - 2.
         // (The quantile, a bisection, only past the mean plus two standard
         // deviations of the chi-square, which it always exceeds at this tail.)
-        let freedom = (2 * kept).saturating_sub(6);
         let statistic = fit.cost / noise2;
         let pair = if worst.is_none()
             && kept > MIN_INLIERS + 2
             && statistic > freedom as f64 + 2.0 * (2.0 * freedom as f64).sqrt()
             && statistic > chi_square_quantile(freedom, (-0.5 * gate2).exp())
         {
-            problem.best_pair(&state).filter(|pair| {
-                let scale2 = variance((fit.cost - pair.reduction).max(0.0), kept - 2);
-                pair.distances2.iter().all(|&d2| d2 > gate2 * scale2)
-            })
+            cholesky
+                .as_ref()
+                .and_then(|c| best_pair(problem.rows, problem.inliers, c))
+                .filter(|pair| {
+                    let scale2 = variance((fit.cost - pair.reduction).max(0.0), kept - 2);
+                    pair.distances2.iter().all(|&d2| d2 > gate2 * scale2)
+                })
         } else {
             None
         };
         let scale2 = variance(fit.cost, kept);
-        let readmitted: Vec<usize> = (0..count)
-            .filter(|&k| !inliers[k] && distances[k].powi(2) <= gate2 * scale2)
-            .collect();
-        if worst.is_none() && pair.is_none() && readmitted.is_empty() {
+        let mut changed = false;
+        for k in 0..count {
+            if !inliers[k] && distances[k].powi(2) <= gate2 * scale2 {
+                inliers[k] = true;
+                changed = true;
+            }
+        }
+        for k in worst
+            .into_iter()
+            .chain(pair.into_iter().flat_map(|p| p.points))
+        {
+            inliers[k] = false;
+            changed = true;
+        }
+        if !changed {
             return Ok(GatedFit {
                 rotation: state.0,
                 x_h: state.1,
                 iterations,
             });
-        }
-        for k in readmitted {
-            inliers[k] = true;
-        }
-        if let Some(k) = worst {
-            inliers[k] = false;
-        }
-        if let Some(pair) = pair {
-            for k in pair.points {
-                inliers[k] = false;
-            }
         }
         let kept = inliers.iter().filter(|&&inlier| inlier).count();
         if kept < MIN_INLIERS {
@@ -340,61 +362,71 @@ pub(crate) fn masked_cost(
     state: &(Rotation3<f64>, Vector3<f64>),
     metric: &Matrix2<f64>,
 ) -> f64 {
-    FixedNormal {
+    data_cost(
         desired,
         current,
-        inliers: Some(mask),
-        normal: normal.into_inner(),
-        metric: *metric,
+        Some(mask),
+        &normal.into_inner(),
+        state,
+        metric,
+    )
+}
+
+/// `sum |L r_i|^2` over the points of `mask` (all when `None`).
+fn data_cost(
+    desired: &[Vector2<f64>],
+    current: &[Vector2<f64>],
+    mask: Option<&[bool]>,
+    normal: &Vector3<f64>,
+    (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
+    metric: &Matrix2<f64>,
+) -> f64 {
+    let h = rotation.matrix() + x_h * normal.transpose();
+    let mut cost = 0.0;
+    for (k, (s, d)) in desired.iter().zip(current).enumerate() {
+        if mask.is_none_or(|mask| mask[k]) {
+            let q = h * Vector3::new(s.x, s.y, 1.0);
+            let r = metric * Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y);
+            cost += r.norm_squared();
+        }
     }
-    .cost(state)
+    if cost.is_finite() {
+        cost
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// The median of a non-empty list (reorders it).
 fn median(values: &mut [f64]) -> f64 {
-    let middle = values.len() / 2;
-    let (_, upper, _) = values.select_nth_unstable_by(middle, f64::total_cmp);
+    let (length, middle) = (values.len(), values.len() / 2);
+    let (lower, upper, _) = values.select_nth_unstable_by(middle, f64::total_cmp);
     let upper = *upper;
-    if values.len() % 2 == 1 {
+    if length % 2 == 1 {
         upper
     } else {
-        let lower = values[..middle]
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
+        let lower = lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         0.5 * (lower + upper)
     }
 }
 
-fn minimize(
-    problem: &FixedNormal<'_>,
-    start: (Rotation3<f64>, Vector3<f64>),
-    stopping: Stopping,
-) -> FixedNormalFit {
-    let result = levenberg_marquardt(problem, start, stopping);
-    FixedNormalFit {
-        rotation: result.state.0,
-        x_h: result.state.1,
-        initial_cost: result.initial_cost,
-        cost: result.cost,
-        iterations: result.iterations,
-        converged: result.converged,
-    }
-}
-
 /// One desired point through `H = R + x_h n*^T` and the projection.
+#[derive(Debug, Clone, Copy)]
 struct Projection {
     /// `L pi(H m*)`.
     predicted: Vector2<f64>,
-    /// `L d pi / d q` at `q = H m*`.
-    metric_d_pi: Matrix2x3<f64>,
+    /// The rows of `L d pi / d q` at `q = H m*`.
+    metric_d_pi: [Vector3<f64>; 2],
     /// `R m*`.
     rotated: Vector3<f64>,
+    /// `m*` (third component 1).
+    point: Vector3<f64>,
     /// `n*^T m*`.
     depth: f64,
 }
 
 impl Projection {
+    #[inline]
     fn of(
         m_star: &Vector2<f64>,
         normal: &Vector3<f64>,
@@ -402,38 +434,42 @@ impl Projection {
         x_h: &Vector3<f64>,
         metric: &Matrix2<f64>,
     ) -> Self {
-        let m = Vector3::new(m_star.x, m_star.y, 1.0);
-        let rotated = rotation * m;
-        let depth = normal.dot(&m);
+        let point = Vector3::new(m_star.x, m_star.y, 1.0);
+        let rotated = rotation * point;
+        let depth = normal.dot(&point);
         let q = rotated + x_h * depth;
         let w = 1.0 / q.z;
         let (u, v) = (q.x * w, q.y * w);
-        let d_pi = Matrix2x3::new(w, 0.0, -u * w, 0.0, w, -v * w);
+        // d pi / d q = [w, 0, -u w; 0, w, -v w], then the metric's rows.
+        let (du, dv) = (Vector3::new(w, 0.0, -u * w), Vector3::new(0.0, w, -v * w));
         Self {
             predicted: metric * Vector2::new(u, v),
-            metric_d_pi: metric * d_pi,
+            metric_d_pi: [
+                du * metric[(0, 0)] + dv * metric[(0, 1)],
+                du * metric[(1, 0)] + dv * metric[(1, 1)],
+            ],
             rotated,
+            point,
             depth,
         }
     }
 
-    /// `d (L pi(H m*)) / d [w; dx]`: `d q / d w = -[R m*]_x` (left perturbation),
-    /// `d q / d dx = (n . m*) I`.
-    fn jacobian(&self) -> SMatrix<f64, 2, 6> {
-        let dq_dw: Matrix3<f64> = -skew(&self.rotated);
-        let mut jacobian = SMatrix::<f64, 2, 6>::zeros();
-        jacobian
-            .fixed_view_mut::<2, 3>(0, 0)
-            .copy_from(&(self.metric_d_pi * dq_dw));
-        jacobian
-            .fixed_view_mut::<2, 3>(0, 3)
-            .copy_from(&(self.metric_d_pi * self.depth));
-        jacobian
+    /// `d (L pi(H m*)) / d [w; dx]`, by rows: `d q / d w = -[R m*]_x` (left
+    /// perturbation), so row `i` is `(R m* x a_i, (n . m*) a_i)` with `a_i` the
+    /// `i`-th row of `L d pi / d q`.
+    #[inline]
+    fn jacobian(&self) -> [Vector6<f64>; 2] {
+        self.metric_d_pi.map(|a| {
+            let w = self.rotated.cross(&a);
+            let x = a * self.depth;
+            Vector6::new(w.x, w.y, w.z, x.x, x.y, x.z)
+        })
     }
 }
 
 /// The prediction `L pi(H m*)` of one desired point and its Jacobian with respect to `[w; dx]`.
-pub(crate) fn fixed_normal_point(
+#[cfg(test)]
+fn fixed_normal_point(
     m_star: &Vector2<f64>,
     normal: &Vector3<f64>,
     rotation: &Rotation3<f64>,
@@ -441,29 +477,139 @@ pub(crate) fn fixed_normal_point(
     metric: &Matrix2<f64>,
 ) -> (Vector2<f64>, SMatrix<f64, 2, 6>) {
     let p = Projection::of(m_star, normal, rotation, x_h, metric);
-    (p.predicted, p.jacobian())
+    let [j0, j1] = p.jacobian();
+    (
+        p.predicted,
+        SMatrix::<f64, 2, 6>::from_rows(&[j0.transpose(), j1.transpose()]),
+    )
 }
 
-struct FixedNormal<'a> {
-    desired: &'a [Vector2<f64>],
-    current: &'a [Vector2<f64>],
-    /// The points that take part (all when `None`).
-    inliers: Option<&'a [bool]>,
-    normal: Vector3<f64>,
-    metric: Matrix2<f64>,
+/// One point's linearization: `e = L (pi(H m*) - m)` and the rows of `d e / d [w; dx]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PointRow {
+    residual: Vector2<f64>,
+    jacobian: [Vector6<f64>; 2],
 }
 
-impl FixedNormal<'_> {
-    /// The participating `(m_i*, m_i)` pairs.
-    fn pairs(&self) -> impl Iterator<Item = (&Vector2<f64>, &Vector2<f64>)> {
-        let inliers = self.inliers;
-        self.desired
-            .iter()
-            .zip(self.current)
-            .enumerate()
-            .filter(move |(k, _)| inliers.is_none_or(|mask| mask[*k]))
-            .map(|(_, pair)| pair)
+/// The upper triangle of a symmetric 6x6 sum of outer products (the
+/// accumulation is the fit's inner loop: 21 entries, not 36).
+#[derive(Debug, Clone, Copy, Default)]
+struct Upper6([[f64; 6]; 6]);
+
+impl Upper6 {
+    #[inline]
+    fn add(&mut self, rows: &[Vector6<f64>; 2]) {
+        let [a, b] = rows;
+        for i in 0..6 {
+            for j in i..6 {
+                self.0[i][j] += a[i] * a[j] + b[i] * b[j];
+            }
+        }
     }
+
+    fn to_matrix(self) -> Matrix6<f64> {
+        Matrix6::from_fn(|i, j| if i <= j { self.0[i][j] } else { self.0[j][i] })
+    }
+}
+
+/// The lower Cholesky factor of a symmetric positive definite 6x6 matrix, for
+/// the per-point solves of the gate (plain loops: the generic solver's
+/// overhead dominated the gate at this size).
+#[derive(Debug, Clone, Copy)]
+struct Cholesky6([[f64; 6]; 6]);
+
+impl Cholesky6 {
+    fn of(a: &Matrix6<f64>) -> Option<Self> {
+        let mut l = [[0.0f64; 6]; 6];
+        for i in 0..6 {
+            for j in 0..=i {
+                let s = a[(i, j)]
+                    - l[i][..j]
+                        .iter()
+                        .zip(&l[j][..j])
+                        .map(|(x, y)| x * y)
+                        .sum::<f64>();
+                if i == j {
+                    if !(s > 0.0) {
+                        return None;
+                    }
+                    l[i][i] = s.sqrt();
+                } else {
+                    l[i][j] = s / l[j][j];
+                }
+            }
+        }
+        Some(Self(l))
+    }
+
+    /// `L^-1 b`.
+    #[inline]
+    fn forward(&self, b: &Vector6<f64>) -> Vector6<f64> {
+        let l = &self.0;
+        let mut z = Vector6::zeros();
+        for i in 0..6 {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= l[i][k] * z[k];
+            }
+            z[i] = s / l[i][i];
+        }
+        z
+    }
+
+    /// `Z = L^-1 J_k^T` by columns: then `J_k (J^T J)^-1 J_l^T = Z_k^T Z_l`.
+    #[inline]
+    fn whiten(&self, jacobian: &[Vector6<f64>; 2]) -> [Vector6<f64>; 2] {
+        jacobian.map(|row| self.forward(&row))
+    }
+}
+
+/// `Z_a^T Z_b` (2x2).
+#[inline]
+fn cross_block(a: &[Vector6<f64>; 2], b: &[Vector6<f64>; 2]) -> Matrix2<f64> {
+    Matrix2::new(
+        a[0].dot(&b[0]),
+        a[0].dot(&b[1]),
+        a[1].dot(&b[0]),
+        a[1].dot(&b[1]),
+    )
+}
+
+/// The leave-one-out distance of every point into `out` (see [`gated_fit`]):
+/// `sqrt(e_k^T (I -+ H_kk)^-1 e_k)`, `-` for the points of the fit, `+` for the
+/// others. A point the fit cannot do without (`I - H_kk` singular: leverage 1),
+/// or any point when `J^T J` is singular, gets its own residual's length.
+fn leave_one_out(
+    rows: &[PointRow],
+    inliers: Option<&[bool]>,
+    cholesky: Option<&Cholesky6>,
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    out.extend(rows.iter().enumerate().map(|(k, row)| {
+        let e = row.residual;
+        let distance = cholesky.and_then(|c| {
+            let z = c.whiten(&row.jacobian);
+            let hat = cross_block(&z, &z);
+            let sign = if inliers.is_none_or(|mask| mask[k]) {
+                -1.0
+            } else {
+                1.0
+            };
+            let (a, b, d) = (
+                1.0 + sign * hat[(0, 0)],
+                sign * hat[(0, 1)],
+                1.0 + sign * hat[(1, 1)],
+            );
+            let determinant = a * d - b * b;
+            (determinant > DETERMINED_LEVERAGE).then(|| {
+                ((d * e.x * e.x - 2.0 * b * e.x * e.y + a * e.y * e.y) / determinant)
+                    .max(0.0)
+                    .sqrt()
+            })
+        });
+        distance.unwrap_or_else(|| e.norm())
+    }));
 }
 
 /// The pair of inliers whose deletion lowers the cost most (see [`gated_fit`]).
@@ -477,105 +623,96 @@ struct Pair {
     distances2: [f64; 2],
 }
 
-impl FixedNormal<'_> {
-    /// Leave-two-out over every pair of inliers (only on the rare frames where
-    /// the cost is implausible: it allocates and costs `O(n^2)` 4x4 solves).
-    fn best_pair(&self, (rotation, x_h): &(Rotation3<f64>, Vector3<f64>)) -> Option<Pair> {
-        let mut information = Matrix6::zeros();
-        let mut points = Vec::new();
-        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
-            if self.inliers.is_none_or(|mask| mask[k]) {
-                let (predicted, jacobian) =
-                    fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
-                information += jacobian.transpose() * jacobian;
-                points.push((k, predicted - self.metric * d, jacobian));
-            }
-        }
-        let cholesky = information.cholesky()?;
-        let gains: Vec<SMatrix<f64, 6, 2>> = points
-            .iter()
-            .map(|(_, _, jacobian)| cholesky.solve(&jacobian.transpose()))
-            .collect();
-        let mut best: Option<Pair> = None;
-        for a in 0..points.len() {
-            for b in a + 1..points.len() {
-                let (ka, ea, ja) = &points[a];
-                let (kb, eb, jb) = &points[b];
-                let mut block = Matrix4::identity();
-                block
-                    .fixed_view_mut::<2, 2>(0, 0)
-                    .sub_assign(&(ja * gains[a]));
-                block
-                    .fixed_view_mut::<2, 2>(0, 2)
-                    .sub_assign(&(ja * gains[b]));
-                block
-                    .fixed_view_mut::<2, 2>(2, 0)
-                    .sub_assign(&(jb * gains[a]));
-                block
-                    .fixed_view_mut::<2, 2>(2, 2)
-                    .sub_assign(&(jb * gains[b]));
-                let Some(inverse) = block.try_inverse() else {
-                    continue;
-                };
-                let e = Vector4::new(ea.x, ea.y, eb.x, eb.y);
-                let u = inverse * e;
-                let reduction = e.dot(&u);
-                if best.is_some_and(|p| p.reduction >= reduction) || !(reduction >= 0.0) {
-                    continue;
+/// Leave-two-out over every pair of inliers (only on the rare frames where
+/// the cost is implausible: it allocates and costs `O(n^2)` 4x4 solves).
+fn best_pair(rows: &[PointRow], inliers: Option<&[bool]>, cholesky: &Cholesky6) -> Option<Pair> {
+    let points: Vec<(usize, Vector2<f64>, [Vector6<f64>; 2])> = rows
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| inliers.is_none_or(|mask| mask[*k]))
+        .map(|(k, row)| (k, row.residual, cholesky.whiten(&row.jacobian)))
+        .collect();
+    let mut best: Option<Pair> = None;
+    for a in 0..points.len() {
+        for b in a + 1..points.len() {
+            let (ka, ea, za) = &points[a];
+            let (kb, eb, zb) = &points[b];
+            let mut block = Matrix4::identity();
+            for (r, zr) in [(0, za), (2, zb)] {
+                for (c, zc) in [(0, za), (2, zb)] {
+                    let mut view = block.fixed_view_mut::<2, 2>(r, c);
+                    view -= cross_block(zr, zc);
                 }
-                let distance2 = |at: usize| {
-                    let v = u.fixed_rows::<2>(at).into_owned();
-                    inverse
-                        .fixed_view::<2, 2>(at, at)
-                        .into_owned()
-                        .try_inverse()
-                        .map_or(0.0, |w| v.dot(&(w * v)))
-                };
-                best = Some(Pair {
-                    points: [*ka, *kb],
-                    reduction,
-                    distances2: [distance2(0), distance2(2)],
-                });
             }
+            let Some(inverse) = block.try_inverse() else {
+                continue;
+            };
+            let e = Vector4::new(ea.x, ea.y, eb.x, eb.y);
+            let u = inverse * e;
+            let reduction = e.dot(&u);
+            if best.is_some_and(|p| p.reduction >= reduction) || !(reduction >= 0.0) {
+                continue;
+            }
+            let distance2 = |at: usize| {
+                let v = u.fixed_rows::<2>(at).into_owned();
+                inverse
+                    .fixed_view::<2, 2>(at, at)
+                    .into_owned()
+                    .try_inverse()
+                    .map_or(0.0, |w| v.dot(&(w * v)))
+            };
+            best = Some(Pair {
+                points: [*ka, *kb],
+                reduction,
+                distances2: [distance2(0), distance2(2)],
+            });
         }
-        best
+    }
+    best
+}
+
+/// `(R, x_h)`.
+type MotionState = (Rotation3<f64>, Vector3<f64>);
+
+/// The fixed-normal problem; each linearization keeps every point's row (the
+/// gate's input) and `J^T J` of the participating points.
+struct FixedNormal<'a> {
+    desired: &'a [Vector2<f64>],
+    current: &'a [Vector2<f64>],
+    /// The points that take part (all when `None`).
+    inliers: Option<&'a [bool]>,
+    normal: Vector3<f64>,
+    metric: Matrix2<f64>,
+    rows: &'a mut Vec<PointRow>,
+    /// The state of the last linearization, and its `J^T J`.
+    linearized: Option<(MotionState, Matrix6<f64>)>,
+}
+
+impl<'a> FixedNormal<'a> {
+    fn new(
+        desired: &'a [Vector2<f64>],
+        current: &'a [Vector2<f64>],
+        inliers: Option<&'a [bool]>,
+        normal: &Unit<Vector3<f64>>,
+        metric: &Matrix2<f64>,
+        rows: &'a mut Vec<PointRow>,
+    ) -> Self {
+        Self {
+            desired,
+            current,
+            inliers,
+            normal: normal.into_inner(),
+            metric: *metric,
+            rows,
+            linearized: None,
+        }
     }
 
-    /// The leave-one-out distance of every point into `out` (see [`gated_fit`]):
-    /// `sqrt(e_k^T (I -+ H_kk)^-1 e_k)`, `-` for the points of the fit, `+` for the
-    /// others. A point the fit cannot do without (`I - H_kk` singular: leverage 1)
-    /// gets its own residual's length.
-    fn deleted_distances(
-        &self,
-        (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
-        out: &mut Vec<f64>,
-    ) {
-        let mut information = Matrix6::zeros();
-        for (s, _) in self.pairs() {
-            let (_, jacobian) = fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
-            information += jacobian.transpose() * jacobian;
-        }
-        let cholesky = information.cholesky();
-        out.clear();
-        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
-            let (predicted, jacobian) =
-                fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
-            let e = predicted - self.metric * d;
-            let inlier = self.inliers.is_none_or(|mask| mask[k]);
-            let distance = cholesky.as_ref().and_then(|c| {
-                let hat = jacobian * c.solve(&jacobian.transpose());
-                let block = if inlier {
-                    Matrix2::identity() - hat
-                } else {
-                    Matrix2::identity() + hat
-                };
-                // Leverage within 1e-9 of 1: the deleted residual is not determined.
-                (block.determinant() > 1e-9)
-                    .then(|| block.try_inverse())
-                    .flatten()
-                    .map(|inverse| e.dot(&(inverse * e)).max(0.0).sqrt())
-            });
-            out.push(distance.unwrap_or_else(|| e.norm()));
+    /// `J^T J` at `state`, the rows holding that linearization.
+    fn information_at(&mut self, state: &(Rotation3<f64>, Vector3<f64>)) -> Matrix6<f64> {
+        match &self.linearized {
+            Some((at, information)) if at == state => *information,
+            _ => self.linearize(state).1,
         }
     }
 }
@@ -583,31 +720,37 @@ impl FixedNormal<'_> {
 impl LeastSquares<6> for FixedNormal<'_> {
     type State = (Rotation3<f64>, Vector3<f64>);
 
-    fn cost(&self, (rotation, x_h): &Self::State) -> f64 {
-        let h = rotation.matrix() + x_h * self.normal.transpose();
-        let mut cost = 0.0;
-        for (s, d) in self.pairs() {
-            let q = h * Vector3::new(s.x, s.y, 1.0);
-            let r = self.metric * Vector2::new(q.x / q.z - d.x, q.y / q.z - d.y);
-            cost += r.norm_squared();
-        }
-        if cost.is_finite() {
-            cost
-        } else {
-            f64::INFINITY
-        }
+    fn cost(&self, state: &Self::State) -> f64 {
+        data_cost(
+            self.desired,
+            self.current,
+            self.inliers,
+            &self.normal,
+            state,
+            &self.metric,
+        )
     }
 
-    fn linearize(&self, (rotation, x_h): &Self::State) -> (f64, Matrix6<f64>, SVector<f64, 6>) {
-        let (mut cost, mut jtj, mut jtr) = (0.0, Matrix6::zeros(), SVector::<f64, 6>::zeros());
-        for (s, d) in self.pairs() {
-            let (predicted, jacobian) =
-                fixed_normal_point(s, &self.normal, rotation, x_h, &self.metric);
-            let r = predicted - self.metric * d;
-            cost += r.norm_squared();
-            jtj += jacobian.transpose() * jacobian;
-            jtr += jacobian.transpose() * r;
+    fn linearize(&mut self, state: &Self::State) -> (f64, Matrix6<f64>, SVector<f64, 6>) {
+        let (rotation, x_h) = state;
+        let (mut cost, mut jtj, mut jtr) = (0.0, Upper6::default(), Vector6::zeros());
+        self.rows.clear();
+        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
+            let p = Projection::of(s, &self.normal, rotation, x_h, &self.metric);
+            let row = PointRow {
+                residual: p.predicted - self.metric * d,
+                jacobian: p.jacobian(),
+            };
+            if self.inliers.is_none_or(|mask| mask[k]) {
+                let r = row.residual;
+                cost += r.norm_squared();
+                jtj.add(&row.jacobian);
+                jtr += row.jacobian[0] * r.x + row.jacobian[1] * r.y;
+            }
+            self.rows.push(row);
         }
+        let jtj = jtj.to_matrix();
+        self.linearized = Some((*state, jtj));
         (cost, jtj, jtr)
     }
 
@@ -615,6 +758,269 @@ impl LeastSquares<6> for FixedNormal<'_> {
         let w = Vector3::new(delta[0], delta[1], delta[2]);
         let dx = Vector3::new(delta[3], delta[4], delta[5]);
         (Rotation3::new(w) * rotation, x_h + dx)
+    }
+}
+
+/// Gnomonic coordinates `u` on the sphere of normals around a reference `n_0`:
+/// `n(u) = (n_0 + u_1 b_1 + u_2 b_2) / |n_0 + u_1 b_1 + u_2 b_2|` with `b_1, b_2`
+/// an orthonormal basis of the tangent plane at `n_0` (`|u| = tan` of the angle
+/// to `n_0`: one chart covers every normal the cone admits).
+#[derive(Debug, Clone, PartialEq)]
+struct NormalChart {
+    reference: Vector3<f64>,
+    basis: [Vector3<f64>; 2],
+}
+
+impl NormalChart {
+    fn at(normal: &Unit<Vector3<f64>>) -> Self {
+        let n = normal.into_inner();
+        let helper = if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let b1 = n.cross(&helper).normalize();
+        let b2 = n.cross(&b1);
+        Self {
+            reference: n,
+            basis: [b1, b2],
+        }
+    }
+
+    /// `n(u)` and `d n / d u_j` (`(I - n n^T) b_j / |n_0 + B u|`).
+    fn normal_and_tangents(&self, u: &Vector2<f64>) -> (Vector3<f64>, [Vector3<f64>; 2]) {
+        let v = self.reference + self.basis[0] * u.x + self.basis[1] * u.y;
+        let length = v.norm();
+        let n = v / length;
+        let tangent = |b: &Vector3<f64>| (b - n * n.dot(b)) / length;
+        (n, [tangent(&self.basis[0]), tangent(&self.basis[1])])
+    }
+
+    fn normal(&self, u: &Vector2<f64>) -> Unit<Vector3<f64>> {
+        Unit::new_normalize(self.reference + self.basis[0] * u.x + self.basis[1] * u.y)
+    }
+}
+
+/// The 8x8 `J^T J` of `(w, dx, u)` at a state, over the points of `mask` (all when `None`).
+fn free_normal_information(
+    desired: &[Vector2<f64>],
+    mask: Option<&[bool]>,
+    chart: &NormalChart,
+    (rotation, x_h, u): &(Rotation3<f64>, Vector3<f64>, Vector2<f64>),
+    metric: &Matrix2<f64>,
+) -> SMatrix<f64, 8, 8> {
+    let (n, tangents) = chart.normal_and_tangents(u);
+    let mut information = SMatrix::<f64, 8, 8>::zeros();
+    for (k, m_star) in desired.iter().enumerate() {
+        if mask.is_none_or(|mask| mask[k]) {
+            let rows = free_normal_rows(
+                &Projection::of(m_star, &n, rotation, x_h, metric),
+                x_h,
+                &tangents,
+            );
+            for row in &rows {
+                information += row * row.transpose();
+            }
+        }
+    }
+    information
+}
+
+/// The rows of `d e / d (w, dx, u)` of one point: the fixed-normal Jacobian and
+/// `d q / d u_j = x_h (m*^T t_j)` (the normal only enters through `x_h n*^T`).
+#[inline]
+fn free_normal_rows(
+    p: &Projection,
+    x_h: &Vector3<f64>,
+    tangents: &[Vector3<f64>; 2],
+) -> [SVector<f64, 8>; 2] {
+    let [j0, j1] = p.jacobian();
+    let along = [p.point.dot(&tangents[0]), p.point.dot(&tangents[1])];
+    let row = |j: Vector6<f64>, a: &Vector3<f64>| {
+        let pull = a.dot(x_h);
+        SVector::<f64, 8>::from_fn(|i, _| match i {
+            i if i < 6 => j[i],
+            _ => pull * along[i - 6],
+        })
+    };
+    [row(j0, &p.metric_d_pi[0]), row(j1, &p.metric_d_pi[1])]
+}
+
+/// The Schur complement of the `(w, dx)` block: the information on `u` with the
+/// motion free. `None` when the motion block is singular.
+fn schur_complement(information: &SMatrix<f64, 8, 8>) -> Option<Matrix2<f64>> {
+    let motion = information.fixed_view::<6, 6>(0, 0).into_owned();
+    let cross = information.fixed_view::<6, 2>(0, 6).into_owned();
+    let normal = information.fixed_view::<2, 2>(6, 6).into_owned();
+    let cholesky = motion.cholesky()?;
+    let schur = normal - cross.transpose() * cholesky.solve(&cross);
+    Some(0.5 * (schur + schur.transpose()))
+}
+
+/// What the frames seen so far say about one branch's constant normal `n*`: a
+/// Gaussian in the gnomonic chart around the branch's first-frame normal, with
+/// mean `u` and information `Lambda` (cost units, px^2 per unit of `u`: the
+/// quadratic approximation of those frames' cost as a function of `n*` with each
+/// frame's motion re-fitted).
+///
+/// The recursion is an information filter on a constant: frame `k` is fitted in
+/// the 8 parameters `(w, dx, u)` with the belief as a Gaussian prior on `u`,
+/// minimising `C_k(R, x_h, n(u)) + (u - u_(k-1))^T Lambda_(k-1) (u - u_(k-1))`,
+/// and `Lambda_k = Lambda_(k-1) + S_k` with `S_k` the Schur complement of the
+/// frame's 8x8 `J^T J` at the optimum. For a linear model this is exactly the
+/// batch fit of one normal over all frames (each with its own motion); here it
+/// is its Gauss-Newton approximation, relinearized every frame (an iterated
+/// extended information filter).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct NormalBelief {
+    chart: NormalChart,
+    mean: Vector2<f64>,
+    information: Matrix2<f64>,
+}
+
+/// A motion with its normal, as the belief updates it.
+pub(crate) type FreeState = (Rotation3<f64>, Vector3<f64>, Unit<Vector3<f64>>);
+
+impl NormalBelief {
+    /// The belief of one frame, decomposed freely: centred on its normal, with
+    /// the frame's information (the inlier points `desired`).
+    pub fn from_frame(
+        desired: &[Vector2<f64>],
+        normal: &Unit<Vector3<f64>>,
+        rotation: &Rotation3<f64>,
+        x_h: &Vector3<f64>,
+        metric: &Matrix2<f64>,
+    ) -> Self {
+        let chart = NormalChart::at(normal);
+        let information = free_normal_information(
+            desired,
+            None,
+            &chart,
+            &(*rotation, *x_h, Vector2::zeros()),
+            metric,
+        );
+        Self {
+            chart,
+            mean: Vector2::zeros(),
+            information: schur_complement(&information).unwrap_or_else(Matrix2::zeros),
+        }
+    }
+
+    /// The running estimate of `n*`.
+    pub fn normal(&self) -> Unit<Vector3<f64>> {
+        self.chart.normal(&self.mean)
+    }
+
+    /// The standard error of the running estimate (rad, largest axis), for
+    /// noise `sigma` per coordinate in the units of the metric.
+    pub fn standard_error(&self, sigma: f64) -> f64 {
+        standard_error(&self.information, sigma)
+    }
+
+    /// The belief after one more frame: the 8-parameter fit of `(R, x_h, n*)` on
+    /// the points of `mask` with this belief as the prior on `n*`, from a start
+    /// whose normal is this belief's estimate. `None` if the fit does not converge.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &self,
+        desired: &[Vector2<f64>],
+        current: &[Vector2<f64>],
+        mask: &[bool],
+        start: (Rotation3<f64>, Vector3<f64>),
+        metric: &Matrix2<f64>,
+        stopping: Stopping,
+    ) -> Option<(FreeState, NormalBelief, usize)> {
+        let mut problem = FreeNormal {
+            desired,
+            current,
+            mask,
+            metric: *metric,
+            belief: self,
+        };
+        let result = levenberg_marquardt(&mut problem, (start.0, start.1, self.mean), stopping);
+        if !result.converged || !result.cost.is_finite() {
+            return None;
+        }
+        let information =
+            free_normal_information(desired, Some(mask), &self.chart, &result.state, metric);
+        let belief = NormalBelief {
+            chart: self.chart.clone(),
+            mean: result.state.2,
+            information: self.information + schur_complement(&information)?,
+        };
+        let (rotation, x_h, _) = result.state;
+        Some(((rotation, x_h, belief.normal()), belief, result.iterations))
+    }
+}
+
+/// The 8-parameter problem of [`NormalBelief::update`].
+struct FreeNormal<'a> {
+    desired: &'a [Vector2<f64>],
+    current: &'a [Vector2<f64>],
+    mask: &'a [bool],
+    metric: Matrix2<f64>,
+    belief: &'a NormalBelief,
+}
+
+impl FreeNormal<'_> {
+    fn prior_cost(&self, u: &Vector2<f64>) -> f64 {
+        let d = u - self.belief.mean;
+        d.dot(&(self.belief.information * d))
+    }
+}
+
+impl LeastSquares<8> for FreeNormal<'_> {
+    type State = (Rotation3<f64>, Vector3<f64>, Vector2<f64>);
+
+    fn cost(&self, (rotation, x_h, u): &Self::State) -> f64 {
+        let n = self.belief.chart.normal(u).into_inner();
+        data_cost(
+            self.desired,
+            self.current,
+            Some(self.mask),
+            &n,
+            &(*rotation, *x_h),
+            &self.metric,
+        ) + self.prior_cost(u)
+    }
+
+    fn linearize(
+        &mut self,
+        (rotation, x_h, u): &Self::State,
+    ) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
+        let (n, tangents) = self.belief.chart.normal_and_tangents(u);
+        let mut cost = self.prior_cost(u);
+        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
+        let mut jtr = SVector::<f64, 8>::zeros();
+        for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
+            if self.mask[k] {
+                let p = Projection::of(s, &n, rotation, x_h, &self.metric);
+                let r = p.predicted - self.metric * d;
+                cost += r.norm_squared();
+                let rows = free_normal_rows(&p, x_h, &tangents);
+                for (row, e) in rows.iter().zip([r.x, r.y]) {
+                    jtj += row * row.transpose();
+                    jtr += row * e;
+                }
+            }
+        }
+        let lambda = self.belief.information;
+        let offset = lambda * (u - self.belief.mean);
+        let mut block = jtj.fixed_view_mut::<2, 2>(6, 6);
+        block += lambda;
+        let mut tail = jtr.fixed_rows_mut::<2>(6);
+        tail += offset;
+        (cost, jtj, jtr)
+    }
+
+    fn retract(&self, (rotation, x_h, u): &Self::State, delta: &SVector<f64, 8>) -> Self::State {
+        let w = Vector3::new(delta[0], delta[1], delta[2]);
+        let dx = Vector3::new(delta[3], delta[4], delta[5]);
+        (
+            Rotation3::new(w) * rotation,
+            x_h + dx,
+            u + Vector2::new(delta[6], delta[7]),
+        )
     }
 }
 
@@ -736,7 +1142,7 @@ mod gate_tests {
                 gate: 4.0,
                 max_iterations: 50,
             };
-            let (mut mask, mut distances) = (Vec::new(), Vec::new());
+            let (mut mask, mut work) = (Vec::new(), GateWork::default());
             gated_fit(
                 &desired,
                 &current,
@@ -745,11 +1151,11 @@ mod gate_tests {
                 &scene.intrinsics.pixel_metric(),
                 &settings,
                 &mut mask,
-                &mut distances,
+                &mut work,
             )
             .unwrap();
             let expected: Vec<bool> = (0..16).map(|k| k != 5).collect();
-            assert_eq!(mask, expected, "distances {distances:?}");
+            assert_eq!(mask, expected, "distances {:?}", work.distances);
         }
     }
 }

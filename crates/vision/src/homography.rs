@@ -182,7 +182,7 @@ pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> R
     let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
     let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
     let hn = nd.matrix() * h * ns.inverse_matrix();
-    let problem = Reprojection {
+    let mut problem = Reprojection {
         src: &src_n,
         dst: &dst_n,
     };
@@ -199,7 +199,7 @@ pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> R
         };
     };
     let result = levenberg_marquardt(
-        &problem,
+        &mut problem,
         seed,
         Stopping::to_round_off(MAX_REFINEMENT_ITERATIONS),
     );
@@ -510,7 +510,7 @@ impl LeastSquares<8> for Reprojection<'_> {
         self.cost_of(&from_parameters(xi))
     }
 
-    fn linearize(&self, xi: &Self::State) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
+    fn linearize(&mut self, xi: &Self::State) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
         let h = from_parameters(xi);
         // Plain arrays and the upper triangle only: this loop is the refinement's cost.
         let mut jtj = [[0.0f64; 8]; 8];
@@ -711,7 +711,7 @@ mod tests {
             Vector2::new(-1.2, 0.6),
             Vector2::new(0.2, 0.1),
         ];
-        let problem = Reprojection {
+        let mut problem = Reprojection {
             src: &src,
             dst: &dst,
         };

@@ -9,8 +9,9 @@ pub(crate) trait LeastSquares<const P: usize> {
     type State: Clone;
     /// `sum |r|^2` at `state`.
     fn cost(&self, state: &Self::State) -> f64;
-    /// The normal equations at `state`: `(cost, J^T J, J^T r)`.
-    fn linearize(&self, state: &Self::State) -> (f64, SMatrix<f64, P, P>, SVector<f64, P>);
+    /// The normal equations at `state`: `(cost, J^T J, J^T r)` (a problem may
+    /// keep what it computed, e.g. per-point rows, for use after the fit).
+    fn linearize(&mut self, state: &Self::State) -> (f64, SMatrix<f64, P, P>, SVector<f64, P>);
     /// The state moved by the tangent step `delta`.
     fn retract(&self, state: &Self::State, delta: &SVector<f64, P>) -> Self::State;
 }
@@ -31,8 +32,9 @@ pub(crate) struct Minimized<S> {
 pub(crate) struct Stopping {
     /// Linearizations at most; reaching it unconverged gives `converged = false`.
     pub max_iterations: usize,
-    /// Stop once the Gauss-Newton decrement `g^T (J^T J)^-1 g` (the cost decrease
-    /// a full step predicts, in cost units) is at most this; 0 disables the rule.
+    /// Stop once the Gauss-Newton decrement `g^T (J^T J)^-1 g` at the current
+    /// linearization (the cost decrease a full step predicts, in cost units) is
+    /// at most this, without taking that step; 0 disables the rule.
     pub decrement_tolerance: f64,
 }
 
@@ -61,11 +63,14 @@ const COST_RESOLUTION: f64 = 1e-10;
 /// if it shrinks the gradient. The final cost therefore never exceeds the initial
 /// one by more than that resolution (and is far below it whenever the seed is
 /// not already optimal). Stops (converged) when the relative gradient is below
-/// [`GRADIENT_TOL`], when after an accepted step (damped or not) the
-/// Gauss-Newton decrement `g^T (J^T J)^-1 g` is within
-/// [`Stopping::decrement_tolerance`], or when no damped step lowers the cost
-/// (the round-off floor); unconverged after `max_iterations` linearizations or
-/// on a non-finite cost.
+/// [`GRADIENT_TOL`], when the Gauss-Newton decrement `g^T (J^T J)^-1 g` at the
+/// current linearization is within [`Stopping::decrement_tolerance`] (whatever
+/// damping the steps before needed; the remaining step is not taken, so the
+/// fit ends at a state the problem has linearized: its `J^T J` and rows are
+/// the final ones), or when no damped step lowers the cost (the round-off
+/// floor); unconverged after `max_iterations` linearizations or on a
+/// non-finite cost. The returned state is the last linearized one except when
+/// the round-off rule below rejects a re-linearized candidate.
 ///
 /// The damping starts at 0 (Gauss-Newton) and follows Nielsen's rule: after an
 /// accepted step it is scaled by `max(1/3, 1 - (2 rho - 1)^3)` with `rho` the
@@ -73,14 +78,15 @@ const COST_RESOLUTION: f64 = 1e-10;
 /// by 2, 4, 8, ... Where the residuals are large and a direction is weakly
 /// observed (4-point scenes: 2 residual degrees of freedom), the undamped step
 /// overshoots on every iteration, so the damping may never return to 0 and the
-/// decrement rule must not wait for an undamped step. The factor-10 damping grid
+/// decrement rule must not wait for an undamped step (it is checked at every
+/// linearization). The factor-10 damping grid
 /// used before alternated there between a step that overshoots (`1e-7`) and one
 /// damped ten times too much (`1e-6`): linear convergence at rate 0.95, into the
 /// iteration cap at a cost 1e-3 sigma^2 above the optimum, with the decrement
 /// rule never reached (tracking test `four_point_sequences_stay_within_the_noise_bound`,
 /// sequence 83). With this rule the slowest tracker fit of the property tests takes 54.
 pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
-    problem: &L,
+    problem: &mut L,
     initial: L::State,
     stopping: Stopping,
 ) -> Minimized<L::State> {
@@ -111,33 +117,41 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             }
         }
         previous = Some((cost, gradient));
+        // The undamped (Gauss-Newton) step and its predicted decrease
+        // g^T (J^T J)^-1 g = -delta . g: below the caller's resolution, what is
+        // left is not worth a step.
+        let mut gauss_newton = None;
+        if stopping.decrement_tolerance > 0.0 {
+            if let Some(cholesky) = jtj.cholesky() {
+                let delta = -cholesky.solve(&jtr);
+                if -delta.dot(&jtr) <= stopping.decrement_tolerance {
+                    converged = true;
+                    break;
+                }
+                gauss_newton = Some(delta);
+            }
+        }
         let mut accepted = false;
-        let mut within_tolerance = false;
         let mut relinearized = None;
         while lambda <= 1e12 {
-            let mut damped = jtj;
-            for k in 0..P {
-                damped[(k, k)] *= 1.0 + lambda;
-            }
-            let Some(cholesky) = damped.cholesky() else {
-                lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
-                continue;
+            let delta = match gauss_newton.take().filter(|_| lambda == 0.0) {
+                Some(delta) => delta,
+                None => {
+                    let mut damped = jtj;
+                    for k in 0..P {
+                        damped[(k, k)] *= 1.0 + lambda;
+                    }
+                    let Some(cholesky) = damped.cholesky() else {
+                        lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
+                        continue;
+                    };
+                    -cholesky.solve(&jtr)
+                }
             };
-            let delta = -cholesky.solve(&jtr);
             let candidate = problem.retract(&state, &delta);
             let candidate_cost = problem.cost(&candidate);
             let negligible = delta.amax() <= 1e-15;
             if candidate_cost <= cost {
-                // The undamped (Gauss-Newton) step's predicted decrease
-                // g^T (J^T J)^-1 g, whatever damping the accepted step needed
-                // (= -delta . g when undamped).
-                within_tolerance = stopping.decrement_tolerance > 0.0
-                    && if lambda == 0.0 {
-                        -delta.dot(&jtr)
-                    } else {
-                        jtj.cholesky()
-                            .map_or(f64::INFINITY, |c| jtr.dot(&c.solve(&jtr)))
-                    } <= stopping.decrement_tolerance;
                 // Nielsen's rule: the damping follows the gain ratio (actual over
                 // predicted decrease of the damped linear model).
                 let predicted = -2.0 * delta.dot(&jtr) - (jtj * delta).dot(&delta);
@@ -173,9 +187,8 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
                 growth *= 2.0;
             }
         }
-        if !accepted || within_tolerance {
-            // No damped step keeps the cost, the step is negligible, or what is left
-            // is below the caller's resolution: converged.
+        if !accepted {
+            // No damped step keeps the cost, or the step is negligible: converged.
             converged = true;
             break;
         }

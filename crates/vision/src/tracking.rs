@@ -3,42 +3,63 @@
 //!
 //! The decomposition of eq. (13) has two physically valid branches. The true
 //! `n*` is the same in every frame, while the false branch's normal moves as the
-//! camera moves, so the branch is told by fitting each with its normal held fixed:
+//! camera moves, so the branch is told by asking which branch's data are
+//! explained by one constant normal:
 //!
 //! 1. **Establishing.** A frame is decomposed freely: the homography in pixels
 //!    (DLT + refinement on every point, or RANSAC, [`Method::Robust`], when a
-//!    point lies beyond the inlier threshold of that fit), `H = A^-1 G A` (eq. 12), decomposition (eq.
-//!    13). Every physically valid candidate whose normal lies within the cone of
-//!    the prior becomes a hypothesis, nearest the prior first (the leader); none
-//!    is [`VisionError::NoSolutionInCone`] (or [`VisionError::NoValidSolution`]).
-//!    While the normal is unobservable (`x_h ~ 0`: at the goal, pure rotation;
-//!    criterion: the leader's [`crate::normal_standard_error`] above
-//!    [`MAX_NORMAL_STANDARD_ERROR_DEG`]) the prior is used as `n*`, `(R, x_h)` is
-//!    fitted with it, the status is [`NormalStatus::Prior`], and the next frame
-//!    is decomposed again.
-//! 2. **Tentative.** Each later frame fits every live hypothesis with its own
-//!    normal fixed ([`crate::fit_fixed_normal`]-style, gated, warm-started from its own
-//!    last state) and compares the costs on their common inliers. The loop is
-//!    given the leader's estimate.
-//! 3. **Confirmed** once the rival is rejected, or **Revised** (the estimate jumps
-//!    to the rival's branch in that frame) when the leader is rejected; from then
-//!    on one hypothesis, the 6-parameter update only.
+//!    point lies beyond the inlier threshold of that fit), `H = A^-1 G A` (eq.
+//!    12), decomposition (eq. 13). Every physically valid candidate whose normal
+//!    lies within the cone of the prior becomes a hypothesis, nearest the prior
+//!    first (the leader); none is [`VisionError::NoSolutionInCone`] (or
+//!    [`VisionError::NoValidSolution`]). While the normal is unobservable
+//!    (`x_h ~ 0`: at the goal, pure rotation; criterion: the leader's
+//!    [`crate::normal_standard_error`] above [`MAX_NORMAL_STANDARD_ERROR_DEG`])
+//!    the prior is used as `n*`, `(R, x_h)` is fitted with it, the status is
+//!    [`NormalStatus::Prior`], and the next frame is decomposed again.
+//! 2. **Tentative.** Each hypothesis carries a belief on its constant normal (a
+//!    Gaussian, formed from the first frame's information). Each later frame
+//!    fits every hypothesis with its normal held at the belief's estimate
+//!    (gated, warm-started from its own last state: the 6-parameter fit of
+//!    [`crate::fit_fixed_normal`]), adds the cost difference on their common
+//!    inliers to the evidence, then refines the belief with the frame (the
+//!    8-parameter fit of `R`, `x_h` and `n*` with the belief as prior: an
+//!    information filter on the constant `n*`). The loop is given the
+//!    leader's estimate.
+//! 3. **Confirmed** once the evidence rejects the rival, or **Revised** (the
+//!    estimate jumps to the rival's branch in that frame) when it rejects the
+//!    leader; from then on one hypothesis, its normal frozen at its running
+//!    estimate, the 6-parameter update only.
 //!
-//! The branch test: with `C_l`, `C_r` the leader's and the rival's costs (px^2)
-//! over the `n_c` common inliers and `k = 2 n_c - 6` residual degrees of freedom,
-//! if the rival were the true branch, `C_r / sigma^2` would be chi-square with
-//! `k` degrees of freedom, and `C_l >= 0`, so `(C_r - C_l) / sigma^2 <= C_r / sigma^2`
-//! exceeds the chi-square quantile at tail [`BRANCH_TEST_TAIL`] with at most that
-//! probability: the rival is rejected. Symmetrically for the leader. `sigma^2` is
-//! the configured noise variance, or the better fit's own residual variance
-//! `min(C_l, C_r) / k` when larger (which absorbs the model error of a normal
-//! frozen with an estimation error, and real noise above the configured one).
+//! The branch test is Wald's sequential probability ratio test. Frame `k`'s
+//! profile log-likelihood of a branch, with Gaussian noise of variance
+//! `sigma^2` per coordinate and `(R, x_h)` fitted in that frame, is
+//! `-C_k / (2 sigma^2)` with `C_k` the branch's cost (px^2) on the frame's
+//! common inliers at the normal estimated from the frames before (a predictive
+//! cost: the normal is not fitted to the frame it is judged on). The evidence is
+//! the accumulated log-likelihood ratio
+//! `Lambda = sum_k (C_k(rival) - C_k(leader)) / (2 sigma^2)`, and the leader is
+//! confirmed once `Lambda >= ln(1 / alpha)`, the rival taken once
+//! `Lambda <= -ln(1 / alpha)`, with `alpha` = [`BRANCH_TEST_ERROR`]. For two
+//! simple hypotheses `exp(Lambda)` is a non-negative martingale of mean 1 under
+//! the one it argues against, so by Ville's inequality a wrong decision has
+//! probability at most `alpha` over a run of any length (no per-frame tail to
+//! multiply by the frame count). Here each branch has the same nuisance
+//! parameters (6 per frame, fitted in both, so no net bias) and its normal
+//! predicted from the past frames, which makes the bound approximate. A false
+//! normal that the data cannot tell apart (a motion along the normal, or the
+//! goal, where both branches give the same `H`) adds nothing to `Lambda`: the
+//! hypotheses then stay tentative, both explaining the frames equally. `sigma^2`
+//! is the configured noise variance, or the better branch's residual variance
+//! over the frames so far when larger (which absorbs real noise above the
+//! configured one, and the model error of a normal known only to its standard
+//! error).
 
 use nalgebra::{Rotation3, Unit, Vector2, Vector3};
 use servo_geometry::{log_rotation, vector_angle};
 
 use crate::decomposition::{decompose, euclidean_homography};
-use crate::fixed_normal::{gated_fit, masked_cost, normal_standard_error, GateSettings};
+use crate::fixed_normal::{gated_fit, masked_cost, GateSettings, GateWork, NormalBelief};
 use crate::homography::{
     estimate_homography, reprojection_errors, validate_correspondences, Method, RobustOptions,
 };
@@ -68,9 +89,11 @@ pub const DEFAULT_OUTLIER_GATE: f64 = 4.0;
 /// nearly the same motion); a worse one is closer to a guess than the prior.
 pub const MAX_NORMAL_STANDARD_ERROR_DEG: f64 = 10.0;
 
-/// Tail probability of the branch test, per frame and direction: over a run of
-/// 1000 frames, a wrong rejection has probability at most 2e-3.
-pub const BRANCH_TEST_TAIL: f64 = 1e-6;
+/// Error probability `alpha` of the sequential branch test, per direction and
+/// per run (Wald's bound `ln(1 / alpha)` on the accumulated log-likelihood
+/// ratio, see the module documentation): the same figure as the per-frame
+/// tail the test used before, now bounding the whole run.
+pub const BRANCH_TEST_ERROR: f64 = 1e-6;
 
 /// Seed of the first frame's RANSAC sampler (the tracker is deterministic).
 const RANSAC_SEED: u64 = 0x5eed;
@@ -119,11 +142,14 @@ pub enum NormalStatus {
     /// Two branches still fit; the estimate is the leader's (nearest the prior
     /// when formed).
     Tentative {
-        /// The other branch's normal in F*.
+        /// The other branch's normal in F* (its running estimate).
         rival: Unit<Vector3<f64>>,
-        /// `(C_rival - C_leader) / sigma^2` this frame (0 on the frame that formed them).
+        /// The accumulated log-likelihood ratio of the leader over the rival,
+        /// `sum_k (C_k(rival) - C_k(leader)) / (2 sigma^2)` over the frames since
+        /// the hypotheses were formed (0 on the frame that formed them).
         evidence: f64,
-        /// The chi-square quantile `|evidence|` must exceed to decide.
+        /// Wald's bound `ln(1 / alpha)` that `|evidence|` must reach to decide
+        /// (`alpha` = [`BRANCH_TEST_ERROR`]).
         threshold: f64,
     },
     /// One branch: the rival was rejected (or none was valid inside the cone).
@@ -160,7 +186,7 @@ pub struct FrameEstimate {
     pub iterations: usize,
 }
 
-/// One branch: a fixed normal and its last motion.
+/// One branch: a normal and its last motion.
 #[derive(Debug, Clone, PartialEq)]
 struct Hypothesis {
     normal: Unit<Vector3<f64>>,
@@ -178,15 +204,59 @@ impl Hypothesis {
     }
 }
 
+/// A hypothesis while the branch is undecided: its last motion (with the
+/// belief's normal) and the belief on its constant normal.
+#[derive(Debug, Clone, PartialEq)]
+struct Contender {
+    hypothesis: Hypothesis,
+    belief: NormalBelief,
+}
+
+/// The sequential test's sums over the frames since the hypotheses were formed.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Evidence {
+    /// `sum_k C_k(rival) - C_k(leader)` (px^2).
+    difference: f64,
+    /// `sum_k C_k(leader)`, `sum_k C_k(rival)` (px^2).
+    leader_cost: f64,
+    rival_cost: f64,
+    /// `sum_k (2 n_k - 6)`, `n_k` the frame's common inliers.
+    freedom: usize,
+}
+
+impl Evidence {
+    /// The noise variance of the test: the configured one, or the better
+    /// branch's residual variance when larger.
+    fn variance(&self, noise2: f64) -> f64 {
+        if self.freedom == 0 {
+            noise2
+        } else {
+            noise2.max(self.leader_cost.min(self.rival_cost) / self.freedom as f64)
+        }
+    }
+
+    /// `Lambda`, the leader's log-likelihood over the rival's.
+    fn log_likelihood_ratio(&self, noise2: f64) -> f64 {
+        self.difference / (2.0 * self.variance(noise2))
+    }
+}
+
+/// Two branches and the evidence between them.
+#[derive(Debug, Clone, PartialEq)]
+struct Contest {
+    leader: Contender,
+    rival: Contender,
+    evidence: Evidence,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 enum Branch {
     /// Nothing seen yet, or the normal not observable yet (the last motion with the prior).
     Establishing(Option<Hypothesis>),
-    /// Hypotheses formed; the rival is dropped once decided.
-    Tracking {
-        leader: Hypothesis,
-        rival: Option<Hypothesis>,
-    },
+    /// Two hypotheses, undecided.
+    Tentative(Box<Contest>),
+    /// One hypothesis, its normal fixed.
+    Confirmed(Hypothesis),
 }
 
 /// Per-frame buffers, kept to avoid allocating in the update.
@@ -196,7 +266,7 @@ struct Scratch {
     current: Vec<Vector2<f64>>,
     rival_inliers: Vec<bool>,
     common_inliers: Vec<bool>,
-    distances: Vec<f64>,
+    work: GateWork,
 }
 
 /// Tracks `(R, x_h, n*)` over a sequence of frames with the same desired image
@@ -267,11 +337,13 @@ impl HomographyTracker {
         &self.config
     }
 
-    /// The leading branch's normal once hypotheses are formed (`None` while the
-    /// normal is unobservable or before the first frame).
+    /// The leading branch's normal once hypotheses are formed (its running
+    /// estimate while tentative; `None` while the normal is unobservable or
+    /// before the first frame).
     pub fn normal(&self) -> Option<Unit<Vector3<f64>>> {
         match &self.branch {
-            Branch::Tracking { leader, .. } => Some(leader.normal),
+            Branch::Tentative(contest) => Some(contest.leader.hypothesis.normal),
+            Branch::Confirmed(leader) => Some(leader.normal),
             Branch::Establishing(_) => None,
         }
     }
@@ -279,7 +351,8 @@ impl HomographyTracker {
     /// The last estimate of `(R, x_h, n*)` (the prior as `n*` while unobservable).
     pub fn motion(&self) -> Option<PlanarMotion> {
         match &self.branch {
-            Branch::Tracking { leader, .. } => Some(leader.motion()),
+            Branch::Tentative(contest) => Some(contest.leader.hypothesis.motion()),
+            Branch::Confirmed(leader) => Some(leader.motion()),
             Branch::Establishing(last) => last.as_ref().map(Hypothesis::motion),
         }
     }
@@ -336,14 +409,23 @@ impl HomographyTracker {
                     };
                 (branch, status, iterations, true)
             }
-            Branch::Tracking { leader, rival } => {
-                let (branch, status, iterations) =
-                    self.track(leader, rival.as_ref(), scratch, &mut inliers)?;
+            Branch::Tentative(contest) => {
+                let (branch, status, iterations) = self.contest(contest, scratch, &mut inliers)?;
                 (branch, status, iterations, false)
+            }
+            Branch::Confirmed(leader) => {
+                let (leader, iterations) = self.fit(leader, scratch, &mut inliers)?;
+                (
+                    Branch::Confirmed(leader),
+                    NormalStatus::Confirmed,
+                    iterations,
+                    false,
+                )
             }
         };
         let motion = match &branch {
-            Branch::Tracking { leader, .. } => leader.motion(),
+            Branch::Tentative(contest) => contest.leader.hypothesis.motion(),
+            Branch::Confirmed(leader) => leader.motion(),
             Branch::Establishing(last) => last
                 .as_ref()
                 .expect("an unobservable frame keeps its motion")
@@ -437,34 +519,39 @@ impl HomographyTracker {
             .map(|(p, _)| *p)
             .collect();
         let metric = a.pixel_metric();
-        let hypotheses: Vec<Hypothesis> = inside
-            .iter()
-            .map(|&k| {
-                let candidate = &decomposition.candidates[k];
-                Hypothesis {
-                    normal: candidate.normal.unwrap_or(prior),
-                    rotation: candidate.rotation,
-                    x_h: candidate.x_h,
-                }
-            })
-            .collect();
-        let leader = &hypotheses[0];
-        let observable = decomposition.candidates[inside[0]].normal.is_some()
-            && normal_standard_error(
+        let hypothesis = |k: usize| {
+            let candidate = &decomposition.candidates[k];
+            Hypothesis {
+                normal: candidate.normal.unwrap_or(prior),
+                rotation: candidate.rotation,
+                x_h: candidate.x_h,
+            }
+        };
+        let contender = |k: usize| {
+            let hypothesis = hypothesis(k);
+            let belief = NormalBelief::from_frame(
                 &inlier_desired,
-                &leader.normal,
-                &leader.rotation,
-                &leader.x_h,
+                &hypothesis.normal,
+                &hypothesis.rotation,
+                &hypothesis.x_h,
                 &metric,
-                config.noise_px,
-            ) <= MAX_NORMAL_STANDARD_ERROR_DEG.to_radians();
+            );
+            Contender { hypothesis, belief }
+        };
+        let leader = contender(inside[0]);
+        // The belief's information is this frame's, with (R, x_h) free: its
+        // standard error is the leader's normal_standard_error.
+        let observable = decomposition.candidates[inside[0]].normal.is_some()
+            && leader.belief.standard_error(config.noise_px)
+                <= MAX_NORMAL_STANDARD_ERROR_DEG.to_radians();
         if !observable {
             // (R, x_h) with the prior as n*, from the last such frame or this
             // frame's candidate, whichever fits better.
+            let candidate = &leader.hypothesis;
             let start = last
                 .map(|h| (h.rotation, h.x_h))
                 .into_iter()
-                .chain([(leader.rotation, leader.x_h)])
+                .chain([(candidate.rotation, candidate.x_h)])
                 .min_by(|a, b| {
                     let cost = |s| {
                         masked_cost(
@@ -483,21 +570,27 @@ impl HomographyTracker {
                 self.fit_prior(start.0, start.1, scratch, inliers)?;
             return Ok((branch, status, g.iterations + iterations));
         }
-        let mut hypotheses = hypotheses.into_iter();
-        let leader = hypotheses.next().expect("one inside the cone");
-        let rival = hypotheses.next();
-        let status = match &rival {
-            Some(r) => NormalStatus::Tentative {
-                rival: r.normal,
-                evidence: 0.0,
-                threshold: chi_square_quantile(
-                    2 * inlier_desired.len().saturating_sub(3),
-                    BRANCH_TEST_TAIL,
-                ),
-            },
-            None => NormalStatus::Confirmed,
-        };
-        Ok((Branch::Tracking { leader, rival }, status, g.iterations))
+        Ok(match inside.get(1) {
+            Some(&k) => {
+                let rival = contender(k);
+                let status = NormalStatus::Tentative {
+                    rival: rival.hypothesis.normal,
+                    evidence: 0.0,
+                    threshold: decision_threshold(),
+                };
+                let contest = Contest {
+                    leader,
+                    rival,
+                    evidence: Evidence::default(),
+                };
+                (Branch::Tentative(Box::new(contest)), status, g.iterations)
+            }
+            None => (
+                Branch::Confirmed(leader.hypothesis),
+                NormalStatus::Confirmed,
+                g.iterations,
+            ),
+        })
     }
 
     /// `(R, x_h)` with the prior as the (unobservable) normal, gated, from a start.
@@ -509,7 +602,7 @@ impl HomographyTracker {
         inliers: &mut Vec<bool>,
     ) -> Result<(Branch, NormalStatus, usize), VisionError> {
         let prior = self.config.normal_prior;
-        let mut distances = Vec::new();
+        let mut work = GateWork::default();
         let fit = gated_fit(
             &scratch.desired,
             &scratch.current,
@@ -518,7 +611,7 @@ impl HomographyTracker {
             &self.config.intrinsics.pixel_metric(),
             &self.gate_settings(),
             inliers,
-            &mut distances,
+            &mut work,
         )?;
         let hypothesis = Hypothesis {
             normal: prior,
@@ -532,143 +625,175 @@ impl HomographyTracker {
         ))
     }
 
-    /// A later frame: every live hypothesis fitted with its normal fixed, then the branch test.
-    fn track(
+    /// One hypothesis fitted to this frame with its normal fixed (gated, from its last state).
+    fn fit(
         &self,
-        leader: &Hypothesis,
-        rival: Option<&Hypothesis>,
+        hypothesis: &Hypothesis,
+        scratch: &mut Scratch,
+        inliers: &mut Vec<bool>,
+    ) -> Result<(Hypothesis, usize), VisionError> {
+        let fit = gated_fit(
+            &scratch.desired,
+            &scratch.current,
+            &hypothesis.normal,
+            (hypothesis.rotation, hypothesis.x_h),
+            &self.config.intrinsics.pixel_metric(),
+            &self.gate_settings(),
+            inliers,
+            &mut scratch.work,
+        )?;
+        let moved = Hypothesis {
+            normal: hypothesis.normal,
+            rotation: fit.rotation,
+            x_h: fit.x_h,
+        };
+        Ok((moved, fit.iterations))
+    }
+
+    /// A contender's belief refined with this frame (on the gate's mask), from
+    /// its fitted motion; when the 8-parameter fit does not converge, the
+    /// fitted motion with the belief as it was.
+    fn refine(
+        &self,
+        contender: &Contender,
+        fitted: Hypothesis,
+        scratch: &Scratch,
+        mask: &[bool],
+    ) -> (Contender, usize) {
+        let refined = contender.belief.update(
+            &scratch.desired,
+            &scratch.current,
+            mask,
+            (fitted.rotation, fitted.x_h),
+            &self.config.intrinsics.pixel_metric(),
+            self.gate_settings().stopping(),
+        );
+        match refined {
+            Some(((rotation, x_h, normal), belief, iterations)) => (
+                Contender {
+                    hypothesis: Hypothesis {
+                        normal,
+                        rotation,
+                        x_h,
+                    },
+                    belief,
+                },
+                iterations,
+            ),
+            None => (
+                Contender {
+                    hypothesis: fitted,
+                    belief: contender.belief.clone(),
+                },
+                0,
+            ),
+        }
+    }
+
+    /// A tentative frame: both hypotheses fitted at their running normals, the
+    /// evidence accumulated, the sequential test, the beliefs refined.
+    fn contest(
+        &self,
+        contest: &Contest,
         scratch: &mut Scratch,
         inliers: &mut Vec<bool>,
     ) -> Result<(Branch, NormalStatus, usize), VisionError> {
+        let Contest {
+            leader,
+            rival,
+            evidence,
+        } = contest;
+        let leader_fit = self.fit(&leader.hypothesis, scratch, inliers);
+        let mut rival_inliers = std::mem::take(&mut scratch.rival_inliers);
+        let rival_fit = self.fit(&rival.hypothesis, scratch, &mut rival_inliers);
+        scratch.rival_inliers = rival_inliers;
+        // The surviving branch, refined with this frame, confirmed.
+        let settle = |contender: &Contender,
+                      fitted: Hypothesis,
+                      scratch: &Scratch,
+                      mask: &[bool],
+                      spent: usize| {
+            let (kept, iterations) = self.refine(contender, fitted, scratch, mask);
+            (Branch::Confirmed(kept.hypothesis), spent + iterations)
+        };
+        let (leader_fit, rival_fit) = match (leader_fit, rival_fit) {
+            (Ok(l), Ok(r)) => (l, r),
+            // A branch that cannot explain the frame is given up for one that can.
+            (Ok((fitted, spent)), Err(_)) => {
+                let (branch, iterations) = settle(leader, fitted, scratch, inliers, spent);
+                return Ok((branch, NormalStatus::Confirmed, iterations));
+            }
+            (Err(_), Ok((fitted, spent))) => {
+                inliers.clone_from(&scratch.rival_inliers);
+                let (branch, iterations) = settle(rival, fitted, scratch, inliers, spent);
+                let rejected = leader.hypothesis.normal;
+                return Ok((branch, NormalStatus::Revised { rejected }, iterations));
+            }
+            (Err(error), Err(_)) => return Err(error),
+        };
+        let spent = leader_fit.1 + rival_fit.1;
+        let (leader_moved, rival_moved) = (leader_fit.0, rival_fit.0);
         let metric = self.config.intrinsics.pixel_metric();
-        let settings = self.gate_settings();
+        // Both costs over the common inliers, at each branch's own fit with its
+        // normal as the frames before estimated it.
         let Scratch {
             desired,
             current,
             rival_inliers,
             common_inliers,
-            distances,
-        } = scratch;
-        let fit = |h: &Hypothesis, mask: &mut Vec<bool>, distances: &mut Vec<f64>| {
-            gated_fit(
-                desired,
-                current,
-                &h.normal,
-                (h.rotation, h.x_h),
-                &metric,
-                &settings,
-                mask,
-                distances,
-            )
-            .map(|f| {
-                let moved = Hypothesis {
-                    normal: h.normal,
-                    rotation: f.rotation,
-                    x_h: f.x_h,
-                };
-                (moved, f.iterations)
-            })
-        };
-        let leader_fit = fit(leader, inliers, distances);
-        let Some(rival) = rival else {
-            let (leader, iterations) = leader_fit?;
-            return Ok((
-                Branch::Tracking {
-                    leader,
-                    rival: None,
-                },
-                NormalStatus::Confirmed,
-                iterations,
-            ));
-        };
-        let rival_fit = fit(rival, rival_inliers, distances);
-        let (leader_fit, rival_fit) = match (leader_fit, rival_fit) {
-            (Ok(l), Ok(r)) => (l, r),
-            // A branch that cannot explain the frame is given up for one that can.
-            (Ok((leader, iterations)), Err(_)) => {
-                return Ok((
-                    Branch::Tracking {
-                        leader,
-                        rival: None,
-                    },
-                    NormalStatus::Confirmed,
-                    iterations,
-                ))
-            }
-            (Err(_), Ok((rival_moved, iterations))) => {
-                inliers.clone_from(rival_inliers);
-                return Ok((
-                    Branch::Tracking {
-                        leader: rival_moved,
-                        rival: None,
-                    },
-                    NormalStatus::Revised {
-                        rejected: leader.normal,
-                    },
-                    iterations,
-                ));
-            }
-            (Err(error), Err(_)) => return Err(error),
-        };
-        let iterations = leader_fit.1 + rival_fit.1;
-        let (leader_moved, rival_moved) = (leader_fit.0, rival_fit.0);
-        // Both costs over the common inliers, at each branch's own fit.
+            ..
+        } = &mut *scratch;
         common_inliers.clear();
         common_inliers.extend(inliers.iter().zip(rival_inliers.iter()).map(|(l, r)| l & r));
-        let common: &[bool] = common_inliers;
         let cost = |h: &Hypothesis| {
             masked_cost(
                 desired,
                 current,
-                common,
+                common_inliers,
                 &h.normal,
                 &(h.rotation, h.x_h),
                 &metric,
             )
         };
         let (leader_cost, rival_cost) = (cost(&leader_moved), cost(&rival_moved));
-        let shared = common.iter().filter(|&&c| c).count();
-        let freedom = 2 * shared.saturating_sub(3);
-        let threshold = chi_square_quantile(freedom, BRANCH_TEST_TAIL);
-        let variance = self
-            .config
-            .noise_px
-            .powi(2)
-            .max(leader_cost.min(rival_cost) / freedom.max(1) as f64);
-        let evidence = (rival_cost - leader_cost) / variance;
-        Ok(if freedom > 0 && evidence > threshold {
-            (
-                Branch::Tracking {
-                    leader: leader_moved,
-                    rival: None,
-                },
-                NormalStatus::Confirmed,
-                iterations,
-            )
-        } else if freedom > 0 && -evidence > threshold {
-            let rejected = leader_moved.normal;
-            inliers.clone_from(rival_inliers);
-            (
-                Branch::Tracking {
-                    leader: rival_moved,
-                    rival: None,
-                },
-                NormalStatus::Revised { rejected },
-                iterations,
-            )
+        let shared = common_inliers.iter().filter(|&&c| c).count();
+        let freedom = (2 * shared).saturating_sub(6);
+        let mut evidence = *evidence;
+        if freedom > 0 {
+            evidence.difference += rival_cost - leader_cost;
+            evidence.leader_cost += leader_cost;
+            evidence.rival_cost += rival_cost;
+            evidence.freedom += freedom;
+        }
+        let ratio = evidence.log_likelihood_ratio(self.config.noise_px.powi(2));
+        let threshold = decision_threshold();
+        let scratch = &*scratch;
+        Ok(if ratio >= threshold {
+            let (branch, iterations) = settle(leader, leader_moved, scratch, inliers, spent);
+            (branch, NormalStatus::Confirmed, iterations)
+        } else if ratio <= -threshold {
+            let rejected = leader.hypothesis.normal;
+            inliers.clone_from(&scratch.rival_inliers);
+            let (branch, iterations) = settle(rival, rival_moved, scratch, inliers, spent);
+            (branch, NormalStatus::Revised { rejected }, iterations)
         } else {
+            let (leader, leader_iterations) = self.refine(leader, leader_moved, scratch, inliers);
+            let (rival, rival_iterations) =
+                self.refine(rival, rival_moved, scratch, &scratch.rival_inliers);
             let status = NormalStatus::Tentative {
-                rival: rival_moved.normal,
-                evidence,
+                rival: rival.hypothesis.normal,
+                evidence: ratio,
                 threshold,
             };
+            let contest = Contest {
+                leader,
+                rival,
+                evidence,
+            };
             (
-                Branch::Tracking {
-                    leader: leader_moved,
-                    rival: Some(rival_moved),
-                },
+                Branch::Tentative(Box::new(contest)),
                 status,
-                iterations,
+                spent + leader_iterations + rival_iterations,
             )
         })
     }
@@ -727,6 +852,11 @@ impl HomographyTracker {
             motion,
         })
     }
+}
+
+/// Wald's bound `ln(1 / alpha)` on the log-likelihood ratio, `alpha` = [`BRANCH_TEST_ERROR`].
+fn decision_threshold() -> f64 {
+    -BRANCH_TEST_ERROR.ln()
 }
 
 /// Normalized points into image-plane coordinates in a reused buffer (see [`crate::image_plane`]).
