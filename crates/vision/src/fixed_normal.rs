@@ -123,6 +123,26 @@ pub fn normal_standard_error(
     schur_complement(&information).map_or(f64::INFINITY, |s| standard_error(&s, sigma))
 }
 
+/// [`normal_standard_error`] over the points of `mask` only.
+pub(crate) fn masked_normal_standard_error(
+    desired: &[Vector2<f64>],
+    mask: &[bool],
+    normal: &Unit<Vector3<f64>>,
+    (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
+    metric: &Matrix2<f64>,
+    sigma: f64,
+) -> f64 {
+    let chart = NormalChart::at(normal);
+    let information = free_normal_information(
+        desired,
+        Some(mask),
+        &chart,
+        &(*rotation, *x_h, Vector2::zeros()),
+        metric,
+    );
+    schur_complement(&information).map_or(f64::INFINITY, |s| standard_error(&s, sigma))
+}
+
 /// `sigma / sqrt(lambda_min(information))` (rad), infinite when not positive definite.
 fn standard_error(information: &Matrix2<f64>, sigma: f64) -> f64 {
     let (a, b, c) = (

@@ -59,7 +59,9 @@ use nalgebra::{Rotation3, Unit, Vector2, Vector3};
 use servo_geometry::{log_rotation, vector_angle};
 
 use crate::decomposition::{decompose, euclidean_homography};
-use crate::fixed_normal::{gated_fit, masked_cost, GateSettings, GateWork, NormalBelief};
+use crate::fixed_normal::{
+    gated_fit, masked_cost, masked_normal_standard_error, GateSettings, GateWork, NormalBelief,
+};
 use crate::homography::{
     estimate_homography, reprojection_errors, validate_correspondences, Method, RobustOptions,
 };
@@ -758,8 +760,22 @@ impl HomographyTracker {
         let (leader_cost, rival_cost) = (cost(&leader_moved), cost(&rival_moved));
         let shared = common_inliers.iter().filter(|&&c| c).count();
         let freedom = (2 * shared).saturating_sub(6);
+        // A frame that does not observe the normals (the criterion that forms
+        // the hypotheses) only adds noise: each branch's motion absorbs the
+        // noise in its own subspace, a zero-mean random walk that would
+        // eventually cross any bound while the camera holds at the goal.
+        let observes = |h: &Hypothesis| {
+            masked_normal_standard_error(
+                desired,
+                common_inliers,
+                &h.normal,
+                &(h.rotation, h.x_h),
+                &metric,
+                self.config.noise_px,
+            ) <= MAX_NORMAL_STANDARD_ERROR_DEG.to_radians()
+        };
         let mut evidence = *evidence;
-        if freedom > 0 {
+        if freedom > 0 && observes(&leader_moved) && observes(&rival_moved) {
             evidence.difference += rival_cost - leader_cost;
             evidence.leader_cost += leader_cost;
             evidence.rival_cost += rival_cost;

@@ -47,12 +47,82 @@ fn schedule(k: i32) -> f64 {
     }
 }
 
+/// The upper quantile of the chi-square distribution with an even number of
+/// degrees of freedom at tail `tail` (closed-form survival function, bisection).
+fn chi_square_quantile(freedom: usize, tail: f64) -> f64 {
+    let survival = |x: f64| {
+        let (mut term, mut sum) = ((-0.5 * x).exp(), 0.0);
+        for j in 0..freedom / 2 {
+            sum += term;
+            term *= 0.5 * x / (j + 1) as f64;
+        }
+        sum
+    };
+    let (mut low, mut high) = (0.0, 1e3);
+    for _ in 0..200 {
+        let middle = 0.5 * (low + high);
+        if survival(middle) > tail {
+            low = middle;
+        } else {
+            high = middle;
+        }
+    }
+    high
+}
+
+/// 60 sequences from a random start straight to the goal (the camera centre on
+/// a line, the rotation shrinking about a fixed axis), 0.3 px noise, the
+/// default prior `[0, 0, 1]` and cone: the tracker decides the branch only when
+/// the data can, decides right, and otherwise serves the loop an estimate that
+/// explains every frame.
+///
+/// What a straight approach lets the data decide. With `y = R^T x_h` (the
+/// camera's translation in F*), `H^T H - I = y n*^T + n* y^T + |y|^2 n* n*^T`:
+/// `R` drops out, so the false branch's normal depends on `y` and `n*` only. On a
+/// straight approach `y = s y_0` keeps its direction, and the false normal moves
+/// only through the `s^2 |y_0|^2` term: from its first-frame value towards the
+/// approach direction (`n'` -> `y_0 / |y_0|` as `s` -> 0), about 10 deg in
+/// sequence 2, seen through an `x_h` that shrinks while it happens. One constant
+/// false normal then explains the whole approach almost as well as the true
+/// one. Measured by a twin tracker that shares the noisy first frame (the same
+/// hypotheses and beliefs) and then sees the noise-free frames: its evidence is
+/// the expected evidence `E` of the noisy run. Sequence 2 (16 points): `E` =
+/// 4.25 nats, sequence 4: 0.04, against Wald's bound `ln(1e6) = 13.8`; the best
+/// any test can do is the Neyman-Pearson test with both normals known, whose
+/// log-likelihood ratio is `N(E, 2E)` (a Gaussian shift): it picks the wrong
+/// branch with probability `Phi(-sqrt(E / 2))`, 7% at `E = 4.25`. These
+/// sequences cannot be decided at any useful error rate.
+///
+/// Asserted:
+/// - every decision is right: a confirmed (or revised) normal is within
+///   `NORMAL_ERROR_SIGMAS` first-frame standard errors of the truth, and a
+///   decision never reverts;
+/// - a sequence the twin decides (its expected evidence reaches the bound) is
+///   decided under noise, on the same branch (measured at this seed; a noisy
+///   evidence whose mean just reaches the bound crosses it about half the time
+///   at that frame, more later as it grows);
+/// - a sequence left undecided is one the twin leaves undecided too
+///   (`|E| < 13.8`: the two branches' predicted images differ, summed over the
+///   whole run, by less than `2 sigma^2 13.8` px^2), and the loop is served
+///   anyway: the leader's estimate explains every frame within the noise
+///   (`C / sigma^2` below the chi-square quantile at 1e-6 with `2 n` degrees of
+///   freedom, `C` the inliers' squared pixel residuals), and both branches reach
+///   `H = I` together, since each frame's `H` is the same for both.
+///
+/// A start whose normal is not observable (its first frame keeps the prior) is
+/// the case of the test below, and is redrawn here, as is a true normal outside
+/// the cone after first-frame noise.
 #[test]
-fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
+fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
     let mut rng = ChaCha8Rng::seed_from_u64(90);
     let (mut sequences, mut wrong_first, mut revised, mut redrawn) = (0, 0, 0, 0);
+    let (mut undecided, mut wrong_first_undecided, mut twin_decided) = (0, 0, 0);
+    let mut both_within = 0;
     let mut worst_ratio = 0.0f64;
+    let mut largest_undecided_evidence = 0.0f64;
+    let mut worst_fit_ratio = 0.0f64;
     let mut confirmation_frames = Vec::new();
+    let threshold = -(1e-6f64.ln());
     while sequences < 60 {
         let points = if sequences % 2 == 0 { 8 } else { 16 };
         // Desired views tilted 0-40 deg from the plane normal about a random axis.
@@ -65,17 +135,17 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
         let desired_2d = image_plane(View::Desired, &desired).unwrap();
         let mut tracker = default_tracker(&start);
         let first = match tracker.update(&desired, &noisy(&mut rng, &start)) {
-            Ok(first) => first,
-            // The true normal outside the default cone after first-frame noise: not this test's case.
-            Err(VisionError::NoSolutionInCone { .. }) => {
+            Ok(first) if first.normal_status != NormalStatus::Prior => first,
+            Ok(_) | Err(VisionError::NoSolutionInCone { .. }) => {
                 redrawn += 1;
                 continue;
             }
             Err(other) => panic!("sequence {sequences}: first frame: {other}"),
         };
         sequences += 1;
-        // The frozen normal is the first frame's estimate: its error is within
-        // NORMAL_ERROR_SIGMAS standard errors of that frame's geometry.
+        let mut twin = tracker.clone();
+        // A decided normal is within NORMAL_ERROR_SIGMAS standard errors of the
+        // first frame's geometry (it only sharpens with more frames).
         let standard_error = normal_standard_error(
             &desired_2d,
             &start.normal,
@@ -87,50 +157,91 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
         let tolerance = NORMAL_ERROR_SIGMAS * standard_error;
         let leader_right = vector_angle(&first.motion.normal, &start.normal) <= tolerance;
         if let NormalStatus::Tentative { rival, .. } = &first.normal_status {
-            // The two branches are told apart at this tolerance.
-            assert!(vector_angle(rival, &start.normal) > tolerance || leader_right);
+            // Both within the tolerance (a start near the observability limit):
+            // either decision is right at this tolerance.
+            both_within +=
+                usize::from(leader_right && vector_angle(rival, &start.normal) <= tolerance);
         }
         wrong_first += usize::from(!leader_right);
-        let mut confirmed_at = matches!(first.normal_status, NormalStatus::Confirmed).then_some(0);
-        let mut was_revised = false;
-        let mut last_status = first.normal_status.clone();
+        let mut decided_at = (first.normal_status == NormalStatus::Confirmed).then_some(0);
+        let (mut was_revised, mut twin_revised) = (false, false);
+        let mut twin_decided_at = decided_at;
+        let mut twin_evidence = 0.0;
         for k in 1..70 {
             let scene = towards_goal(&start, schedule(k));
             let estimate = tracker
                 .update(&desired, &noisy(&mut rng, &scene))
                 .unwrap_or_else(|e| panic!("sequence {sequences}, frame {k}: {e}"));
-            match estimate.normal_status {
+            match &estimate.normal_status {
                 NormalStatus::Confirmed => {
-                    confirmed_at.get_or_insert(k);
+                    decided_at.get_or_insert(k);
                 }
                 NormalStatus::Revised { .. } => {
-                    assert!(confirmed_at.is_none(), "revised after confirmation");
+                    assert!(decided_at.is_none(), "revised after confirmation");
                     was_revised = true;
-                    confirmed_at = Some(k);
+                    decided_at = Some(k);
                 }
                 NormalStatus::Tentative { .. } => {
-                    assert!(confirmed_at.is_none(), "tentative after confirmation")
+                    assert!(decided_at.is_none(), "tentative after confirmation")
                 }
                 NormalStatus::Prior => panic!("sequence {sequences}: the start is observable"),
             }
-            last_status = estimate.normal_status.clone();
+            if twin_decided_at.is_none() {
+                let expected = twin
+                    .update(&desired, &scene.current_normalized())
+                    .unwrap_or_else(|e| panic!("sequence {sequences}, twin frame {k}: {e}"));
+                match expected.normal_status {
+                    NormalStatus::Tentative { evidence, .. } => twin_evidence = evidence,
+                    NormalStatus::Revised { .. } => {
+                        twin_revised = true;
+                        twin_decided_at = Some(k);
+                    }
+                    _ => twin_decided_at = Some(k),
+                }
+            }
             let error = vector_angle(&estimate.motion.normal, &start.normal);
-            if confirmed_at.is_some() {
+            if decided_at.is_some() {
                 assert!(
                     error <= tolerance,
-                    "sequence {sequences}, frame {k}: confirmed on a normal {:.2} deg off (tolerance {:.2} deg)",
+                    "sequence {sequences}, frame {k}: decided on a normal {:.2} deg off (tolerance {:.2} deg)",
                     error.to_degrees(),
                     tolerance.to_degrees()
                 );
                 worst_ratio = worst_ratio.max(error / tolerance);
+            } else {
+                // Undecided: the leader's estimate must explain the frame.
+                let inliers = estimate.inliers.iter().filter(|&&i| i).count();
+                let statistic = inliers as f64 * (estimate.reprojection_rms_px / SIGMA_PX).powi(2);
+                let bound = chi_square_quantile(2 * inliers, 1e-6);
+                assert!(
+                    statistic <= bound,
+                    "sequence {sequences}, frame {k}: the leader explains the frame with C / sigma^2 = {statistic:.1} > {bound:.1}"
+                );
+                worst_fit_ratio = worst_fit_ratio.max(statistic / bound);
             }
         }
-        let confirmed_at = confirmed_at
-            .unwrap_or_else(|| {
-                panic!("sequence {sequences} ({points} points) never confirmed its normal: last {last_status:?}, first leader right {leader_right}, tolerance {:.2} deg", tolerance.to_degrees())
-            });
-        confirmation_frames.push(confirmed_at);
-        if !leader_right {
+        match (decided_at, twin_decided_at) {
+            (Some(at), twin) => {
+                confirmation_frames.push(at);
+                if twin.is_some_and(|t| t > 0) {
+                    assert_eq!(
+                        was_revised, twin_revised,
+                        "sequence {sequences}: decided on another branch than the noise-free twin"
+                    );
+                }
+            }
+            (None, Some(_)) => panic!(
+                "sequence {sequences} ({points} points): the noise-free twin decides but the noisy run never does"
+            ),
+            (None, None) => {
+                assert!(twin_evidence.abs() < threshold);
+                undecided += 1;
+                wrong_first_undecided += usize::from(!leader_right);
+                largest_undecided_evidence = largest_undecided_evidence.max(twin_evidence.abs());
+            }
+        }
+        twin_decided += usize::from(twin_decided_at.is_some_and(|t| t > 0));
+        if !leader_right && decided_at.is_some() {
             assert!(
                 was_revised,
                 "sequence {sequences}: wrong first leader never revised"
@@ -138,14 +249,19 @@ fn sequences_confirm_the_true_normal_with_the_default_prior_and_cone() {
         }
         revised += usize::from(was_revised);
     }
-    // The prior [0, 0, 1] must prefer the wrong branch in some of these sequences.
-    assert!(wrong_first > 0 && revised >= wrong_first);
+    // The prior [0, 0, 1] must prefer the wrong branch in some of these
+    // sequences, and the test must revise some of them.
+    assert!(wrong_first > 0 && revised > 0);
+    assert!(twin_decided > 0 && undecided < 60);
     confirmation_frames.sort();
     println!(
-        "branches: 60 sequences (8 and 16 points, {redrawn} redrawn with the true normal outside the {DEFAULT_NORMAL_CONE_DEG} deg cone): \
-         {wrong_first} started on the wrong branch, {revised} revised; confirmed by frame {} (median {}); worst normal error / tolerance {worst_ratio:.3}",
-        confirmation_frames.last().unwrap(),
-        confirmation_frames[confirmation_frames.len() / 2]
+        "branches: 60 sequences (8 and 16 points, {redrawn} redrawn: unobservable start or the true normal outside the {DEFAULT_NORMAL_CONE_DEG} deg cone): \
+         {wrong_first} started on the wrong branch, {revised} revised, {both_within} with both branches within the tolerance; {} decided (by frame {}, median {}), {twin_decided} of them by the evidence of the noise-free twin; \
+         {undecided} undecided ({wrong_first_undecided} on the wrong leader), largest noise-free evidence among them {largest_undecided_evidence:.2} (bound {threshold:.2}); \
+         worst decided normal error / tolerance {worst_ratio:.3}; worst undecided fit statistic / chi-square bound {worst_fit_ratio:.3}",
+        confirmation_frames.len(),
+        confirmation_frames.last().copied().unwrap_or(0),
+        confirmation_frames.get(confirmation_frames.len() / 2).copied().unwrap_or(0)
     );
 }
 
