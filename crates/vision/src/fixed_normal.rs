@@ -511,26 +511,35 @@ struct PointRow {
     jacobian: [Vector6<f64>; 2],
 }
 
-/// The upper triangle of a symmetric 6x6 sum of outer products (the
-/// accumulation is the fit's inner loop: 21 entries, not 36).
-#[derive(Debug, Clone, Copy, Default)]
-struct Upper6([[f64; 6]; 6]);
+/// The upper triangle of a symmetric `N x N` sum of outer products of pairs
+/// of rows (the accumulation is the fits' inner loop: 21 entries, not 36, at 6).
+#[derive(Debug, Clone, Copy)]
+struct Upper<const N: usize>([[f64; N]; N]);
 
-impl Upper6 {
+impl<const N: usize> Default for Upper<N> {
+    fn default() -> Self {
+        Self([[0.0; N]; N])
+    }
+}
+
+impl<const N: usize> Upper<N> {
     #[inline]
-    fn add(&mut self, rows: &[Vector6<f64>; 2]) {
+    fn add(&mut self, rows: &[SVector<f64, N>; 2]) {
         let [a, b] = rows;
-        for i in 0..6 {
-            for j in i..6 {
+        for i in 0..N {
+            for j in i..N {
                 self.0[i][j] += a[i] * a[j] + b[i] * b[j];
             }
         }
     }
 
-    fn to_matrix(self) -> Matrix6<f64> {
-        Matrix6::from_fn(|i, j| if i <= j { self.0[i][j] } else { self.0[j][i] })
+    fn to_matrix(self) -> SMatrix<f64, N, N> {
+        SMatrix::<f64, N, N>::from_fn(|i, j| if i <= j { self.0[i][j] } else { self.0[j][i] })
     }
 }
+
+/// The 6x6 case.
+type Upper6 = Upper<6>;
 
 /// The lower Cholesky factor of a symmetric positive definite 6x6 matrix, for
 /// the per-point solves of the gate (plain loops: the generic solver's
@@ -830,20 +839,14 @@ fn free_normal_information(
     metric: &Matrix2<f64>,
 ) -> SMatrix<f64, 8, 8> {
     let (n, tangents) = chart.normal_and_tangents(u);
-    let mut information = SMatrix::<f64, 8, 8>::zeros();
+    let mut information = Upper::<8>::default();
     for (k, m_star) in desired.iter().enumerate() {
         if mask.is_none_or(|mask| mask[k]) {
-            let rows = free_normal_rows(
-                &Projection::of(m_star, &n, rotation, x_h, metric),
-                x_h,
-                &tangents,
-            );
-            for row in &rows {
-                information += row * row.transpose();
-            }
+            let p = Projection::of(m_star, &n, rotation, x_h, metric);
+            information.add(&free_normal_rows(&p, x_h, &tangents));
         }
     }
-    information
+    information.to_matrix()
 }
 
 /// The rows of `d e / d (w, dx, u)` of one point: the fixed-normal Jacobian and
@@ -1010,7 +1013,7 @@ impl LeastSquares<8> for FreeNormal<'_> {
     ) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
         let (n, tangents) = self.belief.chart.normal_and_tangents(u);
         let mut cost = self.prior_cost(u);
-        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
+        let mut upper = Upper::<8>::default();
         let mut jtr = SVector::<f64, 8>::zeros();
         for (k, (s, d)) in self.desired.iter().zip(self.current).enumerate() {
             if self.mask[k] {
@@ -1018,12 +1021,11 @@ impl LeastSquares<8> for FreeNormal<'_> {
                 let r = p.predicted - self.metric * d;
                 cost += r.norm_squared();
                 let rows = free_normal_rows(&p, x_h, &tangents);
-                for (row, e) in rows.iter().zip([r.x, r.y]) {
-                    jtj += row * row.transpose();
-                    jtr += row * e;
-                }
+                upper.add(&rows);
+                jtr += rows[0] * r.x + rows[1] * r.y;
             }
         }
+        let mut jtj = upper.to_matrix();
         let lambda = self.belief.information;
         let offset = lambda * (u - self.belief.mean);
         let mut block = jtj.fixed_view_mut::<2, 2>(6, 6);

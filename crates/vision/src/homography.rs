@@ -123,25 +123,35 @@ pub fn estimate_homography(
                 0,
             ))
         }
-        Method::Refined => {
-            let fit = linear_fit(src, dst)?;
-            let (matrix, iterations) = if src.len() == 4 {
-                (fit.matrix, 0)
-            } else {
-                let refined = refine(&fit.matrix, src, dst);
-                (refined.matrix, refined.iterations)
-            };
-            Ok(finish(
-                matrix,
-                src,
-                dst,
-                vec![true; src.len()],
-                fit.rcond,
-                iterations,
-            ))
-        }
+        Method::Refined => refined_homography(src, dst, 0.0),
         Method::Robust(options) => robust(src, dst, &options),
     }
+}
+
+/// [`Method::Refined`] for correspondences the caller has validated (see
+/// [`validate_correspondences`]), the refinement stopped at a decrement of
+/// `decrement_tolerance` (input units squared; 0: to round-off).
+pub(crate) fn refined_homography(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    decrement_tolerance: f64,
+) -> Result<HomographyEstimate, VisionError> {
+    let normalized = Normalized::of(src, dst);
+    let fit = linear_fit_normalized(&normalized)?;
+    let (matrix, iterations) = if src.len() == 4 {
+        (fit.matrix, 0)
+    } else {
+        let refined = refine_normalized(&fit.matrix, &normalized, decrement_tolerance);
+        (refined.matrix, refined.iterations)
+    };
+    Ok(finish(
+        matrix,
+        src,
+        dst,
+        vec![true; src.len()],
+        fit.rcond,
+        iterations,
+    ))
 }
 
 /// `pi(h [p; 1])`: the point `p` transferred by `h`.
@@ -178,9 +188,33 @@ pub struct Refinement {
 /// error in the destination (current) image. Never increases the cost.
 /// The inputs must already be valid correspondences (see [`estimate_homography`]).
 pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Refinement {
-    let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
-    let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
-    let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
+    refine_to(h, src, dst, 0.0)
+}
+
+/// [`refine`] stopped once the Gauss-Newton decrement (the cost decrease a full
+/// step predicts, input units squared) is at most `decrement_tolerance` (0: to
+/// round-off).
+fn refine_to(
+    h: &Matrix3<f64>,
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    decrement_tolerance: f64,
+) -> Refinement {
+    refine_normalized(h, &Normalized::of(src, dst), decrement_tolerance)
+}
+
+/// [`refine_to`] on points already in Hartley coordinates.
+fn refine_normalized(
+    h: &Matrix3<f64>,
+    normalized: &Normalized,
+    decrement_tolerance: f64,
+) -> Refinement {
+    let Normalized {
+        ns,
+        nd,
+        src: src_n,
+        dst: dst_n,
+    } = normalized;
     let hn = nd.matrix() * h * ns.inverse_matrix();
     let mut problem = Reprojection {
         src: &src_n,
@@ -201,9 +235,12 @@ pub fn refine(h: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> R
     let result = levenberg_marquardt(
         &mut problem,
         seed,
-        Stopping::to_round_off(MAX_REFINEMENT_ITERATIONS),
+        Stopping {
+            max_iterations: MAX_REFINEMENT_ITERATIONS,
+            decrement_tolerance: decrement_tolerance / to_input,
+        },
     );
-    let refined = ns_denormalize(&nd, &ns, &from_parameters(&result.state));
+    let refined = ns_denormalize(nd, ns, &from_parameters(&result.state));
     let sign = if (refined.component_mul(h)).sum() < 0.0 {
         -1.0
     } else {
@@ -354,10 +391,38 @@ fn lambda_rows(s: &Vector2<f64>, d: &Vector2<f64>) -> ([f64; 8], [f64; 8]) {
 /// Eqs. (15)-(16) in Hartley coordinates: the 8x8 system for four points, its
 /// normal equations for more (the normalized DLT).
 fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, VisionError> {
-    let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
-    let src_n: Vec<_> = src.iter().map(|p| ns.apply(p)).collect();
-    let dst_n: Vec<_> = dst.iter().map(|p| nd.apply(p)).collect();
-    let (xi, rcond) = if src.len() == 4 {
+    linear_fit_normalized(&Normalized::of(src, dst))
+}
+
+/// Both point sets in their Hartley coordinates, with the normalizations.
+struct Normalized {
+    ns: Normalization,
+    nd: Normalization,
+    src: Vec<Vector2<f64>>,
+    dst: Vec<Vector2<f64>>,
+}
+
+impl Normalized {
+    fn of(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Self {
+        let (ns, nd) = (Normalization::of(src), Normalization::of(dst));
+        Self {
+            src: src.iter().map(|p| ns.apply(p)).collect(),
+            dst: dst.iter().map(|p| nd.apply(p)).collect(),
+            ns,
+            nd,
+        }
+    }
+}
+
+/// [`linear_fit`] on points already in Hartley coordinates.
+fn linear_fit_normalized(normalized: &Normalized) -> Result<LinearFit, VisionError> {
+    let Normalized {
+        ns,
+        nd,
+        src: src_n,
+        dst: dst_n,
+    } = normalized;
+    let (xi, rcond) = if src_n.len() == 4 {
         for (view, points, indices) in [
             (View::Desired, &src_n, [0, 1, 2, 3]),
             (View::Current, &dst_n, [0, 1, 2, 3]),
@@ -373,7 +438,7 @@ fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, V
         }
         let mut lambda = SMatrix::<f64, 8, 8>::zeros();
         let mut rhs = SVector::<f64, 8>::zeros();
-        for (i, (s, d)) in src_n.iter().zip(&dst_n).enumerate() {
+        for (i, (s, d)) in src_n.iter().zip(dst_n).enumerate() {
             let (ru, rv) = lambda_rows(s, d);
             for k in 0..8 {
                 lambda[(2 * i, k)] = ru[k];
@@ -387,7 +452,7 @@ fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, V
         // Plain arrays and the upper triangle only (this accumulation is most of the DLT's cost).
         let mut normal = [[0.0f64; 8]; 8];
         let mut rhs = [0.0f64; 8];
-        for (s, d) in src_n.iter().zip(&dst_n) {
+        for (s, d) in src_n.iter().zip(dst_n) {
             let (ru, rv) = lambda_rows(s, d);
             for i in 0..8 {
                 rhs[i] += ru[i] * d.x + rv[i] * d.y;
@@ -403,7 +468,7 @@ fn linear_fit(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<LinearFit, V
         solve_checked(normal, rhs, f64::sqrt)?
     };
     Ok(LinearFit {
-        matrix: ns_denormalize(&nd, &ns, &from_parameters(&xi)),
+        matrix: ns_denormalize(nd, ns, &from_parameters(&xi)),
         rcond,
     })
 }

@@ -63,7 +63,8 @@ use crate::fixed_normal::{
     gated_fit, masked_cost, masked_normal_standard_error, GateSettings, GateWork, NormalBelief,
 };
 use crate::homography::{
-    estimate_homography, reprojection_errors, validate_correspondences, Method, RobustOptions,
+    estimate_homography, refined_homography, transfer, validate_correspondences, Method,
+    RobustOptions,
 };
 use crate::{Intrinsics, PlanarMotion, View, VisionError};
 
@@ -266,6 +267,11 @@ enum Branch {
 struct Scratch {
     desired: Vec<Vector2<f64>>,
     current: Vec<Vector2<f64>>,
+    /// A decomposed frame's points in pixels, and its inliers as `(x, y, 1)`.
+    desired_px: Vec<Vector2<f64>>,
+    current_px: Vec<Vector2<f64>>,
+    desired_inliers: Vec<Vector3<f64>>,
+    current_inliers: Vec<Vector3<f64>>,
     rival_inliers: Vec<bool>,
     common_inliers: Vec<bool>,
     work: GateWork,
@@ -442,48 +448,65 @@ impl HomographyTracker {
     fn establish(
         &self,
         last: Option<&Hypothesis>,
-        scratch: &Scratch,
+        scratch: &mut Scratch,
         inliers: &mut Vec<bool>,
     ) -> Result<(Branch, NormalStatus, usize), VisionError> {
         let config = &self.config;
         let a = &config.intrinsics;
         let to_px = |m: &Vector2<f64>| a.normalized_to_pixel(&Vector3::new(m.x, m.y, 1.0));
-        let src: Vec<_> = scratch.desired.iter().map(to_px).collect();
-        let dst: Vec<_> = scratch.current.iter().map(to_px).collect();
+        let Scratch {
+            desired,
+            current,
+            desired_px: src,
+            current_px: dst,
+            desired_inliers,
+            current_inliers,
+            ..
+        } = &mut *scratch;
+        src.clear();
+        src.extend(desired.iter().map(to_px));
+        dst.clear();
+        dst.extend(current.iter().map(to_px));
         // The plain fit on every point first: when each point lies within RANSAC's
         // inlier threshold of it, the full set is a consensus set and is what
         // RANSAC's local optimisation converges to from it (the refined fit on
         // all points), so RANSAC, 5x the cost at 16 points, runs only when some
         // point is beyond the threshold (or the plain fit fails).
+        // (The points are validated: the estimator need not check them again,
+        // and the refinement stops at 1% of a standard deviation, as the fits do.)
         let threshold = config.outlier_gate * config.noise_px;
-        let plain = estimate_homography(&src, &dst, Method::Refined)
-            .ok()
-            .filter(|g| {
-                reprojection_errors(&g.matrix, &src, &dst)
-                    .iter()
-                    .all(|&e| e < threshold)
-            });
+        let resolution = self.gate_settings().stopping().decrement_tolerance;
+        let plain = refined_homography(src, dst, resolution).ok().filter(|g| {
+            src.iter()
+                .zip(dst.iter())
+                .all(|(s, d)| (transfer(&g.matrix, s) - d).norm() < threshold)
+        });
         let g = match plain {
             Some(g) => g,
             None => estimate_homography(
-                &src,
-                &dst,
+                src,
+                dst,
                 Method::Robust(RobustOptions::new(threshold, RANSAC_SEED)),
             )?,
         };
         inliers.clone_from(&g.inliers);
-        let homogeneous = |points: &[Vector2<f64>]| -> Vec<Vector3<f64>> {
-            points
-                .iter()
-                .zip(&g.inliers)
-                .filter(|(_, &inlier)| inlier)
-                .map(|(p, _)| Vector3::new(p.x, p.y, 1.0))
-                .collect()
-        };
+        for (points, out) in [
+            (&*desired, &mut *desired_inliers),
+            (&*current, current_inliers),
+        ] {
+            out.clear();
+            out.extend(
+                points
+                    .iter()
+                    .zip(&g.inliers)
+                    .filter(|(_, &inlier)| inlier)
+                    .map(|(p, _)| Vector3::new(p.x, p.y, 1.0)),
+            );
+        }
         let decomposition = decompose(
             &euclidean_homography(&g.matrix, a),
-            &homogeneous(&scratch.desired),
-            &homogeneous(&scratch.current),
+            desired_inliers,
+            current_inliers,
         )?;
         let valid = decomposition.valid();
         if valid.is_empty() {
