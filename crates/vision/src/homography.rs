@@ -217,8 +217,8 @@ fn refine_normalized(
     } = normalized;
     let hn = nd.matrix() * h * ns.inverse_matrix();
     let mut problem = Reprojection {
-        src: &src_n,
-        dst: &dst_n,
+        src: src_n,
+        dst: dst_n,
     };
     // Costs in Hartley units are the input-unit costs times the destination scale squared.
     let to_input = 1.0 / (nd.scale * nd.scale);
