@@ -1181,3 +1181,179 @@ mod gate_tests {
         }
     }
 }
+
+#[cfg(test)]
+mod belief_tests {
+    use super::*;
+    use crate::synthetic::{add_noise, normalize, random_scene, Scene, SceneConfig};
+    use crate::{image_plane, View};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use servo_geometry::{log_rotation, vector_angle};
+
+    fn current_2d(scene: &Scene) -> Vec<Vector2<f64>> {
+        image_plane(View::Current, &scene.current_normalized()).unwrap()
+    }
+
+    /// The scene's camera a fraction `s` of the way from the goal.
+    fn towards_goal(scene: &Scene, s: f64) -> Scene {
+        let rotation = Rotation3::new(log_rotation(&scene.rotation) * s);
+        scene.moved_to(rotation, -(rotation * (scene.current_centre() * s)))
+    }
+
+    #[test]
+    fn leave_one_out_distances_are_the_cost_reductions_of_refits_without_the_point() {
+        let mut rng = ChaCha8Rng::seed_from_u64(84);
+        for points in [8usize, 16] {
+            let scene = random_scene(&mut rng, &SceneConfig::with_points(points));
+            let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+            let pixels = add_noise(&mut rng, &scene.current_px, 0.3);
+            let current =
+                image_plane(View::Current, &normalize(&scene.intrinsics, &pixels)).unwrap();
+            let metric = scene.intrinsics.pixel_metric();
+            let settings = GateSettings {
+                noise: 0.3,
+                gate: 100.0,
+                max_iterations: 100,
+            };
+            let (mut mask, mut work) = (Vec::new(), GateWork::default());
+            let fit = gated_fit(
+                &desired,
+                &current,
+                &scene.normal,
+                (scene.rotation, scene.x_h()),
+                &metric,
+                &settings,
+                &mut mask,
+                &mut work,
+            )
+            .unwrap();
+            assert!(mask.iter().all(|&m| m));
+            let full = fit_fixed_normal(
+                &desired,
+                &current,
+                &scene.normal,
+                &fit.rotation,
+                &fit.x_h,
+                &metric,
+            );
+            for k in 0..points {
+                let others = |v: &[Vector2<f64>]| -> Vec<Vector2<f64>> {
+                    (0..points).filter(|&j| j != k).map(|j| v[j]).collect()
+                };
+                let without = fit_fixed_normal(
+                    &others(&desired),
+                    &others(&current),
+                    &scene.normal,
+                    &full.rotation,
+                    &full.x_h,
+                    &metric,
+                );
+                let reduction = full.cost - without.cost;
+                let d2 = work.distances[k].powi(2);
+                // Exact for a linear model; the projection's curvature leaves
+                // about 1% (a leverage error, as with I + H_kk in place of
+                // I - H_kk, would be a factor (1 + h) / (1 - h), 2 or more at 8 points).
+                assert!(
+                    (reduction - d2).abs() <= 0.03 * reduction + 1e-6,
+                    "{points} points, point {k}: refit lowers the cost by {reduction:.6}, d^2 = {d2:.6}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn free_normal_jacobian_matches_finite_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(85);
+        let scene = random_scene(&mut rng, &SceneConfig::with_points(6));
+        let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+        let metric = scene.intrinsics.pixel_metric();
+        let chart = NormalChart::at(&scene.normal);
+        let (rotation, x_h, u) = (scene.rotation, scene.x_h(), Vector2::new(0.05, -0.08));
+        let (n, tangents) = chart.normal_and_tangents(&u);
+        let step = 1e-7;
+        for m in &desired {
+            let rows = free_normal_rows(
+                &Projection::of(m, &n, &rotation, &x_h, &metric),
+                &x_h,
+                &tangents,
+            );
+            let predict = |d: &SVector<f64, 8>| {
+                let w = Vector3::new(d[0], d[1], d[2]);
+                let normal = chart.normal(&(u + Vector2::new(d[6], d[7])));
+                Projection::of(
+                    m,
+                    &normal,
+                    &(Rotation3::new(w) * rotation),
+                    &(x_h + Vector3::new(d[3], d[4], d[5])),
+                    &metric,
+                )
+                .predicted
+            };
+            for k in 0..8 {
+                let mut delta = SVector::<f64, 8>::zeros();
+                delta[k] = step;
+                let fd = (predict(&delta) - predict(&-delta)) / (2.0 * step);
+                let analytic = Vector2::new(rows[0][k], rows[1][k]);
+                assert!(
+                    (fd - analytic).norm() < 1e-5,
+                    "column {k}: {fd} vs {analytic}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_belief_averages_a_wrong_first_normal_away_like_an_information_filter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(86);
+        let scene = random_scene(&mut rng, &SceneConfig::with_points(16));
+        let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+        let metric = scene.intrinsics.pixel_metric();
+        let mask = vec![true; desired.len()];
+        // A first belief 3 deg off, with the information of the first frame.
+        let axis = Unit::new_normalize(scene.normal.cross(&Vector3::x()));
+        let wrong = Unit::new_normalize(
+            Rotation3::from_axis_angle(&axis, 3f64.to_radians()) * scene.normal.into_inner(),
+        );
+        let mut belief =
+            NormalBelief::from_frame(&desired, &wrong, &scene.rotation, &scene.x_h(), &metric);
+        let mut state = (scene.rotation, scene.x_h());
+        let initial_error = vector_angle(&belief.normal(), &scene.normal);
+        let mut error = initial_error;
+        let mut standard_error = belief.standard_error(0.3);
+        for k in 1..=9 {
+            // Noise-free frames close to the first: each carries about the first
+            // frame's information, so the first frame's error is averaged down
+            // to about 1 / (k + 1) of itself.
+            let frame = towards_goal(&scene, 1.0 - 0.01 * k as f64);
+            let stopping = GateSettings {
+                noise: 0.3,
+                gate: 4.0,
+                max_iterations: 100,
+            }
+            .stopping();
+            let ((rotation, x_h, normal), next, _) = belief
+                .update(
+                    &desired,
+                    &current_2d(&frame),
+                    &mask,
+                    state,
+                    &metric,
+                    stopping,
+                )
+                .expect("converges");
+            assert_eq!(normal, next.normal());
+            assert!(next.standard_error(0.3) < standard_error);
+            let next_error = vector_angle(&normal, &scene.normal);
+            assert!(next_error < error, "frame {k}: {next_error} >= {error}");
+            standard_error = next.standard_error(0.3);
+            (belief, state, error) = (next, (rotation, x_h), next_error);
+        }
+        assert!(
+            error < 0.15 * initial_error && error > 0.05 * initial_error,
+            "after 10 frames: {:.4} deg of {:.4}",
+            error.to_degrees(),
+            initial_error.to_degrees()
+        );
+    }
+}
