@@ -300,7 +300,8 @@ fn percentile(values: &mut [f64], q: f64) -> f64 {
 /// 98%, less where three outliers fall on 8 points (0.6% of frames). An inlier
 /// exceeds the gate with probability `exp(-8) = 3.4e-4` when the fit is clean,
 /// more on frames whose outliers drag the fit. Measured (this seed): 8 points
-/// 97.4% caught, 0.41% of inliers rejected; 16 points 99.1%, 0.087%.
+/// 98.16% caught, 0.130% of inliers rejected; 16 points 99.06%, 0.062% (the
+/// same before and after the gate was made to reuse the fit's linearization).
 /// The uncaught outliers sit within the gate, so they act as noise of at most
 /// 4 sigma on 5% of the points: the estimate's error quantiles should be within
 /// a few percent of those of the fit on the true inliers only; asserted within 25%
