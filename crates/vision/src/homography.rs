@@ -15,7 +15,9 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::optimize::{levenberg_marquardt, solve_full_pivot, LeastSquares, Stopping};
+use crate::optimize::{
+    levenberg_marquardt, solve_full_pivot, solve_symmetric_pivoted, LeastSquares, Stopping,
+};
 use crate::{View, VisionError};
 
 /// Points closer than this fraction of the RMS spread are the same point.
@@ -447,7 +449,7 @@ fn linear_fit_normalized(normalized: &Normalized) -> Result<LinearFit, VisionErr
             rhs[2 * i] = d.x;
             rhs[2 * i + 1] = d.y;
         }
-        solve_checked(lambda, rhs, |r| r)?
+        solve_checked(solve_full_pivot(lambda, rhs), |r| r)?
     } else {
         // Plain arrays and the upper triangle only (this accumulation is most of the DLT's cost).
         let mut normal = [[0.0f64; 8]; 8];
@@ -465,7 +467,7 @@ fn linear_fit_normalized(normalized: &Normalized) -> Result<LinearFit, VisionErr
             SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { normal[i][j] } else { normal[j][i] });
         let rhs = SVector::<f64, 8>::from(rhs);
         // The normal equations square the condition number: report that of Lambda.
-        solve_checked(normal, rhs, f64::sqrt)?
+        solve_checked(solve_symmetric_pivoted(&normal, &rhs), f64::sqrt)?
     };
     Ok(LinearFit {
         matrix: ns_denormalize(nd, ns, &from_parameters(&xi)),
@@ -474,11 +476,10 @@ fn linear_fit_normalized(normalized: &Normalized) -> Result<LinearFit, VisionErr
 }
 
 fn solve_checked(
-    a: SMatrix<f64, 8, 8>,
-    b: SVector<f64, 8>,
+    solved: Option<(SVector<f64, 8>, f64)>,
     to_rcond: impl Fn(f64) -> f64,
 ) -> Result<(SVector<f64, 8>, f64), VisionError> {
-    match solve_full_pivot(a, b) {
+    match solved {
         Some((xi, ratio)) if to_rcond(ratio) >= MIN_RCOND && xi.iter().all(|v| v.is_finite()) => {
             Ok((xi, to_rcond(ratio)))
         }

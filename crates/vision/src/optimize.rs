@@ -1,5 +1,6 @@
 //! A small dense Levenberg-Marquardt driver shared by the 8-parameter homography
-//! refinement and the 6-parameter fixed-normal fit, plus a full-pivot linear solve.
+//! refinement and the 6-parameter fixed-normal fit, plus a full-pivot linear
+//! solve and its symmetric (positive semi-definite) counterpart.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -262,10 +263,102 @@ pub(crate) fn solve_full_pivot<const N: usize>(
     Some((x, smallest / largest))
 }
 
+/// Solves `a x = b` for a symmetric positive semi-definite `a` by `L D L^T`
+/// elimination with diagonal pivoting (the largest remaining diagonal first).
+///
+/// On such a matrix this is [`solve_full_pivot`] at half the work: the largest
+/// entry of a positive semi-definite matrix lies on its diagonal
+/// (`|a_ij| <= sqrt(a_ii a_jj)`), so complete pivoting picks the same pivots
+/// and eliminates symmetrically. Returns the solution and the same pivot ratio
+/// `min d_k / max d_k`, or `None` when a pivot is not positive.
+pub(crate) fn solve_symmetric_pivoted<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> Option<(SVector<f64, N>, f64)> {
+    let mut m = [[0.0f64; N]; N];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, entry) in row.iter_mut().enumerate() {
+            *entry = a[(i, j)];
+        }
+    }
+    let mut y: [f64; N] = std::array::from_fn(|i| b[i]);
+    let mut order: [usize; N] = std::array::from_fn(|i| i);
+    let (mut largest, mut smallest) = (0.0f64, f64::INFINITY);
+    for k in 0..N {
+        let p = (k..N)
+            .max_by(|&i, &j| m[i][i].total_cmp(&m[j][j]))
+            .expect("k < N");
+        let pivot = m[p][p];
+        if !(pivot > 0.0 && pivot.is_finite()) {
+            return None;
+        }
+        m.swap(k, p);
+        for row in m.iter_mut() {
+            row.swap(k, p);
+        }
+        y.swap(k, p);
+        order.swap(k, p);
+        largest = largest.max(pivot);
+        smallest = smallest.min(pivot);
+        // The whole trailing block is updated (it stays symmetric, so the
+        // later swaps of rows and columns read current entries); the
+        // multipliers l_ik stay in column k.
+        let (head, tail) = m.split_at_mut(k + 1);
+        let pivot_row = &head[k];
+        for (offset, row) in tail.iter_mut().enumerate() {
+            let factor = row[k] / pivot;
+            for (entry, &above) in row[k + 1..].iter_mut().zip(&pivot_row[k + 1..]) {
+                *entry -= factor * above;
+            }
+            y[k + 1 + offset] -= factor * y[k];
+            row[k] = factor;
+        }
+    }
+    // D L^T z = y: z_k = y_k / d_k - sum_(j > k) l_jk z_j.
+    let mut z = [0.0f64; N];
+    for k in (0..N).rev() {
+        let mut s = y[k] / m[k][k];
+        for j in k + 1..N {
+            s -= m[j][k] * z[j];
+        }
+        z[k] = s;
+    }
+    let mut x = SVector::<f64, N>::zeros();
+    for k in 0..N {
+        x[order[k]] = z[k];
+    }
+    Some((x, smallest / largest))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn the_symmetric_solve_matches_the_full_pivot_solve_on_normal_equations() {
+        // A^T A of an 8-column matrix with columns of very different scales.
+        let a = SMatrix::<f64, 12, 8>::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 11) as f64 * 10f64.powi(j as i32 % 3) + (i == j) as u8 as f64
+        });
+        let normal = a.transpose() * a;
+        let b = SVector::<f64, 8>::from_fn(|i, _| (i as f64 - 3.5) * 0.7);
+        let (full, full_ratio) = solve_full_pivot(normal, b).unwrap();
+        let (symmetric, ratio) = solve_symmetric_pivoted(&normal, &b).unwrap();
+        assert!(
+            (full - symmetric).norm() <= 1e-9 * full.norm(),
+            "{full} vs {symmetric}"
+        );
+        assert!(
+            (ratio / full_ratio - 1.0).abs() < 1e-6,
+            "{ratio} vs {full_ratio}"
+        );
+        // Rank 7: the last pivot is round-off.
+        let mut singular = normal;
+        singular.row_mut(7).fill(0.0);
+        singular.column_mut(7).fill(0.0);
+        assert!(solve_symmetric_pivoted(&singular, &b).is_none_or(|(_, r)| r < 1e-12));
+    }
 
     #[test]
     fn full_pivot_solve_matches_and_reports_singularity() {
