@@ -44,12 +44,20 @@
 //! simple hypotheses `exp(Lambda)` is a non-negative martingale of mean 1 under
 //! the one it argues against, so by Ville's inequality a wrong decision has
 //! probability at most `alpha` over a run of any length (no per-frame tail to
-//! multiply by the frame count). Here each branch has the same nuisance
-//! parameters (6 per frame, fitted in both, so no net bias) and its normal
-//! predicted from the past frames, which makes the bound approximate. A false
-//! normal that the data cannot tell apart (a motion along the normal, or the
-//! goal, where both branches give the same `H`) adds nothing to `Lambda`: the
-//! hypotheses then stay tentative, both explaining the frames equally. `sigma^2`
+//! multiply by the frame count). Here the hypotheses are composite, which
+//! makes the bound approximate: each branch's normal is predicted from the past
+//! frames, and each fits its own 6 nuisance parameters `(R, x_h)` per frame.
+//! Both have the same dimension, so the fits bias neither branch, but they
+//! absorb the noise in different subspaces (the motion's tangent spaces differ
+//! with the normal), which adds a zero-mean random walk to `Lambda`, of order
+//! one nat per frame, whether or not the frame says anything about the normal.
+//! A frame that does not observe the normal (its standard error above
+//! [`MAX_NORMAL_STANDARD_ERROR_DEG`] for either branch, the criterion that forms
+//! the hypotheses: near the goal, where both branches give the same `H`) is
+//! therefore left out of the evidence; otherwise a camera holding at the goal
+//! would eventually cross any bound. A false normal that the data cannot tell
+//! apart (a straight approach, see `DESIGN.md`) adds little to `Lambda`: the
+//! hypotheses then stay tentative, both explaining the frames. `sigma^2`
 //! is the configured noise variance, or the better branch's residual variance
 //! over the frames so far when larger (which absorbs real noise above the
 //! configured one, and the model error of a normal known only to its standard
