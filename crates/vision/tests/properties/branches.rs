@@ -81,17 +81,20 @@ fn chi_square_quantile(freedom: usize, tail: f64) -> f64 {
 /// `R` drops out, so the false branch's normal depends on `y` and `n*` only. On a
 /// straight approach `y = s y_0` keeps its direction, and the false normal moves
 /// only through the `s^2 |y_0|^2` term: from its first-frame value towards the
-/// approach direction (`n'` -> `y_0 / |y_0|` as `s` -> 0), about 10 deg in
-/// sequence 2, seen through an `x_h` that shrinks while it happens. One constant
-/// false normal then explains the whole approach almost as well as the true
-/// one. Measured by a twin tracker that shares the noisy first frame (the same
-/// hypotheses and beliefs) and then sees the noise-free frames: its evidence is
-/// the expected evidence `E` of the noisy run. Sequence 2 (16 points): `E` =
-/// 4.25 nats, sequence 4: 0.04, against Wald's bound `ln(1e6) = 13.8`; the best
-/// any test can do is the Neyman-Pearson test with both normals known, whose
-/// log-likelihood ratio is `N(E, 2E)` (a Gaussian shift): it picks the wrong
-/// branch with probability `Phi(-sqrt(E / 2))`, 7% at `E = 4.25`. These
-/// sequences cannot be decided at any useful error rate.
+/// approach direction (`n'` -> `y_0 / |y_0|` as `s` -> 0; in sequence 2 the
+/// first frame's false normal is 14 deg from it, and the per-frame
+/// decompositions drift 12 deg), seen through an `x_h` that shrinks while it
+/// happens. One constant false normal then explains the whole approach almost
+/// as well as the true one. Measured by a twin tracker that shares the noisy
+/// first frame (the same hypotheses and beliefs) and then sees the noise-free
+/// frames: its evidence is the expected evidence `E` of the noisy run.
+/// Sequence 2 (16 points): `E` = 5.06 nats, sequence 4: 0.41, against Wald's
+/// bound `ln(1e6) = 13.8`; the best any test can do is the Neyman-Pearson test
+/// with both normals known, whose log-likelihood ratio is `N(E, 2E)` (a
+/// Gaussian shift): it picks the wrong branch with probability
+/// `Phi(-sqrt(E / 2))`, 5.6% at `E = 5.06`. The 21 sequences this seed leaves
+/// undecided all have `|E| <= 12.1`: they cannot be decided at a useful error
+/// rate.
 ///
 /// Asserted:
 /// - every decision is right: a confirmed (or revised) normal is within
