@@ -109,10 +109,12 @@ const DEFAULT_STOP: [&str; 4] = [
 
 #[test]
 fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
-    // Noise off by --set, and stop thresholds tightened to match (noise-free maxima:
-    // five times the bounds on the mean, as in the noise-free shipped scenarios).
+    // Noise off by --set, told to vision, and stop thresholds tightened to match
+    // (noise-free maxima: five times the bounds on the mean, as in the noise-free
+    // shipped scenarios).
     let noise_free_default = [
         "camera.noise_px=0.0",
+        "vision.noise_px=1e-9",
         "stop.image_error=1e-5",
         "stop.rotation_deg=0.002",
         "stop.image_error_max=5e-5",
@@ -160,12 +162,12 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     let get = |label: &str| runs.iter().find(|r| r.label == label).expect("ran");
 
     // The README's scenario table, figure by figure.
-    assert_converged(get("default"), 0.68e-3, 0.091, Some(35.55));
+    assert_converged(get("default"), 0.66e-3, 0.089, Some(35.55));
     assert_converged(get("default-noise-free"), 0.017e-3, 0.002, None);
     assert_converged(get("paper-ideal"), 6.5e-11, 9.9e-9, None);
     assert_converged(get("large-rotation"), 1.1e-5, 0.002, None);
     assert_converged(get("mount-80"), 7e-5, 0.010, Some(205.0));
-    assert_converged(get("latency-drops"), 0.26e-3, 0.037, Some(70.0));
+    assert_converged(get("latency-drops"), 0.25e-3, 0.036, Some(70.0));
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.
