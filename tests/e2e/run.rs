@@ -126,24 +126,23 @@ fn a_laws_warnings_reach_run_and_check() {
 fn a_violated_assumption_is_no_reason_to_refuse_a_scenario() {
     // The true mount (70 deg) is beyond the law's bound (45 deg): check and run
     // accept it alike (the run itself is in the scenarios test); no error names it.
-    let o = servo(&[
-        "scenario",
-        "check",
-        "default",
-        "--set",
-        "mount.angle_deg=70.0",
-    ]);
+    let check = |sets: &[&str]| {
+        let mut args = vec![
+            "scenario",
+            "check",
+            "default",
+            "--set",
+            "mount.angle_deg=70.0",
+        ];
+        for set in sets {
+            args.extend(["--set", set]);
+        }
+        servo(&args)
+    };
+    let o = check(&[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     // A refusal quotes the user's bound, never the true mount.
-    let o = servo(&[
-        "scenario",
-        "check",
-        "default",
-        "--set",
-        "mount.angle_deg=70.0",
-        "--set",
-        "controller.k_n1=1.0",
-    ]);
+    let o = check(&["controller.k_n1=1.0"]);
     assert_bad_input(&o, &["k_n1 = 1", "theta_0_max = 45.000 deg"]);
     assert!(!stderr(&o).contains("70"), "{}", stderr(&o));
 }

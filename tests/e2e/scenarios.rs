@@ -99,6 +99,21 @@ fn assert_converged(r: &Run, window_m: f64, window_deg: f64, time_s: Option<f64>
     }
 }
 
+/// Converged, with mean window errors at most these (the bounds, not a README figure).
+fn assert_converged_within(r: &Run, max_m: f64, max_deg: f64) {
+    let s = &r.summary;
+    assert_eq!(s["stop_reason"], "converged", "{}: {s:#}", r.label);
+    let (m, deg) = (
+        f(s, &["final_error_window", "translation_m"]),
+        f(s, &["final_error_window", "rotation_deg"]),
+    );
+    assert!(
+        m <= max_m && deg <= max_deg,
+        "{}: {m} m, {deg} deg",
+        r.label
+    );
+}
+
 /// `default`'s stop keys, for a run of another scenario judged as `default` is.
 const DEFAULT_STOP: [&str; 4] = [
     "stop.image_error=1e-4",
@@ -171,24 +186,11 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.
-    let noisy = get("large-rotation-noisy");
-    assert_eq!(
-        noisy.summary["stop_reason"], "converged",
-        "{:#}",
-        noisy.summary
-    );
-    assert!(f(&noisy.summary, &["final_error_window", "translation_m"]) <= 1e-3);
-    assert!(f(&noisy.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
+    assert_converged_within(get("large-rotation-noisy"), 1e-3, 0.1);
 
     // 5% outliers of up to 20 px: the tracker's gate keeps them out.
     let outliers = get("default-outliers");
-    assert_eq!(
-        outliers.summary["stop_reason"], "converged",
-        "{:#}",
-        outliers.summary
-    );
-    assert!(f(&outliers.summary, &["final_error_window", "translation_m"]) <= 1e-3);
-    assert!(f(&outliers.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
+    assert_converged_within(outliers, 1e-3, 0.1);
     assert!(f(&outliers.summary, &["vision", "rejected_points"]) > 0.0);
 
     // The law's assumption violated (70 deg against a bound of 45): the run runs,
