@@ -6,6 +6,8 @@
 //! because `acos((tr R - 1) / 2)` has a floor near 1e-8 rad and returns NaN on
 //! round-off (DESIGN.md, "Frames and conventions").
 
+#![warn(missing_docs)]
+
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 #[cfg(any(test, feature = "sampling"))]

@@ -25,6 +25,8 @@
 //! [`Verdict`] says whether a solution was selected, the result is ambiguous, or
 //! no valid solution (within the cone) exists; bad input is an [`InputError`].
 
+#![warn(missing_docs)]
+
 use nalgebra::{Matrix3, Unit, Vector2, Vector3};
 use serde::Deserialize;
 use serde_json::{json, Value};

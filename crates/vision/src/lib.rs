@@ -32,6 +32,8 @@
 //! - [`VisionError`]: every failure, typed, with a conditioning figure where the
 //!   geometry is degenerate.
 
+#![warn(missing_docs)]
+
 // Negated comparisons (`!(x > 0.0)`) are deliberate throughout: they reject NaN too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
