@@ -154,8 +154,10 @@ fn vision_perception_agrees_with_the_exact_one() {
             law(),
         )
         .unwrap();
+        // Noise-free images, and the tracker told so: it then resolves to round-off.
         let tracker = HomographyTracker::from_config(TrackerConfig {
             normal_cone: 0.1,
+            noise_px: 1e-9,
             ..TrackerConfig::new(prior, common::intrinsics())
         })
         .unwrap();

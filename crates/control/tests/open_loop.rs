@@ -189,8 +189,10 @@ fn established_tracker(prior: nalgebra::Unit<Vector3<f64>>) -> Perception {
                 Vector3::new(0.12, -0.05, 0.08),
                 Vector3::new(0.1, angle, -0.1),
             );
+        // Noise-free images, and the tracker told so: it then resolves to round-off.
         let tracker = HomographyTracker::from_config(TrackerConfig {
             normal_cone: 0.1,
+            noise_px: 1e-9,
             ..TrackerConfig::new(prior, common::intrinsics())
         })
         .expect("valid prior");
