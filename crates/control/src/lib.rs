@@ -30,7 +30,6 @@
 //!   `IdealLoop::step() -> Snapshot`; `truth()`, `measure()`, `camera()`, `flange()`.
 
 #![warn(missing_docs)]
-
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they reject NaN too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
