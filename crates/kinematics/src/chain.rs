@@ -254,31 +254,49 @@ pub enum ChainError {
     EmptyName,
     /// Two joints share a name.
     #[error("joint `{joint}` appears twice in the chain; joint names must be unique")]
-    DuplicateName { joint: String },
+    DuplicateName {
+        /// The repeated name.
+        joint: String,
+    },
     /// A zero, non-finite or non-unit axis.
     #[error("joint `{joint}` has axis {axis:?}; the axis must be finite and non-zero")]
-    BadAxis { joint: String, axis: [f64; 3] },
+    BadAxis {
+        /// The joint's name.
+        joint: String,
+        /// The axis as given, `[x, y, z]` in the joint's frame.
+        axis: [f64; 3],
+    },
     /// An origin with a non-finite translation or rotation.
     #[error(
         "joint `{joint}` has a non-finite origin (translation or rotation); check its xyz/rpy"
     )]
-    BadOrigin { joint: String },
+    BadOrigin {
+        /// The joint's name.
+        joint: String,
+    },
     /// The tip transform is not finite.
     #[error("the tip transform is non-finite; check the fixed joints between the last joint and the tip")]
     BadTip,
     /// A limit value outside its domain.
     #[error("joint `{joint}` has {field} limit {value}; expected {expected}")]
     BadLimit {
+        /// The joint's name.
         joint: String,
+        /// The limit: `"lower"`, `"upper"`, `"velocity"` or `"effort"`.
         field: &'static str,
+        /// The value given, in the joint's unit (rad, m, per second, N m or N).
         value: f64,
+        /// The domain it must lie in.
         expected: &'static str,
     },
     /// `lower > upper`.
     #[error("joint `{joint}` has lower limit {lower} above its upper limit {upper}; swap them")]
     InvertedLimits {
+        /// The joint's name.
         joint: String,
+        /// The lower position limit given (rad or m).
         lower: f64,
+        /// The upper position limit given, below `lower` (rad or m).
         upper: f64,
     },
 }

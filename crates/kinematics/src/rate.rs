@@ -15,10 +15,16 @@ pub const LIMIT_MARGIN: f64 = 1e-12;
 pub enum LimitedBy {
     /// No limit binds: `scale == 1`.
     Nothing,
-    /// Joint `joint` (index into [`SerialChain::joints`]) is at its speed limit.
-    Velocity { joint: usize },
+    /// Joint `joint` is at its speed limit.
+    Velocity {
+        /// Index of the joint into [`SerialChain::joints`].
+        joint: usize,
+    },
     /// Joint `joint` reaches a position limit at the end of the horizon.
-    Position { joint: usize },
+    Position {
+        /// Index of the joint into [`SerialChain::joints`].
+        joint: usize,
+    },
 }
 
 /// The joint velocities for one twist, and what shaped them.
@@ -74,14 +80,17 @@ impl ResolvedRate {
         })
     }
 
+    /// The chain this solver drives.
     pub fn chain(&self) -> &SerialChain {
         &self.chain
     }
 
+    /// The DLS damping schedule.
     pub fn damping(&self) -> &Damping {
         &self.damping
     }
 
+    /// The control period `T` (s): the horizon over which position limits hold.
     pub fn period_s(&self) -> f64 {
         self.period_s
     }

@@ -50,18 +50,23 @@ impl Intrinsics {
         })
     }
 
+    /// Focal length along `u` (`A_11`), in pixels.
     pub fn fx(&self) -> f64 {
         self.fx
     }
+    /// Focal length along `v` (`A_22`), in pixels.
     pub fn fy(&self) -> f64 {
         self.fy
     }
+    /// Principal point `u` coordinate (`A_13`), in pixels (pixel-centre convention).
     pub fn cx(&self) -> f64 {
         self.cx
     }
+    /// Principal point `v` coordinate (`A_23`), in pixels (pixel-centre convention).
     pub fn cy(&self) -> f64 {
         self.cy
     }
+    /// Skew (`A_12`), in pixels; 0 for rectangular pixels.
     pub fn skew(&self) -> f64 {
         self.skew
     }

@@ -91,6 +91,39 @@ pub fn depth_ratios(h: &Matrix3<f64>, desired: &[Vector3<f64>]) -> Vec<f64> {
 /// Decomposes a Euclidean homography (any scale and sign) into all solutions of
 /// `H = R + x_h n*^T` (eq. 13) and marks the physically valid ones using the
 /// normalized points `m_i*` (desired) and `m_i` (current), third component 1.
+///
+/// # Example
+///
+/// From the pixels of a synthetic scene to `G` (eq. 9), `H = A^-1 G A`
+/// (eq. 12), and its decomposition: one valid candidate is the true motion.
+///
+/// ```
+/// use rand::SeedableRng;
+/// use rand_chacha::ChaCha8Rng;
+/// use servo_vision::synthetic::{random_scene, SceneConfig};
+/// use servo_vision::{decompose, estimate_homography, euclidean_homography, Method};
+///
+/// let mut rng = ChaCha8Rng::seed_from_u64(7);
+/// let scene = random_scene(&mut rng, &SceneConfig::default());
+/// let g = estimate_homography(&scene.desired_px, &scene.current_px, Method::Exact4)?.matrix;
+/// let h = euclidean_homography(&g, &scene.intrinsics);
+/// let (desired, current) = (scene.desired_normalized(), scene.current_normalized());
+///
+/// let decomposition = decompose(&h, &desired, &current)?;
+/// let valid = decomposition.valid();
+/// assert!(!valid.is_empty() && valid.len() <= 2);
+/// let truth = scene.motion();
+/// let is_truth = |c: &servo_vision::Candidate| {
+///     (c.rotation.matrix() - truth.rotation.matrix()).norm() < 1e-9
+///         && (c.x_h - truth.x_h).norm() < 1e-9
+///         && c.normal.is_some_and(|n| (n.into_inner() - truth.normal.into_inner()).norm() < 1e-9)
+/// };
+/// assert!(valid.iter().any(|&k| is_truth(&decomposition.candidates[k])));
+/// for (alpha, exact) in decomposition.alpha(&desired).iter().zip(scene.alpha()) {
+///     assert!((alpha - exact).abs() < 1e-9 * exact); // alpha_i = z_i* / z_i (eq. 10)
+/// }
+/// # Ok::<(), servo_vision::VisionError>(())
+/// ```
 pub fn decompose(
     h: &Matrix3<f64>,
     desired: &[Vector3<f64>],

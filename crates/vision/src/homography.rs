@@ -96,6 +96,31 @@ pub struct HomographyEstimate {
 }
 
 /// Estimates the homography mapping `src` to `dst` (eq. 9: `src = p*`, `dst = p`).
+///
+/// # Example
+///
+/// Four pixel correspondences related by a known `G` give it back, up to the
+/// scale and sign convention of [`HomographyEstimate::matrix`]:
+///
+/// ```
+/// use nalgebra::{Matrix3, Vector2};
+/// use servo_vision::{estimate_homography, transfer, Method};
+///
+/// let g = Matrix3::new(1.1, 0.05, 12.0, -0.03, 0.95, -8.0, 1e-4, -5e-5, 1.0);
+/// let desired = [
+///     Vector2::new(100.0, 100.0),
+///     Vector2::new(500.0, 120.0),
+///     Vector2::new(480.0, 400.0),
+///     Vector2::new(90.0, 380.0),
+/// ];
+/// let current: Vec<_> = desired.iter().map(|p| transfer(&g, p)).collect();
+///
+/// let estimate = estimate_homography(&desired, &current, Method::Exact4)?;
+/// assert!((estimate.matrix - g / g.norm()).norm() < 1e-12);
+/// assert!(estimate.rms < 1e-9); // px
+/// assert!(estimate.inliers.iter().all(|&inlier| inlier));
+/// # Ok::<(), servo_vision::VisionError>(())
+/// ```
 pub fn estimate_homography(
     src: &[Vector2<f64>],
     dst: &[Vector2<f64>],
@@ -179,9 +204,13 @@ pub fn reprojection_errors(
 pub struct Refinement {
     /// The refined homography (unit Frobenius norm, same sign convention as the input).
     pub matrix: Matrix3<f64>,
-    /// Sum of squared reprojection distances before and after, input units squared.
+    /// Sum of squared reprojection distances at the input `h`, input units squared.
     pub initial_cost: f64,
+    /// Sum of squared reprojection distances at `matrix`, input units squared
+    /// (not above `initial_cost` beyond round-off).
     pub cost: f64,
+    /// Levenberg-Marquardt iterations (linearizations) spent (0 when `h` has no `h33 = 1` gauge in
+    /// Hartley coordinates and is returned unrefined).
     pub iterations: usize,
 }
 

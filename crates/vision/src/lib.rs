@@ -33,7 +33,6 @@
 //!   geometry is degenerate.
 
 #![warn(missing_docs)]
-
 // Negated comparisons (`!(x > 0.0)`) are deliberate throughout: they reject NaN too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

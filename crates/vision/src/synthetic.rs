@@ -29,9 +29,13 @@ use crate::{Intrinsics, PlanarMotion};
 /// Parameters of [`random_scene`]; `Default` is the distribution with 4 points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneConfig {
+    /// Number of points on the plane.
     pub points: usize,
+    /// Image width (px), for both cameras.
     pub width: f64,
+    /// Image height (px), for both cameras.
     pub height: f64,
+    /// Focal length `fx = fy` (px); the principal point is `(width / 2, height / 2)`.
     pub focal: f64,
     /// Minimum triangle area in px^2 in both images, enforced for 4-point layouts.
     pub min_triangle_area_px2: f64,
@@ -70,6 +74,10 @@ impl SceneConfig {
         }
     }
 
+    /// The intrinsics of both cameras: `fx = fy = focal`, principal point
+    /// `(width / 2, height / 2)`, no skew.
+    ///
+    /// Panics if `focal` is not finite and `> 0` or the image size is not finite.
     pub fn intrinsics(&self) -> Intrinsics {
         Intrinsics::new(
             self.focal,
@@ -85,19 +93,21 @@ impl SceneConfig {
 /// A planar scene seen from the desired frame F* and the current frame F.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
+    /// The intrinsics of both cameras ([`SceneConfig::intrinsics`]).
     pub intrinsics: Intrinsics,
     /// `R`: F* coordinates to F coordinates.
     pub rotation: Rotation3<f64>,
-    /// `x_f`: the origin of F* in F (`m_bar = R m_bar* + x_f`).
+    /// `x_f`: the origin of F* in F, in m (`m_bar = R m_bar* + x_f`, eq. 14: `x_f = x_h d*`).
     pub x_f: Vector3<f64>,
     /// `n*` in F*, `n*^T m_i* > 0`.
     pub normal: Unit<Vector3<f64>>,
-    /// `d*`: distance from F* to the plane.
+    /// `d*`: distance from the origin of F* to the plane (m).
     pub distance: f64,
-    /// The points in F* (`m_bar_i*`).
+    /// The points in F* (`m_bar_i*`, eq. 2), in m.
     pub points: Vec<Vector3<f64>>,
-    /// Noise-free pixels in the desired and the current image.
+    /// Noise-free pixels `p_i*` of the points in the desired image (eq. 7).
     pub desired_px: Vec<Vector2<f64>>,
+    /// Noise-free pixels `p_i` of the points in the current image (eq. 5).
     pub current_px: Vec<Vector2<f64>>,
 }
 
@@ -133,10 +143,11 @@ impl Scene {
             .collect()
     }
 
-    /// Noise-free normalized points `m_i*` and `m_i` (eqs. 3-4).
+    /// Noise-free normalized points `m_i*` of the desired view (eq. 4), third component 1.
     pub fn desired_normalized(&self) -> Vec<Vector3<f64>> {
         self.points.iter().map(|p| p / p.z).collect()
     }
+    /// Noise-free normalized points `m_i` of the current view (eq. 3), third component 1.
     pub fn current_normalized(&self) -> Vec<Vector3<f64>> {
         self.current_points().iter().map(|p| p / p.z).collect()
     }
