@@ -1,0 +1,88 @@
+//! servo-sweep: Monte Carlo sweeps of the bench, without the simulator.
+//!
+//! - [`dist`]: `--vary KEY=DIST` (uniform, normal, choice, range, a rotation
+//!   about a random axis) and ties of one key to another (`ref(KEY)*k+c`);
+//! - [`plan`]: every episode's `--set` overrides from `(seed, id)` alone;
+//! - [`shard`]: `--shard I/N` and `--shard auto` (Slurm arrays, Kubernetes
+//!   Indexed Jobs);
+//! - [`store`]: the sweep directory, `sweep.json` and the resumable
+//!   `episodes.jsonl`;
+//! - [`table`] and [`parquet`]: typed columns, one row an episode;
+//! - [`report`]: Markdown tables with Wilson intervals and PNG plots.
+//!
+//! Pure: it runs nothing; the command line runs the episodes it plans.
+
+#![warn(missing_docs)]
+
+pub mod dist;
+pub mod parquet;
+pub mod plan;
+mod plots;
+pub mod report;
+pub mod shard;
+pub mod store;
+pub mod table;
+
+pub use dist::{Dist, Expr, Vary};
+pub use plan::{ControllerVariant, Episode, Plan};
+pub use shard::Shard;
+pub use store::{Manifest, Record, Store};
+
+use std::path::PathBuf;
+
+/// Errors of planning, storing and reporting a sweep. Each names the argument
+/// or the file and what is allowed.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// A malformed `--vary`.
+    #[error("--vary {arg}: {message}")]
+    Vary {
+        /// The argument as given.
+        arg: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A malformed `--controller`.
+    #[error("--controller {arg}: {message}")]
+    Controller {
+        /// The argument as given.
+        arg: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A malformed `--shard`, or an environment `--shard auto` cannot read.
+    #[error("--shard {0}")]
+    Shard(String),
+    /// An episode id outside the sweep.
+    #[error("episode {id} is not in the sweep: its ids are 0 ..= {} (--runs times the controllers)", count.saturating_sub(1))]
+    NoSuchEpisode {
+        /// The id asked for.
+        id: u64,
+        /// How many episodes the sweep has.
+        count: u64,
+    },
+    /// A directory that holds another sweep.
+    #[error("{}: holds a different sweep ({differences}); run the command that made it, or use another directory", dir.display())]
+    Mismatch {
+        /// The directory.
+        dir: PathBuf,
+        /// Each difference, `this vs that`.
+        differences: String,
+    },
+    /// A file that cannot be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A file whose content is not what a sweep writes.
+    #[error("{}: {message}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}

@@ -1,0 +1,363 @@
+//! `servo report`: Markdown tables per controller and per bin of each varied
+//! parameter (success rate with a Wilson interval, percentiles of final error
+//! and of time to converge, failure kinds), and PNG plots.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::store::{Manifest, Record};
+use crate::table::{numeric_params, Outcome};
+use crate::SweepError;
+
+/// z for a 95% two-sided interval.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval for `successes` of `n` at 95%: `(low, high)`.
+/// `n = 0` gives `(0, 1)`: nothing is known.
+pub fn wilson(successes: u64, n: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (n, p, z2) = (n as f64, successes as f64 / n as f64, Z95 * Z95);
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// The `q`-quantile (0..=1) of `values` by linear interpolation between order
+/// statistics (type 7, numpy's default); `None` for no values.
+pub fn percentile(values: &[f64], q: f64) -> Option<f64> {
+    let mut sorted: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    if sorted.is_empty() {
+        return None;
+    }
+    sorted.sort_by(f64::total_cmp);
+    let position = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (below, frac) = (position.floor() as usize, position.fract());
+    let above = (below + 1).min(sorted.len() - 1);
+    Some(sorted[below] + frac * (sorted[above] - sorted[below]))
+}
+
+/// The statistics of one group of episodes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Group {
+    /// Episodes.
+    pub runs: u64,
+    /// Converged episodes.
+    pub converged: u64,
+    /// Final window errors of the converged episodes, m.
+    pub errors_m: Vec<f64>,
+    /// Final window rotation errors of the converged episodes, deg.
+    pub errors_deg: Vec<f64>,
+    /// Times to converge, s.
+    pub times_s: Vec<f64>,
+    /// Failures by kind (a fault's kind, `timeout`, `invalid`).
+    pub failures: BTreeMap<String, u64>,
+}
+
+impl Group {
+    fn new<'a>(outcomes: impl Iterator<Item = &'a Outcome>) -> Group {
+        let mut g = Group {
+            runs: 0,
+            converged: 0,
+            errors_m: vec![],
+            errors_deg: vec![],
+            times_s: vec![],
+            failures: BTreeMap::new(),
+        };
+        for o in outcomes {
+            g.runs += 1;
+            match o.failure() {
+                None => {
+                    g.converged += 1;
+                    g.errors_m.extend(o.final_error_m);
+                    g.errors_deg.extend(o.final_error_deg);
+                    g.times_s.extend(o.time_to_converge_s);
+                }
+                Some(kind) => *g.failures.entry(kind).or_default() += 1,
+            }
+        }
+        g
+    }
+
+    fn row(&self) -> String {
+        let (low, high) = wilson(self.converged, self.runs);
+        let p = |values: &[f64], q: f64, scale: f64, digits: usize| {
+            percentile(values, q)
+                .map_or_else(|| "-".to_owned(), |v| format!("{:.digits$}", v * scale))
+        };
+        let failures = if self.failures.is_empty() {
+            "-".to_owned()
+        } else {
+            self.failures
+                .iter()
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "{} | {:.0}% [{:.0}, {:.0}] | {} / {} / {} | {} / {} | {} / {} | {}",
+            self.runs,
+            100.0 * self.converged as f64 / self.runs.max(1) as f64,
+            100.0 * low,
+            100.0 * high,
+            p(&self.errors_m, 0.5, 1e3, 3),
+            p(&self.errors_m, 0.9, 1e3, 3),
+            p(&self.errors_m, 1.0, 1e3, 3),
+            p(&self.errors_deg, 0.5, 1.0, 3),
+            p(&self.errors_deg, 0.9, 1.0, 3),
+            p(&self.times_s, 0.5, 1.0, 1),
+            p(&self.times_s, 0.9, 1.0, 1),
+            failures
+        )
+    }
+}
+
+const GROUP_HEADER: &str = "runs | converged [95% CI] | final error p50 / p90 / max (mm) | rotation p50 / p90 (deg) | time to converge p50 / p90 (s) | failures";
+const GROUP_RULE: &str = "--- | --- | --- | --- | --- | ---";
+
+/// Bins of a parameter: its distinct values when there are at most
+/// `max_bins`, else `max_bins` equal-width intervals over its range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bins {
+    edges: Vec<f64>,
+    distinct: bool,
+}
+
+impl Bins {
+    /// The bins of `values`; `None` when there is no finite value.
+    pub fn of(values: &[f64], max_bins: usize) -> Option<Bins> {
+        let mut distinct: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        distinct.sort_by(f64::total_cmp);
+        distinct.dedup();
+        let (lo, hi) = (*distinct.first()?, *distinct.last()?);
+        if distinct.len() <= max_bins {
+            return Some(Bins {
+                edges: distinct,
+                distinct: true,
+            });
+        }
+        let edges = (0..=max_bins)
+            .map(|i| lo + (hi - lo) * i as f64 / max_bins as f64)
+            .collect();
+        Some(Bins {
+            edges,
+            distinct: false,
+        })
+    }
+
+    /// How many bins.
+    pub fn len(&self) -> usize {
+        if self.distinct {
+            self.edges.len()
+        } else {
+            self.edges.len() - 1
+        }
+    }
+
+    /// Whether there is no bin.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The bin of `v`.
+    pub fn index(&self, v: f64) -> Option<usize> {
+        if !v.is_finite() {
+            return None;
+        }
+        if self.distinct {
+            return self.edges.iter().position(|&e| e == v);
+        }
+        let n = self.len();
+        let (lo, hi) = (self.edges[0], self.edges[n]);
+        let i = ((v - lo) / (hi - lo) * n as f64).floor() as isize;
+        Some(i.clamp(0, n as isize - 1) as usize)
+    }
+
+    /// The bin's centre (its value for distinct bins).
+    pub fn centre(&self, i: usize) -> f64 {
+        if self.distinct {
+            self.edges[i]
+        } else {
+            0.5 * (self.edges[i] + self.edges[i + 1])
+        }
+    }
+
+    /// The bin as text.
+    pub fn label(&self, i: usize) -> String {
+        if self.distinct {
+            format!("{}", self.edges[i])
+        } else {
+            format!("{:.3} - {:.3}", self.edges[i], self.edges[i + 1])
+        }
+    }
+}
+
+/// How many bins a parameter's tables and plots use at most.
+pub const MAX_BINS: usize = 6;
+
+/// The parameter the angle plots use: the mount angle when varied, else the
+/// first numeric parameter.
+pub fn angle_key(params: &BTreeMap<String, Vec<Option<f64>>>) -> Option<String> {
+    if params.contains_key("mount.angle_deg") {
+        return Some("mount.angle_deg".to_owned());
+    }
+    params.keys().next().cloned()
+}
+
+/// Writes `REPORT_DIR/report.md` and the plots; returns the Markdown.
+pub fn write(
+    out: &Path,
+    manifest: &Manifest,
+    sources: &[std::path::PathBuf],
+    records: &[Record],
+) -> Result<String, SweepError> {
+    std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let outcomes: Vec<Outcome> = records.iter().map(Outcome::of).collect();
+    let mut controllers: Vec<String> = Vec::new();
+    for r in records {
+        if !controllers.contains(&r.episode.controller) {
+            controllers.push(r.episode.controller.clone());
+        }
+    }
+    let params = numeric_params(records);
+    let total = manifest.runs * manifest.controllers.len().max(1) as u64;
+    let mut md = String::new();
+    let _ = writeln!(md, "# Sweep report\n");
+    let _ = writeln!(
+        md,
+        "`servo sweep {} --runs {} --seed {}{}{}{}` ({}), read from {}.\n",
+        manifest.scenario,
+        manifest.runs,
+        manifest.seed,
+        manifest
+            .set
+            .iter()
+            .map(|s| format!(" --set '{s}'"))
+            .collect::<String>(),
+        manifest
+            .vary
+            .iter()
+            .map(|s| format!(" --vary '{s}'"))
+            .collect::<String>(),
+        manifest
+            .controllers
+            .iter()
+            .map(|s| format!(" --controller '{s}'"))
+            .collect::<String>(),
+        manifest.servo_version,
+        sources
+            .iter()
+            .map(|p| format!("`{}`", p.display()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        md,
+        "{} of {} episodes finished{}. A run not converged within `duration_s` counts as `timeout`; `invalid` is a sampled scenario the bench refused (its error is in the Parquet `error` column). Errors are the true camera pose errors averaged over the last second, over the converged runs; the interval is Wilson's.\n",
+        records.len(),
+        total,
+        if (records.len() as u64) < total { " (the sweep is incomplete)" } else { "" }
+    );
+    let _ = writeln!(md, "## By controller\n");
+    let _ = writeln!(md, "controller | {GROUP_HEADER}\n--- | {GROUP_RULE}");
+    for c in &controllers {
+        let group = Group::new(
+            records
+                .iter()
+                .zip(&outcomes)
+                .filter(|(r, _)| &r.episode.controller == c)
+                .map(|(_, o)| o),
+        );
+        let _ = writeln!(md, "{c} | {}", group.row());
+    }
+    for (key, values) in &params {
+        let present: Vec<f64> = values.iter().flatten().copied().collect();
+        let Some(bins) = Bins::of(&present, MAX_BINS) else {
+            continue;
+        };
+        let _ = writeln!(md, "\n## By `{key}`\n");
+        let _ = writeln!(
+            md,
+            "`{key}` | controller | {GROUP_HEADER}\n--- | --- | {GROUP_RULE}"
+        );
+        for b in 0..bins.len() {
+            for c in &controllers {
+                let group = Group::new(
+                    records
+                        .iter()
+                        .zip(&outcomes)
+                        .zip(values)
+                        .filter(|((r, _), v)| {
+                            &r.episode.controller == c && v.and_then(|v| bins.index(v)) == Some(b)
+                        })
+                        .map(|((_, o), _)| o),
+                );
+                if group.runs > 0 {
+                    let _ = writeln!(md, "{} | {c} | {}", bins.label(b), group.row());
+                }
+            }
+        }
+    }
+    let plots = crate::plots::draw(out, &controllers, records, &outcomes, &params)?;
+    if !plots.is_empty() {
+        let _ = writeln!(md, "\n## Plots\n");
+        for (file, caption) in plots {
+            let _ = writeln!(md, "![{caption}]({file})\n");
+        }
+    }
+    let path = out.join("report.md");
+    std::fs::write(&path, &md).map_err(|source| SweepError::Io { path, source })?;
+    Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_matches_the_textbook_values() {
+        // 8 of 10: the Wilson 95% interval is [0.4902, 0.9433] (Newcombe 1998, method 3).
+        let (low, high) = wilson(8, 10);
+        assert!(
+            (low - 0.4902).abs() < 1e-4 && (high - 0.9433).abs() < 1e-4,
+            "{low} {high}"
+        );
+        // 0 of 10 still has a non-zero upper end.
+        let (low, high) = wilson(0, 10);
+        assert_eq!(low, 0.0);
+        assert!((high - 0.2775).abs() < 1e-4, "{high}");
+        assert_eq!(wilson(0, 0), (0.0, 1.0));
+    }
+
+    #[test]
+    fn percentiles_interpolate_between_order_statistics() {
+        let v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(percentile(&v, 0.5), Some(2.5));
+        assert_eq!(percentile(&v, 0.0), Some(1.0));
+        assert_eq!(percentile(&v, 1.0), Some(4.0));
+        assert!((percentile(&v, 0.9).unwrap() - 3.7).abs() < 1e-12);
+        assert_eq!(percentile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn bins_use_distinct_values_or_equal_widths() {
+        let few = Bins::of(&[0.5, 0.1, 0.5], 6).unwrap();
+        assert_eq!(
+            (few.len(), few.index(0.5), few.label(0)),
+            (2, Some(1), "0.1".into())
+        );
+        let many: Vec<f64> = (0..=90).map(f64::from).collect();
+        let bins = Bins::of(&many, 6).unwrap();
+        assert_eq!(bins.len(), 6);
+        assert_eq!(bins.index(0.0), Some(0));
+        assert_eq!(bins.index(14.9), Some(0));
+        assert_eq!(bins.index(15.0), Some(1));
+        assert_eq!(bins.index(90.0), Some(5));
+        assert_eq!(bins.centre(0), 7.5);
+    }
+}

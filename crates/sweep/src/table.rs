@@ -1,0 +1,299 @@
+//! Records as typed columns, one row an episode: what the Parquet file holds
+//! and what the report reads.
+
+use std::collections::BTreeMap;
+
+use serde_json::Value;
+
+use crate::store::Record;
+
+/// One column's values, one per row; `None` is a null.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    /// Unsigned integers without nulls (ids).
+    U64(Vec<u64>),
+    /// Integers.
+    I64(Vec<Option<i64>>),
+    /// Numbers.
+    F64(Vec<Option<f64>>),
+    /// Booleans.
+    Bool(Vec<Option<bool>>),
+    /// Text.
+    Str(Vec<Option<String>>),
+}
+
+/// What one episode came to, read from its summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// `converged`, `timeout`, `fault`, or `invalid` (its scenario was refused).
+    pub stop_reason: String,
+    /// Whether it converged.
+    pub converged: bool,
+    /// When the convergence rule first held, s.
+    pub time_to_converge_s: Option<f64>,
+    /// The fault's kind, `None` without a fault.
+    pub fault_kind: Option<String>,
+    /// Mean true translation error over the last window, m.
+    pub final_error_m: Option<f64>,
+    /// Mean true rotation error over the last window, deg.
+    pub final_error_deg: Option<f64>,
+}
+
+impl Outcome {
+    /// The outcome of a record.
+    pub fn of(record: &Record) -> Outcome {
+        let Some(s) = &record.summary else {
+            return Outcome {
+                stop_reason: "invalid".into(),
+                converged: false,
+                time_to_converge_s: None,
+                fault_kind: None,
+                final_error_m: None,
+                final_error_deg: None,
+            };
+        };
+        Outcome {
+            stop_reason: s["stop_reason"].as_str().unwrap_or("unknown").to_owned(),
+            converged: s["converged"].as_bool().unwrap_or(false),
+            time_to_converge_s: s["time_to_converge_s"].as_f64(),
+            fault_kind: s["fault"]["kind"].as_str().map(str::to_owned),
+            final_error_m: s["final_error_window"]["translation_m"].as_f64(),
+            final_error_deg: s["final_error_window"]["rotation_deg"].as_f64(),
+        }
+    }
+
+    /// The failure's name: the fault kind, `timeout`, `invalid`; `None` when converged.
+    pub fn failure(&self) -> Option<String> {
+        if self.converged {
+            None
+        } else {
+            Some(
+                self.fault_kind
+                    .clone()
+                    .unwrap_or_else(|| self.stop_reason.clone()),
+            )
+        }
+    }
+}
+
+/// The columns of `records`, in order: ids, the controller, each varied
+/// parameter (arrays split into `KEY.x`, `KEY.y`, `KEY.z`), then the outcome.
+pub fn columns(records: &[Record]) -> Vec<(String, Column)> {
+    let mut out = vec![
+        (
+            "id".to_owned(),
+            Column::U64(records.iter().map(|r| r.episode.id).collect()),
+        ),
+        (
+            "case".to_owned(),
+            Column::U64(records.iter().map(|r| r.episode.case).collect()),
+        ),
+        (
+            "controller".to_owned(),
+            Column::Str(
+                records
+                    .iter()
+                    .map(|r| Some(r.episode.controller.clone()))
+                    .collect(),
+            ),
+        ),
+        (
+            "law".to_owned(),
+            strings(records, |r| {
+                r.summary
+                    .as_ref()
+                    .and_then(|s| s["controller"].as_str())
+                    .map(str::to_owned)
+            }),
+        ),
+    ];
+    // Keys in the order of their first appearance.
+    let mut keys: Vec<String> = Vec::new();
+    for record in records {
+        for key in record.episode.params.keys() {
+            if !keys.contains(key) {
+                keys.push(key.clone());
+            }
+        }
+    }
+    for key in keys {
+        out.extend(param_columns(&key, records));
+    }
+    let outcomes: Vec<Outcome> = records.iter().map(Outcome::of).collect();
+    let summary = |f: &dyn Fn(&Value) -> Option<f64>| {
+        Column::F64(
+            records
+                .iter()
+                .map(|r| r.summary.as_ref().and_then(f))
+                .collect(),
+        )
+    };
+    out.extend([
+        (
+            "stop_reason".to_owned(),
+            Column::Str(
+                outcomes
+                    .iter()
+                    .map(|o| Some(o.stop_reason.clone()))
+                    .collect(),
+            ),
+        ),
+        (
+            "converged".to_owned(),
+            Column::Bool(outcomes.iter().map(|o| Some(o.converged)).collect()),
+        ),
+        (
+            "time_to_converge_s".to_owned(),
+            Column::F64(outcomes.iter().map(|o| o.time_to_converge_s).collect()),
+        ),
+        (
+            "sim_time_s".to_owned(),
+            summary(&|s| s["sim_time_s"].as_f64()),
+        ),
+        (
+            "final_error_m".to_owned(),
+            summary(&|s| s["final_error"]["translation_m"].as_f64()),
+        ),
+        (
+            "final_error_deg".to_owned(),
+            summary(&|s| s["final_error"]["rotation_deg"].as_f64()),
+        ),
+        (
+            "final_error_window_m".to_owned(),
+            Column::F64(outcomes.iter().map(|o| o.final_error_m).collect()),
+        ),
+        (
+            "final_error_window_deg".to_owned(),
+            Column::F64(outcomes.iter().map(|o| o.final_error_deg).collect()),
+        ),
+        (
+            "fault_kind".to_owned(),
+            Column::Str(outcomes.iter().map(|o| o.fault_kind.clone()).collect()),
+        ),
+        (
+            "fault_time_s".to_owned(),
+            summary(&|s| s["fault"]["time_s"].as_f64()),
+        ),
+        (
+            "max_joint_speed_commanded".to_owned(),
+            summary(&|s| s["max_joint_speed_ratio"]["commanded"].as_f64()),
+        ),
+        (
+            "min_limit_margin_rad".to_owned(),
+            summary(&|s| s["min_limit_margin_rad"].as_f64()),
+        ),
+        (
+            "robust_assumptions_held".to_owned(),
+            Column::Bool(
+                records
+                    .iter()
+                    .map(|r| {
+                        let a = &r.summary.as_ref()?["robust_law"]["assumptions"];
+                        Some(
+                            a["theta_0_within_bound"].as_bool()?
+                                && a["z_max_bounds_depth"].as_bool()?
+                                && a["t_off_within_t_max"].as_bool()?,
+                        )
+                    })
+                    .collect(),
+            ),
+        ),
+        (
+            "envelope_worst_ratio".to_owned(),
+            summary(&|s| s["robust_law"]["envelope"]["worst_ratio"].as_f64()),
+        ),
+        (
+            "wall_time_s".to_owned(),
+            summary(&|s| s["wall_time_s"].as_f64()),
+        ),
+        ("error".to_owned(), strings(records, |r| r.error.clone())),
+    ]);
+    out
+}
+
+fn strings(records: &[Record], f: impl Fn(&Record) -> Option<String>) -> Column {
+    Column::Str(records.iter().map(f).collect())
+}
+
+/// A parameter's column(s), typed by its values: integers, numbers, booleans,
+/// text; an array of numbers becomes one number column per element.
+fn param_columns(key: &str, records: &[Record]) -> Vec<(String, Column)> {
+    let values: Vec<Option<&Value>> = records
+        .iter()
+        .map(|r| r.episode.params.get(key).filter(|v| !v.is_null()))
+        .collect();
+    let present = || values.iter().flatten();
+    if present().all(|v| v.is_i64() || v.is_u64()) {
+        return vec![(
+            key.to_owned(),
+            Column::I64(values.iter().map(|v| v.and_then(Value::as_i64)).collect()),
+        )];
+    }
+    if present().all(|v| v.is_number()) {
+        return vec![(
+            key.to_owned(),
+            Column::F64(values.iter().map(|v| v.and_then(Value::as_f64)).collect()),
+        )];
+    }
+    if present().all(|v| v.is_boolean()) {
+        return vec![(
+            key.to_owned(),
+            Column::Bool(values.iter().map(|v| v.and_then(Value::as_bool)).collect()),
+        )];
+    }
+    let lengths: std::collections::BTreeSet<usize> = present()
+        .map(|v| {
+            v.as_array()
+                .filter(|a| a.iter().all(Value::is_number))
+                .map_or(0, Vec::len)
+        })
+        .collect();
+    if lengths.len() == 1 && lengths.iter().all(|&n| n > 0) {
+        let n = *lengths.iter().next().expect("one length");
+        return (0..n)
+            .map(|i| {
+                let suffix = if n == 3 {
+                    ["x", "y", "z"][i].to_owned()
+                } else {
+                    i.to_string()
+                };
+                (
+                    format!("{key}.{suffix}"),
+                    Column::F64(
+                        values
+                            .iter()
+                            .map(|v| v.and_then(|v| v[i].as_f64()))
+                            .collect(),
+                    ),
+                )
+            })
+            .collect();
+    }
+    vec![(
+        key.to_owned(),
+        Column::Str(
+            values
+                .iter()
+                .map(|v| v.map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned)))
+                .collect(),
+        ),
+    )]
+}
+
+/// The numeric parameters of `records` (scalar numbers), by key: one value per row.
+pub fn numeric_params(records: &[Record]) -> BTreeMap<String, Vec<Option<f64>>> {
+    let mut out = BTreeMap::new();
+    for (name, column) in columns(records) {
+        let is_param = records.iter().any(|r| r.episode.params.contains_key(&name));
+        match column {
+            Column::F64(v) if is_param => {
+                out.insert(name, v);
+            }
+            Column::I64(v) if is_param && name != "seed" => {
+                out.insert(name, v.into_iter().map(|x| x.map(|x| x as f64)).collect());
+            }
+            _ => {}
+        }
+    }
+    out
+}
