@@ -7,6 +7,7 @@ mod homography;
 mod record;
 mod run;
 mod scenarios;
+mod sweep;
 mod urdf;
 
 use std::process::{Command, Output};

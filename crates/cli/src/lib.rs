@@ -12,8 +12,10 @@ use clap::{Parser, Subcommand};
 mod exit;
 mod homography;
 mod output;
+mod report;
 mod run;
 mod scenario;
+mod sweep;
 mod urdf;
 
 pub use exit::{BadInput, Outcome};
@@ -41,10 +43,14 @@ struct Cli {
 enum Command {
     /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
     Homography(homography::Args),
+    /// Report on a sweep: Markdown tables and PNG plots from one or more sweep directories.
+    Report(report::ReportArgs),
     /// Run a scenario headless (default: `default`) and print its summary.
     Run(run::RunArgs),
     /// Validate, print or list scenarios.
     Scenario(scenario::ScenarioArgs),
+    /// Run randomized episodes of a scenario on all cores (resumable, shardable); `sweep merge` joins shards.
+    Sweep(sweep::SweepArgs),
     /// Check a URDF robot: chain, tip pose and Jacobian at q, manipulability, warnings.
     Urdf(urdf::Args),
 }
@@ -70,8 +76,10 @@ pub fn main() -> ExitCode {
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
     match command {
         Command::Homography(args) => homography::run(args),
+        Command::Report(args) => report::run(args),
         Command::Run(args) => run::run(args),
         Command::Scenario(args) => scenario::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Urdf(args) => urdf::run(args),
     }
 }

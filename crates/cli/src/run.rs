@@ -37,6 +37,9 @@ pub struct RunArgs {
     /// Stream the run to a running Rerun viewer: `host:port` or `rerun+http://host:port/proxy`.
     #[arg(long, value_name = "ADDR")]
     pub connect: Option<String>,
+    /// Re-run episode ID of the sweep in DIR (its scenario and overrides; SCENARIO and --set are not taken).
+    #[arg(long, value_name = "DIR:ID", conflicts_with = "overrides")]
+    pub episode: Option<String>,
 }
 
 impl RunArgs {
@@ -102,7 +105,7 @@ impl Observer for StartError {
 }
 
 /// Installs the SIGINT handler once; a second handler would fail, so the flag is shared.
-fn interrupt_flag() -> StopFlag {
+pub(crate) fn interrupt_flag() -> StopFlag {
     static FLAG: std::sync::OnceLock<StopFlag> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = StopFlag::new();
@@ -134,7 +137,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<Outcome> {
 }
 
 fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
-    let simulation = Simulation::load(&args.scenario, &args.overrides).map_err(BadInput::new)?;
+    let (scenario, overrides) = match &args.episode {
+        Some(spec) => crate::sweep::episode_input(spec)?,
+        None => (args.scenario.clone(), args.overrides.clone()),
+    };
+    let simulation = Simulation::load(&scenario, &overrides).map_err(BadInput::new)?;
     let stop = interrupt_flag();
 
     let mut csv = match &args.out {

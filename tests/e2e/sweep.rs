@@ -1,0 +1,351 @@
+//! `servo sweep`, `servo sweep merge`, `servo report` and `servo run --episode`:
+//! resuming after a kill, shards (explicit, Slurm, Kubernetes) against the
+//! unsharded run, bad --vary, the manifest check, and the Parquet file read back.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use serde_json::Value;
+
+use crate::servo;
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("servo-e2e-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A small sweep: short kinematic episodes, two laws, a mount rotation and a tie.
+fn sweep_args(out: &Path, runs: &str) -> Vec<String> {
+    [
+        "sweep",
+        "default",
+        "--runs",
+        runs,
+        "--seed",
+        "5",
+        "--set",
+        "mode=\"kinematic\"",
+        "--set",
+        "duration_s=2.0",
+        "--set",
+        "teach_frames=10",
+        "--vary",
+        "mount=rotation(0,60)",
+        "--vary",
+        "camera.noise_px=uniform(0,0.5)",
+        "--controller",
+        "robust,controller.theta_0_max_deg=ref(mount.angle_deg)+5",
+        "--controller",
+        "ibvs,controller.z_guess_m=0.45",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect()
+}
+
+fn run_ok(args: &[String], envs: &[(&str, &str)]) -> std::process::Output {
+    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(args)
+        .envs(envs.iter().copied())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("servo runs");
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// The records of a sweep directory by id, with the wall-clock fields removed.
+fn records(dir: &Path) -> Vec<(u64, Value)> {
+    std::fs::read_to_string(dir.join("episodes.jsonl"))
+        .expect("episodes.jsonl")
+        .lines()
+        .map(|line| {
+            let mut record: Value = serde_json::from_str(line).expect("a JSON line");
+            strip_wall_clock(&mut record["summary"]);
+            (record["id"].as_u64().expect("an id"), record)
+        })
+        .collect()
+}
+
+fn strip_wall_clock(summary: &mut Value) {
+    if let Some(summary) = summary.as_object_mut() {
+        summary.remove("wall_time_s");
+        summary.remove("real_time_factor");
+    }
+}
+
+/// Each id exactly once, then the records in id order.
+fn by_id(records: Vec<(u64, Value)>) -> BTreeMap<u64, Value> {
+    let mut out = BTreeMap::new();
+    for (id, record) in records {
+        assert!(
+            out.insert(id, record).is_none(),
+            "episode {id} appears twice"
+        );
+    }
+    out
+}
+
+#[test]
+fn a_killed_sweep_rerun_gives_the_uninterrupted_results_each_id_once() {
+    let (whole, killed) = (temp("whole"), temp("killed"));
+    // Dynamic episodes (about 0.2 s each) on one thread, so that the kill lands mid-way.
+    let args = |out: &Path| {
+        let mut a = sweep_args(out, "8");
+        let mode = a.iter().position(|s| s == "mode=\"kinematic\"").unwrap();
+        a[mode] = "mode=\"dynamic\"".into();
+        a
+    };
+    run_ok(&args(&whole), &[]);
+    let expected = by_id(records(&whole));
+    assert_eq!(expected.len(), 16);
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(args(&killed))
+        .env("RAYON_NUM_THREADS", "1")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("servo starts");
+    let lines = |dir: &Path| {
+        std::fs::read_to_string(dir.join("episodes.jsonl"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0)
+    };
+    while lines(&killed) < 3 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the sweep ended before the kill"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().expect("kill the sweep");
+    child.wait().unwrap();
+    let at_kill = lines(&killed);
+    assert!(
+        at_kill < 16,
+        "the kill came after the end ({at_kill} lines)"
+    );
+
+    let output = run_ok(&args(&killed), &[]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("16 of 16 episodes"), "{stdout}");
+    assert!(stdout.contains(&format!("{at_kill} earlier")), "{stdout}");
+    assert_eq!(by_id(records(&killed)), expected);
+    let _ = std::fs::remove_dir_all(&whole);
+    let _ = std::fs::remove_dir_all(&killed);
+}
+
+#[test]
+fn three_shards_explicit_slurm_and_kubernetes_merge_into_the_unsharded_run() {
+    let base = temp("shards");
+    let whole = base.join("whole");
+    run_ok(&sweep_args(&whole, "9"), &[]);
+    let shard = |name: &str| base.join(name);
+    let mut first = sweep_args(&shard("s0"), "9");
+    first.extend(["--shard".into(), "0/3".into()]);
+    run_ok(&first, &[]);
+    let auto = |name: &str, envs: &[(&str, &str)]| {
+        let mut a = sweep_args(&shard(name), "9");
+        a.extend(["--shard".into(), "auto".into()]);
+        run_ok(&a, envs);
+    };
+    // A Slurm array `--array=1-5:2`: task 3 is the second task, index 1.
+    auto(
+        "s1",
+        &[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ],
+    );
+    auto(
+        "s2",
+        &[("JOB_COMPLETION_INDEX", "2"), ("SERVO_SHARD_COUNT", "3")],
+    );
+    let parts: Vec<BTreeMap<u64, Value>> = ["s0", "s1", "s2"]
+        .iter()
+        .map(|s| by_id(records(&shard(s))))
+        .collect();
+    for (i, part) in parts.iter().enumerate() {
+        assert!(
+            part.keys().all(|id| id % 3 == i as u64),
+            "shard {i}: {:?}",
+            part.keys()
+        );
+    }
+    let union: Vec<(u64, Value)> = parts.into_iter().flatten().collect();
+    let expected = by_id(records(&whole));
+    assert_eq!(expected.len(), 18);
+    assert_eq!(by_id(union), expected);
+
+    let merged = base.join("merged");
+    let dirs: Vec<String> = ["s0", "s1", "s2"]
+        .iter()
+        .map(|s| shard(s).display().to_string())
+        .collect();
+    let mut merge = vec!["sweep".to_owned(), "merge".to_owned()];
+    merge.extend(dirs.iter().cloned());
+    merge.extend(["--out".to_owned(), merged.display().to_string()]);
+    let output = run_ok(&merge, &[]);
+    assert!(String::from_utf8_lossy(&output.stdout).contains("18 of 18 episodes"));
+    assert_eq!(by_id(records(&merged)), expected);
+
+    // The report reads the shards together.
+    let report = base.join("report");
+    let mut args = vec!["report".to_owned()];
+    args.extend(dirs);
+    args.extend(["--out".to_owned(), report.display().to_string()]);
+    run_ok(&args, &[]);
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("18 of 18 episodes finished."), "{md}");
+    assert!(
+        md.contains("\nrobust | 9 |") && md.contains("\nibvs | 9 |"),
+        "{md}"
+    );
+    for png in [
+        "converged_vs_angle.png",
+        "time_to_converge_vs_angle.png",
+        "final_error_histogram.png",
+        "fov_losses_vs_angle.png",
+    ] {
+        let bytes = std::fs::read(report.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png}");
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn an_episode_reruns_alone_to_the_same_summary() {
+    let out = temp("episode");
+    run_ok(&sweep_args(&out, "3"), &[]);
+    let expected = by_id(records(&out));
+    for id in [0u64, 5] {
+        let spec = format!("{}:{id}", out.display());
+        let output = servo(&["run", "--episode", &spec, "--json"]);
+        let mut summary: Value = serde_json::from_slice(&output.stdout).expect("a JSON summary");
+        strip_wall_clock(&mut summary);
+        assert_eq!(summary, expected[&id]["summary"], "episode {id}");
+    }
+    let missing = servo(&["run", "--episode", &format!("{}:6", out.display())]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("episode 6 is not in the sweep"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_sweeps_exit_2_naming_what_is_wrong() {
+    let out = temp("bad");
+    let out_s = out.display().to_string();
+    for (vary, expect) in [
+        ("camera.noise_px=uniform(0)", "takes 2 numbers"),
+        ("camera.noise_px=beta(1,2)", "`beta` is not a distribution"),
+        ("camera.noise_px", "expected KEY=DIST"),
+        (
+            "controller.theta_0_max_deg=ref(mount.angle_deg)+3",
+            "not written by an earlier --vary",
+        ),
+    ] {
+        let o = servo(&[
+            "sweep", "default", "--runs", "2", "--vary", vary, "--out", &out_s,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{vary}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            stderr.contains(&format!("--vary {vary}")) && stderr.contains(expect),
+            "{vary}: {stderr}"
+        );
+    }
+    assert!(!out.exists(), "a refused sweep writes nothing");
+    // A directory holds one sweep: another command line is refused, naming the difference.
+    run_ok(&sweep_args(&out, "2"), &[]);
+    let o = servo(
+        &sweep_args(&out, "3")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--runs: 3 vs 2"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_parquet_file_reads_back_with_typed_columns_one_row_an_episode() {
+    use arrow::array::{Array, BooleanArray, Float64Array, StringArray, UInt64Array};
+    use arrow::datatypes::DataType;
+    let out = temp("parquet");
+    run_ok(&sweep_args(&out, "4"), &[]);
+    let file = std::fs::File::open(out.join("episodes.parquet")).expect("episodes.parquet");
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let batches: Vec<_> = reader.collect::<Result<_, _>>().unwrap();
+    let batch = arrow::compute::concat_batches(&batches[0].schema(), &batches).unwrap();
+    assert_eq!(batch.num_rows(), 8);
+    let schema = batch.schema();
+    for (name, data_type) in [
+        ("id", DataType::UInt64),
+        ("controller", DataType::Utf8),
+        ("mount.angle_deg", DataType::Float64),
+        ("mount.axis.x", DataType::Float64),
+        ("controller.theta_0_max_deg", DataType::Float64),
+        ("seed", DataType::Int64),
+        ("stop_reason", DataType::Utf8),
+        ("converged", DataType::Boolean),
+        ("time_to_converge_s", DataType::Float64),
+        ("final_error_window_m", DataType::Float64),
+        ("fault_kind", DataType::Utf8),
+    ] {
+        assert_eq!(
+            schema.field_with_name(name).unwrap().data_type(),
+            &data_type,
+            "{name}"
+        );
+    }
+    let column = |name: &str| batch.column(schema.index_of(name).unwrap()).clone();
+    let ids = column("id");
+    let ids = ids.as_any().downcast_ref::<UInt64Array>().unwrap();
+    let angles = column("mount.angle_deg");
+    let angles = angles.as_any().downcast_ref::<Float64Array>().unwrap();
+    let bounds = column("controller.theta_0_max_deg");
+    let bounds = bounds.as_any().downcast_ref::<Float64Array>().unwrap();
+    let controllers = column("controller");
+    let controllers = controllers.as_any().downcast_ref::<StringArray>().unwrap();
+    let converged = column("converged");
+    let converged = converged.as_any().downcast_ref::<BooleanArray>().unwrap();
+    let expected = by_id(records(&out));
+    for row in 0..batch.num_rows() {
+        let record = &expected[&ids.value(row)];
+        assert_eq!(
+            angles.value(row),
+            record["params"]["mount.angle_deg"].as_f64().unwrap()
+        );
+        assert_eq!(
+            controllers.value(row),
+            record["controller"].as_str().unwrap()
+        );
+        assert_eq!(
+            converged.value(row),
+            record["summary"]["converged"].as_bool().unwrap()
+        );
+        // The tie is the robust variant's alone: null for ibvs.
+        assert_eq!(bounds.is_null(row), controllers.value(row) == "ibvs");
+        if !bounds.is_null(row) {
+            assert!((bounds.value(row) - angles.value(row) - 5.0).abs() < 1e-9);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
