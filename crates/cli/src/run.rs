@@ -222,6 +222,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
             &summary,
             simulation.config().mode,
             start.0,
+            certified_gains(simulation.config()),
             args.out.as_deref(),
             destination.as_ref(),
         )
@@ -238,6 +239,7 @@ fn human_summary(
     s: &RunSummary,
     mode: Mode,
     start: Option<servo_sim::summary::PoseError>,
+    certified: Option<String>,
     out: Option<&std::path::Path>,
     recording: Option<&Destination>,
 ) -> String {
@@ -314,6 +316,7 @@ fn human_summary(
             v.rejected_points, v.rejected_frames
         ));
     }
+    lines.extend(certified);
     lines.push(match &s.robust_law {
         Some(checks) => {
             let a = &checks.assumptions;
@@ -371,6 +374,17 @@ fn human_summary(
     }
     lines.push("  (--json prints this summary as JSON)".to_owned());
     lines.join("\n")
+}
+
+/// The line naming the gains `controller.gains = "certified"` chose.
+fn certified_gains(config: &servo_sim::scenario::Config) -> Option<String> {
+    match config.controller.law {
+        servo_sim::scenario::Law::Robust { gains, .. } if config.controller.certified_gains => Some(format!(
+            "  gains: certified (the fastest certified decay for this bound and camera): k_v = {:.6}, k_w = {:.6}, k_n1 = {:.6}",
+            gains.k_v, gains.k_w, gains.k_n1
+        )),
+        _ => None,
+    }
 }
 
 fn yes(held: bool) -> &'static str {

@@ -198,6 +198,8 @@ pub struct ControllerConfig {
     pub law: Law,
     /// The reference feature.
     pub reference: ReferenceFeature,
+    /// Whether the gains were chosen by `controller.gains = "certified"`.
+    pub certified_gains: bool,
 }
 
 impl ControllerConfig {

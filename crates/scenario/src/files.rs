@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::schema::GAIN_KEYS;
 use crate::ScenarioError;
 
 /// How many `base` links a scenario may chain through.
@@ -78,6 +79,7 @@ pub(crate) fn read_with_base(path: &Path, depth: usize) -> Result<toml::Table, S
     })?;
     let origin = path.display().to_string();
     let mut table = parse_table(&text, &origin)?;
+    one_gain_choice(&table, &origin)?;
     let Some(base) = table.remove("base") else {
         return Ok(table);
     };
@@ -131,9 +133,54 @@ fn rebase_paths(table: &mut toml::Table, base_dir: &Path) {
 /// one camera pose), not a set of keys to mix with the base's.
 const WHOLE_TABLES: [&str; 2] = ["desired", "initial"];
 
+/// Refuses a layer (one file) that sets `controller.gains` and explicit gains
+/// too, naming both.
+pub(crate) fn one_gain_choice(table: &toml::Table, origin: &str) -> Result<(), ScenarioError> {
+    let Some(toml::Value::Table(controller)) = table.get("controller") else {
+        return Ok(());
+    };
+    if !controller.contains_key("gains") {
+        return Ok(());
+    }
+    let explicit: Vec<String> = GAIN_KEYS
+        .iter()
+        .filter(|k| controller.contains_key(**k))
+        .map(|k| format!("controller.{k}"))
+        .collect();
+    if explicit.is_empty() {
+        return Ok(());
+    }
+    Err(ScenarioError::Parse {
+        path: origin.to_owned(),
+        message: format!(
+            "controller.gains and {} are both set; `gains = \"certified\"` chooses the gains itself: remove {} or controller.gains",
+            explicit.join(", "),
+            explicit.join(", ")
+        ),
+    })
+}
+
+/// A layer's choice of gains replaces the layers' below: `controller.gains`
+/// drops their `k_v`, `k_w`, `k_n1`, and explicit gains drop their `gains`.
+pub(crate) fn replace_gain_choice(under: &mut toml::Table, over_controller: &toml::Table) {
+    let Some(toml::Value::Table(below)) = under.get_mut("controller") else {
+        return;
+    };
+    if over_controller.contains_key("gains") {
+        for key in GAIN_KEYS {
+            below.remove(key);
+        }
+    } else if GAIN_KEYS.iter().any(|k| over_controller.contains_key(*k)) {
+        below.remove("gains");
+    }
+}
+
 /// `over`'s keys replace `under`'s; tables present in both merge key by key,
 /// except the [`WHOLE_TABLES`] at the top level.
 fn merge_into(under: &mut toml::Table, over: toml::Table) {
+    if let Some(toml::Value::Table(controller)) = over.get("controller") {
+        replace_gain_choice(under, controller);
+    }
     for (key, value) in over {
         if WHOLE_TABLES.contains(&key.as_str()) {
             under.insert(key, value);

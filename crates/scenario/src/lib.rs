@@ -27,7 +27,7 @@ pub use config::{
     PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
 pub use files::{resolve, shipped_dir, shipped_names};
-pub use schema::{Mode, Scenario, CONTROLLERS};
+pub use schema::{GainsChoice, Mode, Scenario, CONTROLLERS, GAIN_KEYS};
 
 use files::{directory_of, parse_table, read_with_base, MAX_BASE_DEPTH};
 

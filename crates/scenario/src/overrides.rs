@@ -16,8 +16,29 @@ pub(crate) fn apply(
 ) -> Result<Option<(Scenario, BTreeMap<String, toml::Value>)>, ScenarioError> {
     let mut applied = BTreeMap::new();
     let mut scenario = None;
-    for assignment in overrides {
-        let (key, value) = parse_assignment(assignment)?;
+    let parsed = overrides
+        .iter()
+        .map(|a| parse_assignment(a))
+        .collect::<Result<Vec<_>, _>>()?;
+    // The overrides are one layer: its choice of gains replaces the file's, and
+    // `controller.gains` with explicit gains in the same layer is refused.
+    let mut layer = toml::Table::new();
+    for (key, value) in &parsed {
+        if let Some(k) = key.strip_prefix("controller.") {
+            layer.insert(k.to_owned(), value.clone());
+        }
+    }
+    let mut wrapped = toml::Table::new();
+    wrapped.insert("controller".into(), toml::Value::Table(layer.clone()));
+    crate::files::one_gain_choice(&wrapped, "--set").map_err(|e| ScenarioError::Override {
+        assignment: overrides.join(" "),
+        message: match e {
+            ScenarioError::Parse { message, .. } => message,
+            other => other.to_string(),
+        },
+    })?;
+    crate::files::replace_gain_choice(table, &layer);
+    for (assignment, (key, value)) in overrides.iter().zip(parsed) {
         set_path(table, &key, value.clone()).map_err(|message| ScenarioError::Override {
             assignment: assignment.clone(),
             message,

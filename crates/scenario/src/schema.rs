@@ -168,8 +168,15 @@ fn default_axis() -> [f64; 3] {
 pub struct ControllerSpec {
     /// One of [`CONTROLLERS`].
     pub name: String,
-    pub k_v: f64,
-    pub k_w: f64,
+    /// How the gains are chosen; absent: `k_v`, `k_w` (and `k_n1` for the robust law) as given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gains: Option<GainsChoice>,
+    /// Translational gain; required unless `gains = "certified"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_v: Option<f64>,
+    /// Rotational gain; required unless `gains = "certified"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_w: Option<f64>,
     /// The robust law's damping gain; `None` is refused for `robust`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_n1: Option<f64>,
@@ -195,6 +202,20 @@ pub struct ControllerSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_feature: Option<usize>,
 }
+
+/// `controller.gains`: a way of choosing the gains instead of giving them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainsChoice {
+    /// The robust law's gains with the fastest certified decay for the scenario's
+    /// bounds, camera period and latency (`servo_control::fastest_certified_gains`).
+    Certified,
+}
+
+/// The gain keys `controller.gains` replaces: a layer (a file, or the `--set`
+/// overrides) that sets `gains` drops those of the layers below, and one that
+/// sets both is refused.
+pub const GAIN_KEYS: [&str; 3] = ["k_v", "k_w", "k_n1"];
 
 /// Controller names a scenario may use.
 pub const CONTROLLERS: [&str; 4] = ["robust", "classic", "ibvs", "pbvs"];

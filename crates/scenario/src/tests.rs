@@ -223,3 +223,117 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         );
     }
 }
+
+fn robust_gains(l: &LoadedScenario) -> servo_control::RobustGains {
+    match l.config.controller.law {
+        Law::Robust { gains, .. } => gains,
+        _ => panic!("not the robust law"),
+    }
+}
+
+#[test]
+fn certified_gains_replace_inherited_ones_with_the_control_crates_choice() {
+    let set = |s: &[&str]| s.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
+    // 70 deg: past what default's own gains pass.
+    let wide = set(&["controller.theta_0_max_deg=70.0", "mount.angle_deg=65.0"]);
+    assert!(
+        load("default", &wide).is_err(),
+        "default's gains pass at 70 deg"
+    );
+    let mut certified_set = wide.clone();
+    certified_set.push("controller.gains=\"certified\"".into());
+    let certified = load("default", &certified_set).unwrap();
+    assert!(certified.config.controller.certified_gains);
+    let Law::Robust {
+        bounds,
+        z_min_m,
+        reference_offset_max,
+        ..
+    } = certified.config.controller.law
+    else {
+        panic!("robust")
+    };
+    let expected = servo_control::fastest_certified_gains(
+        &bounds,
+        &servo_control::SampledLoop {
+            camera_period_s: certified.config.camera_period_s(),
+            z_min_m,
+            reference_offset_max,
+            latency_frames: certified.config.camera.imperfections.latency_frames,
+        },
+    )
+    .unwrap();
+    assert_eq!(robust_gains(&certified), expected.gains);
+    assert_eq!(
+        certified.scenario.controller.k_v, None,
+        "the base's k_v is dropped"
+    );
+
+    // A variant file that chooses certified gains over its base's.
+    let dir = scratch("certified");
+    let file = dir.join("wide.toml");
+    std::fs::write(
+        &file,
+        "base = \"default\"\nname = \"wide\"\n[controller]\ngains = \"certified\"\ntheta_0_max_deg = 70.0\n",
+    )
+    .unwrap();
+    let variant = load(file.to_str().unwrap(), &[]).unwrap();
+    assert_eq!(robust_gains(&variant), expected.gains);
+    // ... and explicit gains on top of that variant replace the choice again.
+    let explicit = load(
+        file.to_str().unwrap(),
+        &set(&[
+            "controller.theta_0_max_deg=45.0",
+            "controller.k_v=0.2",
+            "controller.k_w=0.2",
+            "controller.k_n1=4.0",
+        ]),
+    )
+    .unwrap();
+    assert!(!explicit.config.controller.certified_gains);
+    assert_eq!(robust_gains(&explicit).k_v, 0.2);
+}
+
+#[test]
+fn certified_gains_with_explicit_gains_in_one_layer_are_refused_naming_both() {
+    let dir = scratch("certified-both");
+    let file = dir.join("both.toml");
+    std::fs::write(
+        &file,
+        "base = \"default\"\nname = \"both\"\n[controller]\ngains = \"certified\"\nk_v = 0.3\n",
+    )
+    .unwrap();
+    let error = load(file.to_str().unwrap(), &[]).unwrap_err().to_string();
+    assert!(
+        error.contains("both.toml")
+            && error.contains("controller.gains and controller.k_v are both set"),
+        "{error}"
+    );
+    let error = load(
+        "default",
+        &[
+            "controller.k_n1=2.0".into(),
+            "controller.gains=\"certified\"".into(),
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        error.contains("controller.gains and controller.k_n1 are both set"),
+        "{error}"
+    );
+    let error = load(
+        "default",
+        &[
+            "controller.name=\"ibvs\"".into(),
+            "controller.z_guess_m=0.45".into(),
+            "controller.gains=\"certified\"".into(),
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        error.contains("controller.gains: \"certified\" is for the robust law"),
+        "{error}"
+    );
+}

@@ -11,7 +11,7 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
-use servo_control::{ReferenceFeature, RobustBounds, RobustGains};
+use servo_control::{ReferenceFeature, RobustBounds, RobustGains, SampledLoop};
 use servo_kinematics::Damping;
 use servo_vision::Intrinsics;
 
@@ -39,8 +39,14 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     let desired = placement("desired", &s.desired)?;
     let initial = placement("initial", &s.initial)?;
     let mut warnings = Vec::new();
-    let controller = controller(&s.controller, target.features.len(), &mut warnings)?;
     let period = camera.steps_per_frame as f64 * physics.dt_s;
+    let controller = controller(
+        &s.controller,
+        target.features.len(),
+        period,
+        camera.imperfections.latency_frames,
+        &mut warnings,
+    )?;
     let law = controller
         .build(period, camera.imperfections.latency_frames)
         .map_err(|e| {
@@ -381,6 +387,8 @@ fn placement(key: &str, p: &schema::Placement) -> Result<Placement, ScenarioErro
 fn controller(
     k: &schema::ControllerSpec,
     feature_count: usize,
+    camera_period_s: f64,
+    latency_frames: usize,
     warnings: &mut Vec<String>,
 ) -> Result<ControllerConfig, ScenarioError> {
     check(
@@ -394,8 +402,31 @@ fn controller(
             )
         },
     )?;
-    positive("controller.k_v", k.k_v)?;
-    positive("controller.k_w", k.k_w)?;
+    let certified = k.gains == Some(schema::GainsChoice::Certified);
+    check("controller.gains", !certified || k.name == "robust", || {
+        format!(
+            "\"certified\" is for the robust law; `{}` takes controller.k_v and controller.k_w",
+            k.name
+        )
+    })?;
+    // Given gains; the certified ones replace them below.
+    let gain = |key: &str, value: Option<f64>| -> Result<f64, ScenarioError> {
+        if certified {
+            return Ok(f64::NAN);
+        }
+        let value = value.ok_or_else(|| {
+            invalid(
+                key,
+                "is required; allowed: a finite number > 0 (or controller.gains = \"certified\" for the robust law)",
+            )
+        })?;
+        positive(key, value)?;
+        Ok(value)
+    };
+    let (k_v, k_w) = (
+        gain("controller.k_v", k.k_v)?,
+        gain("controller.k_w", k.k_w)?,
+    );
     let reference = match k.reference_feature {
         None => ReferenceFeature::NearestDesiredPrincipalPoint,
         Some(i) => {
@@ -431,8 +462,7 @@ fn controller(
                 )
             })
         };
-        let k_n1 = required("controller.k_n1", k.k_n1)?;
-        positive("controller.k_n1", k_n1)?;
+        let k_n1 = gain("controller.k_n1", k.k_n1)?;
         let theta_0_max_deg = required("controller.theta_0_max_deg", k.theta_0_max_deg)?;
         check(
             "controller.theta_0_max_deg",
@@ -453,17 +483,27 @@ fn controller(
         let reference_offset_max =
             required("controller.reference_offset_max", k.reference_offset_max)?;
         non_negative("controller.reference_offset_max", reference_offset_max)?;
+        let bounds = RobustBounds {
+            z_max_m,
+            theta0_max_rad: theta_0_max_deg.to_radians(),
+            t_max_m,
+        };
+        let gains = if certified {
+            let sampled = SampledLoop {
+                camera_period_s,
+                z_min_m,
+                reference_offset_max,
+                latency_frames,
+            };
+            servo_control::fastest_certified_gains(&bounds, &sampled)
+                .map_err(|e| invalid("controller.gains", format!("no certified gains: {e}")))?
+                .gains
+        } else {
+            RobustGains { k_v, k_w, k_n1 }
+        };
         Law::Robust {
-            gains: RobustGains {
-                k_v: k.k_v,
-                k_w: k.k_w,
-                k_n1,
-            },
-            bounds: RobustBounds {
-                z_max_m,
-                theta0_max_rad: theta_0_max_deg.to_radians(),
-                t_max_m,
-            },
+            gains,
+            bounds,
             z_min_m,
             reference_offset_max,
         }
@@ -494,8 +534,8 @@ fn controller(
         })?;
         positive("controller.z_guess_m", z_guess_m)?;
         let gains = BaselineGains {
-            k_v: k.k_v,
-            k_w: k.k_w,
+            k_v,
+            k_w,
             z_guess_m,
         };
         match k.name.as_str() {
@@ -504,7 +544,11 @@ fn controller(
             _ => Law::Pbvs(gains),
         }
     };
-    Ok(ControllerConfig { law, reference })
+    Ok(ControllerConfig {
+        law,
+        reference,
+        certified_gains: certified,
+    })
 }
 
 fn servo(s: &schema::ServoSpec) -> Result<ServoConfig, ScenarioError> {
