@@ -280,7 +280,10 @@ fn certified_gains_replace_inherited_ones_with_the_control_crates_choice() {
     let variant = load(file.to_str().unwrap(), &[]).unwrap();
     assert_eq!(robust_gains(&variant), expected.gains);
     assert_eq!(
-        (variant.scenario.controller.k_v, variant.scenario.controller.k_n1),
+        (
+            variant.scenario.controller.k_v,
+            variant.scenario.controller.k_n1
+        ),
         (None, None),
         "the base's gains are replaced"
     );
