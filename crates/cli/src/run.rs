@@ -37,6 +37,9 @@ pub struct RunArgs {
     /// Stream the run to a running Rerun viewer: `host:port` or `rerun+http://host:port/proxy`.
     #[arg(long, value_name = "ADDR")]
     pub connect: Option<String>,
+    /// Re-run episode ID of the sweep in DIR (its scenario and overrides; SCENARIO and --set are not taken).
+    #[arg(long, value_name = "DIR:ID", conflicts_with = "overrides")]
+    pub episode: Option<String>,
 }
 
 impl RunArgs {
@@ -102,7 +105,7 @@ impl Observer for StartError {
 }
 
 /// Installs the SIGINT handler once; a second handler would fail, so the flag is shared.
-fn interrupt_flag() -> StopFlag {
+pub(crate) fn interrupt_flag() -> StopFlag {
     static FLAG: std::sync::OnceLock<StopFlag> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = StopFlag::new();
@@ -134,7 +137,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<Outcome> {
 }
 
 fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
-    let simulation = Simulation::load(&args.scenario, &args.overrides).map_err(BadInput::new)?;
+    let (scenario, overrides) = match &args.episode {
+        Some(spec) => crate::sweep::episode_input(spec)?,
+        None => (args.scenario.clone(), args.overrides.clone()),
+    };
+    let simulation = Simulation::load(&scenario, &overrides).map_err(BadInput::new)?;
     let stop = interrupt_flag();
 
     let mut csv = match &args.out {
@@ -215,6 +222,7 @@ fn run_inner(args: &RunArgs) -> anyhow::Result<Outcome> {
             &summary,
             simulation.config().mode,
             start.0,
+            certified_gains(simulation.config()),
             args.out.as_deref(),
             destination.as_ref(),
         )
@@ -231,6 +239,7 @@ fn human_summary(
     s: &RunSummary,
     mode: Mode,
     start: Option<servo_sim::summary::PoseError>,
+    certified: Option<String>,
     out: Option<&std::path::Path>,
     recording: Option<&Destination>,
 ) -> String {
@@ -307,6 +316,7 @@ fn human_summary(
             v.rejected_points, v.rejected_frames
         ));
     }
+    lines.extend(certified);
     lines.push(match &s.robust_law {
         Some(checks) => {
             let a = &checks.assumptions;
@@ -364,6 +374,17 @@ fn human_summary(
     }
     lines.push("  (--json prints this summary as JSON)".to_owned());
     lines.join("\n")
+}
+
+/// The line naming the gains `controller.gains = "certified"` chose.
+fn certified_gains(config: &servo_sim::scenario::Config) -> Option<String> {
+    match config.controller.law {
+        servo_sim::scenario::Law::Robust { gains, .. } if config.controller.certified_gains => Some(format!(
+            "  gains: certified (the fastest certified decay for this bound and camera): k_v = {:.6}, k_w = {:.6}, k_n1 = {:.6}",
+            gains.k_v, gains.k_w, gains.k_n1
+        )),
+        _ => None,
+    }
 }
 
 fn yes(held: bool) -> &'static str {
