@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod exit;
 mod homography;
 mod output;
@@ -39,6 +40,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Measure the simulator's speed on one core: medians and spread, beside the machine.
+    Bench(bench::Args),
     /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
     Homography(homography::Args),
     /// Run a scenario headless (default: `default`) and print its summary.
@@ -69,6 +72,7 @@ pub fn main() -> ExitCode {
 
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
     match command {
+        Command::Bench(args) => bench::run(args),
         Command::Homography(args) => homography::run(args),
         Command::Run(args) => run::run(args),
         Command::Scenario(args) => scenario::run(args),

@@ -6,6 +6,7 @@
 //! controller, ending in a [`RunSummary`]. Scenarios are the `servo-scenario`
 //! crate's, re-exported as [`scenario`].
 
+pub mod bench;
 pub mod camera;
 mod convert;
 pub mod observe;

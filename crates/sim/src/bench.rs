@@ -1,0 +1,484 @@
+//! The speed figures of `servo bench`, as a library a user can call: the
+//! physics step of the arm alone, one closed-loop tick, one vision frame at 4,
+//! 8 and 16 points, one IK tick and the real-time factor of a scenario, each a
+//! median over repeats with its spread, measured on the calling thread.
+//!
+//! The figures are wall-clock times: on a shared machine they drift with the
+//! load, so [`Machine`] records what the machine was and how loaded it was when
+//! the measurement started, and only figures of one report (one sitting) are
+//! comparable. Pin the calling thread to one core first ([`pin_to_one_core`]):
+//! every measurement runs on that one thread.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use nalgebra::{Rotation3, Vector3, Vector6};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use servo_geometry::log_rotation;
+use servo_vision::synthetic::{add_noise, normalize, random_scene, Scene, SceneConfig};
+use servo_vision::{HomographyTracker, NormalStatus, TrackerConfig};
+
+use crate::observe::{Observer, ObserverError, Snapshot};
+use crate::servo::{JointServos, ServoParams};
+use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
+use crate::{SimError, Simulation, StopFlag};
+
+/// Schema tag of [`BenchReport`].
+pub const SCHEMA: &str = "servo.bench/1";
+
+/// A median over repeats and its spread, in the unit its name gives.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Figure {
+    /// Median of the repeats.
+    pub median: f64,
+    /// Smallest repeat.
+    pub min: f64,
+    /// Largest repeat.
+    pub max: f64,
+    /// First and third quartiles of the repeats.
+    pub q1: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// How many repeats.
+    pub repeats: usize,
+}
+
+impl Figure {
+    /// The median, quartiles and range of `samples` (at least one).
+    pub fn of(mut samples: Vec<f64>) -> Figure {
+        assert!(!samples.is_empty(), "a figure needs at least one sample");
+        samples.sort_by(f64::total_cmp);
+        let quantile = |p: f64| {
+            // Linear interpolation between the order statistics.
+            let x = p * (samples.len() - 1) as f64;
+            let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+            samples[lo] + (samples[hi] - samples[lo]) * (x - lo as f64)
+        };
+        Figure {
+            median: quantile(0.5),
+            min: samples[0],
+            max: samples[samples.len() - 1],
+            q1: quantile(0.25),
+            q3: quantile(0.75),
+            repeats: samples.len(),
+        }
+    }
+}
+
+/// The machine a report was measured on.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Machine {
+    /// `model name` of /proc/cpuinfo (`unknown` elsewhere).
+    pub cpu: String,
+    /// Cores available to this process.
+    pub cores: usize,
+    /// The 1, 5 and 15 minute load averages of /proc/loadavg at the start.
+    pub load_average: Option<[f64; 3]>,
+    /// The core the measuring thread was pinned to, if pinning succeeded.
+    pub pinned_core: Option<usize>,
+}
+
+impl Machine {
+    /// Reads the machine's description now (call before measuring).
+    pub fn describe(pinned_core: Option<usize>) -> Machine {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|text| {
+                text.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_owned())
+            })
+            .unwrap_or_else(|| "unknown".into());
+        let load_average = std::fs::read_to_string("/proc/loadavg")
+            .ok()
+            .and_then(|text| {
+                let v: Vec<f64> = text
+                    .split_whitespace()
+                    .take(3)
+                    .filter_map(|x| x.parse().ok())
+                    .collect();
+                (v.len() == 3).then(|| [v[0], v[1], v[2]])
+            });
+        Machine {
+            cpu,
+            cores: cores(),
+            load_average,
+            pinned_core,
+        }
+    }
+}
+
+/// The machine's logical cores (the `processor` lines of /proc/cpuinfo), not
+/// the affinity mask of a pinned thread.
+fn cores() -> usize {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .map(|text| text.lines().filter(|l| l.starts_with("processor")).count())
+        .ok()
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Pins the calling thread to the last core the process may use; returns its
+/// id, or `None` when the platform refuses (the measurement then runs on one
+/// unpinned thread).
+pub fn pin_to_one_core() -> Option<usize> {
+    let core = core_affinity::get_core_ids()?.pop()?;
+    core_affinity::set_for_current(core).then_some(core.id)
+}
+
+/// How much to measure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchOptions {
+    /// Repeats of each micro-benchmark (the median is over these).
+    pub repeats: usize,
+    /// Full runs of the scenario for the real-time factor and the tick.
+    pub runs: usize,
+    /// Calls per repeat are chosen so that a repeat lasts about this long, s.
+    pub repeat_s: f64,
+}
+
+impl BenchOptions {
+    /// The full measurement: 11 repeats of 0.2 s, 5 runs (about a minute).
+    pub const FULL: BenchOptions = BenchOptions {
+        repeats: 11,
+        runs: 5,
+        repeat_s: 0.2,
+    };
+    /// A smoke measurement for CI: 3 repeats of 0.02 s, 1 run (seconds).
+    pub const QUICK: BenchOptions = BenchOptions {
+        repeats: 3,
+        runs: 1,
+        repeat_s: 0.02,
+    };
+}
+
+/// The speed of one vision frame at a number of points.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VisionFigures {
+    /// Points in the frame.
+    pub points: usize,
+    /// `HomographyTracker::update` on a confirmed state (the fixed-normal fit), us.
+    pub update_us: Figure,
+    /// The first frame's estimate (DLT, refinement, decomposition, selection), us.
+    pub first_frame_us: Figure,
+}
+
+/// What `servo bench` measures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchReport {
+    /// [`SCHEMA`].
+    pub schema: &'static str,
+    /// The machine and its load at the start.
+    pub machine: Machine,
+    /// The scenario the arm, the loop and the IK come from.
+    pub scenario: String,
+    /// Physics rate of that scenario, Hz.
+    pub physics_rate_hz: f64,
+    /// Physics steps per camera frame (per closed-loop tick).
+    pub steps_per_tick: usize,
+    /// One physics step of the arm alone (servo motors holding, no loop), us.
+    pub physics_step_us: Figure,
+    /// One closed-loop tick (capture, vision, law, IK, the period's physics
+    /// steps under the servos, the snapshot), from the scenario's runs, us.
+    pub closed_loop_tick_us: Figure,
+    /// One vision frame at 4, 8 and 16 points.
+    pub vision: Vec<VisionFigures>,
+    /// One resolved-rate IK tick (FK, Jacobian, damped solve, limits), us.
+    pub ik_tick_us: Figure,
+    /// Real-time factor of the scenario's servoing, headless, no observers
+    /// but the tick clock (simulated servo seconds per wall second).
+    pub real_time_factor: Figure,
+}
+
+/// Times `f` in repeats of about `options.repeat_s`; returns microseconds per call.
+fn time_calls(options: &BenchOptions, mut f: impl FnMut()) -> Figure {
+    // Calibrate the calls per repeat on a short trial.
+    let trial = Instant::now();
+    let mut calls = 0u64;
+    while trial.elapsed().as_secs_f64() < options.repeat_s / 10.0 || calls < 3 {
+        f();
+        calls += 1;
+    }
+    let per_call = trial.elapsed().as_secs_f64() / calls as f64;
+    let calls = ((options.repeat_s / per_call).ceil() as u64).max(3);
+    Figure::of(
+        (0..options.repeats)
+            .map(|_| {
+                let start = Instant::now();
+                for _ in 0..calls {
+                    f();
+                }
+                start.elapsed().as_secs_f64() / calls as f64 * 1e6
+            })
+            .collect(),
+    )
+}
+
+/// Like [`time_calls`] for a call that clocks itself (its setup outside the
+/// clock) and returns its microseconds: each repeat's figure is the median of
+/// its calls.
+fn time_each(options: &BenchOptions, mut f: impl FnMut() -> f64) -> Figure {
+    let trial = Instant::now();
+    let mut calls = 0u64;
+    while trial.elapsed().as_secs_f64() < options.repeat_s / 10.0 || calls < 3 {
+        black_box(f());
+        calls += 1;
+    }
+    let per_call = trial.elapsed().as_secs_f64() / calls as f64;
+    let calls = ((options.repeat_s / per_call).ceil() as usize).max(3);
+    Figure::of(
+        (0..options.repeats)
+            .map(|_| Figure::of((0..calls).map(|_| f()).collect()).median)
+            .collect(),
+    )
+}
+
+/// The arm of `simulation` built at its desired configuration with the
+/// scenario's physics, its motors holding there, and the matching servos.
+pub fn arm_at_rest(simulation: &Simulation) -> Result<(ArmWorld, JointServos), SimError> {
+    let config = simulation.config();
+    let robot = simulation.robot();
+    let chain = simulation.chain();
+    let (desired, _) = simulation.configurations();
+    let plate = PlateGeometry {
+        pose: config.target.pose,
+        size_m: config.target.size_m,
+        thickness_m: config.target.thickness_m,
+    };
+    let settings = PhysicsSettings {
+        dt_s: config.physics.dt_s,
+        solver_iterations: config.physics.solver_iterations,
+        gravity_m_s2: config.physics.gravity_m_s2,
+    };
+    let base = robot.link_index(&chain.base).expect("the chain's base");
+    let tip = robot.link_index(&chain.tip).expect("the chain's tip");
+    let world = ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings)?;
+    let joints = chain.chain.joints();
+    let s = &config.servo;
+    let params = ServoParams {
+        stiffness: s.stiffness_nm_per_rad.clone(),
+        damping: s.damping_nms_per_rad.clone(),
+        max_acceleration: s.max_acceleration_rad_s2.clone(),
+        lower: joints.iter().map(|j| j.limits.lower).collect(),
+        upper: joints.iter().map(|j| j.limits.upper).collect(),
+        effort: joints
+            .iter()
+            .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
+            .collect(),
+        following_error: s.following_error_rad,
+    };
+    Ok((world, JointServos::new(params, desired)))
+}
+
+/// One physics step of the arm alone, us: the motors hold the desired
+/// configuration with the scenario's gains (set once; no servo update).
+pub fn physics_step(simulation: &Simulation, options: &BenchOptions) -> Result<Figure, SimError> {
+    let (mut world, servos) = arm_at_rest(simulation)?;
+    let config = simulation.config();
+    let targets: Vec<_> = servos
+        .reference()
+        .iter()
+        .zip(&config.servo.stiffness_nm_per_rad)
+        .zip(&config.servo.damping_nms_per_rad)
+        .map(|((&q, &k), &d)| (q, 0.0, k, d))
+        .collect();
+    world.set_motors(&targets);
+    Ok(time_calls(options, || world.step()))
+}
+
+/// Clocks the ticks of a run: the wall time between consecutive ticks.
+struct TickClock {
+    last: Option<Instant>,
+    ticks_us: Vec<f64>,
+}
+
+impl Observer for TickClock {
+    fn name(&self) -> &str {
+        "tick clock"
+    }
+    fn on_tick(&mut self, _: &Snapshot) -> Result<(), ObserverError> {
+        let now = Instant::now();
+        if let Some(last) = self.last.replace(now) {
+            self.ticks_us
+                .push(now.duration_since(last).as_secs_f64() * 1e6);
+        }
+        Ok(())
+    }
+}
+
+/// The closed-loop tick (median over every tick of every run, us) and the
+/// real-time factor (one per run) of `options.runs` runs of the scenario.
+pub fn closed_loop(
+    simulation: &Simulation,
+    options: &BenchOptions,
+) -> Result<(Figure, Figure), SimError> {
+    let mut ticks = Vec::new();
+    let mut factors = Vec::new();
+    for _ in 0..options.runs {
+        let mut clock = TickClock {
+            last: None,
+            ticks_us: Vec::new(),
+        };
+        let summary = simulation.run_default(&mut [&mut clock], &StopFlag::new())?;
+        ticks.extend(clock.ticks_us);
+        factors.push(summary.real_time_factor);
+    }
+    Ok((Figure::of(ticks), Figure::of(factors)))
+}
+
+/// The scene's current camera moved a fraction `s` of the way from the goal.
+fn scene_at(scene: &Scene, s: f64) -> Scene {
+    let rotation = Rotation3::new(log_rotation(&scene.rotation) * s);
+    scene.moved_to(rotation, -(rotation * (scene.current_centre() * s)))
+}
+
+/// One vision frame at `points` points (0.3 px noise, a random planar scene
+/// of `servo_vision::synthetic`, seed 12): the tracker's update on a confirmed
+/// state with the camera one servo step from the previous frame, and the first
+/// frame's estimate on a fresh tracker.
+pub fn vision_frame(points: usize, options: &BenchOptions) -> VisionFigures {
+    const SIGMA_PX: f64 = 0.3;
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let scene = random_scene(&mut rng, &SceneConfig::with_points(points));
+    let mut observed = |s: f64| {
+        normalize(
+            &scene.intrinsics,
+            &add_noise(&mut rng, &scene_at(&scene, s).current_px, SIGMA_PX),
+        )
+    };
+    let (first, previous, next) = (observed(0.5), observed(0.45), observed(0.445));
+    let desired = scene.desired_normalized();
+    // The true normal as the prior with a narrow cone: one hypothesis, confirmed.
+    let config = TrackerConfig {
+        normal_cone: 0.6,
+        noise_px: SIGMA_PX,
+        ..TrackerConfig::new(scene.normal, scene.intrinsics)
+    };
+    let fresh = HomographyTracker::from_config(config).expect("a valid tracker configuration");
+    let mut confirmed = fresh.clone();
+    confirmed
+        .update(&desired, &first)
+        .expect("the first frame fits");
+    let status = confirmed
+        .update(&desired, &previous)
+        .expect("the second frame fits")
+        .normal_status;
+    assert_eq!(status, NormalStatus::Confirmed, "one hypothesis confirms");
+    // Each call starts from the same state: the clone is outside the clock.
+    let timed = |start: &HomographyTracker, frame: &[Vector3<f64>]| {
+        time_each(options, || {
+            let mut tracker = start.clone();
+            let begin = Instant::now();
+            black_box(
+                tracker
+                    .update(black_box(&desired), black_box(frame))
+                    .is_ok(),
+            );
+            begin.elapsed().as_secs_f64() * 1e6
+        })
+    };
+    VisionFigures {
+        points,
+        update_us: timed(&confirmed, &next),
+        first_frame_us: timed(&fresh, &first),
+    }
+}
+
+/// One resolved-rate IK tick of the scenario's arm at its desired
+/// configuration, with its IK settings and camera period, us.
+pub fn ik_tick(simulation: &Simulation, options: &BenchOptions) -> Result<Figure, SimError> {
+    let config = simulation.config();
+    let mut ik = servo_kinematics::ResolvedRate::new(
+        simulation.chain().chain.clone(),
+        config.ik,
+        config.camera_period_s(),
+    )
+    .map_err(|e| SimError::Placement {
+        key: "ik".into(),
+        message: e.to_string(),
+    })?;
+    let (desired, _) = simulation.configurations();
+    let twist = Vector6::new(0.05, -0.02, 0.03, 0.1, 0.0, -0.2);
+    Ok(time_calls(options, || {
+        black_box(
+            ik.solve(black_box(desired), black_box(&twist))
+                .map(|s| s.scale),
+        )
+        .ok();
+    }))
+}
+
+/// Everything `servo bench` prints, for `simulation`'s scenario (`default`
+/// in the command). Call [`pin_to_one_core`] first and pass its answer.
+pub fn measure(
+    simulation: &Simulation,
+    options: &BenchOptions,
+    pinned_core: Option<usize>,
+) -> Result<BenchReport, SimError> {
+    let machine = Machine::describe(pinned_core);
+    let physics_step_us = physics_step(simulation, options)?;
+    let (closed_loop_tick_us, real_time_factor) = closed_loop(simulation, options)?;
+    let vision = [4, 8, 16]
+        .into_iter()
+        .map(|points| vision_frame(points, options))
+        .collect();
+    let ik_tick_us = ik_tick(simulation, options)?;
+    let config = simulation.config();
+    Ok(BenchReport {
+        schema: SCHEMA,
+        machine,
+        scenario: simulation.scenario().name.clone(),
+        physics_rate_hz: 1.0 / config.physics.dt_s,
+        steps_per_tick: config.steps_per_frame(),
+        physics_step_us,
+        closed_loop_tick_us,
+        vision,
+        ik_tick_us,
+        real_time_factor,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_figure_is_the_median_quartiles_and_range_of_its_samples() {
+        let f = Figure::of(vec![5.0, 1.0, 3.0, 2.0, 4.0]);
+        assert_eq!(
+            (f.median, f.min, f.max, f.q1, f.q3, f.repeats),
+            (3.0, 1.0, 5.0, 2.0, 4.0, 5)
+        );
+        // An even count interpolates between the middle two.
+        let g = Figure::of(vec![4.0, 1.0, 2.0, 3.0]);
+        assert_eq!((g.median, g.q1, g.q3), (2.5, 1.75, 3.25));
+    }
+
+    #[test]
+    fn a_quick_report_of_default_holds_every_figure_and_the_machine() {
+        let simulation = Simulation::load("default", &[]).unwrap();
+        let report = measure(&simulation, &BenchOptions::QUICK, pin_to_one_core()).unwrap();
+        assert_eq!(report.steps_per_tick, simulation.config().steps_per_frame());
+        let points: Vec<usize> = report.vision.iter().map(|v| v.points).collect();
+        assert_eq!(points, [4, 8, 16]);
+        let all = [
+            report.physics_step_us,
+            report.closed_loop_tick_us,
+            report.ik_tick_us,
+            report.real_time_factor,
+        ];
+        for f in all.iter().chain(
+            report
+                .vision
+                .iter()
+                .flat_map(|v| [&v.update_us, &v.first_frame_us]),
+        ) {
+            assert!(f.min > 0.0 && f.min <= f.q1 && f.q1 <= f.median, "{f:?}");
+            assert!(f.median <= f.q3 && f.q3 <= f.max, "{f:?}");
+        }
+        assert!(!report.machine.cpu.is_empty() && report.machine.cores >= 1);
+    }
+}
