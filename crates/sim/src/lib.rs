@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod camera;
 mod convert;
+pub mod link_shapes;
 pub mod observe;
 pub mod servo;
 pub mod simulation;

@@ -47,6 +47,9 @@ pub enum FaultKind {
     Controller,
     /// An observer (a recorder, a CSV writer) failed; the run stops where it did.
     Observer,
+    /// A link of the arm reached the plate (parry intersection test of the
+    /// link shapes once per tick: the arm has no Rapier contacts).
+    Collision,
 }
 
 impl FaultKind {
@@ -60,6 +63,7 @@ impl FaultKind {
             FaultKind::JointLimit => "joint_limit",
             FaultKind::Controller => "controller",
             FaultKind::Observer => "observer",
+            FaultKind::Collision => "collision",
         }
     }
 }

@@ -13,13 +13,17 @@
 //!   they replace Rapier's default 0.1 stabilisation damping.
 //! - Self-contacts off (URDF collision shapes overlap at the joints), sleeping off.
 //! - Primitive shapes as they are; meshes as convex hulls; the shapes of one
-//!   body joined in one compound collider.
+//!   body joined in one compound shape. The arm can touch nothing but the plate,
+//!   so the shapes are not Rapier colliders (their broad and narrow phase cost
+//!   every step): they form the query-only [`LinkShapes`], which the occlusion
+//!   rays and the plate-contact check (a `collision` fault) use.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use servo_robot::{Geometry, JointType, Robot};
 
 use crate::convert;
+use crate::link_shapes::LinkShapes;
 
 /// Errors of building the world from a robot model; each names the element.
 #[derive(Debug, thiserror::Error)]
@@ -39,13 +43,6 @@ pub enum WorldError {
     #[error("initial configuration: {count} joint values given, the chain has {dof} joints")]
     WrongCount { count: usize, dof: usize },
 }
-
-/// Arm colliders touch the plate only: self-contacts are off, and filtering
-/// them by groups keeps their pairs out of the narrow phase altogether.
-const ARM_GROUPS: InteractionGroups =
-    InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
-const PLATE_GROUPS: InteractionGroups =
-    InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And);
 
 /// How the plate is placed and sized (the target frame is at the centre of the
 /// marker face, z along its normal towards the markers).
@@ -90,7 +87,10 @@ pub struct ArmWorld {
     bodies: Vec<BodyLinks>,
     tip_body: RigidBodyHandle,
     tip_in_body: Isometry3<f64>,
-    plate_collider: ColliderHandle,
+    /// The bodies' shapes at their poses (updated after every step), and the
+    /// rigid body of each.
+    shapes: LinkShapes,
+    shape_bodies: Vec<RigidBodyHandle>,
     /// Positions before the last step, for the encoder velocity.
     previous_positions: Vec<f64>,
     encoder_velocities: Vec<f64>,
@@ -153,6 +153,8 @@ impl ArmWorld {
         let base_inverse = link_poses[base].inverse();
 
         let mut bodies = Vec::with_capacity(groups.len());
+        let mut body_shapes = Vec::new();
+        let tip_group = body_of_link[tip].expect("the tip is below the base").0;
         for (g, members) in groups.iter().enumerate() {
             let root_link = members[0].0;
             let mut mass = MassProperties::default();
@@ -191,14 +193,18 @@ impl ArmWorld {
                     shapes.push((convert::pose(&(frame * local)), shape));
                 }
             }
-            // One compound collider per body: its bounding box is its local box
-            // moved, where a cylinder's costs six support-map queries each step
-            // (15% of the arm's step with one collider per URDF shape).
+            // One compound per body: one ray cast and one intersection test per body.
             if !shapes.is_empty() {
-                let collider = ColliderBuilder::new(SharedShape::compound(shapes))
-                    .density(0.0)
-                    .collision_groups(ARM_GROUPS);
-                physics.insert_collider(collider, Some(handle));
+                let links = members.iter().map(|(link, _)| *link).collect();
+                body_shapes.push((
+                    handle,
+                    (
+                        links,
+                        SharedShape::compound(shapes),
+                        convert::pose(&pose),
+                        g == tip_group,
+                    ),
+                ));
             }
             bodies.push(BodyLinks {
                 body: handle,
@@ -262,8 +268,15 @@ impl ArmWorld {
         }
 
         let multibody_root = bodies[0].body;
-        let (tip_group, tip_in_body) = body_of_link[tip].expect("the tip is below the base");
+        let (_, tip_in_body) = body_of_link[tip].expect("the tip is below the base");
         let tip_body = bodies[tip_group].body;
+        let plate_shape = SharedShape::cuboid(
+            plate.size_m / 2.0,
+            plate.size_m / 2.0,
+            plate.thickness_m / 2.0,
+        );
+        let plate_pose = plate.pose * Isometry3::translation(0.0, 0.0, -plate.thickness_m / 2.0);
+        let (shape_bodies, body_shapes) = body_shapes.into_iter().unzip();
 
         let mut world = ArmWorld {
             physics,
@@ -272,7 +285,8 @@ impl ArmWorld {
             bodies,
             tip_body,
             tip_in_body,
-            plate_collider: ColliderHandle::invalid(),
+            shapes: LinkShapes::new(body_shapes, plate_shape, convert::pose(&plate_pose)),
+            shape_bodies,
             previous_positions: Vec::new(),
             encoder_velocities: Vec::new(),
         };
@@ -306,20 +320,6 @@ impl ArmWorld {
             });
         }
         world.set_positions(q0);
-
-        let plate_body = world
-            .physics
-            .insert_body(RigidBodyBuilder::fixed().pose(convert::pose(&plate.pose)));
-        world.plate_collider = world.physics.insert_collider(
-            ColliderBuilder::cuboid(
-                plate.size_m / 2.0,
-                plate.size_m / 2.0,
-                plate.thickness_m / 2.0,
-            )
-            .translation(Vector::new(0.0, 0.0, -plate.thickness_m / 2.0))
-            .collision_groups(PLATE_GROUPS),
-            Some(plate_body),
-        );
         Ok(world)
     }
 
@@ -379,6 +379,20 @@ impl ArmWorld {
         }
         self.previous_positions = self.positions();
         self.encoder_velocities = vec![0.0; self.joints.len()];
+        self.update_shapes();
+    }
+
+    /// Moves the link shapes to the bodies' current poses.
+    fn update_shapes(&mut self) {
+        for (index, handle) in self.shape_bodies.iter().enumerate() {
+            self.shapes
+                .set_pose(index, *self.physics.bodies[*handle].position());
+        }
+    }
+
+    /// The link shapes at the arm's current pose, and the plate's.
+    pub fn link_shapes(&self) -> &LinkShapes {
+        &self.shapes
     }
 
     /// Measured joint positions (encoders), base first.
@@ -426,6 +440,7 @@ impl ArmWorld {
             *v = (now - before) / dt;
         }
         self.previous_positions = q;
+        self.update_shapes();
     }
 
     /// True pose of the tip link (e.g. the flange) in the world.
@@ -447,32 +462,17 @@ impl ArmWorld {
         poses
     }
 
-    /// Is the segment from `from` to `to` blocked by a collider other than the
-    /// plate and those of the tip's body (the camera's own link)?
-    ///
-    /// Each collider is tested against its current pose: the world holds a
-    /// few colliders, and the broad-phase tree is only refreshed at the start
-    /// of the next step, so a direct loop is both exact and cheap here.
+    /// Is the segment from `from` to `to` blocked by a link shape other than
+    /// those of the tip's body (the camera's own link)? The plate is not an
+    /// obstacle ([`LinkShapes::segment_blocked`]).
     pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
-        let direction = to - from;
-        let length = direction.norm();
-        if length <= 0.0 {
-            return false;
-        }
-        let ray = Ray::new(
-            convert::vector(from),
-            convert::vector(&(direction / length)),
-        );
-        // Stop just short of the feature: the point itself lies on the plate surface.
-        let max_toi = length - 1e-6;
-        self.physics.colliders.iter().any(|(handle, collider)| {
-            handle != self.plate_collider
-                && collider.parent() != Some(self.tip_body)
-                && collider
-                    .shape()
-                    .cast_ray(collider.position(), &ray, max_toi, true)
-                    .is_some()
-        })
+        self.shapes.segment_blocked(from, to)
+    }
+
+    /// The robot link (index) of the first body touching the plate, if any.
+    pub fn plate_contact(&self) -> Option<usize> {
+        let body = self.shapes.plate_contact()?;
+        Some(self.shapes.bodies()[body].links[0])
     }
 }
 
@@ -615,6 +615,79 @@ mod tests {
             &(centre + Vector3::new(0.0, 0.0, 0.3)),
             &(centre - Vector3::new(0.0, 0.0, 0.3))
         ));
+    }
+
+    #[test]
+    fn a_ray_reports_the_distance_to_the_first_link_surface_it_meets() {
+        let (robot, chain) = arm();
+        let world = world_at(&robot, &chain, &BENT);
+        let index = robot.link_index("upper_arm_link").unwrap();
+        let body = world
+            .link_shapes()
+            .bodies()
+            .iter()
+            .position(|b| b.links.contains(&index))
+            .unwrap();
+        let (_, pose) = world
+            .link_poses()
+            .into_iter()
+            .find(|(link, _)| *link == index)
+            .unwrap();
+        // From 0.5 m off the upper arm's axis (a cylinder of radius 0.054 m along x,
+        // centred at x = -0.2125 m), straight at the axis: the surface is 0.446 m away.
+        let origin = pose * nalgebra::Point3::new(-0.2125, -0.5, 0.0);
+        let direction = pose.rotation * Vector3::y();
+        let hit = world
+            .link_shapes()
+            .cast_ray(&origin.coords, &direction, 1.0, false)
+            .expect("the ray meets the upper arm");
+        assert_eq!(hit.body, body);
+        assert!((hit.distance_m - 0.446).abs() < 1e-9, "{hit:?}");
+        // Not within a shorter reach.
+        assert!(world
+            .link_shapes()
+            .cast_ray(&origin.coords, &direction, 0.44, false)
+            .is_none());
+    }
+
+    #[test]
+    fn a_link_through_the_plate_is_a_plate_contact_and_a_clear_arm_is_not() {
+        let (robot, chain) = arm();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        let world = world_at(&robot, &chain, &BENT);
+        assert_eq!(world.plate_contact(), None);
+        // The plate moved onto the upper arm's axis (mid-cylinder): that link touches it.
+        let index = robot.link_index("upper_arm_link").unwrap();
+        let (_, pose) = world
+            .link_poses()
+            .into_iter()
+            .find(|(link, _)| *link == index)
+            .unwrap();
+        let through = PlateGeometry {
+            pose: pose * Isometry3::translation(-0.2125, 0.0, 0.0),
+            ..plate()
+        };
+        let world = ArmWorld::build(
+            &robot,
+            base,
+            tip,
+            &chain.joints,
+            &BENT,
+            &through,
+            settings(),
+        )
+        .unwrap();
+        assert_eq!(world.plate_contact(), Some(index));
+        // 0.06 m off the axis along the link's z, the plate (5 mm thick, its face
+        // on the far side) clears the cylinder of radius 0.054 m.
+        let clear = PlateGeometry {
+            pose: pose * Isometry3::translation(-0.2125, 0.0, 0.06 + 0.005),
+            ..plate()
+        };
+        let world =
+            ArmWorld::build(&robot, base, tip, &chain.joints, &BENT, &clear, settings()).unwrap();
+        assert_eq!(world.plate_contact(), None);
     }
 
     #[test]

@@ -69,6 +69,9 @@ pub trait Plant {
     /// bodies (not the camera's link, not the plate).
     fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool;
 
+    /// The robot link (index) of a plant body that touches the plate, if any.
+    fn plate_contact(&self) -> Option<usize>;
+
     /// Turns a base-frame twist into the command the next period follows;
     /// `None` for a plant that takes the twist as it is.
     fn resolve_rates(
@@ -142,6 +145,10 @@ impl Plant for ArmPlant {
 
     fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
         self.world.segment_blocked(from, to)
+    }
+
+    fn plate_contact(&self) -> Option<usize> {
+        self.world.plate_contact()
     }
 
     fn resolve_rates(
@@ -243,6 +250,10 @@ impl Plant for FlangePlant {
 
     fn segment_blocked(&self, _from: &Vector3<f64>, _to: &Vector3<f64>) -> bool {
         false
+    }
+
+    fn plate_contact(&self) -> Option<usize> {
+        None
     }
 
     fn resolve_rates(
