@@ -1,7 +1,7 @@
 //! The shipped scenarios reach the outcomes the README's scenario table prints
 //! (each figure to within 10%), run as a user runs them (`servo run NAME
 //! --json`). All runs go in parallel threads from one test: together they take
-//! about 20 s of wall time on 2 cores, mount-80 (205 s simulated at a 200 Hz
+//! about 20 s of wall time on 2 cores, mount-80 (205 s simulated at a 250 Hz
 //! camera) being the longest.
 
 use std::thread;
