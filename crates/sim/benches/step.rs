@@ -1,6 +1,6 @@
 //! Speed of the physics step of the shipped arm alone, and of the closed loop
 //! of the `default` scenario (physics, servos, camera, vision, control, IK),
-//! with the same integration parameters (1 kHz, one solver iteration).
+//! with the scenario's integration parameters (500 Hz, one solver iteration).
 //!
 //! `cargo bench -p servo-sim --bench step`
 //!
@@ -9,38 +9,14 @@
 //! per physics step, to compare with the arm-alone step.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use servo_sim::bench::arm_at_rest;
 use servo_sim::observe::Observer;
-use servo_sim::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 use servo_sim::{Simulation, StopFlag};
 
 fn arm_alone(c: &mut Criterion) {
     let simulation = Simulation::load("default", &[]).expect("the default scenario loads");
-    let config = simulation.config();
-    let robot = simulation.robot();
-    let chain = simulation.chain();
-    let (desired, _) = simulation.configurations();
-    let base = robot.link_index(&chain.base).unwrap();
-    let tip = robot.link_index(&chain.tip).unwrap();
-    let plate = PlateGeometry {
-        pose: config.target.pose,
-        size_m: config.target.size_m,
-        thickness_m: config.target.thickness_m,
-    };
-    let settings = PhysicsSettings {
-        dt_s: config.physics.dt_s,
-        solver_iterations: config.physics.solver_iterations,
-        gravity_m_s2: config.physics.gravity_m_s2,
-    };
-    let mut world =
-        ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings).unwrap();
-    // Motors holding the start, as the servos set them (stiffness, damping of the scenario).
-    let targets: Vec<_> = desired
-        .iter()
-        .zip(&config.servo.stiffness_nm_per_rad)
-        .zip(&config.servo.damping_nms_per_rad)
-        .map(|((&q, &k), &d)| (q, 0.0, k, d))
-        .collect();
-    world.set_motors(&targets);
+    // Motors holding the start with the scenario's stiffness and damping.
+    let (mut world, _) = arm_at_rest(&simulation).expect("the arm builds");
     c.bench_function("arm_alone_physics_step", |b| b.iter(|| world.step()));
 }
 

@@ -237,7 +237,8 @@ fn time_each(options: &BenchOptions, mut f: impl FnMut() -> f64) -> Figure {
 }
 
 /// The arm of `simulation` built at its desired configuration with the
-/// scenario's physics, its motors holding there, and the matching servos.
+/// scenario's physics, its motors holding there (the scenario's stiffness
+/// and damping, zero velocity), and the matching servos.
 pub fn arm_at_rest(simulation: &Simulation) -> Result<(ArmWorld, JointServos), SimError> {
     let config = simulation.config();
     let robot = simulation.robot();
@@ -255,7 +256,7 @@ pub fn arm_at_rest(simulation: &Simulation) -> Result<(ArmWorld, JointServos), S
     };
     let base = robot.link_index(&chain.base).expect("the chain's base");
     let tip = robot.link_index(&chain.tip).expect("the chain's tip");
-    let world = ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings)?;
+    let mut world = ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings)?;
     let joints = chain.chain.joints();
     let s = &config.servo;
     let params = ServoParams {
@@ -270,22 +271,20 @@ pub fn arm_at_rest(simulation: &Simulation) -> Result<(ArmWorld, JointServos), S
             .collect(),
         following_error: s.following_error_rad,
     };
+    let holding: Vec<_> = desired
+        .iter()
+        .zip(&s.stiffness_nm_per_rad)
+        .zip(&s.damping_nms_per_rad)
+        .map(|((&q, &k), &d)| (q, 0.0, k, d))
+        .collect();
+    world.set_motors(&holding);
     Ok((world, JointServos::new(params, desired)))
 }
 
 /// One physics step of the arm alone, us: the motors hold the desired
 /// configuration with the scenario's gains (set once; no servo update).
 pub fn physics_step(simulation: &Simulation, options: &BenchOptions) -> Result<Figure, SimError> {
-    let (mut world, servos) = arm_at_rest(simulation)?;
-    let config = simulation.config();
-    let targets: Vec<_> = servos
-        .reference()
-        .iter()
-        .zip(&config.servo.stiffness_nm_per_rad)
-        .zip(&config.servo.damping_nms_per_rad)
-        .map(|((&q, &k), &d)| (q, 0.0, k, d))
-        .collect();
-    world.set_motors(&targets);
+    let (mut world, _) = arm_at_rest(simulation)?;
     Ok(time_calls(options, || world.step()))
 }
 

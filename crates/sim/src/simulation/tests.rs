@@ -307,3 +307,26 @@ fn a_users_own_controller_gets_no_robust_law_bookkeeping() {
     let own = sim.run_default(&mut [], &StopFlag::new()).unwrap();
     assert!(own.robust_law.is_some());
 }
+
+#[test]
+fn a_link_touching_the_plate_ends_the_run_as_a_collision_at_the_end_of_the_first_period() {
+    // A 3 m plate 1 cm above the floor: the arm's base stands through it.
+    let sim = Simulation::load(
+        "default",
+        &[
+            "target.size_m=3.0".into(),
+            "target.position_m=[-0.55, -0.15, 0.01]".into(),
+        ],
+    )
+    .unwrap();
+    let summary = sim.run_default(&mut [], &StopFlag::new()).unwrap();
+    assert_eq!(summary.stop_reason, StopReason::Fault, "{summary:#?}");
+    let fault = summary.fault.expect("a fault");
+    assert_eq!(fault.kind, FaultKind::Collision, "{fault:?}");
+    assert!(fault.detail.contains("base_link"), "{}", fault.detail);
+    assert!((fault.time_s - sim.config().camera_period_s()).abs() < 1e-12);
+    // The default plate touches nothing.
+    let clear = Simulation::load("default", &["duration_s=1.0".into()]).unwrap();
+    let summary = clear.run_default(&mut [], &StopFlag::new()).unwrap();
+    assert!(summary.fault.is_none(), "{summary:#?}");
+}
