@@ -2,6 +2,7 @@
 //!
 //! One test binary with modules, so Rapier and Rerun are linked once.
 
+mod bench;
 mod cli;
 mod homography;
 mod record;
