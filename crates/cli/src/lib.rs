@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod exit;
 mod homography;
 mod output;
@@ -41,6 +42,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Measure the simulator's speed on one core: medians and spread, beside the machine.
+    Bench(bench::Args),
     /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
     Homography(homography::Args),
     /// Report on a sweep: Markdown tables and PNG plots from one or more sweep directories.
@@ -75,6 +78,7 @@ pub fn main() -> ExitCode {
 
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
     match command {
+        Command::Bench(args) => bench::run(args),
         Command::Homography(args) => homography::run(args),
         Command::Report(args) => report::run(args),
         Command::Run(args) => run::run(args),

@@ -6,8 +6,10 @@
 //! controller, ending in a [`RunSummary`]. Scenarios are the `servo-scenario`
 //! crate's, re-exported as [`scenario`].
 
+pub mod bench;
 pub mod camera;
 mod convert;
+pub mod link_shapes;
 pub mod observe;
 pub mod servo;
 pub mod simulation;
