@@ -329,3 +329,4 @@ pub struct StopSpec {
 fn default_hold_s() -> f64 {
     1.0
 }
+
