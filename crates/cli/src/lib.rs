@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 mod exit;
 mod homography;
 mod output;
+mod recording;
 mod run;
 mod scenario;
 mod urdf;

@@ -5,12 +5,12 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use servo_record::{Destination, RecordOptions, Recorder};
 use servo_sim::observe::{CsvTrajectory, Observer, ObserverError, Snapshot};
 use servo_sim::scenario::Mode;
 use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
 
 use crate::output::print_line;
+use crate::recording::{Destination, RecordOptions, Recorder};
 use crate::{BadInput, Outcome};
 
 /// Run a scenario headless and print its summary.

@@ -24,8 +24,7 @@ use std::path::PathBuf;
 
 pub use config::{
     BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
-    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig,
-    VisionConfig,
+    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
 pub use files::{resolve, shipped_dir, shipped_names};
 pub use schema::{Mode, Scenario, CONTROLLERS};

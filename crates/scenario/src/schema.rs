@@ -329,4 +329,3 @@ pub struct StopSpec {
 fn default_hold_s() -> f64 {
     1.0
 }
-

@@ -17,8 +17,7 @@ use servo_vision::Intrinsics;
 
 use crate::config::{
     BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
-    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig,
-    VisionConfig,
+    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
 use crate::schema::{self, Scenario, CONTROLLERS};
 use crate::{invalid, ScenarioError};
@@ -44,10 +43,18 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     let period = camera.steps_per_frame as f64 * physics.dt_s;
     let law = controller
         .build(period, camera.imperfections.latency_frames)
-        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
-    let validation = law
-        .validate()
-        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
+        .map_err(|e| {
+            invalid(
+                &format!("controller ({})", controller.name()),
+                e.to_string(),
+            )
+        })?;
+    let validation = law.validate().map_err(|e| {
+        invalid(
+            &format!("controller ({})", controller.name()),
+            e.to_string(),
+        )
+    })?;
     let (convergence, singularity) = stop(&s.stop)?;
     Ok(Config {
         name: s.name.clone(),
@@ -321,10 +328,14 @@ fn placement(key: &str, p: &schema::Placement) -> Result<Placement, ScenarioErro
     match (&p.joints_rad, &p.camera) {
         (Some(q), None) => {
             finite_all(&format!("{key}.joints_rad"), q)?;
-            check(&format!("{key}.ik_seed_rad"), p.ik_seed_rad.is_none(), || {
-                "is given with `joints_rad`; allowed: only with `camera` (the pose IK's seed)"
-                    .into()
-            })?;
+            check(
+                &format!("{key}.ik_seed_rad"),
+                p.ik_seed_rad.is_none(),
+                || {
+                    "is given with `joints_rad`; allowed: only with `camera` (the pose IK's seed)"
+                        .into()
+                },
+            )?;
             Ok(Placement::Joints(q.clone()))
         }
         (None, Some(camera)) => {
@@ -433,7 +444,9 @@ fn controller(
         let z_min_m = required("controller.z_min_m", k.z_min_m)?;
         positive("controller.z_min_m", z_min_m)?;
         check("controller.z_min_m", z_min_m <= z_max_m, || {
-            format!("{z_min_m} is above controller.z_max_m = {z_max_m}; allowed: z_min_m <= z_max_m")
+            format!(
+                "{z_min_m} is above controller.z_max_m = {z_max_m}; allowed: z_min_m <= z_max_m"
+            )
         })?;
         let t_max_m = k.t_max_m.unwrap_or(0.0);
         non_negative("controller.t_max_m", t_max_m)?;
@@ -464,7 +477,11 @@ fn controller(
             warnings.push(format!(
                 "{} {} of the robust law; `{}` ignores {}",
                 ignored.join(", "),
-                if ignored.len() == 1 { "is a setting" } else { "are settings" },
+                if ignored.len() == 1 {
+                    "is a setting"
+                } else {
+                    "are settings"
+                },
                 k.name,
                 if ignored.len() == 1 { "it" } else { "them" }
             ));
@@ -472,10 +489,7 @@ fn controller(
         let z_guess_m = k.z_guess_m.ok_or_else(|| {
             invalid(
                 "controller.z_guess_m",
-                format!(
-                    "is required by the `{}` law (its guess of z1*, m)",
-                    k.name
-                ),
+                format!("is required by the `{}` law (its guess of z1*, m)", k.name),
             )
         })?;
         positive("controller.z_guess_m", z_guess_m)?;

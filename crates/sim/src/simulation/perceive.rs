@@ -5,7 +5,7 @@
 //! last twist is held, as for a dropped frame, until [`MAX_REJECTED_IN_A_ROW`]
 //! frames in a row make it a fault.
 
-use servo_control::{Perceived, PerceptionError, Perceiver};
+use servo_control::{Perceived, Perceiver, PerceptionError};
 use servo_vision::VisionError;
 
 use super::judge::RunStatistics;

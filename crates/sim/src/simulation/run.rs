@@ -186,13 +186,11 @@ impl<'s> Run<'s> {
         )
         .map_err(|e| SimError::Teach(e.to_string()))?;
 
-        let reference_world =
-            Point3::from(self.features_world[perceiver.reference_id() as usize]);
+        let reference_world = Point3::from(self.features_world[perceiver.reference_id() as usize]);
         let mount = self.config.mount;
-        let truth =
-            move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {
-                Truth::from_poses(camera, taught, &reference_world, &mount)
-            };
+        let truth = move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {
+            Truth::from_poses(camera, taught, &reference_world, &mount)
+        };
         let mut evaluator = match &checks {
             Some(c) => Evaluator::for_robust_law(
                 &c.gains,
@@ -214,12 +212,10 @@ impl<'s> Run<'s> {
             camera_period_s: self.period,
         };
         for observer in observers.iter_mut() {
-            observer
-                .on_start(&info)
-                .map_err(|e| SimError::Observer {
-                    observer: observer.name().to_owned(),
-                    message: e.to_string(),
-                })?;
+            observer.on_start(&info).map_err(|e| SimError::Observer {
+                observer: observer.name().to_owned(),
+                message: e.to_string(),
+            })?;
         }
         let controller_name = controller.name().to_owned();
 
@@ -236,7 +232,14 @@ impl<'s> Run<'s> {
             let mut record = TickRecord::default();
             let delivered = self.capture(t_frame);
             let measured = match &delivered {
-                Some(frame) => self.perceive(frame, t_frame, &mut perceiver, &taught, &mut record, &mut stats),
+                Some(frame) => self.perceive(
+                    frame,
+                    t_frame,
+                    &mut perceiver,
+                    &taught,
+                    &mut record,
+                    &mut stats,
+                ),
                 None => {
                     record.frame_dropped = true;
                     record.features = self.unseen_features(&taught);
