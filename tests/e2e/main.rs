@@ -4,6 +4,9 @@
 
 mod cli;
 mod homography;
+mod install;
+// A servo built without the `recording` feature refuses to record.
+#[cfg(feature = "recording")]
 mod record;
 mod run;
 mod scenarios;

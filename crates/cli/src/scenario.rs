@@ -1,4 +1,5 @@
-//! `servo scenario check|print SCENARIO [--set key.path=value ...]`.
+//! `servo scenario check|print SCENARIO [--set key.path=value ...]`,
+//! `servo scenario list`, `servo scenario export NAME DIR`.
 
 use clap::{Args, Subcommand};
 
@@ -20,6 +21,18 @@ pub enum ScenarioAction {
     Print(ScenarioTarget),
     /// List the shipped scenarios.
     List,
+    /// Write a shipped scenario, its base scenarios and its robot into DIR for
+    /// editing; `servo run DIR/NAME.toml` then runs what `servo run NAME` runs.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// A shipped scenario name (see `servo scenario list`).
+    pub name: String,
+    /// The directory to write into (created if needed); existing files with
+    /// other contents are left alone and make the export fail.
+    pub dir: std::path::PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -55,6 +68,17 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
         }
         ScenarioAction::List => {
             print_line(servo_sim::scenario::shipped_names().join("\n"))?;
+        }
+        ScenarioAction::Export(args) => {
+            let written =
+                servo_sim::scenario::export(&args.name, &args.dir).map_err(BadInput::new)?;
+            let mut lines = vec![format!(
+                "wrote {} (run it with `servo run {}`):",
+                args.name,
+                written[0].display()
+            )];
+            lines.extend(written.iter().map(|path| format!("  {}", path.display())));
+            print_line(lines.join("\n"))?;
         }
     }
     Ok(Outcome::Success)

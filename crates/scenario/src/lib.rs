@@ -9,6 +9,8 @@
 //! re-validation.
 //!
 //! Pure: no physics, no recording; the only files read are scenario files.
+//! The shipped scenarios and their arm are compiled in and written out to a
+//! cache directory on first use ([`shipped_dir`]).
 
 pub mod config;
 pub mod files;
@@ -26,7 +28,7 @@ pub use config::{
     BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
     PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
-pub use files::{resolve, shipped_dir, shipped_names};
+pub use files::{export, resolve, shipped_dir, shipped_names, shipped_text};
 pub use schema::{Mode, Scenario, CONTROLLERS};
 
 use files::{directory_of, parse_table, read_with_base, MAX_BASE_DEPTH};
@@ -53,13 +55,21 @@ pub enum ScenarioError {
         /// The shipped names, comma-separated.
         shipped: String,
     },
-    /// The shipped scenarios are not where this binary was built.
-    #[error("unknown scenario `{name}`: no file of that name, and the shipped scenarios are not at {} (this binary was built from a checkout that has since moved); pass a scenario file's path, or run the binary built in the repository", dir.display())]
-    ShippedDirMissing {
-        /// What was asked for.
-        name: String,
-        /// Where the shipped scenarios were expected.
-        dir: PathBuf,
+    /// The shipped scenarios cannot be written out where they are read from.
+    #[error("{}: cannot write the shipped scenarios there ({message}); set XDG_CACHE_HOME to a writable directory, or pass a scenario file's path", path.display())]
+    Shipped {
+        /// The file that could not be written (the last place tried).
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// `servo scenario export` cannot write a file.
+    #[error("{}: {message}", path.display())]
+    Export {
+        /// The file or directory.
+        path: PathBuf,
+        /// What is wrong and what to do.
+        message: String,
     },
     /// Malformed TOML or a key the schema does not know.
     #[error("{path}: {message}")]

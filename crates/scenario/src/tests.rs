@@ -5,12 +5,14 @@ use std::path::PathBuf;
 use crate::*;
 
 fn default_text() -> String {
-    std::fs::read_to_string(shipped_dir().join("default.toml")).expect("the default scenario")
+    shipped_text("default")
+        .expect("the default scenario")
+        .to_owned()
 }
 
 fn load_text(text: &str, overrides: &[&str]) -> Result<LoadedScenario, ScenarioError> {
     let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
-    from_toml_str(text, "test.toml", shipped_dir(), &overrides)
+    from_toml_str(text, "test.toml", shipped_dir().unwrap(), &overrides)
 }
 
 /// A scratch directory for scenario files, unique to this test.
