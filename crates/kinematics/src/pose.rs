@@ -1,10 +1,14 @@
 //! Pose IK: joint values that put the tip at a target pose, by iterating the
-//! DLS solver from a seed configuration, within the joint position limits.
+//! DLS solver from a seed configuration, within the joint position limits;
+//! when the seed's basin does not hold a solution, from random restarts drawn
+//! deterministically from the seed.
 
 use crate::dls::{damped_least_squares, Damping};
 use crate::error::KinematicsError;
 use crate::SerialChain;
 use nalgebra::{Isometry3, Matrix6xX, Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use servo_geometry::{log_rotation, rotation_angle_between};
 use thiserror::Error;
 
@@ -34,11 +38,15 @@ pub struct PoseIkConfig {
     pub max_step: f64,
     /// The DLS damping schedule far from the target (see [`DAMPING_FADE_ERROR`]).
     pub damping: Damping,
+    /// Restarts from random configurations (uniform within the limits, drawn
+    /// from a generator seeded by the seed's values) when the seed itself does
+    /// not converge; each runs up to `max_iterations`. 0: the seed only.
+    pub restarts: usize,
 }
 
 impl Default for PoseIkConfig {
     /// 1e-9 m and 1e-9 rad, 200 iterations, steps of at most 0.3 rad, the
-    /// default damping.
+    /// default damping, 32 restarts.
     fn default() -> PoseIkConfig {
         PoseIkConfig {
             position_tolerance_m: 1e-9,
@@ -46,6 +54,7 @@ impl Default for PoseIkConfig {
             max_iterations: 200,
             max_step: 0.3,
             damping: Damping::default(),
+            restarts: 32,
         }
     }
 }
@@ -55,8 +64,11 @@ impl Default for PoseIkConfig {
 pub struct PoseIkSolution {
     /// The joint values, within the limits.
     pub q: Vec<f64>,
-    /// Iterations used (0 when the seed already reaches the target).
+    /// Iterations used by the attempt that converged (0 when its start already
+    /// reaches the target).
     pub iterations: usize,
+    /// Which start converged: 0 the seed, `k >= 1` the k-th random restart.
+    pub attempt: usize,
     /// Remaining distance to the target, m.
     pub position_error_m: f64,
     /// Remaining rotation angle to the target, rad.
@@ -77,10 +89,11 @@ pub enum PoseIkError {
         lower: f64,
         upper: f64,
     },
-    /// No configuration within the limits was found that reaches the target.
+    /// No configuration within the limits was found that reaches the target,
+    /// from the seed or from any restart.
     #[error(
-        "target not reached within the joint limits after {iterations} iterations: closest \
-         tip pose is {position_error_m:.3e} m and {angle_error_rad:.3e} rad away \
+        "target not reached within the joint limits from the seed and {restarts} random \
+         restarts of {iterations} iterations each: closest tip pose is {position_error_m:.3e} m and {angle_error_rad:.3e} rad away \
          (tolerances {position_tolerance_m:.1e} m, {angle_tolerance_rad:.1e} rad); the target \
          may be out of reach, or need another seed"
     )]
@@ -91,7 +104,10 @@ pub enum PoseIkError {
         angle_error_rad: f64,
         position_tolerance_m: f64,
         angle_tolerance_rad: f64,
+        /// Iterations of each attempt.
         iterations: usize,
+        /// Random restarts tried after the seed.
+        restarts: usize,
     },
 }
 
@@ -154,9 +170,15 @@ impl PoseIk {
     /// `dq` uniformly so no joint moves more than `max_step`, and clamps the
     /// result to the position limits. Near the solution the damping is zero and
     /// the iteration is Newton's method on the pose error: quadratic
-    /// convergence. An unreachable target, or one the limits or the seed's
-    /// basin keep out of reach, is [`PoseIkError::Unreachable`], with the
-    /// closest configuration found and how far it is.
+    /// convergence.
+    ///
+    /// When the seed converges its solution is returned (attempt 0), whatever
+    /// else exists. Otherwise all `restarts` random starts are tried and, of
+    /// those that converge, the solution nearest the seed (Euclidean in joint
+    /// space) is returned; the starts depend on the seed's values only, so a
+    /// solve is reproducible. When none converges the target is
+    /// [`PoseIkError::Unreachable`], with the closest configuration found by
+    /// any attempt and how far it is.
     pub fn solve(
         &mut self,
         target: &Isometry3<f64>,
@@ -181,10 +203,57 @@ impl PoseIk {
                 });
             }
         }
+        let mut closest = Closest {
+            distance: f64::INFINITY,
+            position_error_m: 0.0,
+            angle_error_rad: 0.0,
+            q: seed.to_vec(),
+        };
+        if let Some(solution) = self.attempt(target, seed, 0, &mut closest)? {
+            return Ok(solution);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed_bits(seed));
+        let mut best: Option<(f64, PoseIkSolution)> = None;
+        let mut start = vec![0.0; seed.len()];
+        for attempt in 1..=self.config.restarts {
+            for ((value, joint), &around) in start.iter_mut().zip(self.chain.joints()).zip(seed) {
+                let lower = joint.limits.lower.max(around - std::f64::consts::PI);
+                let upper = joint.limits.upper.min(around + std::f64::consts::PI);
+                *value = rng.random_range(lower..=upper);
+            }
+            if let Some(solution) = self.attempt(target, &start, attempt, &mut closest)? {
+                let distance = joint_distance(&solution.q, seed);
+                if best.as_ref().is_none_or(|(nearest, _)| distance < *nearest) {
+                    best = Some((distance, solution));
+                }
+            }
+        }
+        match best {
+            Some((_, solution)) => Ok(solution),
+            None => Err(PoseIkError::Unreachable {
+                closest_q: closest.q,
+                position_error_m: closest.position_error_m,
+                angle_error_rad: closest.angle_error_rad,
+                position_tolerance_m: self.config.position_tolerance_m,
+                angle_tolerance_rad: self.config.angle_tolerance_rad,
+                iterations: self.config.max_iterations,
+                restarts: self.config.restarts,
+            }),
+        }
+    }
+
+    /// One damped Newton descent from `start`; `None` when it does not
+    /// converge within `max_iterations` (`closest` then holds the nearest pose
+    /// seen by this or an earlier attempt).
+    fn attempt(
+        &mut self,
+        target: &Isometry3<f64>,
+        start: &[f64],
+        attempt: usize,
+        closest: &mut Closest,
+    ) -> Result<Option<PoseIkSolution>, PoseIkError> {
         let target_rotation = target.rotation.to_rotation_matrix();
-        let mut q = seed.to_vec();
-        let mut closest_q = q.clone();
-        let mut closest = (f64::INFINITY, 0.0, 0.0);
+        let mut q = start.to_vec();
         for iteration in 0..=self.config.max_iterations {
             let tip = self
                 .chain
@@ -197,17 +266,22 @@ impl PoseIk {
             if position_error_m <= self.config.position_tolerance_m
                 && angle_error_rad <= self.config.angle_tolerance_rad
             {
-                return Ok(PoseIkSolution {
+                return Ok(Some(PoseIkSolution {
                     q,
                     iterations: iteration,
+                    attempt,
                     position_error_m,
                     angle_error_rad,
-                });
+                }));
             }
             let distance = position_error_m.hypot(angle_error_rad);
-            if distance < closest.0 {
-                closest = (distance, position_error_m, angle_error_rad);
-                closest_q.copy_from_slice(&q);
+            if distance < closest.distance {
+                *closest = Closest {
+                    distance,
+                    position_error_m,
+                    angle_error_rad,
+                    q: q.clone(),
+                };
             }
             if iteration == self.config.max_iterations {
                 break;
@@ -229,14 +303,31 @@ impl PoseIk {
                 *value = (*value + shrink * step).clamp(joint.limits.lower, joint.limits.upper);
             }
         }
-        let (_, position_error_m, angle_error_rad) = closest;
-        Err(PoseIkError::Unreachable {
-            closest_q,
-            position_error_m,
-            angle_error_rad,
-            position_tolerance_m: self.config.position_tolerance_m,
-            angle_tolerance_rad: self.config.angle_tolerance_rad,
-            iterations: self.config.max_iterations,
-        })
+        Ok(None)
     }
+}
+
+/// The nearest pose any attempt reached, in `|[dp; dtheta]|`.
+struct Closest {
+    distance: f64,
+    position_error_m: f64,
+    angle_error_rad: f64,
+    q: Vec<f64>,
+}
+
+/// The generator's seed: the seed configuration's bits, mixed (FNV-1a).
+fn seed_bits(seed: &[f64]) -> u64 {
+    seed.iter().fold(0xcbf2_9ce4_8422_2325, |hash, value| {
+        value.to_bits().to_le_bytes().iter().fold(hash, |h, &byte| {
+            (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3)
+        })
+    })
+}
+
+fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }

@@ -96,12 +96,13 @@ fn reports_unreachable_targets_with_the_closest_pose() {
         position_error_m,
         angle_error_rad,
         iterations,
+        restarts,
         ..
     } = &err
     else {
         panic!("{err}");
     };
-    assert_eq!(*iterations, 200);
+    assert_eq!((*iterations, *restarts), (200, 32));
     let shoulder = Vector3::new(0.0, 0.0, UR5_D[0]);
     let reach = -UR5_A[1] - UR5_A[2] + UR5_D[3] + UR5_D[4] + UR5_D[5];
     assert!(*position_error_m >= (target.translation.vector - shoulder).norm() - reach);
@@ -219,5 +220,133 @@ fn reaches_targets_at_the_singularities() {
         "singular targets: median {} iterations, worst {}",
         iterations[iterations.len() / 2],
         iterations[iterations.len() - 1]
+    );
+}
+
+/// Fraction of `poses` random reachable poses (joints uniform within the
+/// limits, 0.05 rad inside them) reached to 1e-9 m and 1e-9 rad from `seed`.
+fn far_seed_success(
+    chain: &SerialChain,
+    seed: &[f64],
+    poses: usize,
+    rng_seed: u64,
+    config: PoseIkConfig,
+) -> f64 {
+    let mut solver = PoseIk::new(chain.clone(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
+    let mut reached = 0;
+    for _ in 0..poses {
+        let q_true: Vec<f64> = chain
+            .joints()
+            .iter()
+            .map(|j| {
+                rng.random_range(j.limits.lower.max(-PI) + 0.05..j.limits.upper.min(PI) - 0.05)
+            })
+            .collect();
+        let target = chain.tip_pose(&q_true).unwrap();
+        if let Ok(solution) = solver.solve(&target, seed) {
+            let tip = chain.tip_pose(&solution.q).unwrap();
+            assert!((tip.translation.vector - target.translation.vector).norm() <= 1e-9);
+            assert!(
+                rotation_angle_between(
+                    &tip.rotation.to_rotation_matrix(),
+                    &target.rotation.to_rotation_matrix()
+                ) <= 1e-9
+            );
+            reached += 1;
+        }
+    }
+    reached as f64 / poses as f64
+}
+
+#[test]
+fn reaches_random_reachable_poses_from_one_far_seed() {
+    // The seed is far from most targets: a single descent from it fails often
+    // (see the count printed for restarts = 0); the restarts reach them.
+    let chain = ur5();
+    let seed = [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+    let rate = far_seed_success(&chain, &seed, 2000, 40, PoseIkConfig::default());
+    let alone = far_seed_success(
+        &chain,
+        &seed,
+        2000,
+        40,
+        PoseIkConfig {
+            restarts: 0,
+            ..PoseIkConfig::default()
+        },
+    );
+    println!(
+        "UR5: {:.2}% of 2000 poses reached from one far seed ({:.2}% without restarts)",
+        rate * 100.0,
+        alone * 100.0
+    );
+    assert!(rate >= 0.995, "{rate}");
+}
+
+#[test]
+fn a_converging_seed_keeps_its_own_solution_and_otherwise_the_nearest_wins() {
+    let chain = ur5();
+    let q_true = [0.3, -1.2, 1.4, -0.9, 0.8, 0.2];
+    let target = chain.tip_pose(&q_true).unwrap();
+    let no_restarts = PoseIkConfig {
+        restarts: 0,
+        ..PoseIkConfig::default()
+    };
+    let near = [0.35, -1.15, 1.35, -0.95, 0.85, 0.25];
+    let alone = PoseIk::new(chain.clone(), no_restarts)
+        .unwrap()
+        .solve(&target, &near)
+        .unwrap();
+    let with = PoseIk::new(chain.clone(), PoseIkConfig::default())
+        .unwrap()
+        .solve(&target, &near)
+        .unwrap();
+    assert_eq!(with, alone);
+    assert_eq!(with.attempt, 0);
+    // A target the far seed alone does not reach (the first of a seeded
+    // draw): more restarts (the same starts, and more) never give a solution
+    // farther from the seed.
+    let far = [-2.5, -0.2, -2.0, 2.0, -2.5, 2.5];
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let target = std::iter::repeat_with(|| {
+        let q: Vec<f64> = (0..6).map(|_| rng.random_range(-3.0..3.0)).collect();
+        chain.tip_pose(&q).unwrap()
+    })
+    .find(|target| {
+        PoseIk::new(chain.clone(), no_restarts)
+            .unwrap()
+            .solve(target, &far)
+            .is_err()
+    })
+    .unwrap();
+    let distance = |q: &[f64]| {
+        q.iter()
+            .zip(&far)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut previous = f64::INFINITY;
+    let mut improved = 0;
+    for restarts in [1, 2, 4, 8, 16, 32, 64] {
+        let config = PoseIkConfig {
+            restarts,
+            ..PoseIkConfig::default()
+        };
+        if let Ok(solution) = PoseIk::new(chain.clone(), config)
+            .unwrap()
+            .solve(&target, &far)
+        {
+            assert!(solution.attempt >= 1 && solution.attempt <= restarts);
+            let d = distance(&solution.q);
+            assert!(d <= previous, "{restarts} restarts: {d} > {previous}");
+            improved += usize::from(d < previous);
+            previous = d;
+        }
+    }
+    assert!(
+        improved >= 2,
+        "the nearest solution never changed: the test proves nothing"
     );
 }
