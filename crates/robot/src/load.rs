@@ -37,23 +37,33 @@ pub struct LoadOptions {
     /// Package roots searched after [`LoadOptions::package_paths`]; filled from
     /// the `ROS_PACKAGE_PATH` environment variable by [`LoadOptions::from_env`].
     pub ros_package_path: Vec<PathBuf>,
+    /// ROS 2 install prefixes: `package://PKG/...` is also looked for in
+    /// `PREFIX/share/PKG/...` for each, after [`LoadOptions::ros_package_path`];
+    /// filled from the `AMENT_PREFIX_PATH` environment variable by
+    /// [`LoadOptions::from_env`].
+    pub ament_prefix_path: Vec<PathBuf>,
     /// What to do with mesh files.
     pub meshes: MeshLoading,
 }
 
 impl LoadOptions {
     /// Best-effort meshes, no explicit package path, `ros_package_path` from the
-    /// `ROS_PACKAGE_PATH` environment variable (split like `PATH`). The
-    /// [`Default`] reads no environment.
+    /// `ROS_PACKAGE_PATH` environment variable and `ament_prefix_path` from
+    /// `AMENT_PREFIX_PATH` (each split like `PATH`). The [`Default`] reads no
+    /// environment.
     pub fn from_env() -> LoadOptions {
-        LoadOptions {
-            ros_package_path: std::env::var_os("ROS_PACKAGE_PATH")
+        let paths = |name: &str| -> Vec<PathBuf> {
+            std::env::var_os(name)
                 .map(|value| {
                     std::env::split_paths(&value)
                         .filter(|p| !p.as_os_str().is_empty())
                         .collect()
                 })
-                .unwrap_or_default(),
+                .unwrap_or_default()
+        };
+        LoadOptions {
+            ros_package_path: paths("ROS_PACKAGE_PATH"),
+            ament_prefix_path: paths("AMENT_PREFIX_PATH"),
             ..LoadOptions::default()
         }
     }

@@ -1,8 +1,10 @@
 //! Where a mesh or texture `filename` of a URDF points on disk.
 //!
 //! - `package://PKG/REST`: for each package root in order (the explicit
-//!   [`LoadOptions::package_paths`], then [`LoadOptions::ros_package_path`]),
-//!   `ROOT/PKG/REST`, or `ROOT/REST` when `ROOT` itself is named `PKG`; then, as
+//!   [`LoadOptions::package_paths`], then [`LoadOptions::ros_package_path`],
+//!   then `PREFIX/share` for each [`LoadOptions::ament_prefix_path`] entry, as
+//!   a ROS 2 install keeps packages), `ROOT/PKG/REST`, or `ROOT/REST` when
+//!   `ROOT` itself is named `PKG`; then, as
 //!   a last resort, `ANCESTOR/REST` for the nearest ancestor directory of the
 //!   URDF file named `PKG` (the layout of a ROS description package,
 //!   `PKG/urdf/robot.urdf` next to `PKG/meshes/`).
@@ -21,7 +23,8 @@ use crate::LoadOptions;
 pub(crate) struct Resolver {
     /// The URDF file's directory.
     base_dir: PathBuf,
-    /// Explicit package paths, then ROS_PACKAGE_PATH entries.
+    /// Explicit package paths, ROS_PACKAGE_PATH entries, then `PREFIX/share`
+    /// of the AMENT_PREFIX_PATH entries.
     package_roots: Vec<PathBuf>,
 }
 
@@ -34,6 +37,12 @@ impl Resolver {
                 .iter()
                 .chain(&options.ros_package_path)
                 .cloned()
+                .chain(
+                    options
+                        .ament_prefix_path
+                        .iter()
+                        .map(|prefix| prefix.join("share")),
+                )
                 .collect(),
         }
     }
@@ -103,7 +112,7 @@ impl Resolver {
             )
         };
         Err(format!(
-            "package `{package}` file not found ({tried}); pass the directory that contains `{package}/` as a package path (--package-path) or add it to ROS_PACKAGE_PATH"
+            "package `{package}` file not found ({tried}); pass the directory that contains `{package}/` as a package path (--package-path), add it to ROS_PACKAGE_PATH, or source the ROS 2 workspace that installs it (AMENT_PREFIX_PATH, searched as PREFIX/share/{package})"
         ))
     }
 }
