@@ -11,6 +11,7 @@ mod record;
 mod run;
 mod scenarios;
 mod urdf;
+mod xacro;
 
 use std::process::{Command, Output};
 

@@ -22,7 +22,8 @@ use crate::{BadInput, Outcome};
 /// Check a URDF robot: chain, tip pose and Jacobian at q, manipulability.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The URDF file (plain URDF; run xacro first).
+    /// The URDF file, or a `.xacro` file (expanded by the `xacro` program on
+    /// PATH: ROS's, or `pip install xacro`).
     file: PathBuf,
     /// Chain base link [default: the root link].
     #[arg(long, value_name = "LINK")]
@@ -43,9 +44,22 @@ pub struct Args {
     /// ROS_PACKAGE_PATH.
     #[arg(long = "package-path", value_name = "DIR")]
     package_paths: Vec<PathBuf>,
+    /// An argument for a `.xacro` file, `NAME:=VALUE` (as xacro takes it); repeatable.
+    #[arg(long = "xacro-arg", value_name = "NAME:=VALUE", value_parser = xacro_arg)]
+    xacro_args: Vec<(String, String)>,
     /// Print JSON (schema `servo.urdf/1`) instead of text.
     #[arg(long)]
     json: bool,
+}
+
+/// `NAME:=VALUE` -> `(NAME, VALUE)`.
+fn xacro_arg(text: &str) -> Result<(String, String), String> {
+    match text.split_once(":=") {
+        Some((name, value)) if !name.is_empty() => Ok((name.to_owned(), value.to_owned())),
+        _ => Err(format!(
+            "`{text}` is not NAME:=VALUE (e.g. --xacro-arg prefix:=left_)"
+        )),
+    }
 }
 
 /// What `servo urdf` computed.
@@ -73,6 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<Outcome> {
 fn compute(args: &Args) -> anyhow::Result<Report> {
     let mut options = LoadOptions::from_env();
     options.package_paths = args.package_paths.clone();
+    options.xacro_args = args.xacro_args.clone();
     let robot = Robot::from_urdf_file(&args.file, &options).map_err(BadInput::new)?;
     let chain = robot
         .chain(args.base.as_deref(), args.tip.as_deref())

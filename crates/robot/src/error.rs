@@ -21,6 +21,10 @@ pub enum RobotErrorKind {
     /// The file cannot be read.
     #[error("cannot read the file: {0}")]
     Read(#[source] std::io::Error),
+    /// A `.xacro` file that the `xacro` program could not expand (or no
+    /// `xacro` on PATH); the message says what to do.
+    #[error("{0}")]
+    Xacro(String),
     /// Not well-formed URDF (XML syntax, a missing required attribute, a number
     /// that does not parse); the message is urdf-rs's.
     #[error("not a valid URDF document: {0}")]

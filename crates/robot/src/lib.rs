@@ -1,10 +1,12 @@
 //! Robot description files: the one crate of servo25d that reads them.
 //!
-//! [`Robot::from_urdf_file`] reads a URDF (through urdf-rs 0.10; plain URDF,
-//! no xacro), validates it and returns the whole link tree: per-link
+//! [`Robot::from_urdf_file`] reads a URDF (through urdf-rs 0.10), or a
+//! `.xacro` file expanded by the `xacro` program on PATH (ROS's, or `pip
+//! install xacro`) with [`LoadOptions::xacro_args`], validates it and returns the whole link tree: per-link
 //! [`Inertial`]s, [`Visual`] and [`Collision`] geometry with [`Material`]s,
 //! meshes resolved ([`LoadOptions`]: explicit package paths, then
-//! `ROS_PACKAGE_PATH`, then the enclosing ROS package directory) and loaded
+//! `ROS_PACKAGE_PATH`, then `PREFIX/share` of each `AMENT_PREFIX_PATH` entry,
+//! then the enclosing ROS package directory) and loaded
 //! through mesh-loader (STL, COLLADA, OBJ), and every [`Joint`] with its type,
 //! axis, origin, [`JointLimits`], [`JointDynamics`] and [`Mimic`]. This model is
 //! what the simulator builds the physics from and what the recorder draws.
@@ -36,6 +38,7 @@ mod load;
 mod mesh;
 mod model;
 mod resolve;
+mod xacro;
 
 pub use chain::RobotChain;
 pub use error::{RobotError, RobotErrorKind};

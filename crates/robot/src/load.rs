@@ -42,6 +42,8 @@ pub struct LoadOptions {
     /// filled from the `AMENT_PREFIX_PATH` environment variable by
     /// [`LoadOptions::from_env`].
     pub ament_prefix_path: Vec<PathBuf>,
+    /// `NAME:=VALUE` arguments for a `.xacro` file (ignored for a URDF).
+    pub xacro_args: Vec<(String, String)>,
     /// What to do with mesh files.
     pub meshes: MeshLoading,
 }
@@ -82,16 +84,23 @@ impl LoadOptions {
 }
 
 impl Robot {
-    /// Reads and validates a URDF file. Relative mesh paths resolve against the
-    /// file's directory. Every error names `path` and the element.
+    /// Reads and validates a URDF file, or a `.xacro` file expanded by the
+    /// `xacro` program with [`LoadOptions::xacro_args`]. Relative mesh paths
+    /// resolve against the file's directory. Every error names `path` and the
+    /// element.
     pub fn from_urdf_file(
         path: impl AsRef<Path>,
         options: &LoadOptions,
     ) -> Result<Robot, RobotError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| RobotError {
+        let text = if crate::xacro::is_xacro(path) {
+            crate::xacro::expand(path, &options.xacro_args)
+        } else {
+            std::fs::read_to_string(path).map_err(RobotErrorKind::Read)
+        }
+        .map_err(|kind| RobotError {
             file: path.to_path_buf(),
-            kind: RobotErrorKind::Read(e),
+            kind,
         })?;
         let base_dir = path.parent().unwrap_or(Path::new("."));
         Robot::from_urdf_str(&text, path, base_dir, options)
