@@ -5,11 +5,15 @@
 mod bench;
 mod cli;
 mod homography;
+mod install;
+// A servo built without the `recording` feature refuses to record.
+#[cfg(feature = "recording")]
 mod record;
 mod run;
 mod scenarios;
 mod sweep;
 mod urdf;
+mod xacro;
 
 use std::process::{Command, Output};
 

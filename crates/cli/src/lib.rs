@@ -13,6 +13,7 @@ mod bench;
 mod exit;
 mod homography;
 mod output;
+mod recording;
 mod report;
 mod run;
 mod scenario;

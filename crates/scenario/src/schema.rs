@@ -350,4 +350,3 @@ pub struct StopSpec {
 fn default_hold_s() -> f64 {
     1.0
 }
-
