@@ -100,24 +100,39 @@ fn a_laws_warnings_reach_run_and_check() {
     let summary: Value = serde_json::from_slice(&o.stdout).unwrap();
     let warnings = summary["warnings"].as_array().unwrap();
     assert_eq!(warnings.len(), 1, "{summary:#}");
-    assert!(warnings[0].as_str().unwrap().contains("k_n1 = 1.8"), "{warnings:?}");
+    assert!(
+        warnings[0].as_str().unwrap().contains("k_n1 = 1.8"),
+        "{warnings:?}"
+    );
     let mut args = vec!["run", "default"];
     args.extend_from_slice(&set);
     let human = String::from_utf8(servo(&args).stdout).unwrap();
-    assert!(human.contains("warning: controller (robust): k_n1"), "{human}");
+    assert!(
+        human.contains("warning: controller (robust): k_n1"),
+        "{human}"
+    );
     let mut args = vec!["scenario", "check", "default"];
     args.extend_from_slice(&set);
     let o = servo(&args);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let checked = String::from_utf8(o.stdout).unwrap();
-    assert!(checked.contains("warning: controller (robust): k_n1"), "{checked}");
+    assert!(
+        checked.contains("warning: controller (robust): k_n1"),
+        "{checked}"
+    );
 }
 
 #[test]
 fn a_violated_assumption_is_no_reason_to_refuse_a_scenario() {
     // The true mount (70 deg) is beyond the law's bound (45 deg): check and run
     // accept it alike (the run itself is in the scenarios test); no error names it.
-    let o = servo(&["scenario", "check", "default", "--set", "mount.angle_deg=70.0"]);
+    let o = servo(&[
+        "scenario",
+        "check",
+        "default",
+        "--set",
+        "mount.angle_deg=70.0",
+    ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     // A refusal quotes the user's bound, never the true mount.
     let o = servo(&[
@@ -366,7 +381,10 @@ fn a_controller_failing_at_run_time_is_a_controller_fault_with_a_safe_stop() {
         assert!(rest > 0.0 && rest < 0.1, "{stop}");
         let peak = stop["peak_joint_speed_rad_s"].as_f64().unwrap();
         let run_peak = json["max_joint_speed_ratio"]["measured"].as_f64().unwrap() * PI;
-        assert!(peak > 1e-3 && peak <= run_peak, "{stop}, run peak {run_peak} rad/s");
+        assert!(
+            peak > 1e-3 && peak <= run_peak,
+            "{stop}, run peak {run_peak} rad/s"
+        );
         let travel = stop["flange_travel_m"].as_f64().unwrap();
         assert!(travel > 0.0 && travel <= 6.0 * peak * rest * 1.0, "{stop}");
         // The final error is the one at the fault, before the safe stop moved the arm.

@@ -77,10 +77,25 @@ fn assert_converged(r: &Run, window_m: f64, window_deg: f64, time_s: Option<f64>
     assert_eq!(s["converged"], true, "{}", r.label);
     assert_eq!(r.exit, Some(0), "{}", r.label);
     let window = |key: &str| f(s, &["final_error_window", key]);
-    assert_near(r.label, "window translation (m)", window("translation_m"), window_m);
-    assert_near(r.label, "window rotation (deg)", window("rotation_deg"), window_deg);
+    assert_near(
+        r.label,
+        "window translation (m)",
+        window("translation_m"),
+        window_m,
+    );
+    assert_near(
+        r.label,
+        "window rotation (deg)",
+        window("rotation_deg"),
+        window_deg,
+    );
     if let Some(t) = time_s {
-        assert_near(r.label, "time to converge (s)", f(s, &["time_to_converge_s"]), t);
+        assert_near(
+            r.label,
+            "time to converge (s)",
+            f(s, &["time_to_converge_s"]),
+            t,
+        );
     }
 }
 
@@ -155,13 +170,21 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.
     let noisy = get("large-rotation-noisy");
-    assert_eq!(noisy.summary["stop_reason"], "converged", "{:#}", noisy.summary);
+    assert_eq!(
+        noisy.summary["stop_reason"], "converged",
+        "{:#}",
+        noisy.summary
+    );
     assert!(f(&noisy.summary, &["final_error_window", "translation_m"]) <= 1e-3);
     assert!(f(&noisy.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
 
     // 5% outliers of up to 20 px: the tracker's gate keeps them out.
     let outliers = get("default-outliers");
-    assert_eq!(outliers.summary["stop_reason"], "converged", "{:#}", outliers.summary);
+    assert_eq!(
+        outliers.summary["stop_reason"], "converged",
+        "{:#}",
+        outliers.summary
+    );
     assert!(f(&outliers.summary, &["final_error_window", "translation_m"]) <= 1e-3);
     assert!(f(&outliers.summary, &["final_error_window", "rotation_deg"]) <= 0.1);
     assert!(f(&outliers.summary, &["vision", "rejected_points"]) > 0.0);
@@ -170,9 +193,19 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     // and its summary names the broken assumption and gives no envelope.
     let violated = get("default-mount-70");
     let checks = &violated.summary["robust_law"];
-    assert!(matches!(violated.exit, Some(0 | 1)), "{:#}", violated.summary);
-    assert_eq!(checks["assumptions"]["theta_0_within_bound"], false, "{checks:#}");
-    assert_eq!(checks["assumptions"]["z_max_bounds_depth"], true, "{checks:#}");
+    assert!(
+        matches!(violated.exit, Some(0 | 1)),
+        "{:#}",
+        violated.summary
+    );
+    assert_eq!(
+        checks["assumptions"]["theta_0_within_bound"], false,
+        "{checks:#}"
+    );
+    assert_eq!(
+        checks["assumptions"]["z_max_bounds_depth"], true,
+        "{checks:#}"
+    );
     assert!(checks["envelope"].is_null(), "{checks:#}");
     assert!(
         checks["envelope_absent"]

@@ -4,8 +4,8 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 use rerun::RecordingStream;
-use servo_robot::Robot;
 use servo_kinematics::LimitedBy;
+use servo_robot::Robot;
 use servo_sim::observe::{Observer, ObserverError, RunInfo, Snapshot, TickEvent};
 use servo_sim::scenario::Mode;
 use servo_sim::{RunSummary, StopReason};
@@ -144,7 +144,12 @@ impl Recorder {
 
     /// A text event at a tick (always timed: an untimed log would be static,
     /// and static entries overwrite each other).
-    fn event(&self, (tick, time): (u64, f64), level: &str, text: String) -> Result<(), RecordError> {
+    fn event(
+        &self,
+        (tick, time): (u64, f64),
+        level: &str,
+        text: String,
+    ) -> Result<(), RecordError> {
         let stream = &self.stream;
         stream.set_time_sequence(paths::TIMELINE_TICK, tick as i64);
         stream.set_duration_secs(paths::TIMELINE_SIM_TIME, time);

@@ -13,9 +13,9 @@ use servo_control::{
     RobustBounds, RobustConfig, RobustGains, SampledLoop,
 };
 use servo_kinematics::Damping;
-use servo_vision::Intrinsics;
+use servo_vision::{CameraModel, Distortion, Intrinsics};
 
-pub use crate::schema::Mode;
+pub use crate::schema::{FeatureMode, Mode};
 
 /// One run, validated.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,6 +92,12 @@ pub struct RobotFiles {
 pub struct CameraConfig {
     /// True intrinsics, pixels.
     pub intrinsics: Intrinsics,
+    /// The true lens (OpenCV's Brown-Conrady convention).
+    pub distortion: Distortion,
+    /// Analytic projection or detection on a rendered image.
+    pub features: FeatureMode,
+    /// Rendered mode: Gaussian noise per 8-bit channel, standard deviation.
+    pub intensity_noise: f64,
     /// Image size, pixels.
     pub width_px: u32,
     /// Image size, pixels.
@@ -100,6 +106,13 @@ pub struct CameraConfig {
     pub steps_per_frame: usize,
     /// Noise, outliers, drops, latency.
     pub imperfections: Imperfections,
+}
+
+impl CameraConfig {
+    /// The true camera model: intrinsics and lens.
+    pub fn model(&self) -> CameraModel {
+        CameraModel::new(self.intrinsics, self.distortion)
+    }
 }
 
 /// Seeded imperfections of a real camera.
@@ -142,6 +155,8 @@ pub struct TargetConfig {
     pub thickness_m: f64,
     /// Features on the marker face (z = 0 of the target frame), by ID.
     pub features: Vec<Vector3<f64>>,
+    /// Radius of the marker disc at each feature (rendered mode), m.
+    pub marker_radius_m: f64,
 }
 
 /// A configuration of the arm.
@@ -301,6 +316,9 @@ pub struct VisionConfig {
     pub normal_cone_rad: f64,
     /// The pixel noise the user expects, px.
     pub noise_px: f64,
+    /// The camera model vision and the controller undistort with (the user's
+    /// calibration; equal to the true model unless `[vision.believed]` says otherwise).
+    pub believed: CameraModel,
 }
 
 /// When a run has converged: over a full window of `hold_s`, the norm of the

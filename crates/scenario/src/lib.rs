@@ -24,11 +24,10 @@ use std::path::PathBuf;
 
 pub use config::{
     BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
-    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig,
-    VisionConfig,
+    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
 pub use files::{resolve, shipped_dir, shipped_names};
-pub use schema::{Mode, Scenario, CONTROLLERS};
+pub use schema::{FeatureMode, Mode, Scenario, CONTROLLERS};
 
 use files::{directory_of, parse_table, read_with_base, MAX_BASE_DEPTH};
 

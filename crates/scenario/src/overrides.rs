@@ -86,4 +86,3 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
     current.insert(last.to_owned(), value);
     Ok(())
 }
-

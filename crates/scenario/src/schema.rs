@@ -100,6 +100,31 @@ pub struct CameraSpec {
     /// Outliers are displaced uniformly within this radius.
     #[serde(default = "default_outlier_px")]
     pub outlier_px: f64,
+    /// The true lens, Brown-Conrady `[k1, k2, p1, p2, k3]` in OpenCV's convention
+    /// (the forward model distorts normalized coordinates); default no distortion.
+    #[serde(default)]
+    pub distortion: [f64; 5],
+    /// Where the feature points come from: the analytic projection of the
+    /// features (`projected`), or marker detection on a rendered image (`rendered`).
+    #[serde(default)]
+    pub features: FeatureMode,
+    /// Rendered mode: standard deviation of Gaussian noise added to every 8-bit
+    /// channel of every pixel (0 = none).
+    #[serde(default)]
+    pub intensity_noise: f64,
+}
+
+/// Where a frame's feature points come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureMode {
+    /// The features' true positions projected through the true camera model,
+    /// then the seeded pixel imperfections (`noise_px`, `quantize`, outliers).
+    #[default]
+    Projected,
+    /// The camera's view rendered (plate, markers, links) and the markers
+    /// detected in it; a marker the detector does not find whole is not used.
+    Rendered,
 }
 
 fn default_outlier_px() -> f64 {
@@ -129,6 +154,13 @@ pub struct TargetSpec {
     pub thickness_m: f64,
     /// Features on the marker face (z = 0 of the target frame), in order of their IDs.
     pub features_m: Vec<[f64; 2]>,
+    /// Radius of the marker disc drawn at each feature (rendered mode), m.
+    #[serde(default = "default_marker_radius_m")]
+    pub marker_radius_m: f64,
+}
+
+fn default_marker_radius_m() -> f64 {
+    0.008
 }
 
 /// A configuration given either as joint values or as a camera pose relative
@@ -273,6 +305,10 @@ pub struct VisionSpec {
     /// floor of the tracker's robust scale and the unit of its branch test.
     #[serde(default = "default_noise_px")]
     pub noise_px: f64,
+    /// The camera model vision and the controller believe in (a calibration);
+    /// each key defaults to the true camera's value.
+    #[serde(default, skip_serializing_if = "BelievedCameraSpec::is_empty")]
+    pub believed: BelievedCameraSpec,
 }
 
 impl Default for VisionSpec {
@@ -281,7 +317,33 @@ impl Default for VisionSpec {
             normal_prior: default_normal_prior(),
             normal_cone_deg: default_normal_cone_deg(),
             noise_px: default_noise_px(),
+            believed: BelievedCameraSpec::default(),
         }
+    }
+}
+
+/// The believed camera model, `[vision.believed]`: a key left out takes the true
+/// camera's value (`[camera]`), so an empty table is a perfect calibration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BelievedCameraSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fx_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fy_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cx_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cy_px: Option<f64>,
+    /// `[k1, k2, p1, p2, k3]`, OpenCV's convention.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<[f64; 5]>,
+}
+
+impl BelievedCameraSpec {
+    /// No key given: the believed model is the true one.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
     }
 }
 
@@ -329,4 +391,3 @@ pub struct StopSpec {
 fn default_hold_s() -> f64 {
     1.0
 }
-

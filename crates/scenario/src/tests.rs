@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use crate::*;
 
-
 fn default_text() -> String {
     std::fs::read_to_string(shipped_dir().join("default.toml")).expect("the default scenario")
 }
@@ -224,4 +223,3 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         );
     }
 }
-

@@ -13,14 +13,13 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use servo_control::{ReferenceFeature, RobustBounds, RobustGains};
 use servo_kinematics::Damping;
-use servo_vision::Intrinsics;
+use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
     BaselineGains, CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law,
-    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig,
-    VisionConfig,
+    PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
-use crate::schema::{self, Scenario, CONTROLLERS};
+use crate::schema::{self, FeatureMode, Scenario, CONTROLLERS};
 use crate::{invalid, ScenarioError};
 
 /// Checks every range of `scenario` and resolves it into a [`Config`];
@@ -37,6 +36,9 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     let physics = physics(&s.physics)?;
     let camera = camera(&s.camera, &s.physics)?;
     let target = target(&s.target)?;
+    if camera.features == FeatureMode::Rendered {
+        rendered_target(&s.target)?;
+    }
     let desired = placement("desired", &s.desired)?;
     let initial = placement("initial", &s.initial)?;
     let mut warnings = Vec::new();
@@ -44,10 +46,18 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     let period = camera.steps_per_frame as f64 * physics.dt_s;
     let law = controller
         .build(period, camera.imperfections.latency_frames)
-        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
-    let validation = law
-        .validate()
-        .map_err(|e| invalid(&format!("controller ({})", controller.name()), e.to_string()))?;
+        .map_err(|e| {
+            invalid(
+                &format!("controller ({})", controller.name()),
+                e.to_string(),
+            )
+        })?;
+    let validation = law.validate().map_err(|e| {
+        invalid(
+            &format!("controller ({})", controller.name()),
+            e.to_string(),
+        )
+    })?;
     let (convergence, singularity) = stop(&s.stop)?;
     Ok(Config {
         name: s.name.clone(),
@@ -67,7 +77,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         servo: servo(&s.servo)?,
         ik: Damping::new(s.ik.sigma_threshold, s.ik.lambda_max)
             .map_err(|e| invalid("ik", e.to_string()))?,
-        vision: vision(&s.vision)?,
+        vision: vision(&s.vision, &camera)?,
         convergence,
         singularity,
         warnings: warnings
@@ -225,8 +235,37 @@ fn camera(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<CameraConfi
     positive("camera.outlier_px", c.outlier_px)?;
     let intrinsics = Intrinsics::new(c.fx_px, c.fy_px, c.cx_px, c.cy_px, 0.0)
         .map_err(|e| invalid("camera", e.to_string()))?;
+    let distortion = lens("camera.distortion", &c.distortion)?;
+    invertible_over_image(
+        "camera.distortion",
+        &CameraModel::new(intrinsics, distortion),
+        c.width_px,
+        c.height_px,
+    )?;
+    non_negative("camera.intensity_noise", c.intensity_noise)?;
+    match c.features {
+        FeatureMode::Projected => {
+            check("camera.intensity_noise", c.intensity_noise == 0.0, || {
+                format!("{} applies to rendered images only; allowed: 0 with camera.features = \"projected\" (set camera.features = \"rendered\", or camera.noise_px for pixel noise)", c.intensity_noise)
+            })?
+        }
+        FeatureMode::Rendered => {
+            for (key, unset) in [
+                ("camera.noise_px", c.noise_px == 0.0),
+                ("camera.quantize", !c.quantize),
+                ("camera.outlier_probability", c.outlier_probability == 0.0),
+            ] {
+                check(key, unset, || {
+                    "applies to projected features only; with camera.features = \"rendered\" the detector measures the points: set it to 0 (false), and camera.intensity_noise for sensor noise".into()
+                })?;
+            }
+        }
+    }
     Ok(CameraConfig {
         intrinsics,
+        distortion,
+        features: c.features,
+        intensity_noise: c.intensity_noise,
         width_px: c.width_px,
         height_px: c.height_px,
         steps_per_frame: steps.round() as usize,
@@ -294,7 +333,82 @@ fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
             .iter()
             .map(|f| Vector3::new(f[0], f[1], 0.0))
             .collect(),
+        marker_radius_m: t.marker_radius_m,
     })
+}
+
+/// A rendered target: at most one marker per palette colour, discs of
+/// `marker_radius_m` wholly on the plate and apart from each other.
+fn rendered_target(t: &schema::TargetSpec) -> Result<(), ScenarioError> {
+    check(
+        "target.features_m",
+        t.features_m.len() <= PALETTE.len(),
+        || {
+            format!(
+            "has {} features; allowed with camera.features = \"rendered\": at most {} (the detector tells markers apart by the {} colours of its palette)",
+            t.features_m.len(),
+            PALETTE.len(),
+            PALETTE.len()
+        )
+        },
+    )?;
+    positive("target.marker_radius_m", t.marker_radius_m)?;
+    let (r, half) = (t.marker_radius_m, t.size_m / 2.0);
+    for (i, f) in t.features_m.iter().enumerate() {
+        check(
+            "target.marker_radius_m",
+            f[0].abs() + r <= half && f[1].abs() + r <= half,
+            || {
+                format!("{r}: the disc of features_m[{i}] = {f:?} overhangs the plate; allowed: discs wholly on the plate (|x|, |y| + radius <= size_m / 2 = {half})")
+            },
+        )?;
+        for (j, g) in t.features_m[..i].iter().enumerate() {
+            check(
+                "target.marker_radius_m",
+                (f[0] - g[0]).hypot(f[1] - g[1]) > 2.0 * r,
+                || {
+                    format!("{r}: the discs of features_m[{j}] and features_m[{i}] overlap; allowed: a radius under half their distance")
+                },
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Brown-Conrady coefficients `[k1, k2, p1, p2, k3]`, each finite.
+fn lens(key: &str, k: &[f64; 5]) -> Result<Distortion, ScenarioError> {
+    Distortion::new(k[0], k[1], k[2], k[3], k[4]).map_err(|e| invalid(key, e.to_string()))
+}
+
+/// The lens maps every pixel of the image to one ray: the image border (every
+/// 4 px, corners included) undistorts. A lens that folds inside the image would
+/// leave pixels with no ray (renderer) and points vision cannot undistort.
+fn invertible_over_image(
+    key: &str,
+    model: &CameraModel,
+    width: u32,
+    height: u32,
+) -> Result<(), ScenarioError> {
+    let (w, h) = (f64::from(width) - 0.5, f64::from(height) - 0.5);
+    let mut border = Vec::new();
+    let steps = |length: f64| (length / 4.0).ceil() as usize;
+    for k in 0..=steps(w + 0.5) {
+        let u = (-0.5 + 4.0 * k as f64).min(w);
+        border.extend([[u, -0.5], [u, h]]);
+    }
+    for k in 0..=steps(h + 0.5) {
+        let v = (-0.5 + 4.0 * k as f64).min(h);
+        border.extend([[-0.5, v], [w, v]]);
+    }
+    for [u, v] in border {
+        if let Err(e) = model.pixel_to_normalized(&nalgebra::Vector2::new(u, v)) {
+            return Err(invalid(
+                key,
+                format!("{:?}: the lens model has no ray at pixel ({u}, {v}) of the image ({e}); allowed: coefficients whose model is invertible over the whole image (|k1| <= 0.3 with k2 = k3 = 0 is for a field of view up to about 70 deg)", model.distortion().coefficients()),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn collinear(points: &[[f64; 2]]) -> bool {
@@ -321,10 +435,14 @@ fn placement(key: &str, p: &schema::Placement) -> Result<Placement, ScenarioErro
     match (&p.joints_rad, &p.camera) {
         (Some(q), None) => {
             finite_all(&format!("{key}.joints_rad"), q)?;
-            check(&format!("{key}.ik_seed_rad"), p.ik_seed_rad.is_none(), || {
-                "is given with `joints_rad`; allowed: only with `camera` (the pose IK's seed)"
-                    .into()
-            })?;
+            check(
+                &format!("{key}.ik_seed_rad"),
+                p.ik_seed_rad.is_none(),
+                || {
+                    "is given with `joints_rad`; allowed: only with `camera` (the pose IK's seed)"
+                        .into()
+                },
+            )?;
             Ok(Placement::Joints(q.clone()))
         }
         (None, Some(camera)) => {
@@ -433,7 +551,9 @@ fn controller(
         let z_min_m = required("controller.z_min_m", k.z_min_m)?;
         positive("controller.z_min_m", z_min_m)?;
         check("controller.z_min_m", z_min_m <= z_max_m, || {
-            format!("{z_min_m} is above controller.z_max_m = {z_max_m}; allowed: z_min_m <= z_max_m")
+            format!(
+                "{z_min_m} is above controller.z_max_m = {z_max_m}; allowed: z_min_m <= z_max_m"
+            )
         })?;
         let t_max_m = k.t_max_m.unwrap_or(0.0);
         non_negative("controller.t_max_m", t_max_m)?;
@@ -464,7 +584,11 @@ fn controller(
             warnings.push(format!(
                 "{} {} of the robust law; `{}` ignores {}",
                 ignored.join(", "),
-                if ignored.len() == 1 { "is a setting" } else { "are settings" },
+                if ignored.len() == 1 {
+                    "is a setting"
+                } else {
+                    "are settings"
+                },
                 k.name,
                 if ignored.len() == 1 { "it" } else { "them" }
             ));
@@ -472,10 +596,7 @@ fn controller(
         let z_guess_m = k.z_guess_m.ok_or_else(|| {
             invalid(
                 "controller.z_guess_m",
-                format!(
-                    "is required by the `{}` law (its guess of z1*, m)",
-                    k.name
-                ),
+                format!("is required by the `{}` law (its guess of z1*, m)", k.name),
             )
         })?;
         positive("controller.z_guess_m", z_guess_m)?;
@@ -520,7 +641,7 @@ fn servo(s: &schema::ServoSpec) -> Result<ServoConfig, ScenarioError> {
     })
 }
 
-fn vision(v: &schema::VisionSpec) -> Result<VisionConfig, ScenarioError> {
+fn vision(v: &schema::VisionSpec, camera: &CameraConfig) -> Result<VisionConfig, ScenarioError> {
     let normal_prior = unit_axis("vision.normal_prior", &v.normal_prior)?;
     check(
         "vision.normal_cone_deg",
@@ -537,7 +658,37 @@ fn vision(v: &schema::VisionSpec) -> Result<VisionConfig, ScenarioError> {
         normal_prior,
         normal_cone_rad: v.normal_cone_deg.to_radians(),
         noise_px: v.noise_px,
+        believed: believed(&v.believed, camera)?,
     })
+}
+
+/// The believed camera: each key given replaces the true camera's value.
+fn believed(
+    b: &schema::BelievedCameraSpec,
+    camera: &CameraConfig,
+) -> Result<CameraModel, ScenarioError> {
+    let a = camera.intrinsics;
+    let fx = b.fx_px.unwrap_or(a.fx());
+    let fy = b.fy_px.unwrap_or(a.fy());
+    positive("vision.believed.fx_px", fx)?;
+    positive("vision.believed.fy_px", fy)?;
+    let (cx, cy) = (b.cx_px.unwrap_or(a.cx()), b.cy_px.unwrap_or(a.cy()));
+    finite_all("vision.believed.cx_px", &[cx])?;
+    finite_all("vision.believed.cy_px", &[cy])?;
+    let intrinsics = Intrinsics::new(fx, fy, cx, cy, 0.0)
+        .map_err(|e| invalid("vision.believed", e.to_string()))?;
+    let distortion = match &b.distortion {
+        Some(k) => lens("vision.believed.distortion", k)?,
+        None => camera.distortion,
+    };
+    let model = CameraModel::new(intrinsics, distortion);
+    invertible_over_image(
+        "vision.believed.distortion",
+        &model,
+        camera.width_px,
+        camera.height_px,
+    )?;
+    Ok(model)
 }
 
 fn stop(s: &schema::StopSpec) -> Result<(ConvergenceRule, SingularityRule), ScenarioError> {

@@ -1,4 +1,5 @@
-//! The flange camera: pinhole projection of the target's features with
+//! The flange camera: projection of the target's features through the TRUE
+//! camera model (intrinsics and Brown-Conrady lens, `p = A D(m)`) with
 //! visibility (inside the image, in front of the camera, facing the marker
 //! side, not occluded), and the seeded imperfections of a real camera: pixel
 //! noise, quantization, outliers, frame drops and latency.
@@ -12,23 +13,33 @@ use nalgebra::{Isometry3, Point3, Rotation3, Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use servo_vision::CameraModel;
 
-/// Intrinsics and resolution.
+/// The true camera: its model (intrinsics and lens) and resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pinhole {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
+pub struct Sensor {
+    /// The true intrinsics and distortion.
+    pub model: CameraModel,
+    /// Columns.
     pub width: u32,
+    /// Rows.
     pub height: u32,
 }
 
-impl Pinhole {
-    /// Pixel of a point given in the camera frame (eq. 6), `None` behind the camera.
-    pub fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
-        (p.z > 0.0)
-            .then(|| Vector2::new(self.cx + self.fx * p.x / p.z, self.cy + self.fy * p.y / p.z))
+impl Sensor {
+    /// Pixel of a point given in the camera frame, `p = A D(x / z, y / z)` (eqs. 3, 5
+    /// through the lens): `Err(BehindCamera)` for `z <= 0`, `Err(OutsideImage)` for a
+    /// ray beyond the lens model's invertible region (a barrel lens folds such rays
+    /// back into the image: no real lens images them there).
+    pub fn project(&self, p: &Vector3<f64>) -> Result<Vector2<f64>, Unseen> {
+        if !(p.z > 0.0) {
+            return Err(Unseen::BehindCamera);
+        }
+        let m = p.xy() / p.z;
+        if !self.model.distortion().is_invertible_at(&m) {
+            return Err(Unseen::OutsideImage);
+        }
+        Ok(self.model.normalized_to_pixel(&m))
     }
 
     /// Is the pixel inside the image?
@@ -53,6 +64,11 @@ pub use servo_scenario::Imperfections;
 pub struct Frame {
     /// Measured pixels by feature ID; `None` when not seen.
     pub pixels: Vec<Option<Vector2<f64>>>,
+    /// Why each feature is not seen (`None` where seen, or where noise pushed
+    /// it out of the image).
+    pub unseen: Vec<Option<Unseen>>,
+    /// The rendered image (rendered mode).
+    pub image: Option<std::sync::Arc<servo_vision::RgbImage>>,
     /// Servo time of the capture, s.
     pub capture_time_s: f64,
     /// R_0 from the encoders at the capture.
@@ -66,18 +82,55 @@ impl Frame {
     }
 }
 
-/// Why a feature is not seen (for fault details).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Why a feature is not seen or not used (for snapshots and fault details).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Unseen {
+    /// Projected mode: behind the camera.
     BehindCamera,
+    /// Projected mode: outside the image (or beyond the lens's invertible region).
     OutsideImage,
+    /// Projected mode: the camera sees the plate's back.
     BackFacing,
+    /// Projected mode: a link blocks the ray.
     Occluded,
+    /// Rendered mode: the detector found no blob of the marker's colour.
+    Missing,
+    /// Rendered mode: the marker's blob touches the image border.
+    CutByBorder,
+    /// Rendered mode: the blob holds another marker's colour, or is too large.
+    Merged,
+    /// Rendered mode: less than 95% of the expected area is visible.
+    PartlyHidden {
+        /// Detected over expected area.
+        visible_fraction: f64,
+    },
+    /// Rendered mode: the colour is in several blobs (an occluder splits it).
+    Fragmented {
+        /// Number of blobs.
+        pieces: usize,
+    },
+}
+
+impl Unseen {
+    /// A short name (`partly_hidden`), for snapshots, recordings and fault details.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Unseen::BehindCamera => "behind_camera",
+            Unseen::OutsideImage => "outside_image",
+            Unseen::BackFacing => "back_facing",
+            Unseen::Occluded => "occluded",
+            Unseen::Missing => "missing",
+            Unseen::CutByBorder => "cut_by_border",
+            Unseen::Merged => "merged",
+            Unseen::PartlyHidden { .. } => "partly_hidden",
+            Unseen::Fragmented { .. } => "fragmented",
+        }
+    }
 }
 
 /// The camera: model, imperfections, its random stream and latency queue.
 pub struct Camera {
-    pub model: Pinhole,
+    pub model: Sensor,
     pub imperfections: Imperfections,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
@@ -85,7 +138,7 @@ pub struct Camera {
 }
 
 impl Camera {
-    pub fn new(model: Pinhole, imperfections: Imperfections, rng: ChaCha8Rng) -> Self {
+    pub fn new(model: Sensor, imperfections: Imperfections, rng: ChaCha8Rng) -> Self {
         let noise = Normal::new(0.0, imperfections.noise_px.max(0.0))
             .expect("a finite non-negative standard deviation");
         Self {
@@ -114,7 +167,7 @@ impl Camera {
                 let in_camera = camera_pose
                     .inverse_transform_point(&Point3::from(*f))
                     .coords;
-                let pixel = self.model.project(&in_camera).ok_or(Unseen::BehindCamera)?;
+                let pixel = self.model.project(&in_camera)?;
                 if !self.model.contains(&pixel) {
                     return Err(Unseen::OutsideImage);
                 }
@@ -165,6 +218,8 @@ impl Camera {
             .collect();
         Frame {
             pixels,
+            unseen: ideal.iter().map(|p| p.as_ref().err().copied()).collect(),
+            image: None,
             capture_time_s,
             flange_rotation,
         }
@@ -195,12 +250,11 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    fn model() -> Pinhole {
-        Pinhole {
-            fx: 800.0,
-            fy: 810.0,
-            cx: 319.5,
-            cy: 239.5,
+    fn model() -> Sensor {
+        Sensor {
+            model: CameraModel::pinhole(
+                servo_vision::Intrinsics::new(800.0, 810.0, 319.5, 239.5, 0.0).unwrap(),
+            ),
             width: 640,
             height: 480,
         }
@@ -290,6 +344,8 @@ mod tests {
     fn latency_delays_by_whole_frames_and_drops_lose_frames() {
         let frame = |i: usize| Frame {
             pixels: vec![Some(Vector2::new(i as f64, 0.0))],
+            unseen: vec![None],
+            image: None,
             capture_time_s: i as f64,
             flange_rotation: Rotation3::identity(),
         };

@@ -9,6 +9,8 @@
 pub mod camera;
 mod convert;
 pub mod observe;
+pub mod render;
+pub mod rendered;
 pub mod servo;
 pub mod simulation;
 pub mod summary;

@@ -64,6 +64,9 @@ pub struct FeatureSample {
     pub desired_pixel: Vector2<f64>,
     /// Whether the tracker used it (seen and inside its residual gate).
     pub used: bool,
+    /// Why it is not seen: the projection's reason, or the detector's report in
+    /// rendered mode (`None` when seen, or when the frame was dropped).
+    pub unseen: Option<crate::camera::Unseen>,
 }
 
 /// Ground-truth Lyapunov check of the control crate's evaluator.
@@ -126,6 +129,8 @@ pub struct Snapshot {
     pub frame_rejected: bool,
     /// Features of the frame the controller got this tick.
     pub features: Vec<FeatureSample>,
+    /// The rendered image of that frame (rendered mode; `None` when dropped).
+    pub image: Option<std::sync::Arc<servo_vision::RgbImage>>,
     /// The vision result of that frame.
     pub vision: Option<PlanarMotion>,
     /// The twist in force (base frame: flange origin velocity, angular velocity).

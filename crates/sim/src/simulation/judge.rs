@@ -220,8 +220,9 @@ impl RunStatistics {
         }
         if let Some(envelope) = evaluation.lyapunov_envelope {
             if envelope > 0.0 {
-                self.envelope_worst_ratio =
-                    self.envelope_worst_ratio.max(evaluation.lyapunov / envelope);
+                self.envelope_worst_ratio = self
+                    .envelope_worst_ratio
+                    .max(evaluation.lyapunov / envelope);
             }
         }
         if let Some(a) = &evaluation.assumptions {
@@ -331,9 +332,10 @@ impl RunStatistics {
             }),
             min_limit_margin_rad: self.joints.as_ref().map(|_| self.min_limit_margin),
             vision: self.vision,
-            robust_law: inputs.checks.as_ref().map(|c| {
-                self.robust_law_checks(c, inputs.evaluator, inputs.drop_probability)
-            }),
+            robust_law: inputs
+                .checks
+                .as_ref()
+                .map(|c| self.robust_law_checks(c, inputs.evaluator, inputs.drop_probability)),
             recording: None,
         }
     }

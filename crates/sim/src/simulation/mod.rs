@@ -73,6 +73,9 @@ pub enum SimError {
     /// The robot model cannot be simulated.
     #[error("robot: {0}")]
     World(#[from] WorldError),
+    /// The camera view cannot be rendered (the renderer refused the model or a mesh).
+    #[error("camera: {0}")]
+    Render(#[from] crate::render::RenderError),
     /// A controller's own validation refused its configuration.
     #[error("controller: {0}")]
     Controller(#[from] ControlError),

@@ -61,6 +61,7 @@ impl Run<'_> {
             frame_dropped: record.frame_dropped,
             frame_rejected: record.frame_rejected,
             features: record.features,
+            image: record.image,
             vision: record.vision,
             twist: self.twist,
             ik: record.rates,

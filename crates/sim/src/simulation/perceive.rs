@@ -5,7 +5,7 @@
 //! last twist is held, as for a dropped frame, until [`MAX_REJECTED_IN_A_ROW`]
 //! frames in a row make it a fault.
 
-use servo_control::{Perceived, PerceptionError, Perceiver};
+use servo_control::{Perceived, Perceiver, PerceptionError};
 use servo_vision::VisionError;
 
 use super::judge::RunStatistics;
@@ -31,16 +31,19 @@ impl Run<'_> {
         stats: &mut RunStatistics,
     ) -> Option<Perceived> {
         record.capture_time_s = Some(frame.capture_time_s);
+        record.image = frame.image.clone();
         record.features = frame
             .pixels
             .iter()
+            .zip(&frame.unseen)
             .zip(&taught.pixels)
             .enumerate()
-            .map(|(i, (pixel, desired))| FeatureSample {
+            .map(|(i, ((pixel, unseen), desired))| FeatureSample {
                 id: i as u32,
                 pixel: *pixel,
                 desired_pixel: *desired,
                 used: false,
+                unseen: *unseen,
             })
             .collect();
         let t = frame.capture_time_s;
@@ -59,6 +62,9 @@ impl Run<'_> {
                 record.e_v = Some(perceived.e_v);
                 record.e_w = Some(perceived.e_w);
                 record.vision = Some(perceived.measurement.motion.clone());
+                if let Some(rendered) = &mut self.rendered {
+                    rendered.estimated(&perceived.measurement.motion);
+                }
                 Some(perceived)
             }
             Err(PerceptionError::Vision(VisionError::FitDidNotConverge { .. })) => {

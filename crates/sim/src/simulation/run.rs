@@ -9,15 +9,17 @@ use servo_control::{
     check_gains, Certificate, ControlError, Controller, EndEffectorTwist, Evaluator, Perceiver,
     RobustBounds, RobustGains, Truth,
 };
-use servo_scenario::{Config, Law, Mode};
+use servo_scenario::{Config, FeatureMode, Law, Mode};
 use servo_vision::{HomographyTracker, TrackerConfig};
 
 use super::judge::{ConvergenceWindow, RunStatistics};
 use super::observe::lyapunov_sample;
 use super::plant::{ArmPlant, FlangePlant, Plant, RateResolution};
 use super::{SimError, Simulation, StopFlag};
-use crate::camera::{Camera, Pinhole};
+use crate::camera::{Camera, Sensor};
 use crate::observe::{FeatureSample, Observer, RunInfo};
+use crate::render::{CameraRenderer, LinkShapes};
+use crate::rendered::RenderedCamera;
 use crate::servo::{JointServos, ServoParams};
 use crate::summary::{Fault, FaultKind, RunSummary, StopReason};
 use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
@@ -73,6 +75,7 @@ pub(crate) struct TickRecord {
     pub e_v: Option<Vector3<f64>>,
     pub e_w: Option<Vector3<f64>>,
     pub vision: Option<servo_vision::PlanarMotion>,
+    pub image: Option<std::sync::Arc<servo_vision::RgbImage>>,
     pub rates: Option<RateResolution>,
     pub fault: Option<Fault>,
 }
@@ -83,6 +86,10 @@ pub(crate) struct Run<'s> {
     pub config: &'s Config,
     pub plant: Box<dyn Plant>,
     pub camera: Camera,
+    /// The links' shapes: occluders of the projected mode, drawn in the rendered one.
+    pub links: LinkShapes,
+    /// The rendered feature mode's camera (`None`: projected features).
+    pub rendered: Option<RenderedCamera>,
     pub features_world: Vec<Vector3<f64>>,
     pub face_normal: Vector3<f64>,
     pub dt: f64,
@@ -112,14 +119,34 @@ impl<'s> Run<'s> {
             ),
         };
         let c = &config.camera;
-        let a = c.intrinsics;
-        let model = Pinhole {
-            fx: a.fx(),
-            fy: a.fy(),
-            cx: a.cx(),
-            cy: a.cy(),
+        let model = Sensor {
+            model: c.model(),
             width: c.width_px,
             height: c.height_px,
+        };
+        let rendered = match c.features {
+            FeatureMode::Projected => None,
+            FeatureMode::Rendered => {
+                let t = &config.target;
+                let renderer = CameraRenderer::new(
+                    c.model(),
+                    c.width_px as usize,
+                    c.height_px as usize,
+                    t.pose,
+                    t.size_m,
+                    &t.features.iter().map(|f| f.xy()).collect::<Vec<_>>(),
+                    t.marker_radius_m,
+                )?;
+                // Its own stream, so that the noise of the image does not shift
+                // the camera's drops.
+                let rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765);
+                Some(RenderedCamera::new(
+                    renderer,
+                    config.vision.believed,
+                    c.intensity_noise,
+                    rng,
+                ))
+            }
         };
         let steps_per_frame = config.steps_per_frame();
         Ok(Run {
@@ -131,6 +158,8 @@ impl<'s> Run<'s> {
                 c.imperfections,
                 ChaCha8Rng::seed_from_u64(config.seed),
             ),
+            links: LinkShapes::of_robot(&sim.robot, sim.tip)?,
+            rendered,
             features_world: config
                 .target
                 .features
@@ -166,7 +195,7 @@ impl<'s> Run<'s> {
             normal_prior: vision.normal_prior,
             normal_cone: vision.normal_cone_rad,
             noise_px: vision.noise_px,
-            ..TrackerConfig::new(vision.normal_prior, self.config.camera.intrinsics)
+            ..TrackerConfig::new(vision.normal_prior, *vision.believed.intrinsics())
         })
         .map_err(|e| SimError::Placement {
             key: "vision".into(),
@@ -178,21 +207,19 @@ impl<'s> Run<'s> {
             .enumerate()
             .map(|(i, p)| (i as u32, *p))
             .collect();
-        let mut perceiver = Perceiver::new(
-            self.config.camera.intrinsics,
+        let mut perceiver = Perceiver::with_camera(
+            vision.believed,
             &taught_ids,
             self.config.controller.reference,
             tracker,
         )
         .map_err(|e| SimError::Teach(e.to_string()))?;
 
-        let reference_world =
-            Point3::from(self.features_world[perceiver.reference_id() as usize]);
+        let reference_world = Point3::from(self.features_world[perceiver.reference_id() as usize]);
         let mount = self.config.mount;
-        let truth =
-            move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {
-                Truth::from_poses(camera, taught, &reference_world, &mount)
-            };
+        let truth = move |camera: &Isometry3<f64>, taught: &Isometry3<f64>| -> Truth {
+            Truth::from_poses(camera, taught, &reference_world, &mount)
+        };
         let mut evaluator = match &checks {
             Some(c) => Evaluator::for_robust_law(
                 &c.gains,
@@ -214,12 +241,10 @@ impl<'s> Run<'s> {
             camera_period_s: self.period,
         };
         for observer in observers.iter_mut() {
-            observer
-                .on_start(&info)
-                .map_err(|e| SimError::Observer {
-                    observer: observer.name().to_owned(),
-                    message: e.to_string(),
-                })?;
+            observer.on_start(&info).map_err(|e| SimError::Observer {
+                observer: observer.name().to_owned(),
+                message: e.to_string(),
+            })?;
         }
         let controller_name = controller.name().to_owned();
 
@@ -236,7 +261,14 @@ impl<'s> Run<'s> {
             let mut record = TickRecord::default();
             let delivered = self.capture(t_frame);
             let measured = match &delivered {
-                Some(frame) => self.perceive(frame, t_frame, &mut perceiver, &taught, &mut record, &mut stats),
+                Some(frame) => self.perceive(
+                    frame,
+                    t_frame,
+                    &mut perceiver,
+                    &taught,
+                    &mut record,
+                    &mut stats,
+                ),
                 None => {
                     record.frame_dropped = true;
                     record.features = self.unseen_features(&taught);

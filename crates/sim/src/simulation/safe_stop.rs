@@ -79,7 +79,8 @@ impl Run<'_> {
                 );
                 snapshot.phase = Phase::SafeStop;
                 if done {
-                    snapshot.event = Some(TickEvent::Stopped(StopReason::Fault, Some(fault.clone())));
+                    snapshot.event =
+                        Some(TickEvent::Stopped(StopReason::Fault, Some(fault.clone())));
                 }
                 // The arm must stop whatever an observer does: a failing one is not told more.
                 observing = observers.iter_mut().all(|o| o.on_tick(&snapshot).is_ok());

@@ -19,10 +19,7 @@ impl Simulation {
             options = options.with_package_path(path.clone());
         }
         let robot = Robot::from_urdf_file(&config.robot.file, &options)?;
-        let chain = robot.chain(
-            Some(&config.robot.base_link),
-            Some(&config.robot.tip_link),
-        )?;
+        let chain = robot.chain(Some(&config.robot.base_link), Some(&config.robot.tip_link))?;
         let (Some(base), Some(tip)) = (robot.link_index(&chain.base), robot.link_index(&chain.tip))
         else {
             return Err(SimError::Placement {
@@ -35,13 +32,8 @@ impl Simulation {
         };
         check_servo_arrays(config, &chain)?;
         let desired_q = resolve_placement(config, &chain, "desired", &config.desired, None)?;
-        let initial_q = resolve_placement(
-            config,
-            &chain,
-            "initial",
-            &config.initial,
-            Some(&desired_q),
-        )?;
+        let initial_q =
+            resolve_placement(config, &chain, "initial", &config.initial, Some(&desired_q))?;
         Ok(Simulation {
             loaded,
             robot,

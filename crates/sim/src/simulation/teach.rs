@@ -74,25 +74,54 @@ impl Run<'_> {
         let n = self.features_world.len();
         let frames = self.config.teach_frames;
         let mut samples = vec![Vec::with_capacity(frames); n];
+        let mut areas = vec![0.0; n];
         for _ in 0..frames {
             self.hold_for(self.steps_per_frame)?;
-            let ideal = self.ideal_pixels();
-            if let Some((i, reason)) = ideal
-                .iter()
-                .enumerate()
-                .find_map(|(i, seen)| seen.as_ref().err().map(|r| (i, r)))
-            {
-                return Err(SimError::Teach(format!(
-                    "feature {i} is not seen at the desired pose ({reason:?}); every feature must be visible where the image is taught"
-                )));
-            }
-            let frame = self
-                .camera
-                .measure(&ideal, 0.0, self.plant.measured_flange_rotation());
-            for (i, (pixel, feature)) in frame.pixels.iter().zip(&mut samples).enumerate() {
-                let pixel = pixel.ok_or_else(|| {
-                    SimError::Teach(format!("feature {i} left the image under pixel noise at the desired pose; move it away from the border"))
-                })?;
+            let link_poses = self.plant.link_poses();
+            let links = self.links.at(&link_poses);
+            let pose = self.camera_pose();
+            let pixels: Vec<Vector2<f64>> = match &mut self.rendered {
+                None => {
+                    let ideal = self.ideal_pixels(&links);
+                    if let Some((i, reason)) = ideal
+                        .iter()
+                        .enumerate()
+                        .find_map(|(i, seen)| seen.as_ref().err().map(|r| (i, r)))
+                    {
+                        return Err(SimError::Teach(format!(
+                            "feature {i} is not seen at the desired pose ({}); every feature must be visible where the image is taught",
+                            reason.as_str()
+                        )));
+                    }
+                    let frame =
+                        self.camera
+                            .measure(&ideal, 0.0, self.plant.measured_flange_rotation());
+                    frame
+                        .pixels
+                        .iter()
+                        .enumerate()
+                        .map(|(i, pixel)| pixel.ok_or_else(|| {
+                            SimError::Teach(format!("feature {i} left the image under pixel noise at the desired pose; move it away from the border"))
+                        }))
+                        .collect::<Result<_, _>>()?
+                }
+                Some(rendered) => {
+                    let in_plate = self.config.target.pose.inverse() * pose;
+                    let detected = rendered.teach_frame(&pose, &in_plate, &links);
+                    for (area, detected_area) in areas.iter_mut().zip(&detected.areas_px) {
+                        *area += detected_area.unwrap_or(0.0) / frames as f64;
+                    }
+                    detected
+                        .pixels
+                        .iter()
+                        .enumerate()
+                        .map(|(i, pixel)| pixel.map_err(|reason| {
+                            SimError::Teach(format!("marker {i} is not detected whole at the desired pose ({}); every marker must be seen whole where the image is taught (move the camera, or change target.marker_radius_m)", reason.as_str()))
+                        }))
+                        .collect::<Result<_, _>>()?
+                }
+            };
+            for (feature, pixel) in samples.iter_mut().zip(pixels) {
                 feature.push(pixel);
             }
         }
@@ -100,6 +129,9 @@ impl Run<'_> {
             pose: self.camera_pose(),
             pixels: samples.iter().map(|s| robust_mean(s)).collect(),
         };
+        if let Some(rendered) = &mut self.rendered {
+            rendered.set_taught(taught.pixels.iter().copied().zip(areas).collect());
+        }
         let initial = self.sim.initial_q.clone();
         self.plant.place(&initial);
         self.settle()?;

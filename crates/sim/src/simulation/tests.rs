@@ -32,7 +32,10 @@ fn the_window_is_full_once_its_frames_cover_hold_s_and_judges_only_a_fresh_frame
     // window covers hold_s once the oldest is hold_s - T old (k = 31).
     for k in 0..31 {
         window.push(k as f64 * PERIOD, &small, &small);
-        assert!(!window.converged(k as f64 * PERIOD), "frame {k}: not full yet");
+        assert!(
+            !window.converged(k as f64 * PERIOD),
+            "frame {k}: not full yet"
+        );
     }
     window.push(31.0 * PERIOD, &small, &small);
     assert!(window.converged(31.0 * PERIOD));
@@ -58,15 +61,26 @@ fn one_frame_above_the_maximum_or_a_mean_above_its_bound_is_not_converged() {
     let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
     for k in 0..32 {
         let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        window.push(k as f64 * PERIOD, &Vector3::new(5e-3 * sign, 0.0, 0.0), &small);
+        window.push(
+            k as f64 * PERIOD,
+            &Vector3::new(5e-3 * sign, 0.0, 0.0),
+            &small,
+        );
     }
     assert!(window.converged(31.0 * PERIOD));
     let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
     for k in 0..32 {
         let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        window.push(k as f64 * PERIOD, &Vector3::new(2e-2 * sign, 0.0, 0.0), &small);
+        window.push(
+            k as f64 * PERIOD,
+            &Vector3::new(2e-2 * sign, 0.0, 0.0),
+            &small,
+        );
     }
-    assert!(!window.converged(31.0 * PERIOD), "chatter above the maximum");
+    assert!(
+        !window.converged(31.0 * PERIOD),
+        "chatter above the maximum"
+    );
     // A single bad frame, then it ages out after hold_s.
     let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
     fill(&mut window, 0, 10, &small);
@@ -74,7 +88,10 @@ fn one_frame_above_the_maximum_or_a_mean_above_its_bound_is_not_converged() {
     fill(&mut window, 11, 32, &small);
     assert!(!window.converged(31.0 * PERIOD));
     fill(&mut window, 32, 42, &small);
-    assert!(!window.converged(41.0 * PERIOD), "frame 10 is 31 periods old");
+    assert!(
+        !window.converged(41.0 * PERIOD),
+        "frame 10 is 31 periods old"
+    );
     fill(&mut window, 42, 43, &small);
     assert!(window.converged(42.0 * PERIOD), "frame 10 has left");
     // A biased mean under the maximum.
@@ -120,11 +137,15 @@ fn recording(sim: &Simulation) -> Recording {
     }
 }
 
-fn run_with_history(sim: &Simulation, controller: &mut dyn Controller) -> (crate::RunSummary, History) {
+fn run_with_history(
+    sim: &Simulation,
+    controller: &mut dyn Controller,
+) -> (crate::RunSummary, History) {
     let mut history = History::default();
     let summary = {
         let mut observers: Vec<&mut dyn Observer> = vec![&mut history];
-        sim.run(controller, &mut observers, &StopFlag::new()).unwrap()
+        sim.run(controller, &mut observers, &StopFlag::new())
+            .unwrap()
     };
     (summary, history)
 }
@@ -138,7 +159,11 @@ fn a_controller_error_is_a_fault_at_the_tick_of_its_frame() {
     let fault = summary.fault.expect("a fault");
     assert_eq!(fault.kind, FaultKind::Controller);
     // Calls 1..5 are ticks 0..4: the fifth frame was captured at 4 T.
-    assert!((fault.time_s - 4.0 * PERIOD).abs() < 1e-12, "{}", fault.time_s);
+    assert!(
+        (fault.time_s - 4.0 * PERIOD).abs() < 1e-12,
+        "{}",
+        fault.time_s
+    );
     assert_eq!(summary.stop_reason, StopReason::Fault);
     let servo: Vec<_> = history
         .snapshots
@@ -161,7 +186,11 @@ fn a_dropped_frame_holds_the_last_twist_and_reaches_no_controller() {
     let ticks = &history.snapshots;
     let dropped = ticks.iter().filter(|s| s.frame_dropped).count();
     assert!(dropped > 10, "{dropped} frames dropped of {}", ticks.len());
-    assert_eq!(law.seen.len(), ticks.len() - dropped, "one call per delivered frame");
+    assert_eq!(
+        law.seen.len(),
+        ticks.len() - dropped,
+        "one call per delivered frame"
+    );
     for pair in ticks.windows(2) {
         if pair[1].frame_dropped {
             assert_eq!(pair[1].twist, pair[0].twist, "tick {}", pair[1].tick);
@@ -188,14 +217,22 @@ fn under_latency_the_controller_gets_the_frame_captured_latency_ticks_earlier_wi
         // Before the queue fills the first frame is repeated.
         let captured_at = k.saturating_sub(latency);
         let expected = captured_at as f64 * PERIOD;
-        assert!((m.time_s - expected).abs() < 1e-12, "tick {k}: {}", m.time_s);
+        assert!(
+            (m.time_s - expected).abs() < 1e-12,
+            "tick {k}: {}",
+            m.time_s
+        );
         assert_eq!(snapshot.capture_time_s, Some(m.time_s));
         // R_0 read at the capture: the flange pose at the start of tick
         // `captured_at` is the pose the previous tick ended with.
         if captured_at > 0 {
             let at_capture = ticks[captured_at - 1].flange_pose.rotation;
-            let angle = rotation_angle_between(&m.flange_rotation, &at_capture.to_rotation_matrix());
-            assert!(angle < 1e-12, "tick {k}: R_0 is {angle} rad off the capture's");
+            let angle =
+                rotation_angle_between(&m.flange_rotation, &at_capture.to_rotation_matrix());
+            assert!(
+                angle < 1e-12,
+                "tick {k}: R_0 is {angle} rad off the capture's"
+            );
             if k > latency {
                 let now = ticks[k - 1].flange_pose.rotation.to_rotation_matrix();
                 assert!(

@@ -1,0 +1,587 @@
+//! The camera's view of the world: an RGB8 image and a depth image from the
+//! TRUE camera pose, through the TRUE camera model (intrinsics, Brown-Conrady
+//! lens, resolution), of the target plate with its marker discs and of the
+//! arm's links.
+//!
+//! How a frame is made (deterministic; every row independent of the others):
+//! 1. The plate and its discs come from the vision crate's coverage-weighted
+//!    renderer ([`servo_vision::raster`]): the plate is intersected analytically
+//!    through the plane-induced homography, never ray cast, and disc edges are
+//!    supersampled so that sub-pixel centroids are possible.
+//! 2. The links are a query structure built once per tick, [`PosedLinks`]: the
+//!    parry shape of every link at the pose the world reports, with its world
+//!    bounding box. Each box is clipped to the space in front of the camera and
+//!    projected to a rectangle of normalized image coordinates (the projection of
+//!    a convex polytope lies in the hull of its vertices' projections), and a ray
+//!    is cast only through pixels whose centre ray falls in one of these
+//!    rectangles. A hit nearer than the plate along the same ray paints the pixel
+//!    with the link's URDF colour under simple shading (ambient plus Lambert
+//!    towards the camera); link edges get one sample per pixel (no
+//!    anti-aliasing: a marker a link cuts is partly hidden anyway).
+//! 3. The shapes are the links' visual geometry where it is loaded (primitives
+//!    as they are, meshes as triangle meshes), else their collision shapes, in
+//!    the visual's material colour (grey without one). The links carried by the
+//!    camera's own body (the tip's, where the camera is mounted) are not drawn:
+//!    the camera looks out of them.
+//!
+//! The same [`PosedLinks`] answers the occlusion rays of the projected feature
+//! mode ([`PosedLinks::segment_blocked`]), so both feature modes see the same
+//! occluders.
+
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Pose;
+use parry3d_f64::query::{Ray, RayCast};
+use parry3d_f64::shape::SharedShape;
+use servo_robot::{Geometry, JointType, Robot};
+use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
+use servo_vision::{CameraModel, RgbImage, PALETTE};
+
+use crate::convert;
+
+/// Light reaching a surface facing away from the camera, as a fraction of its colour.
+const AMBIENT: f64 = 0.35;
+/// Added for a surface facing the camera: `AMBIENT + DIFFUSE |n . d|`.
+const DIFFUSE: f64 = 0.65;
+/// Link colour without a URDF material (linear RGB).
+const DEFAULT_LINK_COLOUR: [f64; 3] = [0.7, 0.7, 0.7];
+/// Bounding boxes are clipped to `z >= NEAR_M` in the camera frame.
+const NEAR_M: f64 = 1e-3;
+/// The plate's colour (neutral, as the detector requires).
+pub const PLATE_COLOUR: [u8; 3] = [225, 225, 225];
+/// Where neither plate nor link is seen (neutral).
+pub const BACKGROUND: [u8; 3] = [40, 40, 40];
+
+/// Why a renderer could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// The plate renderer refused the camera or the plate.
+    #[error("camera view: {0}")]
+    Raster(#[from] RasterError),
+    /// A link mesh cannot be drawn.
+    #[error("link `{link}`: mesh `{file}` {reason}")]
+    Mesh {
+        /// The link.
+        link: String,
+        /// The mesh file as written.
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// More markers than palette colours.
+    #[error("{count} markers; the palette identifies at most {max}")]
+    TooManyMarkers {
+        /// Markers asked for.
+        count: usize,
+        /// `PALETTE.len()`.
+        max: usize,
+    },
+}
+
+/// One link shape in its link's frame.
+#[derive(Clone)]
+struct LinkShape {
+    link: usize,
+    in_link: Isometry3<f64>,
+    shape: SharedShape,
+    colour: [f64; 3],
+}
+
+/// The drawable and occluding shapes of a robot's links, built once per run.
+#[derive(Clone, Default)]
+pub struct LinkShapes {
+    shapes: Vec<LinkShape>,
+}
+
+impl std::fmt::Debug for LinkShapes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LinkShapes")
+            .field("shapes", &self.shapes.len())
+            .finish()
+    }
+}
+
+impl LinkShapes {
+    /// No shapes (the kinematic mode's ideal flange has no links).
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// The shapes of every link of `robot` except those rigidly carried by the
+    /// body of link `tip` (the camera's own body): per link its visual geometry
+    /// when every visual of it is loaded, else its collision geometry.
+    pub fn of_robot(robot: &Robot, tip: usize) -> Result<Self, RenderError> {
+        let hidden = rigid_body_of(robot, tip);
+        let mut shapes = Vec::new();
+        for (index, link) in robot.links.iter().enumerate() {
+            if hidden.contains(&index) {
+                continue;
+            }
+            let visuals_loaded = !link.visuals.is_empty()
+                && link
+                    .visuals
+                    .iter()
+                    .all(|v| !matches!(&v.geometry, Geometry::Mesh(m) if m.mesh.is_none()));
+            let sources: Vec<(&Geometry, Isometry3<f64>, [f64; 3])> = if visuals_loaded {
+                link.visuals
+                    .iter()
+                    .map(|v| {
+                        let colour = v
+                            .material
+                            .as_ref()
+                            .and_then(|m| m.color)
+                            .map_or(DEFAULT_LINK_COLOUR, |c| [c[0], c[1], c[2]]);
+                        (&v.geometry, v.origin.isometry(), colour)
+                    })
+                    .collect()
+            } else {
+                link.collisions
+                    .iter()
+                    .map(|c| (&c.geometry, c.origin.isometry(), DEFAULT_LINK_COLOUR))
+                    .collect()
+            };
+            for (geometry, origin, colour) in sources {
+                let Some((shape, local)) = shape(geometry, &link.name)? else {
+                    continue;
+                };
+                shapes.push(LinkShape {
+                    link: index,
+                    in_link: origin * local,
+                    shape,
+                    colour,
+                });
+            }
+        }
+        Ok(Self { shapes })
+    }
+
+    /// Number of shapes.
+    pub fn len(&self) -> usize {
+        self.shapes.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.shapes.is_empty()
+    }
+
+    /// The shapes at this tick's link poses, `(robot link index, world pose)` as
+    /// the world reports them; a link without a pose is left out.
+    pub fn at(&self, link_poses: &[(usize, Isometry3<f64>)]) -> PosedLinks<'_> {
+        let items = self
+            .shapes
+            .iter()
+            .filter_map(|s| {
+                let (_, link_pose) = link_poses.iter().find(|(link, _)| *link == s.link)?;
+                let pose = convert::pose(&(link_pose * s.in_link));
+                Some(PosedShape {
+                    shape: &s.shape,
+                    aabb: s.shape.compute_aabb(&pose),
+                    pose,
+                    colour: s.colour,
+                })
+            })
+            .collect();
+        PosedLinks { items }
+    }
+}
+
+/// Links rigidly joined to `link`'s body: up through fixed joints to the body's
+/// root, then every descendant of it (off-chain joints are held, as the world does).
+fn rigid_body_of(robot: &Robot, link: usize) -> Vec<usize> {
+    let mut root = link;
+    while let Some(j) = robot.links[root].parent_joint {
+        if robot.joints[j].joint_type != JointType::Fixed {
+            break;
+        }
+        root = robot.joints[j].parent;
+    }
+    let mut body = vec![root];
+    let mut k = 0;
+    while k < body.len() {
+        for &j in &robot.links[body[k]].child_joints {
+            body.push(robot.joints[j].child);
+        }
+        k += 1;
+    }
+    body
+}
+
+/// A parry shape for a URDF geometry and its pose in the geometry frame; `None`
+/// for a mesh that is not loaded (its link then falls back to collisions, or
+/// draws nothing of it).
+fn shape(
+    geometry: &Geometry,
+    link: &str,
+) -> Result<Option<(SharedShape, Isometry3<f64>)>, RenderError> {
+    let identity = Isometry3::identity();
+    Ok(Some(match geometry {
+        Geometry::Box { size } => (
+            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            identity,
+        ),
+        // Parry's cylinders are along y, URDF's along z: turn y onto z.
+        Geometry::Cylinder { radius, length } => (
+            SharedShape::cylinder(length / 2.0, *radius),
+            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        ),
+        Geometry::Capsule { radius, length } => {
+            (SharedShape::capsule_z(length / 2.0, *radius), identity)
+        }
+        Geometry::Sphere { radius } => (SharedShape::ball(*radius), identity),
+        Geometry::Mesh(mesh) => {
+            let (Some(points), Some(data)) = (mesh.scaled_vertices(), mesh.mesh.as_ref()) else {
+                return Ok(None);
+            };
+            let vertices = points.iter().map(|p| convert::vector(&p.coords)).collect();
+            let trimesh = SharedShape::trimesh(vertices, data.indices.clone()).map_err(|e| {
+                RenderError::Mesh {
+                    link: link.to_owned(),
+                    file: mesh.filename.clone(),
+                    reason: format!("is not a valid triangle mesh: {e}"),
+                }
+            })?;
+            (trimesh, identity)
+        }
+    }))
+}
+
+/// One shape at its world pose.
+#[derive(Clone)]
+struct PosedShape<'a> {
+    shape: &'a SharedShape,
+    pose: Pose,
+    aabb: Aabb,
+    colour: [f64; 3],
+}
+
+/// The link shapes at one tick's poses: the query structure for occlusion rays
+/// and for drawing the links.
+#[derive(Clone)]
+pub struct PosedLinks<'a> {
+    items: Vec<PosedShape<'a>>,
+}
+
+impl PosedLinks<'_> {
+    /// Is the segment from `from` to `to` (world) blocked by a link? The end
+    /// point itself (a feature on the plate) is excluded by 1 um.
+    pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
+        let direction = to - from;
+        let length = direction.norm();
+        if !(length > 0.0) {
+            return false;
+        }
+        let ray = Ray::new(
+            convert::vector(from),
+            convert::vector(&(direction / length)),
+        );
+        let max_toi = length - 1e-6;
+        self.items.iter().any(|item| {
+            item.aabb.cast_local_ray(&ray, max_toi, true).is_some()
+                && item
+                    .shape
+                    .cast_ray(&item.pose, &ray, max_toi, true)
+                    .is_some()
+        })
+    }
+}
+
+/// The camera's renderer: the plate layer and the pixel-centre rays, built once
+/// per run for the true camera model and resolution.
+pub struct CameraRenderer {
+    plate_renderer: Renderer,
+    plate: Plate,
+    /// The target frame in the world.
+    plate_pose: Isometry3<f64>,
+    /// Undistorted normalized coordinates of every pixel centre, row-major; NaN
+    /// where the lens images no ray.
+    rays: Vec<Vector2<f64>>,
+    /// Per row: the range of its rays' `y`, and whether its rays' `x` increase
+    /// along the row (then a column range is found by bisection).
+    rows: Vec<RowRays>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct RowRays {
+    y_min: f64,
+    y_max: f64,
+    x_increasing: bool,
+}
+
+/// A shape's footprint this frame: a rectangle of normalized coordinates.
+struct Footprint {
+    item: usize,
+    low: Vector2<f64>,
+    high: Vector2<f64>,
+}
+
+impl CameraRenderer {
+    /// A renderer of `width x height` images through the true `camera`, of a
+    /// square plate of side `plate_size_m` at `plate_pose` (the target frame in
+    /// the world, z out of the marker face) carrying one disc of `marker_radius_m`
+    /// at each of `markers` (target frame), marker `k` in `PALETTE[k]`.
+    pub fn new(
+        camera: CameraModel,
+        width: usize,
+        height: usize,
+        plate_pose: Isometry3<f64>,
+        plate_size_m: f64,
+        markers: &[Vector2<f64>],
+        marker_radius_m: f64,
+    ) -> Result<Self, RenderError> {
+        if markers.len() > PALETTE.len() {
+            return Err(RenderError::TooManyMarkers {
+                count: markers.len(),
+                max: PALETTE.len(),
+            });
+        }
+        let options = RenderOptions {
+            background: BACKGROUND,
+            ..RenderOptions::default()
+        };
+        let plate_renderer = Renderer::new(camera, width, height, options)?;
+        let plate = Plate {
+            size: Vector2::repeat(plate_size_m),
+            colour: PLATE_COLOUR,
+            discs: markers
+                .iter()
+                .zip(PALETTE)
+                .map(|(centre, colour)| Disc {
+                    centre: *centre,
+                    radius: marker_radius_m,
+                    colour,
+                })
+                .collect(),
+        };
+        let mut rays = Vec::with_capacity(width * height);
+        let mut rows = Vec::with_capacity(height);
+        for j in 0..height {
+            let start = rays.len();
+            for i in 0..width {
+                let pixel = Vector2::new(i as f64, j as f64);
+                rays.push(
+                    camera
+                        .pixel_to_normalized(&pixel)
+                        .unwrap_or(Vector2::repeat(f64::NAN)),
+                );
+            }
+            let row = &rays[start..];
+            rows.push(RowRays {
+                y_min: row.iter().map(|m| m.y).fold(f64::INFINITY, f64::min),
+                y_max: row.iter().map(|m| m.y).fold(f64::NEG_INFINITY, f64::max),
+                x_increasing: row.windows(2).all(|w| w[0].x < w[1].x),
+            });
+        }
+        Ok(Self {
+            plate_renderer,
+            plate,
+            plate_pose,
+            rays,
+            rows,
+        })
+    }
+
+    /// Image columns.
+    pub fn width(&self) -> usize {
+        self.plate_renderer.width()
+    }
+
+    /// Image rows.
+    pub fn height(&self) -> usize {
+        self.plate_renderer.height()
+    }
+
+    /// The true camera model.
+    pub fn camera(&self) -> &CameraModel {
+        self.plate_renderer.camera()
+    }
+
+    /// The plate as drawn (its discs in marker order).
+    pub fn plate(&self) -> &Plate {
+        &self.plate
+    }
+
+    /// The RGB image seen from `camera_pose` (world) with `links` in the scene.
+    pub fn render(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> RgbImage {
+        let in_plate = self.plate_pose.inverse() * camera_pose;
+        let mut image = self
+            .plate_renderer
+            .scene(&self.plate, &in_plate)
+            .expect("plate validated at construction, poses from the world are finite")
+            .render();
+        self.link_pixels(camera_pose, links, |pixel, hit| {
+            let k = 3 * pixel;
+            let shade = AMBIENT + DIFFUSE * hit.facing;
+            for (c, value) in image.data[k..k + 3].iter_mut().zip(hit.colour) {
+                *c = (255.0 * value * shade).round().clamp(0.0, 255.0) as u8;
+            }
+        });
+        image
+    }
+
+    /// Depth (camera z, m) at every pixel centre, row-major: the nearer of the
+    /// plate and the links; `f32::INFINITY` where neither is seen.
+    pub fn depth(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> Vec<f32> {
+        let mut depth: Vec<f32> = self
+            .rays
+            .iter()
+            .map(|m| {
+                self.plate_depth(camera_pose, m)
+                    .map_or(f32::INFINITY, |z| z as f32)
+            })
+            .collect();
+        self.link_pixels(camera_pose, links, |pixel, hit| {
+            depth[pixel] = hit.depth as f32;
+        });
+        depth
+    }
+
+    /// Depth of the plate's marker face along the pixel ray `m`, when it is seen there.
+    fn plate_depth(&self, camera_pose: &Isometry3<f64>, m: &Vector2<f64>) -> Option<f64> {
+        let to_plate = self.plate_pose.inverse() * camera_pose;
+        let origin = to_plate.translation.vector;
+        let direction = to_plate.rotation * m.push(1.0);
+        if !(origin.z > 0.0 && direction.z < 0.0) {
+            return None;
+        }
+        let z = -origin.z / direction.z;
+        let point = origin + direction * z;
+        let half = self.plate.size / 2.0;
+        (point.x.abs() <= half.x && point.y.abs() <= half.y).then_some(z)
+    }
+
+    /// Calls `paint(pixel index, hit)` for every pixel where a link is the nearest
+    /// surface (nearer than the plate).
+    fn link_pixels(
+        &self,
+        camera_pose: &Isometry3<f64>,
+        links: &PosedLinks<'_>,
+        mut paint: impl FnMut(usize, LinkHit),
+    ) {
+        let footprints = self.footprints(camera_pose, links);
+        if footprints.is_empty() {
+            return;
+        }
+        let width = self.width();
+        let origin = convert::vector(&camera_pose.translation.vector);
+        let rotation = camera_pose.rotation;
+        let mut active: Vec<&Footprint> = Vec::with_capacity(footprints.len());
+        for (j, row) in self.rows.iter().enumerate() {
+            active.clear();
+            active.extend(
+                footprints
+                    .iter()
+                    .filter(|f| f.low.y <= row.y_max && f.high.y >= row.y_min),
+            );
+            if active.is_empty() {
+                continue;
+            }
+            let rays = &self.rays[j * width..(j + 1) * width];
+            let (mut first, mut last) = (width, 0);
+            for f in &active {
+                let (a, b) = if row.x_increasing {
+                    (
+                        rays.partition_point(|m| m.x < f.low.x),
+                        rays.partition_point(|m| m.x <= f.high.x),
+                    )
+                } else {
+                    (0, width)
+                };
+                first = first.min(a);
+                last = last.max(b);
+            }
+            for i in first..last.min(width) {
+                let m = rays[i];
+                let mut nearest: Option<LinkHit> = None;
+                for f in &active {
+                    if !(m.x >= f.low.x && m.x <= f.high.x && m.y >= f.low.y && m.y <= f.high.y) {
+                        continue;
+                    }
+                    let item = &links.items[f.item];
+                    let direction = rotation * m.push(1.0);
+                    let ray = Ray::new(origin, convert::vector(&direction));
+                    let limit = nearest.as_ref().map_or(f64::MAX, |h| h.depth);
+                    if let Some(hit) = item
+                        .shape
+                        .cast_ray_and_get_normal(&item.pose, &ray, limit, true)
+                    {
+                        let n = Vector3::new(hit.normal.x, hit.normal.y, hit.normal.z);
+                        nearest = Some(LinkHit {
+                            depth: hit.time_of_impact,
+                            facing: n.dot(&direction.normalize()).abs().min(1.0),
+                            colour: item.colour,
+                        });
+                    }
+                }
+                if let Some(hit) = nearest {
+                    let behind_plate = self
+                        .plate_depth(camera_pose, &m)
+                        .is_some_and(|z| z <= hit.depth);
+                    if !behind_plate {
+                        paint(j * width + i, hit);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Each link shape's rectangle of normalized coordinates this frame: its world
+    /// box clipped to `z >= NEAR_M` (camera frame), its vertices projected.
+    fn footprints(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> Vec<Footprint> {
+        let to_camera = camera_pose.inverse();
+        links
+            .items
+            .iter()
+            .enumerate()
+            .filter_map(|(item, posed)| {
+                let world = posed.aabb.vertices();
+                let corners: Vec<Vector3<f64>> = world
+                    .iter()
+                    .map(|v| (to_camera * Point3::new(v.x, v.y, v.z)).coords)
+                    .collect();
+                let mut points: Vec<Vector3<f64>> =
+                    corners.iter().filter(|c| c.z >= NEAR_M).copied().collect();
+                if points.is_empty() {
+                    return None;
+                }
+                if points.len() < corners.len() {
+                    // Where the box's edges cross the near plane (an edge joins
+                    // two corners that differ in one world coordinate).
+                    for a in 0..8 {
+                        for b in a + 1..8 {
+                            let (p, q) = (corners[a], corners[b]);
+                            let differing = (0..3).filter(|&k| world[a][k] != world[b][k]).count();
+                            let edge = differing == 1;
+                            if edge && (p.z - NEAR_M) * (q.z - NEAR_M) < 0.0 {
+                                let t = (NEAR_M - p.z) / (q.z - p.z);
+                                points.push(p + (q - p) * t);
+                            }
+                        }
+                    }
+                }
+                let (mut low, mut high) = (
+                    Vector2::repeat(f64::INFINITY),
+                    Vector2::repeat(f64::NEG_INFINITY),
+                );
+                for p in &points {
+                    let m = p.xy() / p.z;
+                    low = low.inf(&m);
+                    high = high.sup(&m);
+                }
+                Some(Footprint { item, low, high })
+            })
+            .collect()
+    }
+}
+
+/// A link seen at a pixel.
+struct LinkHit {
+    /// Camera z of the hit, m (the ray's direction has camera z = 1).
+    depth: f64,
+    /// `|n . d|`, 1 facing the camera.
+    facing: f64,
+    colour: [f64; 3],
+}
+
+#[cfg(test)]
+mod tests;
