@@ -316,6 +316,22 @@ struct Footprint {
 }
 
 impl CameraRenderer {
+    /// The renderer of a scenario's camera: the true model and resolution, the
+    /// target plate with a disc of `target.marker_radius_m` at each feature.
+    pub fn for_scenario(config: &servo_scenario::Config) -> Result<Self, RenderError> {
+        let (c, t) = (&config.camera, &config.target);
+        let markers: Vec<Vector2<f64>> = t.features.iter().map(|f| f.xy()).collect();
+        Self::new(
+            c.model(),
+            c.width_px as usize,
+            c.height_px as usize,
+            t.pose,
+            t.size_m,
+            &markers,
+            t.marker_radius_m,
+        )
+    }
+
     /// A renderer of `width x height` images through the true `camera`, of a
     /// square plate of side `plate_size_m` at `plate_pose` (the target frame in
     /// the world, z out of the marker face) carrying one disc of `marker_radius_m`

@@ -63,17 +63,21 @@ const NOISE_TABLE: usize = 1 << 16;
 
 /// Gaussian noise on 8-bit channels, by table: each 16-bit uniform draw picks
 /// a quantile of the standard normal (exact to the table's resolution, tails cut
-/// at 4.3 sigma).
+/// at 4.3 sigma). A channel holds a whole number, so rounding `c + z` is adding
+/// `round(z)`: the table holds the rounded values.
 struct IntensityNoise {
-    /// `sigma * Phi^-1((k + 0.5) / 2^16)`.
-    table: Vec<f32>,
+    /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`.
+    table: Vec<i16>,
     rng: ChaCha8Rng,
 }
 
 impl IntensityNoise {
     fn new(sigma: f64, rng: ChaCha8Rng) -> Self {
         let table = (0..NOISE_TABLE)
-            .map(|k| (sigma * inverse_normal_cdf((k as f64 + 0.5) / NOISE_TABLE as f64)) as f32)
+            .map(|k| {
+                let z = sigma * inverse_normal_cdf((k as f64 + 0.5) / NOISE_TABLE as f64);
+                z.round().clamp(-255.0, 255.0) as i16
+            })
             .collect();
         Self { table, rng }
     }
@@ -83,13 +87,12 @@ impl IntensityNoise {
         for pair in &mut chunks {
             let draw = self.rng.next_u32();
             for (c, bits) in pair.iter_mut().zip([draw & 0xffff, draw >> 16]) {
-                let value = f32::from(*c) + self.table[bits as usize];
-                *c = value.round().clamp(0.0, 255.0) as u8;
+                *c = (i16::from(*c) + self.table[bits as usize]).clamp(0, 255) as u8;
             }
         }
         for c in chunks.into_remainder() {
-            let value = f32::from(*c) + self.table[(self.rng.next_u32() & 0xffff) as usize];
-            *c = value.round().clamp(0.0, 255.0) as u8;
+            let bits = self.rng.next_u32() & 0xffff;
+            *c = (i16::from(*c) + self.table[bits as usize]).clamp(0, 255) as u8;
         }
     }
 }

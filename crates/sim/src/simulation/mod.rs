@@ -46,6 +46,7 @@ mod setup;
 mod teach;
 #[cfg(test)]
 mod tests;
+mod view;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -60,6 +61,7 @@ use crate::world::WorldError;
 
 pub use judge::{ConvergenceWindow, FINAL_WINDOW_S};
 pub use safe_stop::{REST_SPEED_RAD_S, SAFE_STOP_MAX_S};
+pub use view::CameraView;
 
 /// Everything that stops a run from starting: all of it is the user's input.
 #[derive(Debug, thiserror::Error)]

@@ -127,16 +127,7 @@ impl<'s> Run<'s> {
         let rendered = match c.features {
             FeatureMode::Projected => None,
             FeatureMode::Rendered => {
-                let t = &config.target;
-                let renderer = CameraRenderer::new(
-                    c.model(),
-                    c.width_px as usize,
-                    c.height_px as usize,
-                    t.pose,
-                    t.size_m,
-                    &t.features.iter().map(|f| f.xy()).collect::<Vec<_>>(),
-                    t.marker_radius_m,
-                )?;
+                let renderer = CameraRenderer::for_scenario(config)?;
                 // Its own stream, so that the noise of the image does not shift
                 // the camera's drops.
                 let rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765);
