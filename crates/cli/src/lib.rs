@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 mod exit;
 mod homography;
 mod output;
+mod render;
 mod run;
 mod scenario;
 mod urdf;
@@ -41,6 +42,8 @@ struct Cli {
 enum Command {
     /// Estimate and decompose a homography from point correspondences (JSON in, JSON out).
     Homography(homography::Args),
+    /// Write a PNG snapshot of a scenario's camera view (rendered plate, markers and links).
+    Render(render::Args),
     /// Run a scenario headless (default: `default`) and print its summary.
     Run(run::RunArgs),
     /// Validate, print or list scenarios.
@@ -70,6 +73,7 @@ pub fn main() -> ExitCode {
 fn dispatch(command: Command) -> anyhow::Result<Outcome> {
     match command {
         Command::Homography(args) => homography::run(args),
+        Command::Render(args) => render::run(args),
         Command::Run(args) => run::run(args),
         Command::Scenario(args) => scenario::run(args),
         Command::Urdf(args) => urdf::run(args),
