@@ -33,6 +33,8 @@
 //! on the plant kind.
 
 mod actuate;
+#[cfg(test)]
+mod camera_tests;
 mod capture;
 mod command;
 mod judge;

@@ -1,0 +1,117 @@
+//! Tests of the camera models and the rendered feature mode through whole runs:
+//! a believed model equal to the truth changes nothing; a believed model that
+//! differs changes the measurement as the closed form says; a marker cut by the
+//! image border is reported and not used, and the loop carries on with the rest.
+
+use nalgebra::Vector3;
+
+use super::{Simulation, StopFlag};
+use crate::camera::Unseen;
+use crate::observe::{FeatureSample, Observer, ObserverError, Snapshot};
+use crate::summary::StopReason;
+
+/// Keeps each tick's measured errors and features (not the images).
+#[derive(Default)]
+struct Ticks {
+    e_v: Vec<Option<Vector3<f64>>>,
+    e_w: Vec<Option<Vector3<f64>>>,
+    features: Vec<Vec<FeatureSample>>,
+}
+
+impl Observer for Ticks {
+    fn name(&self) -> &str {
+        "ticks"
+    }
+    fn on_tick(&mut self, snapshot: &Snapshot) -> Result<(), ObserverError> {
+        self.e_v.push(snapshot.e_v);
+        self.e_w.push(snapshot.e_w);
+        self.features.push(snapshot.features.clone());
+        Ok(())
+    }
+}
+
+fn run(scenario: &str, overrides: &[&str]) -> (Ticks, StopReason) {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let simulation = Simulation::load(scenario, &overrides).expect("the scenario loads");
+    let mut ticks = Ticks::default();
+    let summary = simulation
+        .run_default(&mut [&mut ticks], &StopFlag::new())
+        .expect("the run starts");
+    (ticks, summary.stop_reason)
+}
+
+/// A short noise-free projected run of `default`.
+const SHORT: [&str; 3] = ["duration_s=0.5", "teach_frames=3", "camera.noise_px=0.0"];
+
+#[test]
+fn a_believed_model_equal_to_the_truth_leaves_the_projected_loop_unchanged() {
+    let (plain, _) = run("default", &SHORT);
+    let mut stated = SHORT.to_vec();
+    stated.extend([
+        "vision.believed.fx_px=800.0",
+        "vision.believed.fy_px=800.0",
+        "vision.believed.cx_px=319.5",
+        "vision.believed.cy_px=239.5",
+        "vision.believed.distortion=[0.0, 0.0, 0.0, 0.0, 0.0]",
+    ]);
+    let (same, _) = run("default", &stated);
+    assert!(!plain.e_v.is_empty());
+    assert_eq!(plain.e_v, same.e_v);
+    assert_eq!(plain.e_w, same.e_w);
+}
+
+#[test]
+fn a_believed_focal_length_scales_the_image_error_and_a_principal_point_shift_leaves_it() {
+    // m = (p - c) / f: with the same pixels, e_v's image part (m_1 - m_1*, eq. 21)
+    // scales by f / f_believed, and a shift of c cancels in the difference. The
+    // first frame's e_v is compared (later frames differ: the loop moves differently).
+    let (truth, _) = run("default", &SHORT);
+    let mut scaled = SHORT.to_vec();
+    scaled.extend(["vision.believed.fx_px=840.0", "vision.believed.fy_px=840.0"]);
+    let (focal, _) = run("default", &scaled);
+    let mut shifted = SHORT.to_vec();
+    shifted.extend(["vision.believed.cx_px=329.5", "vision.believed.cy_px=249.5"]);
+    let (centre, _) = run("default", &shifted);
+    let e = truth.e_v[0].unwrap();
+    let f = focal.e_v[0].unwrap();
+    let c = centre.e_v[0].unwrap();
+    for k in 0..2 {
+        assert!(
+            (f[k] - e[k] * 800.0 / 840.0).abs() < 1e-12,
+            "component {k}: {} vs {} * 800 / 840",
+            f[k],
+            e[k]
+        );
+        assert!(
+            (c[k] - e[k]).abs() < 1e-12,
+            "component {k}: {} vs {}",
+            c[k],
+            e[k]
+        );
+    }
+    // The rotation estimate does change with a wrong principal point.
+    let (w, wc) = (truth.e_w[0].unwrap(), centre.e_w[0].unwrap());
+    assert!((w - wc).norm() > 1e-4, "{w} vs {wc}");
+}
+
+#[test]
+fn a_marker_cut_by_the_border_is_reported_and_not_used_and_the_loop_servoes_on_the_others() {
+    let (ticks, reason) = run(
+        "rendered",
+        &[
+            "duration_s=1.0",
+            "teach_frames=2",
+            "initial.camera={ position_m = [0.05, 0.006, 0.58], axis = [0.3, -0.4, 1.0], angle_deg = 25.0 }",
+        ],
+    );
+    assert_eq!(reason, StopReason::Timeout, "no fault: the loop runs on");
+    let first = &ticks.features[0];
+    // Marker 0 (red) straddles the bottom border.
+    assert_eq!(first[0].unseen, Some(Unseen::CutByBorder), "{first:?}");
+    assert!(first[0].pixel.is_none() && !first[0].used);
+    // The seven others are detected and used, and the loop measures an error.
+    for sample in &first[1..] {
+        assert!(sample.used && sample.unseen.is_none(), "{sample:?}");
+    }
+    assert!(ticks.e_v[0].is_some());
+}
