@@ -155,6 +155,24 @@ impl LinkShapes {
         Ok(Self { shapes })
     }
 
+    /// A box of half extents `half_m` (m) carried by link `link` at `in_link`, in
+    /// linear RGB `colour`, added to the shapes (scenes for tests and tables).
+    pub fn with_box(
+        mut self,
+        link: usize,
+        in_link: Isometry3<f64>,
+        half_m: Vector3<f64>,
+        colour: [f64; 3],
+    ) -> Self {
+        self.shapes.push(LinkShape {
+            link,
+            in_link,
+            shape: SharedShape::cuboid(half_m.x, half_m.y, half_m.z),
+            colour,
+        });
+        self
+    }
+
     /// Number of shapes.
     pub fn len(&self) -> usize {
         self.shapes.len()
