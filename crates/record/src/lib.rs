@@ -53,6 +53,8 @@ pub enum RecordError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("cannot encode the camera image as JPEG: {0}")]
+    Jpeg(String),
     #[error("recording option `{option}`: {reason}")]
     BadOption {
         option: &'static str,

@@ -272,6 +272,11 @@ impl Recorder {
             return Ok(());
         }
         self.latest = (snapshot.tick, snapshot.time_s);
+        if let Some(image) = &snapshot.image {
+            if snapshot.tick % IMAGE_EVERY_N_TICKS == 0 || snapshot.event.is_some() {
+                log_image(&self.stream, (snapshot.tick, snapshot.time_s), image)?;
+            }
+        }
         let change = scene.push(snapshot);
         self.buffered_ticks += 1;
         if let Some(text) = change {
@@ -538,6 +543,39 @@ impl RobotScene {
             }
         }
     }
+}
+
+/// A rendered camera image is logged on every this many ticks (and on the last):
+/// at 31.25 Hz about 6 images per simulated second.
+pub const IMAGE_EVERY_N_TICKS: u64 = 5;
+/// JPEG quality of the logged camera images (the flat plate and discs compress
+/// to about 20-40 KB per 640x480 frame).
+const JPEG_QUALITY: u8 = 85;
+
+/// The rendered image, JPEG-encoded, under the camera's pinhole at `(tick, time)`
+/// (the features logged there draw over it).
+fn log_image(
+    stream: &RecordingStream,
+    (tick, time): (u64, f64),
+    image: &servo_sim::RgbImage,
+) -> Result<(), RecordError> {
+    let mut bytes = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, JPEG_QUALITY)
+        .encode(
+            &image.data,
+            image.width as u32,
+            image.height as u32,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| RecordError::Jpeg(e.to_string()))?;
+    stream.set_time_sequence(paths::TIMELINE_TICK, tick as i64);
+    stream.set_duration_secs(paths::TIMELINE_SIM_TIME, time);
+    stream.log(
+        paths::CAMERA_IMAGE,
+        &rerun::EncodedImage::new(bytes).with_media_type(rerun::components::MediaType::jpeg()),
+    )?;
+    stream.reset_time();
+    Ok(())
 }
 
 /// The camera intrinsics as a `Pinhole` at `path` (static: they do not change).

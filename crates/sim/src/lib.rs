@@ -18,5 +18,6 @@ pub mod world;
 
 pub use servo_scenario as scenario;
 pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
+pub use servo_vision::RgbImage;
 pub use simulation::{SimError, Simulation, StopFlag};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};
