@@ -5,6 +5,7 @@
 mod cli;
 mod homography;
 mod record;
+mod render;
 mod run;
 mod scenarios;
 mod urdf;

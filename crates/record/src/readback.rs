@@ -160,6 +160,27 @@ impl RecordingContents {
         .collect()
     }
 
+    /// The media type of every `EncodedImage` at one entity, sorted by time on `timeline`.
+    pub fn encoded_image_media_types(
+        &self,
+        entity_path: &str,
+        timeline: &str,
+    ) -> Vec<(i64, String)> {
+        self.component_samples::<rerun::components::MediaType>(
+            entity_path,
+            rerun::EncodedImage::descriptor_media_type().component,
+            timeline,
+        )
+        .into_iter()
+        .flat_map(|sample| {
+            sample
+                .values
+                .into_iter()
+                .map(move |media| (sample.time, media.as_str().to_owned()))
+        })
+        .collect()
+    }
+
     /// The `TextLog` entries at one entity, sorted by time on `timeline`.
     pub fn text_log(&self, entity_path: &str, timeline: &str) -> Vec<(i64, String)> {
         self.component_samples::<rerun::components::Text>(
