@@ -223,3 +223,85 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         );
     }
 }
+
+#[test]
+fn the_believed_camera_takes_the_true_values_it_does_not_set() {
+    let truth = load_text(
+        &default_text(),
+        &["camera.distortion=[-0.1, 0.0, 0.0, 0.0, 0.0]"],
+    )
+    .unwrap()
+    .config;
+    assert_eq!(truth.vision.believed, truth.camera.model());
+    let partial = load_text(
+        &default_text(),
+        &[
+            "camera.distortion=[-0.1, 0.0, 0.0, 0.0, 0.0]",
+            "vision.believed.fx_px=840.0",
+        ],
+    )
+    .unwrap()
+    .config;
+    let b = partial.vision.believed;
+    assert_eq!(b.intrinsics().fx(), 840.0);
+    assert_eq!(b.intrinsics().fy(), truth.camera.intrinsics.fy());
+    assert_eq!(b.intrinsics().cx(), truth.camera.intrinsics.cx());
+    assert_eq!(b.distortion().coefficients(), [-0.1, 0.0, 0.0, 0.0, 0.0]);
+}
+
+#[test]
+fn a_lens_that_folds_inside_the_image_and_pixel_keys_in_rendered_mode_are_refused() {
+    // k1 = -0.5: r (1 - 0.5 r^2) folds at r = 0.816; the image corner is at r = 0.5
+    // normalized at f = 800, so f = 300 puts the corner (r = 1.33) beyond the fold.
+    let err = load_text(
+        &default_text(),
+        &[
+            "camera.distortion=[-0.5, 0.0, 0.0, 0.0, 0.0]",
+            "camera.fx_px=300.0",
+            "camera.fy_px=300.0",
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("camera.distortion") && err.contains("invertible"),
+        "{err}"
+    );
+    let err = load_text(
+        &default_text(),
+        &[
+            "vision.believed.distortion=[-0.5, 0.0, 0.0, 0.0, 0.0]",
+            "camera.fx_px=300.0",
+            "camera.fy_px=300.0",
+            "vision.believed.fx_px=300.0",
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("distortion"), "{err}");
+    let err = load_text(&default_text(), &["camera.features=\"rendered\""])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("camera.noise_px") && err.contains("intensity_noise"),
+        "{err}"
+    );
+    let err = load_text(&default_text(), &["camera.intensity_noise=1.0"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("camera.intensity_noise"), "{err}");
+    let err = load_text(
+        &default_text(),
+        &[
+            "camera.features=\"rendered\"",
+            "camera.noise_px=0.0",
+            "target.marker_radius_m=0.03",
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("target.marker_radius_m") && err.contains("overlap"),
+        "{err}"
+    );
+}
