@@ -301,7 +301,7 @@ fn a_lens_that_folds_inside_the_image_and_pixel_keys_in_rendered_mode_are_refuse
     .unwrap_err()
     .to_string();
     assert!(
-        err.contains("target.marker_radius_m") && err.contains("overlap"),
+        err.contains("target.marker_radius_m") && err.contains("overhangs the plate"),
         "{err}"
     );
 }
