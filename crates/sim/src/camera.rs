@@ -32,7 +32,7 @@ impl Sensor {
     /// ray beyond the lens model's invertible region (a barrel lens folds such rays
     /// back into the image: no real lens images them there).
     pub fn project(&self, p: &Vector3<f64>) -> Result<Vector2<f64>, Unseen> {
-        if !(p.z > 0.0) {
+        if p.z.is_nan() || p.z <= 0.0 {
             return Err(Unseen::BehindCamera);
         }
         let m = p.xy() / p.z;

@@ -286,7 +286,7 @@ impl PosedLinks<'_> {
     pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
         let direction = to - from;
         let length = direction.norm();
-        if !(length > 0.0) {
+        if length.is_nan() || length <= 0.0 {
             return false;
         }
         let ray = Ray::new(
@@ -524,8 +524,8 @@ impl CameraRenderer {
                 first = first.min(a);
                 last = last.max(b);
             }
-            for i in first..last.min(width) {
-                let m = rays[i];
+            let end = last.min(width);
+            for (i, &m) in rays.iter().enumerate().take(end).skip(first) {
                 let mut nearest: Option<LinkHit> = None;
                 for f in &active {
                     if !(m.x >= f.low.x && m.x <= f.high.x && m.y >= f.low.y && m.y <= f.high.y) {
