@@ -9,6 +9,7 @@ mod install;
 // A servo built without the `recording` feature refuses to record.
 #[cfg(feature = "recording")]
 mod record;
+mod render;
 mod run;
 mod scenarios;
 mod sweep;

@@ -14,6 +14,7 @@ mod exit;
 mod homography;
 mod output;
 mod recording;
+mod render;
 mod report;
 mod run;
 mod scenario;
@@ -49,6 +50,8 @@ enum Command {
     Homography(homography::Args),
     /// Report on a sweep: Markdown tables and PNG plots from one or more sweep directories.
     Report(report::ReportArgs),
+    /// Write a PNG snapshot of a scenario's camera view (rendered plate, markers and links).
+    Render(render::Args),
     /// Run a scenario headless (default: `default`) and print its summary.
     Run(run::RunArgs),
     /// Validate, print or list scenarios.
@@ -82,6 +85,7 @@ fn dispatch(command: Command) -> anyhow::Result<Outcome> {
         Command::Bench(args) => bench::run(args),
         Command::Homography(args) => homography::run(args),
         Command::Report(args) => report::run(args),
+        Command::Render(args) => render::run(args),
         Command::Run(args) => run::run(args),
         Command::Scenario(args) => scenario::run(args),
         Command::Sweep(args) => sweep::run(args),

@@ -29,7 +29,7 @@ pub use config::{
     PhysicsConfig, Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
 };
 pub use files::{export, resolve, shipped_dir, shipped_names, shipped_text};
-pub use schema::{GainsChoice, Mode, Scenario, CONTROLLERS, GAIN_KEYS};
+pub use schema::{FeatureMode, GainsChoice, Mode, Scenario, CONTROLLERS, GAIN_KEYS};
 
 use files::{directory_of, parse_table, read_with_base, MAX_BASE_DEPTH};
 

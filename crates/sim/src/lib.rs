@@ -11,6 +11,8 @@ pub mod camera;
 mod convert;
 pub mod link_shapes;
 pub mod observe;
+pub mod render;
+pub mod rendered;
 pub mod servo;
 pub mod simulation;
 pub mod summary;
@@ -18,5 +20,6 @@ pub mod world;
 
 pub use servo_scenario as scenario;
 pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
+pub use servo_vision::RgbImage;
 pub use simulation::{SimError, Simulation, StopFlag};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};

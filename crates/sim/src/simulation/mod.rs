@@ -33,6 +33,8 @@
 //! on the plant kind.
 
 mod actuate;
+#[cfg(test)]
+mod camera_tests;
 mod capture;
 mod command;
 mod judge;
@@ -46,6 +48,7 @@ mod setup;
 mod teach;
 #[cfg(test)]
 mod tests;
+mod view;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -60,6 +63,7 @@ use crate::world::WorldError;
 
 pub use judge::{ConvergenceWindow, FINAL_WINDOW_S};
 pub use safe_stop::{REST_SPEED_RAD_S, SAFE_STOP_MAX_S};
+pub use view::CameraView;
 
 /// Everything that stops a run from starting: all of it is the user's input.
 #[derive(Debug, thiserror::Error)]
@@ -73,6 +77,9 @@ pub enum SimError {
     /// The robot model cannot be simulated.
     #[error("robot: {0}")]
     World(#[from] WorldError),
+    /// The camera view cannot be rendered (the renderer refused the model or a mesh).
+    #[error("camera: {0}")]
+    Render(#[from] crate::render::RenderError),
     /// A controller's own validation refused its configuration.
     #[error("controller: {0}")]
     Controller(#[from] ControlError),

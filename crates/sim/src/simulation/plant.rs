@@ -6,7 +6,7 @@
 //!   commanded (the base-frame twist integrated on SE(3) over each physics
 //!   step); no dynamics, no IK, no occlusion.
 
-use nalgebra::{Isometry3, Rotation3, Vector3, Vector6};
+use nalgebra::{Isometry3, Rotation3, Vector6};
 use servo_control::EndEffectorTwist;
 use servo_kinematics::{LimitedBy, ResolvedRate, SerialChain};
 
@@ -64,10 +64,6 @@ pub trait Plant {
     /// R_0 as a real controller knows it: the encoders through forward
     /// kinematics for the arm; exact for the ideal flange, which has no encoders.
     fn measured_flange_rotation(&self) -> Rotation3<f64>;
-
-    /// Whether the segment between two world points is blocked by the plant's own
-    /// bodies (not the camera's link, not the plate).
-    fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool;
 
     /// The robot link (index) of a plant body that touches the plate, if any.
     fn plate_contact(&self) -> Option<usize>;
@@ -141,10 +137,6 @@ impl Plant for ArmPlant {
             .expect("the world is built from this chain: the joint counts agree")
             .rotation
             .to_rotation_matrix()
-    }
-
-    fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
-        self.world.segment_blocked(from, to)
     }
 
     fn plate_contact(&self) -> Option<usize> {
@@ -246,10 +238,6 @@ impl Plant for FlangePlant {
 
     fn measured_flange_rotation(&self) -> Rotation3<f64> {
         self.flange.rotation.to_rotation_matrix()
-    }
-
-    fn segment_blocked(&self, _from: &Vector3<f64>, _to: &Vector3<f64>) -> bool {
-        false
     }
 
     fn plate_contact(&self) -> Option<usize> {

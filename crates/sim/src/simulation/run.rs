@@ -9,15 +9,17 @@ use servo_control::{
     check_gains, Certificate, ControlError, Controller, EndEffectorTwist, Evaluator, Perceiver,
     RobustBounds, RobustGains, Truth,
 };
-use servo_scenario::{Config, Law, Mode};
+use servo_scenario::{Config, FeatureMode, Law, Mode};
 use servo_vision::{HomographyTracker, TrackerConfig};
 
 use super::judge::{ConvergenceWindow, RunStatistics};
 use super::observe::{lyapunov_sample, Observers};
 use super::plant::{ArmPlant, FlangePlant, Plant, RateResolution};
 use super::{SimError, Simulation, StopFlag};
-use crate::camera::{Camera, Pinhole};
+use crate::camera::{Camera, Sensor};
 use crate::observe::{FeatureSample, Observer, RunInfo};
+use crate::render::{CameraRenderer, LinkShapes};
+use crate::rendered::RenderedCamera;
 use crate::servo::{JointServos, ServoParams};
 use crate::summary::{Fault, FaultKind, RunSummary, StopReason};
 use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
@@ -73,6 +75,7 @@ pub(crate) struct TickRecord {
     pub e_v: Option<Vector3<f64>>,
     pub e_w: Option<Vector3<f64>>,
     pub vision: Option<servo_vision::PlanarMotion>,
+    pub image: Option<std::sync::Arc<servo_vision::RgbImage>>,
     pub rates: Option<RateResolution>,
     pub fault: Option<Fault>,
 }
@@ -83,6 +86,10 @@ pub(crate) struct Run<'s> {
     pub config: &'s Config,
     pub plant: Box<dyn Plant>,
     pub camera: Camera,
+    /// The links' shapes: occluders of the projected mode, drawn in the rendered one.
+    pub links: LinkShapes,
+    /// The rendered feature mode's camera (`None`: projected features).
+    pub rendered: Option<RenderedCamera>,
     pub features_world: Vec<Vector3<f64>>,
     pub face_normal: Vector3<f64>,
     pub dt: f64,
@@ -112,14 +119,25 @@ impl<'s> Run<'s> {
             ),
         };
         let c = &config.camera;
-        let a = c.intrinsics;
-        let model = Pinhole {
-            fx: a.fx(),
-            fy: a.fy(),
-            cx: a.cx(),
-            cy: a.cy(),
+        let model = Sensor {
+            model: c.model(),
             width: c.width_px,
             height: c.height_px,
+        };
+        let rendered = match c.features {
+            FeatureMode::Projected => None,
+            FeatureMode::Rendered => {
+                let renderer = CameraRenderer::for_scenario(config)?;
+                // Its own stream, so that the noise of the image does not shift
+                // the camera's drops.
+                let rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765);
+                Some(RenderedCamera::new(
+                    renderer,
+                    config.vision.believed,
+                    c.intensity_noise,
+                    rng,
+                ))
+            }
         };
         let steps_per_frame = config.steps_per_frame();
         Ok(Run {
@@ -131,6 +149,8 @@ impl<'s> Run<'s> {
                 c.imperfections,
                 ChaCha8Rng::seed_from_u64(config.seed),
             ),
+            links: LinkShapes::of_robot(&sim.robot, sim.tip)?,
+            rendered,
             features_world: config
                 .target
                 .features
@@ -166,7 +186,7 @@ impl<'s> Run<'s> {
             normal_prior: vision.normal_prior,
             normal_cone: vision.normal_cone_rad,
             noise_px: vision.noise_px,
-            ..TrackerConfig::new(vision.normal_prior, self.config.camera.intrinsics)
+            ..TrackerConfig::new(vision.normal_prior, *vision.believed.intrinsics())
         })
         .map_err(|e| SimError::Placement {
             key: "vision".into(),
@@ -178,8 +198,8 @@ impl<'s> Run<'s> {
             .enumerate()
             .map(|(i, p)| (i as u32, *p))
             .collect();
-        let mut perceiver = Perceiver::new(
-            self.config.camera.intrinsics,
+        let mut perceiver = Perceiver::with_camera(
+            vision.believed,
             &taught_ids,
             self.config.controller.reference,
             tracker,
