@@ -289,7 +289,7 @@ fn record_episode(
     rrd: &Path,
     stop: &StopFlag,
 ) -> anyhow::Result<RunSummary> {
-    use servo_record::{Destination, RecordOptions, Recorder};
+    use crate::recording::{Destination, RecordOptions, Recorder};
     if let Some(dir) = rrd.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
