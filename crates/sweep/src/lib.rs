@@ -77,6 +77,12 @@ pub enum SweepError {
         /// Why.
         source: std::io::Error,
     },
+    /// A report that cannot be made as asked (a `--cross` naming no parameter).
+    #[error("{message}")]
+    Report {
+        /// What is wrong and what is allowed.
+        message: String,
+    },
     /// A file whose content is not what a sweep writes.
     #[error("{}: {message}", path.display())]
     Format {

@@ -206,12 +206,64 @@ pub fn angle_key(params: &BTreeMap<String, Vec<Option<f64>>>) -> Option<String> 
     params.keys().next().cloned()
 }
 
-/// Writes `REPORT_DIR/report.md` and the plots; returns the Markdown.
+/// A two-way table asked for by `servo report --cross ROWS,COLUMNS`: for each
+/// controller, the converged rate and the median final error in each pair of
+/// bins of two varied parameters (e.g. a focal-length error against a lens k1).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cross {
+    /// The parameter whose bins are the rows.
+    pub rows: String,
+    /// The parameter whose bins are the columns.
+    pub columns: String,
+}
+
+impl Cross {
+    /// Parses `ROWS,COLUMNS`.
+    pub fn parse(text: &str) -> Result<Cross, String> {
+        match text.split_once(',') {
+            Some((rows, columns)) if !rows.trim().is_empty() && !columns.trim().is_empty() => {
+                Ok(Cross {
+                    rows: rows.trim().to_owned(),
+                    columns: columns.trim().to_owned(),
+                })
+            }
+            _ => Err(format!(
+                "`{text}`: expected two varied parameters, ROWS,COLUMNS (e.g. `vision.believed.fx_px,camera.distortion.0`)"
+            )),
+        }
+    }
+}
+
+/// One cell of a cross table: `converged% of runs, median final error, median
+/// time to converge`.
+fn cross_cell(group: &Group) -> String {
+    if group.runs == 0 {
+        return "-".to_owned();
+    }
+    let median = |values: &[f64], scale: f64, unit: &str, digits: usize| {
+        percentile(values, 0.5).map_or_else(
+            || "-".to_owned(),
+            |v| format!("{:.digits$} {unit}", v * scale),
+        )
+    };
+    format!(
+        "{:.0}% of {}, {}, {}",
+        100.0 * group.converged as f64 / group.runs as f64,
+        group.runs,
+        median(&group.errors_m, 1e3, "mm", 3),
+        median(&group.times_s, 1.0, "s", 1),
+    )
+}
+
+/// Writes `REPORT_DIR/report.md` and the plots; returns the Markdown. Each of
+/// `crosses` adds a two-way table; a parameter it names must be a numeric
+/// parameter of the sweep (an error lists them).
 pub fn write(
     out: &Path,
     manifest: &Manifest,
     sources: &[std::path::PathBuf],
     records: &[Record],
+    crosses: &[Cross],
 ) -> Result<String, SweepError> {
     std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
         path: out.to_path_buf(),
@@ -303,6 +355,62 @@ pub fn write(
             }
         }
     }
+    for cross in crosses {
+        let bins_of = |key: &str| {
+            let values = params.get(key).ok_or_else(|| SweepError::Report {
+                message: format!(
+                    "--cross {},{}: `{key}` is not a numeric parameter of this sweep; its parameters are {}",
+                    cross.rows,
+                    cross.columns,
+                    params.keys().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+                ),
+            })?;
+            let present: Vec<f64> = values.iter().flatten().copied().collect();
+            Ok::<_, SweepError>((values, Bins::of(&present, MAX_BINS)))
+        };
+        let (row_values, row_bins) = bins_of(&cross.rows)?;
+        let (column_values, column_bins) = bins_of(&cross.columns)?;
+        let (Some(row_bins), Some(column_bins)) = (row_bins, column_bins) else {
+            continue;
+        };
+        let _ = writeln!(
+            md,
+            "\n## `{}` against `{}`\n\nEach cell: converged rate of the runs in it, then the median final error and the median time to converge of the converged runs.",
+            cross.rows, cross.columns
+        );
+        for c in &controllers {
+            let _ = writeln!(
+                md,
+                "\n{c}\n\n`{}` \\ `{}` | {}\n--- | {}",
+                cross.rows,
+                cross.columns,
+                (0..column_bins.len())
+                    .map(|j| column_bins.label(j))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
+                vec!["---"; column_bins.len()].join(" | ")
+            );
+            for i in 0..row_bins.len() {
+                let cells: Vec<String> = (0..column_bins.len())
+                    .map(|j| {
+                        cross_cell(&Group::new(
+                            records
+                                .iter()
+                                .zip(&outcomes)
+                                .zip(row_values.iter().zip(column_values))
+                                .filter(|((r, _), (row, column))| {
+                                    &r.episode.controller == c
+                                        && row.and_then(|v| row_bins.index(v)) == Some(i)
+                                        && column.and_then(|v| column_bins.index(v)) == Some(j)
+                                })
+                                .map(|((_, o), _)| o),
+                        ))
+                    })
+                    .collect();
+                let _ = writeln!(md, "{} | {}", row_bins.label(i), cells.join(" | "));
+            }
+        }
+    }
     let plots = crate::plots::draw(out, &controllers, records, &outcomes, &params)?;
     if !plots.is_empty() {
         let _ = writeln!(md, "\n## Plots\n");
@@ -342,6 +450,91 @@ mod tests {
         assert_eq!(percentile(&v, 1.0), Some(4.0));
         assert!((percentile(&v, 0.9).unwrap() - 3.7).abs() < 1e-12);
         assert_eq!(percentile(&[], 0.5), None);
+    }
+
+    fn episode(id: u64, controller: &str, fx: f64, k1: f64, converged: bool) -> Record {
+        let params = [
+            ("vision.believed.fx_px".to_owned(), serde_json::json!(fx)),
+            (
+                "camera.distortion".to_owned(),
+                serde_json::json!([k1, 0.0, 0.0, 0.0, 0.0]),
+            ),
+            (
+                "mount.axis".to_owned(),
+                serde_json::json!([0.0, id as f64, 1.0]),
+            ),
+        ];
+        Record {
+            episode: crate::Episode {
+                id,
+                case: id,
+                controller: controller.to_owned(),
+                params: params.into_iter().collect(),
+                overrides: vec![],
+            },
+            summary: Some(serde_json::json!({
+                "stop_reason": if converged { "converged" } else { "timeout" },
+                "converged": converged,
+                "time_to_converge_s": if converged { Some(10.0) } else { None },
+                "final_error_window": { "translation_m": 1e-3 * (id + 1) as f64, "rotation_deg": 0.1 },
+            })),
+            error: None,
+        }
+    }
+
+    #[test]
+    fn a_cross_table_counts_each_pair_of_bins_per_controller() {
+        // fx 800/880 x k1 0/-0.3, two controllers: each cell its own runs.
+        let records: Vec<Record> = [
+            (0, "robust", 800.0, 0.0, true),
+            (1, "robust", 800.0, 0.0, false),
+            (2, "robust", 880.0, -0.3, true),
+            (3, "ibvs", 880.0, -0.3, false),
+            (4, "ibvs", 800.0, -0.3, true),
+        ]
+        .into_iter()
+        .map(|(id, c, fx, k1, ok)| episode(id, c, fx, k1, ok))
+        .collect();
+        let params = numeric_params(&records);
+        // k1 varies and is an element of an array parameter; the axis is a direction.
+        assert!(params.contains_key("camera.distortion.0"), "{params:?}");
+        assert!(!params.contains_key("camera.distortion.1"), "{params:?}");
+        assert!(!params.contains_key("mount.axis.y"), "{params:?}");
+        let dir = std::env::temp_dir().join(format!("servo-sweep-cross-{}", std::process::id()));
+        let manifest: Manifest = serde_json::from_value(serde_json::json!({
+            "schema": crate::store::MANIFEST_SCHEMA, "servo_version": "0.1.0",
+            "scenario": "default", "runs": 5, "seed": 1, "set": [], "vary": [],
+            "controllers": ["robust", "ibvs"], "shard": null,
+        }))
+        .unwrap();
+        let cross = Cross::parse("vision.believed.fx_px, camera.distortion.0").unwrap();
+        let md = write(&dir, &manifest, &[], &records, &[cross]).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        let table = md.split("against `camera.distortion.0`").nth(1).unwrap();
+        let robust = table.split("\nibvs\n").next().unwrap();
+        let ibvs = table.split("\nibvs\n").nth(1).unwrap();
+        // Columns sorted: k1 -0.3, then 0.
+        assert!(
+            robust.contains("\n800 | - | 50% of 2, 1.000 mm, 10.0 s\n"),
+            "{robust}"
+        );
+        assert!(
+            robust.contains("\n880 | 100% of 1, 3.000 mm, 10.0 s | -\n"),
+            "{robust}"
+        );
+        assert!(ibvs.contains("\n800 | 100% of 1, 5.000 mm, 10.0 s | -\n"), "{ibvs}");
+        assert!(ibvs.contains("\n880 | 0% of 1, -, - | -\n"), "{ibvs}");
+        let unknown = Cross::parse("camera.fx_px,camera.distortion.0").unwrap();
+        let error = write(&dir, &manifest, &[], &records, &[unknown])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("`camera.fx_px` is not a numeric parameter"),
+            "{error}"
+        );
+        assert!(error.contains("`vision.believed.fx_px`"), "{error}");
+        assert!(Cross::parse("camera.fx_px").is_err());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

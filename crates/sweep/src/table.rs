@@ -280,16 +280,32 @@ fn param_columns(key: &str, records: &[Record]) -> Vec<(String, Column)> {
     )]
 }
 
-/// The numeric parameters of `records` (scalar numbers), by key: one value per row.
+/// The numeric parameters of `records`, by key: one value per row. A scalar
+/// parameter is one; so is each element of an array parameter that varies
+/// (`camera.distortion.0`, the k1 of a `choice` of lenses), except the elements
+/// of a pose's random axis (`mount.axis.x`), which are a direction, not a
+/// quantity to bin by.
 pub fn numeric_params(records: &[Record]) -> BTreeMap<String, Vec<Option<f64>>> {
+    let is_param = |name: &str| records.iter().any(|r| r.episode.params.contains_key(name));
+    let array_of = |name: &str| {
+        name.rsplit_once('.')
+            .map(|(key, _)| key)
+            .filter(|key| is_param(key) && !key.ends_with(".axis"))
+            .is_some()
+    };
+    let varies = |v: &[Option<f64>]| {
+        let mut present = v.iter().flatten();
+        present
+            .next()
+            .is_some_and(|first| present.any(|x| x != first))
+    };
     let mut out = BTreeMap::new();
     for (name, column) in columns(records) {
-        let is_param = records.iter().any(|r| r.episode.params.contains_key(&name));
         match column {
-            Column::F64(v) if is_param => {
+            Column::F64(v) if is_param(&name) || (array_of(&name) && varies(&v)) => {
                 out.insert(name, v);
             }
-            Column::I64(v) if is_param && name != "seed" => {
+            Column::I64(v) if is_param(&name) && name != "seed" => {
                 out.insert(name, v.into_iter().map(|x| x.map(|x| x as f64)).collect());
             }
             _ => {}
