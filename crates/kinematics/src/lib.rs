@@ -77,5 +77,5 @@ pub use dls::{
     MIN_SIGMA_THRESHOLD,
 };
 pub use error::KinematicsError;
-pub use pose::{PoseIk, PoseIkConfig, PoseIkError, PoseIkSolution, DAMPING_FADE_ERROR};
+pub use pose::{PoseIk, PoseIkConfig, PoseIkError, PoseIkSolution, ReachRate, DAMPING_FADE_ERROR};
 pub use rate::{LimitedBy, RateSolution, ResolvedRate, LIMIT_MARGIN};

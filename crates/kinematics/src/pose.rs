@@ -84,9 +84,13 @@ pub enum PoseIkError {
     /// The seed violates a joint's position limits.
     #[error("seed value {value} of joint `{joint}` is outside its limits [{lower}, {upper}]")]
     SeedOutsideLimits {
+        /// The joint's name.
         joint: String,
+        /// The seed's value for it (rad or m).
         value: f64,
+        /// Its lower position limit.
         lower: f64,
+        /// Its upper position limit.
         upper: f64,
     },
     /// No configuration within the limits was found that reaches the target,
@@ -100,9 +104,13 @@ pub enum PoseIkError {
     Unreachable {
         /// The configuration that came closest (in `|[dp; dtheta]|`).
         closest_q: Vec<f64>,
+        /// Distance from that configuration's tip origin to the target's, m.
         position_error_m: f64,
+        /// Rotation angle between its tip orientation and the target's, rad.
         angle_error_rad: f64,
+        /// The position tolerance that was not met, m.
         position_tolerance_m: f64,
+        /// The angle tolerance that was not met, rad.
         angle_tolerance_rad: f64,
         /// Iterations of each attempt.
         iterations: usize,
@@ -153,10 +161,12 @@ impl PoseIk {
         })
     }
 
+    /// The chain this solver places.
     pub fn chain(&self) -> &SerialChain {
         &self.chain
     }
 
+    /// Its tolerances, budget and damping.
     pub fn config(&self) -> &PoseIkConfig {
         &self.config
     }
@@ -304,6 +314,80 @@ impl PoseIk {
             }
         }
         Ok(None)
+    }
+}
+
+/// How often [`PoseIk::reach_rate`] reached its random targets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReachRate {
+    /// Targets tried.
+    pub poses: usize,
+    /// Targets solved, each solution's tip pose confirmed by forward
+    /// kinematics within the tolerances.
+    pub reached: usize,
+    /// Solutions that forward kinematics puts outside the tolerances: a defect
+    /// of the solver, so 0 unless it is wrong.
+    pub false_solutions: usize,
+}
+
+impl ReachRate {
+    /// `reached / poses`.
+    pub fn fraction(&self) -> f64 {
+        self.reached as f64 / self.poses as f64
+    }
+}
+
+impl PoseIk {
+    /// Solves `poses` reachable targets from the one `seed`: the tip poses of
+    /// configurations drawn uniformly within the joint limits (clipped to
+    /// +-pi, 0.05 inside them), from a ChaCha8 generator seeded by
+    /// `draw_seed`. A check of a chain, a seed and a configuration together
+    /// (issue 11 holds the shipped arm and a UR5 to 99.5% from a far seed).
+    /// A seed the solver refuses is an error; an unreached target is a miss.
+    pub fn reach_rate(
+        &mut self,
+        seed: &[f64],
+        poses: usize,
+        draw_seed: u64,
+    ) -> Result<ReachRate, PoseIkError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(draw_seed);
+        let mut rate = ReachRate {
+            poses,
+            reached: 0,
+            false_solutions: 0,
+        };
+        let mut q = vec![0.0; self.chain.dof()];
+        for _ in 0..poses {
+            for (value, joint) in q.iter_mut().zip(self.chain.joints()) {
+                let lower = joint.limits.lower.max(-std::f64::consts::PI) + 0.05;
+                let upper = joint.limits.upper.min(std::f64::consts::PI) - 0.05;
+                *value = if lower < upper {
+                    rng.random_range(lower..upper)
+                } else {
+                    (joint.limits.lower + joint.limits.upper) / 2.0
+                };
+            }
+            let target = self.chain.tip_pose(&q)?;
+            match self.solve(&target, seed) {
+                Ok(solution) => {
+                    let tip = self.chain.tip_pose(&solution.q)?;
+                    let confirmed = (tip.translation.vector - target.translation.vector).norm()
+                        <= self.config.position_tolerance_m
+                        && rotation_angle_between(
+                            &tip.rotation.to_rotation_matrix(),
+                            &target.rotation.to_rotation_matrix(),
+                        ) <= self.config.angle_tolerance_rad;
+                    if confirmed {
+                        rate.reached += 1;
+                    } else {
+                        rate.false_solutions += 1;
+                    }
+                }
+                Err(PoseIkError::Unreachable { .. }) => {}
+                Err(refused) => return Err(refused),
+            }
+        }
+        Ok(rate)
     }
 }
 

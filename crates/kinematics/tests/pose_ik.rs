@@ -223,40 +223,15 @@ fn reaches_targets_at_the_singularities() {
     );
 }
 
-/// Fraction of `poses` random reachable poses (joints uniform within the
-/// limits, 0.05 rad inside them) reached to 1e-9 m and 1e-9 rad from `seed`.
-fn far_seed_success(
-    chain: &SerialChain,
-    seed: &[f64],
-    poses: usize,
-    rng_seed: u64,
-    config: PoseIkConfig,
-) -> f64 {
-    let mut solver = PoseIk::new(chain.clone(), config).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
-    let mut reached = 0;
-    for _ in 0..poses {
-        let q_true: Vec<f64> = chain
-            .joints()
-            .iter()
-            .map(|j| {
-                rng.random_range(j.limits.lower.max(-PI) + 0.05..j.limits.upper.min(PI) - 0.05)
-            })
-            .collect();
-        let target = chain.tip_pose(&q_true).unwrap();
-        if let Ok(solution) = solver.solve(&target, seed) {
-            let tip = chain.tip_pose(&solution.q).unwrap();
-            assert!((tip.translation.vector - target.translation.vector).norm() <= 1e-9);
-            assert!(
-                rotation_angle_between(
-                    &tip.rotation.to_rotation_matrix(),
-                    &target.rotation.to_rotation_matrix()
-                ) <= 1e-9
-            );
-            reached += 1;
-        }
-    }
-    reached as f64 / poses as f64
+/// Fraction of 2000 random reachable poses reached from `seed`; every
+/// solution the solver returns must be a real one.
+fn far_seed_success(chain: &SerialChain, seed: &[f64], config: PoseIkConfig) -> f64 {
+    let rate = PoseIk::new(chain.clone(), config)
+        .unwrap()
+        .reach_rate(seed, 2000, 40)
+        .unwrap();
+    assert_eq!(rate.false_solutions, 0, "{rate:?}");
+    rate.fraction()
 }
 
 #[test]
@@ -264,13 +239,13 @@ fn reaches_random_reachable_poses_from_one_far_seed() {
     // The seed is far from most targets: a single descent from it fails often
     // (see the count printed for restarts = 0); the restarts reach them.
     let chain = ur5();
+    // The default scenario's ik_seed_rad, as its file writes it.
+    #[allow(clippy::approx_constant)]
     let seed = [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
-    let rate = far_seed_success(&chain, &seed, 2000, 40, PoseIkConfig::default());
+    let rate = far_seed_success(&chain, &seed, PoseIkConfig::default());
     let alone = far_seed_success(
         &chain,
         &seed,
-        2000,
-        40,
         PoseIkConfig {
             restarts: 0,
             ..PoseIkConfig::default()
