@@ -36,10 +36,8 @@ impl Robot {
     /// planar or spherical joint on the path, a mimic joint on the path, or a
     /// limit the kinematics cannot take (such as `velocity="0"`).
     pub fn chain(&self, base: Option<&str>, tip: Option<&str>) -> Result<RobotChain, RobotError> {
-        self.extract_chain(base, tip).map_err(|kind| RobotError {
-            file: self.source.clone(),
-            kind,
-        })
+        self.extract_chain(base, tip)
+            .map_err(|kind| RobotError::new(self.source.clone(), kind))
     }
 
     fn extract_chain(

@@ -32,6 +32,8 @@
 //! # Ok::<(), servo_robot::RobotError>(())
 //! ```
 
+#![warn(missing_docs)]
+
 mod chain;
 mod error;
 mod load;
@@ -42,7 +44,8 @@ mod xacro;
 
 pub use chain::RobotChain;
 pub use error::{RobotError, RobotErrorKind};
-pub use load::{LoadOptions, MeshLoading};
+pub use load::{LoadOptions, MeshLoading, MAX_ROBOT_FILE_BYTES};
+pub use mesh::MAX_MESH_FILE_BYTES;
 pub use model::{
     Collision, Geometry, Inertial, Joint, JointDynamics, JointLimits, JointType, Link, Material,
     MeshGeometry, Mimic, Origin, Robot, TriangleMesh, Visual,

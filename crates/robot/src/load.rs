@@ -12,6 +12,11 @@ use crate::{
     MeshGeometry, Mimic, Origin, Robot, RobotError, RobotErrorKind, Visual,
 };
 
+/// Largest robot description read, in bytes (64 MiB), a file's or `xacro`'s
+/// output: real descriptions are kilobytes, and urdf-rs holds the whole
+/// document in memory several times over.
+pub const MAX_ROBOT_FILE_BYTES: u64 = 64 << 20;
+
 /// What to do with mesh files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MeshLoading {
@@ -96,12 +101,9 @@ impl Robot {
         let text = if crate::xacro::is_xacro(path) {
             crate::xacro::expand(path, &options.xacro_args)
         } else {
-            std::fs::read_to_string(path).map_err(RobotErrorKind::Read)
+            read_bounded(path)
         }
-        .map_err(|kind| RobotError {
-            file: path.to_path_buf(),
-            kind,
-        })?;
+        .map_err(|kind| RobotError::new(path, kind))?;
         let base_dir = path.parent().unwrap_or(Path::new("."));
         Robot::from_urdf_str(&text, path, base_dir, options)
     }
@@ -115,10 +117,7 @@ impl Robot {
         options: &LoadOptions,
     ) -> Result<Robot, RobotError> {
         let file = source.into();
-        let fail = |kind| RobotError {
-            file: file.clone(),
-            kind,
-        };
+        let fail = |kind| RobotError::new(file.clone(), kind);
         let urdf = urdf_rs::read_from_string(text)
             .map_err(|e| fail(RobotErrorKind::Parse(e.to_string())))?;
         let mut builder = Builder {
@@ -131,6 +130,26 @@ impl Robot {
         let robot = builder.build(&urdf, file.clone()).map_err(fail)?;
         Ok(robot)
     }
+}
+
+/// Reads at most [`MAX_ROBOT_FILE_BYTES`] (reading, not asking the file's
+/// size first, so a file that grows meanwhile is caught too).
+fn read_bounded(path: &Path) -> Result<String, RobotErrorKind> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|file| {
+            file.take(MAX_ROBOT_FILE_BYTES + 1)
+                .read_to_string(&mut text)
+        })
+        .map_err(RobotErrorKind::Read)?;
+    if text.len() as u64 > MAX_ROBOT_FILE_BYTES {
+        return Err(RobotErrorKind::TooLarge {
+            what: "the file",
+            limit_bytes: MAX_ROBOT_FILE_BYTES,
+        });
+    }
+    Ok(text)
 }
 
 struct Builder<'a> {

@@ -24,8 +24,22 @@ impl MeshCache {
     }
 }
 
+/// Largest mesh file loaded, in bytes (256 MiB): a link's mesh for a robot
+/// arm is a few megabytes, and the loader holds the whole file in memory.
+pub const MAX_MESH_FILE_BYTES: u64 = 256 << 20;
+
 /// All sub-meshes of the file merged into one triangle list.
 fn load_mesh(path: &Path) -> Result<TriangleMesh, String> {
+    let bytes = std::fs::metadata(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?
+        .len();
+    if bytes > MAX_MESH_FILE_BYTES {
+        return Err(format!(
+            "{} is {bytes} bytes, over the limit of {MAX_MESH_FILE_BYTES} bytes ({} MiB) on a mesh file; simplify the mesh (decimate it, e.g. in MeshLab or Blender)",
+            path.display(),
+            MAX_MESH_FILE_BYTES >> 20
+        ));
+    }
     let scene = mesh_loader::Loader::default()
         .merge_meshes(true)
         .load(path)

@@ -102,6 +102,7 @@ pub struct Visual {
     pub name: Option<String>,
     /// Pose of the geometry frame in the link frame.
     pub origin: Origin,
+    /// The shape, in the geometry frame.
     pub geometry: Geometry,
     /// The material, with a named reference already resolved against the file's
     /// top-level `<material>` elements.
@@ -115,6 +116,7 @@ pub struct Collision {
     pub name: Option<String>,
     /// Pose of the geometry frame in the link frame.
     pub origin: Origin,
+    /// The shape, in the geometry frame.
     pub geometry: Geometry,
 }
 
@@ -122,15 +124,30 @@ pub struct Collision {
 /// Every dimension is finite and `> 0`.
 #[derive(Debug, Clone)]
 pub enum Geometry {
-    /// A box centred on the origin with full side lengths `size` (m).
-    Box { size: Vector3<f64> },
+    /// A box centred on the origin.
+    Box {
+        /// Full side lengths along x, y, z, m.
+        size: Vector3<f64>,
+    },
     /// A cylinder along z, centred on the origin.
-    Cylinder { radius: f64, length: f64 },
-    /// A capsule along z, centred on the origin: `length` is the distance between
-    /// the centres of the end spheres (URDF 1.2).
-    Capsule { radius: f64, length: f64 },
+    Cylinder {
+        /// m.
+        radius: f64,
+        /// Full length along z, m.
+        length: f64,
+    },
+    /// A capsule along z, centred on the origin (URDF 1.2).
+    Capsule {
+        /// Of the cylinder and the end spheres, m.
+        radius: f64,
+        /// Distance between the centres of the end spheres, m.
+        length: f64,
+    },
     /// A sphere centred on the origin.
-    Sphere { radius: f64 },
+    Sphere {
+        /// m.
+        radius: f64,
+    },
     /// A triangle mesh from a file.
     Mesh(MeshGeometry),
 }
@@ -172,6 +189,7 @@ impl MeshGeometry {
 /// what rviz and MoveIt's geometric_shapes do with ROS meshes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TriangleMesh {
+    /// Vertex positions in the mesh file's frame, m (unscaled).
     pub vertices: Vec<Point3<f64>>,
     /// Counter-clockwise triangles (outward normals), indices into `vertices`.
     pub indices: Vec<[u32; 3]>,
@@ -191,12 +209,17 @@ pub struct Material {
 /// The URDF joint types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum JointType {
+    /// Rotation about the axis, within position limits.
     Revolute,
     /// A revolute joint without position limits.
     Continuous,
+    /// Translation along the axis, within position limits.
     Prismatic,
+    /// No motion: the child is rigidly attached.
     Fixed,
+    /// All six degrees of freedom (not in a serial chain).
     Floating,
+    /// Translation in the plane normal to the axis (not in a serial chain).
     Planar,
     /// Not in the URDF specification, but accepted by urdf-rs.
     Spherical,
@@ -237,6 +260,7 @@ impl std::fmt::Display for JointType {
 pub struct Joint {
     /// The URDF joint name.
     pub name: String,
+    /// The URDF `type`.
     pub joint_type: JointType,
     /// Index of the parent link.
     pub parent: usize,
@@ -276,7 +300,9 @@ pub struct JointLimits {
 /// `<dynamics>`: viscous damping (N m s/rad or N s/m) and Coulomb friction (N m or N).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointDynamics {
+    /// Viscous damping, N m s/rad or N s/m (0 when omitted).
     pub damping: f64,
+    /// Coulomb friction, N m or N (0 when omitted).
     pub friction: f64,
 }
 

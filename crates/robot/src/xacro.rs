@@ -35,6 +35,12 @@ pub(crate) fn expand(path: &Path, args: &[(String, String)]) -> Result<String, R
             stderr.trim()
         )));
     }
+    if output.stdout.len() as u64 > crate::MAX_ROBOT_FILE_BYTES {
+        return Err(RobotErrorKind::TooLarge {
+            what: "xacro's output",
+            limit_bytes: crate::MAX_ROBOT_FILE_BYTES,
+        });
+    }
     String::from_utf8(output.stdout)
         .map_err(|_| RobotErrorKind::Xacro("`xacro` printed text that is not UTF-8".to_owned()))
 }

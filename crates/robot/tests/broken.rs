@@ -252,7 +252,7 @@ fn malformed_xml() {
 fn unreadable_file() {
     let err =
         Robot::from_urdf_file(broken("no_such_file.urdf"), &LoadOptions::default()).unwrap_err();
-    assert!(matches!(err.kind, RobotErrorKind::Read(_)));
+    assert!(matches!(*err.kind, RobotErrorKind::Read(_)));
     assert!(err.to_string().contains("no_such_file.urdf"), "{err}");
 }
 
@@ -268,7 +268,7 @@ fn string_sources_are_named_in_errors() {
         &LoadOptions::default(),
     )
     .unwrap_err();
-    assert!(matches!(err.kind, RobotErrorKind::SelfJoint { .. }));
+    assert!(matches!(*err.kind, RobotErrorKind::SelfJoint { .. }));
     assert!(
         err.to_string().starts_with("generated robot: joint `j`"),
         "{err}"
@@ -280,5 +280,61 @@ fn string_sources_are_named_in_errors() {
         &LoadOptions::default(),
     )
     .unwrap_err();
-    assert!(matches!(err.kind, RobotErrorKind::NoLinks), "{err}");
+    assert!(matches!(*err.kind, RobotErrorKind::NoLinks), "{err}");
+}
+
+/// A scratch directory unique to this test process.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("servo-robot-{test}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A sparse file of `bytes` zeros: its size without writing it.
+fn sized_file(path: &Path, bytes: u64) {
+    std::fs::File::create(path).unwrap().set_len(bytes).unwrap();
+}
+
+#[test]
+fn a_robot_file_over_the_size_limit_is_refused_naming_the_file_and_the_limit() {
+    let file = scratch("big-urdf").join("huge.urdf");
+    sized_file(&file, servo_robot::MAX_ROBOT_FILE_BYTES + 1);
+    let err = Robot::from_urdf_file(&file, &LoadOptions::default()).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        matches!(*err.kind, RobotErrorKind::TooLarge { .. }),
+        "{message}"
+    );
+    for part in [
+        "huge.urdf",
+        "67108864 bytes (64 MiB)",
+        "check that the path",
+    ] {
+        assert!(message.contains(part), "no `{part}` in: {message}");
+    }
+}
+
+#[test]
+fn a_mesh_file_over_the_size_limit_is_refused_naming_the_mesh_and_the_limit() {
+    let dir = scratch("big-mesh");
+    sized_file(&dir.join("huge.stl"), servo_robot::MAX_MESH_FILE_BYTES + 1);
+    let urdf = std::fs::read_to_string(broken("corrupt_mesh.urdf"))
+        .unwrap()
+        .replace("corrupt.stl", "huge.stl");
+    std::fs::write(dir.join("huge_mesh.urdf"), urdf).unwrap();
+    let options = LoadOptions::default().with_meshes(MeshLoading::Required);
+    let err = Robot::from_urdf_file(dir.join("huge_mesh.urdf"), &options).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        matches!(*err.kind, RobotErrorKind::Mesh { .. }),
+        "{message}"
+    );
+    for part in [
+        "huge.stl",
+        "268435457 bytes",
+        "268435456 bytes (256 MiB)",
+        "simplify the mesh",
+    ] {
+        assert!(message.contains(part), "no `{part}` in: {message}");
+    }
 }

@@ -77,7 +77,7 @@ fn continuous_joints_drop_position_limits_and_may_omit_limit() {
     let err = robot_without_limit("prismatic").unwrap_err();
     assert!(
         matches!(
-            err.kind,
+            *err.kind,
             RobotErrorKind::MissingLimit {
                 joint_type: "prismatic",
                 ..
@@ -101,7 +101,7 @@ fn negative_velocity_is_rejected_by_name() {
     .unwrap_err();
     assert!(
         matches!(
-            err.kind,
+            *err.kind,
             RobotErrorKind::BadLimit {
                 field: "velocity",
                 ..

@@ -248,7 +248,7 @@ fn several_leaves_without_a_tip_is_an_error_listing_them() {
     let err = robot.chain(None, None).unwrap_err();
     let message = err.to_string();
     assert!(
-        matches!(err.kind, RobotErrorKind::SeveralLeaves { .. }),
+        matches!(*err.kind, RobotErrorKind::SeveralLeaves { .. }),
         "{message}"
     );
     for leaf in ["camera_link", "tool0", "finger_left", "finger_right"] {
@@ -321,7 +321,7 @@ fn chains_into_the_gripper_take_independent_fingers_and_reject_mimic_ones() {
     let err = robot.chain(None, Some("finger_right")).unwrap_err();
     let message = err.to_string();
     assert!(
-        matches!(err.kind, RobotErrorKind::MimicInChain { .. }),
+        matches!(*err.kind, RobotErrorKind::MimicInChain { .. }),
         "{message}"
     );
     assert!(
@@ -334,7 +334,7 @@ fn chains_into_the_gripper_take_independent_fingers_and_reject_mimic_ones() {
         .unwrap_err();
     let message = err.to_string();
     assert!(
-        matches!(err.kind, RobotErrorKind::TipNotBelowBase { .. }),
+        matches!(*err.kind, RobotErrorKind::TipNotBelowBase { .. }),
         "{message}"
     );
     assert!(
@@ -344,7 +344,7 @@ fn chains_into_the_gripper_take_independent_fingers_and_reject_mimic_ones() {
 
     let err = robot.chain(Some("no_such_link"), None).unwrap_err();
     assert!(matches!(
-        err.kind,
+        *err.kind,
         RobotErrorKind::UnknownChainLink { role: "base", .. }
     ));
     assert!(err.to_string().contains("`no_such_link`"));
@@ -384,7 +384,10 @@ fn a_missing_or_corrupt_mesh_warns_for_kinematics_and_fails_when_required() {
         )
         .unwrap_err();
         let message = err.to_string();
-        assert!(matches!(err.kind, RobotErrorKind::Mesh { .. }), "{message}");
+        assert!(
+            matches!(*err.kind, RobotErrorKind::Mesh { .. }),
+            "{message}"
+        );
         assert!(
             message.contains(file) && message.contains("`forearm`") && message.contains(element),
             "{message}"

@@ -31,8 +31,10 @@ fn a_xacro_description_with_an_argument_expands_to_the_shipped_arms_chain() {
         return;
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut options = LoadOptions::default();
-    options.xacro_args = vec![("prefix".to_owned(), "left_".to_owned())];
+    let options = LoadOptions {
+        xacro_args: vec![("prefix".to_owned(), "left_".to_owned())],
+        ..LoadOptions::default()
+    };
     let robot = Robot::from_urdf_file(
         root.join("tests/fixtures/servo_arm_xacro/servo_arm.urdf.xacro"),
         &options,
