@@ -77,10 +77,12 @@ impl Config {
 /// The robot file, resolved against the scenario file's directory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotFiles {
-    /// The URDF file.
+    /// The URDF (or `.xacro`) file.
     pub file: PathBuf,
     /// Roots for `package://` URIs.
     pub package_paths: Vec<PathBuf>,
+    /// `(NAME, VALUE)` arguments of a `.xacro` file, by name; empty for a URDF.
+    pub xacro_args: Vec<(String, String)>,
     /// First link of the servoed chain.
     pub base_link: String,
     /// Last link of the chain (the flange).

@@ -12,6 +12,8 @@
 //! The shipped scenarios and their arm are compiled in and written out to a
 //! cache directory on first use ([`shipped_dir`]).
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod files;
 mod overrides;

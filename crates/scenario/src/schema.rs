@@ -5,6 +5,7 @@
 //! The schema stays flat so that `--set` reaches every key; [`crate::validate`]
 //! turns it once into the typed [`crate::Config`].
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
@@ -25,34 +26,47 @@ pub enum Mode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// Names the run in summaries and recordings; must not be empty.
     pub name: String,
+    /// What the scenario exercises, one line (free text).
     #[serde(default)]
     pub description: String,
     /// Seeds every random draw (noise, drops, outliers).
     pub seed: u64,
-    /// Servo time budget from t = 0; reaching it is a timeout.
+    /// Servo time budget from t = 0, s; reaching it is a timeout.
     pub duration_s: f64,
     /// Frames averaged into the desired image p*.
     #[serde(default = "default_teach_frames")]
     pub teach_frames: usize,
+    /// With arm dynamics (Rapier) or the ideal kinematic plant.
     #[serde(default)]
     pub mode: Mode,
+    /// `[robot]`: the description file and the servoed chain.
     pub robot: RobotSpec,
+    /// `[camera]`: the true camera, its rate and imperfections.
     pub camera: CameraSpec,
+    /// `[mount]`: the true camera pose on the flange.
     pub mount: MountSpec,
+    /// `[target]`: the plate and its features.
     pub target: TargetSpec,
     /// Where the image is taught.
     pub desired: Placement,
     /// Where servoing starts.
     pub initial: Placement,
+    /// `[controller]`: the law, its gains and the user's bounds.
     pub controller: ControllerSpec,
+    /// `[physics]`: Rapier's step rate, solver iterations and gravity.
     #[serde(default)]
     pub physics: PhysicsSpec,
+    /// `[servo]`: the joint servos of the dynamic plant.
     pub servo: ServoSpec,
+    /// `[ik]`: the resolved-rate IK's damping schedule.
     #[serde(default)]
     pub ik: IkSpec,
+    /// `[vision]`: what the user tells vision about the plate and the camera.
     #[serde(default)]
     pub vision: VisionSpec,
+    /// `[stop]`: convergence and singularity rules.
     pub stop: StopSpec,
 }
 
@@ -60,29 +74,45 @@ fn default_teach_frames() -> usize {
     300
 }
 
+/// `[robot]`: which description file, and the chain between two of its links.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
-    /// URDF file, relative to the scenario file's directory.
+    /// URDF (or `.xacro`) file, relative to the scenario file's directory.
     pub file: PathBuf,
+    /// First link of the servoed chain (the world frame F_o is its frame).
     pub base_link: String,
+    /// Last link of the chain: the flange the camera is mounted on.
     pub tip_link: String,
     /// Roots for `package://` URIs, relative to the scenario file's directory.
     #[serde(default)]
     pub package_paths: Vec<PathBuf>,
+    /// Arguments of a `.xacro` file, `NAME = "VALUE"` (passed to `xacro` as
+    /// `NAME:=VALUE`); only with a `.xacro` file.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub xacro_args: BTreeMap<String, String>,
 }
 
+/// `[camera]`: the true pinhole camera (what the simulator images with), its
+/// frame rate and its seeded imperfections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// Focal length along image x, px.
     pub fx_px: f64,
+    /// Focal length along image y, px.
     pub fy_px: f64,
+    /// Principal point, column, px (origin at the top-left pixel's centre).
     pub cx_px: f64,
+    /// Principal point, row, px.
     pub cy_px: f64,
+    /// Image width, px.
     pub width_px: u32,
+    /// Image height, px.
     pub height_px: u32,
-    /// Must divide the physics rate into a whole number of steps.
+    /// Frame rate, Hz; must divide the physics rate into a whole number of steps.
     pub rate_hz: f64,
+    /// Whole frames between capture and delivery to the controller.
     #[serde(default)]
     pub latency_frames: usize,
     /// Probability that a frame is lost (the controller's last twist is held).
@@ -137,22 +167,26 @@ fn default_outlier_px() -> f64 {
 pub struct MountSpec {
     /// Axis of R_off in the flange frame (any non-zero length).
     pub axis: [f64; 3],
+    /// Angle of R_off about `axis`, degrees (theta_0 of the paper).
     pub angle_deg: f64,
-    /// t_off: camera centre in the flange frame.
+    /// t_off: camera centre in the flange frame, m.
     pub translation_m: [f64; 3],
 }
 
+/// `[target]`: the square plate and the coplanar features on its marker face.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TargetSpec {
-    /// Origin of the target frame (centre of the marker face) in the world.
+    /// Origin of the target frame (centre of the marker face) in the world, m.
     pub position_m: [f64; 3],
-    /// Orientation, URDF fixed-axis roll-pitch-yaw.
+    /// Orientation, URDF fixed-axis roll-pitch-yaw, degrees.
     pub rpy_deg: [f64; 3],
-    /// Side of the square plate.
+    /// Side of the square plate, m.
     pub size_m: f64,
+    /// Plate thickness behind the marker face, m.
     pub thickness_m: f64,
-    /// Features on the marker face (z = 0 of the target frame), in order of their IDs.
+    /// Features on the marker face (z = 0 of the target frame), in order of
+    /// their IDs, m; at least 4, not all on one line.
     pub features_m: Vec<[f64; 2]>,
     /// Radius of the marker disc drawn at each feature (rendered mode), m.
     #[serde(default = "default_marker_radius_m")]
@@ -168,8 +202,10 @@ fn default_marker_radius_m() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Placement {
+    /// Joint values, base first, rad; exclusive with `camera`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joints_rad: Option<Vec<f64>>,
+    /// A camera pose in the target frame; exclusive with `joints_rad`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<CameraPlacement>,
     /// Seed of the pose IK when `camera` is given.
@@ -184,9 +220,13 @@ pub struct Placement {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraPlacement {
+    /// The camera centre in the target frame, m.
     pub position_m: [f64; 3],
+    /// Axis of the rotation applied to the facing orientation, camera frame
+    /// (any non-zero length); default the optical axis.
     #[serde(default = "default_axis")]
     pub axis: [f64; 3],
+    /// Angle of that rotation, degrees.
     #[serde(default)]
     pub angle_deg: f64,
 }
@@ -195,6 +235,8 @@ fn default_axis() -> [f64; 3] {
     [0.0, 0.0, 1.0]
 }
 
+/// `[controller]`: the law, its gains and the user's bounds. Which keys a law
+/// needs is checked by [`crate::validate`]; a key a law ignores is a warning.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -212,22 +254,22 @@ pub struct ControllerSpec {
     /// The robust law's damping gain; `None` is refused for `robust`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_n1: Option<f64>,
-    /// Bound on the unknown mount rotation angle.
+    /// Bound on the unknown mount rotation angle theta_0, degrees (robust law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta_0_max_deg: Option<f64>,
-    /// Upper bound on z1*, the reference feature's desired depth.
+    /// Upper bound on z1*, the reference feature's desired depth, m (robust law, eq. 43).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z_max_m: Option<f64>,
-    /// Bound on the camera offset ||t_off||.
+    /// Bound on the camera offset ||t_off||, m (robust law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub t_max_m: Option<f64>,
-    /// Lower bound on z1* for the sampled-loop gain check (robust law).
+    /// Lower bound on z1* for the sampled-loop gain check, m (robust law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z_min_m: Option<f64>,
     /// Bound on |m_1*| (reference feature's desired normalized coordinates) for that check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_offset_max: Option<f64>,
-    /// The baselines' guess of z1*.
+    /// The baselines' guess of z1*, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z_guess_m: Option<f64>,
     /// Index of the reference feature; default: nearest the desired principal point.
@@ -252,11 +294,15 @@ pub const GAIN_KEYS: [&str; 3] = ["k_v", "k_w", "k_n1"];
 /// Controller names a scenario may use.
 pub const CONTROLLERS: [&str; 4] = ["robust", "classic", "ibvs", "pbvs"];
 
+/// `[physics]`: Rapier's integration settings (dynamic mode).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhysicsSpec {
+    /// Physics steps per second, Hz; the camera rate must divide it.
     pub rate_hz: f64,
+    /// Rapier's solver iterations per step.
     pub solver_iterations: usize,
+    /// Gravity along -z of the world, m/s^2 (>= 0).
     pub gravity_m_s2: f64,
 }
 
@@ -276,12 +322,15 @@ impl Default for PhysicsSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ServoSpec {
+    /// Stiffness of each joint's position loop on the integrated reference, N m / rad.
     pub stiffness_nm_per_rad: Vec<f64>,
+    /// Damping of each joint's velocity loop, N m s / rad.
     pub damping_nms_per_rad: Vec<f64>,
+    /// Each joint reference's acceleration limit, rad/s^2.
     pub max_acceleration_rad_s2: Vec<f64>,
-    /// |q_ref - q| above this is a `following_error` fault.
+    /// |q_ref - q| above this is a `following_error` fault, rad.
     pub following_error_rad: f64,
-    /// Settling time at the desired and at the initial configuration.
+    /// Settling time at the desired and at the initial configuration, s.
     #[serde(default = "default_settle_s")]
     pub settle_s: f64,
 }
@@ -290,6 +339,7 @@ fn default_settle_s() -> f64 {
     1.0
 }
 
+/// `[ik]`: the damped-least-squares schedule of the resolved-rate IK.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IkSpec {
@@ -348,12 +398,16 @@ impl Default for VisionSpec {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BelievedCameraSpec {
+    /// Believed focal length along x, px.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fx_px: Option<f64>,
+    /// Believed focal length along y, px.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fy_px: Option<f64>,
+    /// Believed principal point column, px.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cx_px: Option<f64>,
+    /// Believed principal point row, px.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cy_px: Option<f64>,
     /// `[k1, k2, p1, p2, k3]`, OpenCV's convention.
@@ -400,12 +454,12 @@ pub struct StopSpec {
     pub image_error_max: f64,
     /// Bound on every frame's ||u theta|| in the window, degrees.
     pub rotation_deg_max: f64,
-    /// Length of the window.
+    /// Length of the window, s.
     #[serde(default = "default_hold_s")]
     pub hold_s: f64,
     /// `singularity` fault when sigma_min stays below this ...
     pub sigma_min: f64,
-    /// ... for longer than this.
+    /// ... for longer than this, s.
     pub singular_for_s: f64,
 }
 

@@ -216,7 +216,7 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
             "initial",
             "exactly one",
         ),
-        ("teach_frames=0", "teach_frames", ">= 1"),
+        ("teach_frames=0", "teach_frames", "allowed: 1 ..="),
     ] {
         let message = load_text(&text, &[set]).unwrap_err().to_string();
         assert!(
@@ -224,6 +224,75 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
             "{set}: {message}"
         );
     }
+}
+
+/// `n` distinct features on default's plate (a grid, not on one line), as a `--set`.
+fn features_set(n: usize) -> String {
+    let points: Vec<String> = (0..n)
+        .map(|i| {
+            let (row, column) = ((i / 20) as f64, (i % 20) as f64);
+            format!(
+                "[{:.3}, {:.3}]",
+                -0.095 + 0.01 * column,
+                -0.095 + 0.01 * row
+            )
+        })
+        .collect();
+    format!("target.features_m=[{}]", points.join(", "))
+}
+
+#[test]
+fn every_size_and_duration_has_an_upper_bound_named_in_its_error() {
+    let text = default_text();
+    let too_many = features_set(validate::MAX_FEATURES + 1);
+    for (set, key, allowed) in [
+        ("duration_s=86400.5", "duration_s", "<= 86400 s"),
+        ("duration_s=inf", "duration_s", "<= 86400 s"),
+        ("teach_frames=10001", "teach_frames", "1 ..= 10000"),
+        ("servo.settle_s=600.5", "servo.settle_s", "1 ..= 600 s"),
+        // 31.25 Hz x 32 001 s: just over a million frames in the window.
+        (
+            "stop.hold_s=32001.0",
+            "stop.hold_s",
+            "hold_s * camera.rate_hz <= 1000000",
+        ),
+        ("camera.width_px=8193", "camera.width_px", "2 ..= 8192"),
+        ("camera.height_px=8193", "camera.height_px", "2 ..= 8192"),
+        (too_many.as_str(), "target.features_m", "<= 256"),
+    ] {
+        let message = load_text(&text, &[set]).unwrap_err().to_string();
+        assert!(
+            message.starts_with(key) && message.contains(allowed),
+            "{set}: {message}"
+        );
+    }
+}
+
+#[test]
+fn the_bounds_admit_what_ci_runs_and_their_own_limits() {
+    let text = default_text();
+    // CI's interrupted run: an hour's budget and an hour's hold.
+    let ci = load_text(&text, &["duration_s=3600", "stop.hold_s=3600"]).unwrap();
+    assert_eq!(
+        (ci.config.duration_s, ci.config.convergence.hold_s),
+        (3600.0, 3600.0)
+    );
+    let most = features_set(validate::MAX_FEATURES);
+    let at_limits = load_text(
+        &text,
+        &[
+            "duration_s=86400",
+            "teach_frames=10000",
+            "servo.settle_s=600.0",
+            "stop.hold_s=32000.0",
+            "camera.width_px=8192",
+            "camera.height_px=8192",
+            &most,
+        ],
+    )
+    .unwrap();
+    assert_eq!(at_limits.config.target.features.len(), 256);
+    assert_eq!(at_limits.config.camera.width_px, 8192);
 }
 
 fn robust_gains(l: &LoadedScenario) -> servo_control::RobustGains {
@@ -428,4 +497,63 @@ fn a_lens_that_folds_inside_the_image_and_pixel_keys_in_rendered_mode_are_refuse
         err.contains("target.marker_radius_m") && err.contains("overhangs the plate"),
         "{err}"
     );
+}
+
+#[test]
+fn xacro_arguments_reach_the_config_by_name_and_only_for_a_xacro_file() {
+    let text = default_text();
+    let xacro = [
+        "robot.file=\"arm.urdf.xacro\"",
+        "robot.xacro_args={ prefix = \"left_\", arm_id = \"2\" }",
+    ];
+    let loaded = load_text(&text, &xacro).unwrap();
+    let args = |pairs: &[(&str, &str)]| -> Vec<(String, String)> {
+        pairs
+            .iter()
+            .map(|(n, v)| ((*n).to_owned(), (*v).to_owned()))
+            .collect()
+    };
+    assert_eq!(
+        loaded.config.robot.xacro_args,
+        args(&[("arm_id", "2"), ("prefix", "left_")])
+    );
+    // A dotted --set adds one argument; print shows them, and reads back the same.
+    let one_more = load_text(
+        &text,
+        &[xacro[0], xacro[1], "robot.xacro_args.side=\"right\""],
+    )
+    .unwrap();
+    assert_eq!(one_more.config.robot.xacro_args.len(), 3);
+    let printed = one_more.scenario.to_toml();
+    assert!(printed.contains("[robot.xacro_args]"), "{printed}");
+    let reread = load_text(&printed, &[]).unwrap();
+    assert_eq!(
+        reread.config.robot.xacro_args,
+        one_more.config.robot.xacro_args
+    );
+    // The default URDF has none, and prints none.
+    let default = load_text(&text, &[]).unwrap();
+    assert!(default.config.robot.xacro_args.is_empty());
+    assert!(!default.scenario.to_toml().contains("xacro_args"));
+
+    for (set, allowed) in [
+        (
+            vec!["robot.xacro_args={ prefix = \"left_\" }"],
+            "is not a .xacro file",
+        ),
+        (
+            vec![xacro[0], "robot.xacro_args={ \"a b\" = \"1\" }"],
+            "is not an argument name",
+        ),
+        (
+            vec![xacro[0], "robot.xacro_args={ \"\" = \"1\" }"],
+            "is not an argument name",
+        ),
+    ] {
+        let message = load_text(&text, &set).unwrap_err().to_string();
+        assert!(
+            message.starts_with("robot.xacro_args") && message.contains(allowed),
+            "{set:?}: {message}"
+        );
+    }
 }

@@ -22,6 +22,24 @@ use crate::config::{
 use crate::schema::{self, FeatureMode, Scenario, CONTROLLERS};
 use crate::{invalid, ScenarioError};
 
+/// Longest servo time budget, `duration_s`: one day of simulated time. Memory
+/// does not grow with it; the bound keeps a typo (`3.6e9`) from running for ever.
+pub const MAX_DURATION_S: f64 = 86_400.0;
+/// Most frames averaged into p*, `teach_frames`: every frame's pixels are kept
+/// until the average, so this bounds the teach phase's memory.
+pub const MAX_TEACH_FRAMES: usize = 10_000;
+/// Longest settle at each configuration, `servo.settle_s`.
+pub const MAX_SETTLE_S: f64 = 600.0;
+/// Most frames in the convergence window (`stop.hold_s` times `camera.rate_hz`):
+/// the window keeps every frame's errors.
+pub const MAX_WINDOW_FRAMES: f64 = 1_000_000.0;
+/// Most features on the target, `target.features_m`: vision's cost per frame
+/// and the distinctness check grow with their number.
+pub const MAX_FEATURES: usize = 256;
+/// Largest image side, `camera.width_px` and `camera.height_px` (a rendered
+/// frame of 8192 x 8192 px is 200 MB of RGB).
+pub const MAX_IMAGE_SIDE_PX: u32 = 8192;
+
 /// Checks every range of `scenario` and resolves it into a [`Config`];
 /// relative robot paths are taken from `base_dir`.
 pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, ScenarioError> {
@@ -29,10 +47,26 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     check("name", !s.name.trim().is_empty(), || {
         "is empty; allowed: a non-empty name".into()
     })?;
-    positive("duration_s", s.duration_s)?;
-    check("teach_frames", s.teach_frames >= 1, || {
-        "0 is out of range; allowed: >= 1 (300 or more averages the noise out)".into()
-    })?;
+    check(
+        "duration_s",
+        s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 < duration_s <= {MAX_DURATION_S} s (one day; split a longer study into runs)",
+                s.duration_s
+            )
+        },
+    )?;
+    check(
+        "teach_frames",
+        (1..=MAX_TEACH_FRAMES).contains(&s.teach_frames),
+        || {
+            format!(
+                "{} is out of range; allowed: 1 ..= {MAX_TEACH_FRAMES} (300 or more averages the noise out)",
+                s.teach_frames
+            )
+        },
+    )?;
     let physics = physics(&s.physics)?;
     let camera = camera(&s.camera, &s.physics)?;
     let target = target(&s.target)?;
@@ -64,7 +98,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
             e.to_string(),
         )
     })?;
-    let (convergence, singularity) = stop(&s.stop)?;
+    let (convergence, singularity) = stop(&s.stop, s.camera.rate_hz)?;
     Ok(Config {
         name: s.name.clone(),
         description: s.description.clone(),
@@ -72,7 +106,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         duration_s: s.duration_s,
         teach_frames: s.teach_frames,
         mode: s.mode,
-        robot: robot(&s.robot, base_dir),
+        robot: robot(&s.robot, base_dir)?,
         camera,
         mount: mount(&s.mount)?,
         target,
@@ -149,7 +183,7 @@ fn angle_deg(key: &str, value: f64) -> Result<f64, ScenarioError> {
     Ok(value.to_radians())
 }
 
-fn robot(r: &schema::RobotSpec, base_dir: &Path) -> RobotFiles {
+fn robot(r: &schema::RobotSpec, base_dir: &Path) -> Result<RobotFiles, ScenarioError> {
     let resolve = |path: &Path| {
         if path.is_absolute() {
             path.to_path_buf()
@@ -157,12 +191,33 @@ fn robot(r: &schema::RobotSpec, base_dir: &Path) -> RobotFiles {
             base_dir.join(path)
         }
     };
-    RobotFiles {
+    let xacro = r.file.extension().is_some_and(|ext| ext == "xacro");
+    check("robot.xacro_args", xacro || r.xacro_args.is_empty(), || {
+        format!(
+            "are given, but robot.file `{}` is not a .xacro file; allowed: arguments only for a .xacro file (remove robot.xacro_args)",
+            r.file.display()
+        )
+    })?;
+    for name in r.xacro_args.keys() {
+        check(
+            "robot.xacro_args",
+            !name.is_empty() && !name.contains(":=") && !name.contains(char::is_whitespace),
+            || {
+                format!("`{name}` is not an argument name; allowed: a name without spaces or `:=`, as in <xacro:arg name=\"...\"/>")
+            },
+        )?;
+    }
+    Ok(RobotFiles {
         file: resolve(&r.file),
         package_paths: r.package_paths.iter().map(|p| resolve(p)).collect(),
+        xacro_args: r
+            .xacro_args
+            .iter()
+            .map(|(name, value)| (name.clone(), value.clone()))
+            .collect(),
         base_link: r.base_link.clone(),
         tip_link: r.tip_link.clone(),
-    }
+    })
 }
 
 fn physics(p: &schema::PhysicsSpec) -> Result<PhysicsConfig, ScenarioError> {
@@ -187,12 +242,14 @@ fn physics(p: &schema::PhysicsSpec) -> Result<PhysicsConfig, ScenarioError> {
 fn camera(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<CameraConfig, ScenarioError> {
     positive("camera.fx_px", c.fx_px)?;
     positive("camera.fy_px", c.fy_px)?;
-    check("camera.width_px", c.width_px >= 2, || {
-        format!("{} is out of range; allowed: >= 2", c.width_px)
-    })?;
-    check("camera.height_px", c.height_px >= 2, || {
-        format!("{} is out of range; allowed: >= 2", c.height_px)
-    })?;
+    for (key, side) in [
+        ("camera.width_px", c.width_px),
+        ("camera.height_px", c.height_px),
+    ] {
+        check(key, (2..=MAX_IMAGE_SIDE_PX).contains(&side), || {
+            format!("{side} is out of range; allowed: 2 ..= {MAX_IMAGE_SIDE_PX}")
+        })?;
+    }
     let (w, h) = (f64::from(c.width_px), f64::from(c.height_px));
     check(
         "camera.cx_px",
@@ -301,12 +358,16 @@ fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
     finite_all("target.rpy_deg", &t.rpy_deg)?;
     positive("target.size_m", t.size_m)?;
     positive("target.thickness_m", t.thickness_m)?;
-    check("target.features_m", t.features_m.len() >= 4, || {
-        format!(
-            "has {} features; allowed: >= 4 coplanar features",
-            t.features_m.len()
-        )
-    })?;
+    check(
+        "target.features_m",
+        (4..=MAX_FEATURES).contains(&t.features_m.len()),
+        || {
+            format!(
+                "has {} features; allowed: >= 4 and <= {MAX_FEATURES} coplanar features",
+                t.features_m.len()
+            )
+        },
+    )?;
     let half = t.size_m / 2.0;
     for (i, f) in t.features_m.iter().enumerate() {
         check(
@@ -673,8 +734,13 @@ fn servo(s: &schema::ServoSpec) -> Result<ServoConfig, ScenarioError> {
     positive("servo.following_error_rad", s.following_error_rad)?;
     check(
         "servo.settle_s",
-        s.settle_s.is_finite() && s.settle_s >= 1.0,
-        || format!("{} is out of range; allowed: >= 1 s", s.settle_s),
+        s.settle_s.is_finite() && (1.0..=MAX_SETTLE_S).contains(&s.settle_s),
+        || {
+            format!(
+                "{} is out of range; allowed: 1 ..= {MAX_SETTLE_S} s",
+                s.settle_s
+            )
+        },
     )?;
     Ok(ServoConfig {
         stiffness_nm_per_rad: s.stiffness_nm_per_rad.clone(),
@@ -735,7 +801,11 @@ fn believed(
     Ok(model)
 }
 
-fn stop(s: &schema::StopSpec) -> Result<(ConvergenceRule, SingularityRule), ScenarioError> {
+/// `camera_rate_hz` (validated before) sizes the convergence window.
+fn stop(
+    s: &schema::StopSpec,
+    camera_rate_hz: f64,
+) -> Result<(ConvergenceRule, SingularityRule), ScenarioError> {
     positive("stop.image_error", s.image_error)?;
     positive("stop.rotation_deg", s.rotation_deg)?;
     positive("stop.image_error_max", s.image_error_max)?;
@@ -761,6 +831,13 @@ fn stop(s: &schema::StopSpec) -> Result<(ConvergenceRule, SingularityRule), Scen
         },
     )?;
     positive("stop.hold_s", s.hold_s)?;
+    let window_frames = s.hold_s * camera_rate_hz;
+    check("stop.hold_s", window_frames <= MAX_WINDOW_FRAMES, || {
+        format!(
+            "{} s at camera.rate_hz = {camera_rate_hz} is {window_frames} frames in the convergence window; allowed: hold_s * camera.rate_hz <= {MAX_WINDOW_FRAMES} (a shorter hold or a slower camera)",
+            s.hold_s
+        )
+    })?;
     non_negative("stop.sigma_min", s.sigma_min)?;
     positive("stop.singular_for_s", s.singular_for_s)?;
     Ok((

@@ -18,6 +18,7 @@ impl Simulation {
         for path in &config.robot.package_paths {
             options = options.with_package_path(path.clone());
         }
+        options.xacro_args = config.robot.xacro_args.clone();
         let robot = Robot::from_urdf_file(&config.robot.file, &options)?;
         let chain = robot.chain(Some(&config.robot.base_link), Some(&config.robot.tip_link))?;
         let (Some(base), Some(tip)) = (robot.link_index(&chain.base), robot.link_index(&chain.tip))
