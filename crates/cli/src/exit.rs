@@ -26,6 +26,10 @@ pub enum Outcome {
 pub struct BadInput(pub anyhow::Error);
 
 impl BadInput {
+    /// `error` marked as bad input, ready for `?`.
+    // Returns the `anyhow::Error` around the marker, not `Self`: every caller
+    // wants the error it can return, and a `BadInput` alone is only its tag.
+    #[allow(clippy::new_ret_no_self)]
     pub fn new(error: impl Into<anyhow::Error>) -> anyhow::Error {
         anyhow::Error::new(BadInput(error.into()))
     }

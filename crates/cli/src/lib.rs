@@ -5,6 +5,8 @@
 //! faulted, 2 bad input (the message names the file, the element and the fix),
 //! 130 interrupted by SIGINT.
 
+#![warn(missing_docs)]
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

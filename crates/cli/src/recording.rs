@@ -43,9 +43,10 @@ mod without {
         }
     }
 
-    /// Accepted and ignored, as the recorder's options are.
+    /// Accepted and ignored, as the recorder's options are. Braced, like the
+    /// real options (built the same way: `RecordOptions::default()`).
     #[derive(Debug, Default, Clone, Copy)]
-    pub(crate) struct RecordOptions;
+    pub(crate) struct RecordOptions {}
 
     /// No value of this type exists: [`Recorder::new`] always refuses.
     pub(crate) enum Recorder {}

@@ -73,7 +73,7 @@ impl Observer for Progress {
                 .set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
             self.shown = true;
         }
-        if self.shown && snapshot.tick % 15 == 0 {
+        if self.shown && snapshot.tick.is_multiple_of(15) {
             self.bar
                 .set_position((snapshot.time_s / self.duration_s * 1000.0) as u64);
             self.bar.set_message(format!(

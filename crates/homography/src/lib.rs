@@ -146,9 +146,10 @@ fn compute(input: &Input) -> Result<(Fields, Verdict, Vec<String>), InputError> 
     if !matches!(method, MethodName::Ransac)
         && (input.ransac_threshold_px.is_some() || input.seed.is_some())
     {
-        return Err(InputError(format!(
+        return Err(InputError(
             "ransac_threshold_px and seed apply only to \"method\": \"ransac\"; remove them or choose ransac"
-        )));
+                .to_owned(),
+        ));
     }
     let method = match method {
         MethodName::Exact4 => Method::Exact4,
@@ -163,9 +164,9 @@ fn compute(input: &Input) -> Result<(Fields, Verdict, Vec<String>), InputError> 
     };
     let prior = match (&input.normal_prior, input.prior_cone_deg) {
         (None, Some(_)) => {
-            return Err(InputError(format!(
-                "prior_cone_deg needs normal_prior; give both or neither"
-            )))
+            return Err(InputError(
+                "prior_cone_deg needs normal_prior; give both or neither".to_owned(),
+            ))
         }
         (None, None) => None,
         (Some(n), cone) => {

@@ -8,6 +8,8 @@
 //! `.rrd` file, a spawned viewer, or a running viewer ([`Destination`]).
 //! [`readback`] decodes a recording with Rerun's own decoder for tests.
 
+#![warn(missing_docs)]
+
 mod blueprint;
 mod columns;
 mod convert;
@@ -28,42 +30,72 @@ use std::path::PathBuf;
 /// Why a recording could not be started or written.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// The `.rrd` file cannot be created.
     #[error("cannot create the recording `{}`: {source} (does its directory exist?)", path.display())]
     File {
+        /// The file asked for.
         path: PathBuf,
+        /// Rerun's reason.
         source: rerun::RecordingStreamError,
     },
+    /// `--spawn` without a `rerun` executable on PATH.
     #[error(
         "`--spawn` needs the Rerun viewer, but `{executable}` is not on PATH; install it with \
          `pip install rerun-sdk==0.36.3` (or `cargo install rerun-cli@0.36.3 --locked`), \
          or save a file with `--rrd FILE` and open it later"
     )]
-    ViewerNotFound { executable: String },
+    ViewerNotFound {
+        /// The program looked for.
+        executable: String,
+    },
+    /// The viewer was found but did not start.
     #[error("cannot start the Rerun viewer: {source}")]
-    Spawn { source: rerun::RecordingStreamError },
-    #[error("`--connect {addr}`: {reason}")]
-    BadAddress { addr: String, reason: String },
-    #[error("cannot stream to the viewer at {url}: {source}")]
-    Connect {
-        url: String,
+    Spawn {
+        /// Rerun's reason.
         source: rerun::RecordingStreamError,
     },
-    #[error("cannot read the mesh file `{}` for the recording: {source}", path.display())]
-    MeshFile {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("cannot encode the camera image as JPEG: {0}")]
-    Jpeg(String),
-    #[error("recording option `{option}`: {reason}")]
-    BadOption {
-        option: &'static str,
+    /// A `--connect` address that is not `HOST:PORT` or a `rerun+http` URL.
+    #[error("`--connect {addr}`: {reason}")]
+    BadAddress {
+        /// The address as given.
+        addr: String,
+        /// What is wrong with it.
         reason: String,
     },
+    /// No viewer accepts the stream at the address.
+    #[error("cannot stream to the viewer at {url}: {source}")]
+    Connect {
+        /// The viewer's URL.
+        url: String,
+        /// Rerun's reason.
+        source: rerun::RecordingStreamError,
+    },
+    /// A link's mesh file cannot be read for the recording.
+    #[error("cannot read the mesh file `{}` for the recording: {source}", path.display())]
+    MeshFile {
+        /// The mesh file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A camera frame that the JPEG encoder refused.
+    #[error("cannot encode the camera image as JPEG: {0}")]
+    Jpeg(String),
+    /// A [`RecordOptions`] value out of range.
+    #[error("recording option `{option}`: {reason}")]
+    BadOption {
+        /// The option's name.
+        option: &'static str,
+        /// The value and what is allowed.
+        reason: String,
+    },
+    /// The data could not be written out at the end.
     #[error("the recording could not be flushed: {0}")]
     Flush(String),
+    /// Rerun refused a logging call.
     #[error("recording: {0}")]
     Stream(#[from] rerun::RecordingStreamError),
+    /// An archetype that could not be serialized.
     #[error("recording: {0}")]
     Serialization(#[from] rerun::SerializationError),
 }

@@ -11,13 +11,22 @@ use rerun::{Component, ComponentIdentifier, StoreKind, TimelineName};
 /// Why a recording could not be read back.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadBackError {
+    /// The file cannot be opened.
     #[error("{path}: cannot open the recording: {source}")]
     Open {
+        /// The `.rrd` file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// Rerun's decoder refused the stream.
     #[error("{path}: not a valid .rrd stream: {message}")]
-    Decode { path: PathBuf, message: String },
+    Decode {
+        /// The `.rrd` file.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
 }
 
 /// The decoded data chunks of one `.rrd` file, recording store only (the
@@ -35,6 +44,7 @@ pub struct Sample<T> {
     /// Time on the requested timeline (a sequence number, or nanoseconds for a
     /// duration timeline).
     pub time: i64,
+    /// The batch logged at that time.
     pub values: Vec<T>,
 }
 

@@ -266,14 +266,15 @@ impl Recorder {
             return Ok(());
         };
         let first = snapshot.tick == 0;
-        let wanted =
-            first || snapshot.event.is_some() || snapshot.tick % self.options.every_n_ticks == 0;
+        let wanted = first
+            || snapshot.event.is_some()
+            || snapshot.tick.is_multiple_of(self.options.every_n_ticks);
         if !wanted {
             return Ok(());
         }
         self.latest = (snapshot.tick, snapshot.time_s);
         if let Some(image) = &snapshot.image {
-            if snapshot.tick % IMAGE_EVERY_N_TICKS == 0 || snapshot.event.is_some() {
+            if snapshot.tick.is_multiple_of(IMAGE_EVERY_N_TICKS) || snapshot.event.is_some() {
                 log_image(&self.stream, (snapshot.tick, snapshot.time_s), image)?;
             }
         }

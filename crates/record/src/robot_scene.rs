@@ -18,6 +18,7 @@ const ASSET3D_EXTENSIONS: [&str; 4] = ["glb", "gltf", "obj", "stl"];
 /// Entity paths of every link (indexed like [`Robot::links`]).
 #[derive(Debug, Clone)]
 pub struct LinkTree {
+    /// The entity path of each link, by link index.
     pub paths: Vec<EntityPath>,
 }
 

@@ -1,7 +1,7 @@
 //! servo-scenario: the description of one run of the bench.
 //!
 //! A scenario file is flat TOML ([`schema`]) so that `--set key.path=value`
-//! reaches every key ([`overrides`]); it may start from another scenario
+//! reaches every key (`overrides`); it may start from another scenario
 //! (`base = "default"`, [`files`]). [`validate`] checks every range once, with
 //! an error naming the dotted key and what is allowed, and returns a typed
 //! [`Config`] ([`config`]): the law as an enum with its own settings, poses

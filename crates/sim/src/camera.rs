@@ -130,7 +130,9 @@ impl Unseen {
 
 /// The camera: model, imperfections, its random stream and latency queue.
 pub struct Camera {
+    /// The true camera model and image size.
     pub model: Sensor,
+    /// Noise, quantization, outliers, drops and latency, seeded.
     pub imperfections: Imperfections,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
@@ -138,6 +140,7 @@ pub struct Camera {
 }
 
 impl Camera {
+    /// A camera drawing its imperfections from `rng`, with an empty latency queue.
     pub fn new(model: Sensor, imperfections: Imperfections, rng: ChaCha8Rng) -> Self {
         let noise = Normal::new(0.0, imperfections.noise_px.max(0.0))
             .expect("a finite non-negative standard deviation");

@@ -6,6 +6,8 @@
 //! controller, ending in a [`RunSummary`]. Scenarios are the `servo-scenario`
 //! crate's, re-exported as [`scenario`].
 
+#![warn(missing_docs)]
+
 pub mod bench;
 pub mod camera;
 mod convert;

@@ -189,6 +189,7 @@ impl<O: Observer + ?Sized> Observer for &mut O {
 /// An observer that keeps every snapshot (for tests and small runs).
 #[derive(Debug, Default, Clone)]
 pub struct History {
+    /// Every snapshot received, in tick order.
     pub snapshots: Vec<Snapshot>,
 }
 

@@ -14,12 +14,19 @@
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoParams {
+    /// Spring on q_ref - q, N m/rad (N/m for a prismatic joint).
     pub stiffness: Vec<f64>,
+    /// Damper on the velocity error, N m s/rad.
     pub damping: Vec<f64>,
+    /// The reference's acceleration limit, rad/s^2.
     pub max_acceleration: Vec<f64>,
+    /// Lower position limit the reference is clamped to, rad.
     pub lower: Vec<f64>,
+    /// Upper position limit, rad.
     pub upper: Vec<f64>,
+    /// Largest motor force (the URDF effort), N m.
     pub effort: Vec<f64>,
+    /// |q_ref - q| above this is reported as a following error, rad.
     pub following_error: f64,
 }
 
@@ -29,7 +36,9 @@ pub type MotorCommand = (f64, f64, f64, f64);
 /// A following error: the joint, and |q_ref - q|.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowingError {
+    /// Index of the joint in the chain.
     pub joint: usize,
+    /// |q_ref - q|, rad.
     pub error_rad: f64,
 }
 
@@ -87,6 +96,8 @@ impl JointServos {
     /// (the reference at its start) and advances the reference. `qdot_cmd` is
     /// ignored while holding. A following error is reported, not acted on:
     /// the caller decides (it is a fault).
+    // One index walks the parameters, the reference and q together: clearer than a seven-way zip.
+    #[allow(clippy::needless_range_loop)]
     pub fn step(
         &mut self,
         qdot_cmd: &[f64],

@@ -28,36 +28,76 @@ use crate::link_shapes::LinkShapes;
 /// Errors of building the world from a robot model; each names the element.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
+    /// A body that moves has no mass: Rapier cannot integrate it.
     #[error("link `{link}`: moves with joint `{joint}` but has no mass; the simulator needs an <inertial> with mass > 0 on every moving body")]
-    Massless { link: String, joint: String },
+    Massless {
+        /// The massless link (after folding fixed joints into their parents).
+        link: String,
+        /// The joint it moves with.
+        joint: String,
+    },
+    /// A chain joint of a type the servos cannot drive.
     #[error("joint `{joint}`: type {joint_type} cannot be actuated; allowed in the chain: revolute, continuous, prismatic")]
-    UnsupportedJoint { joint: String, joint_type: String },
+    UnsupportedJoint {
+        /// The joint.
+        joint: String,
+        /// Its URDF type.
+        joint_type: String,
+    },
+    /// A chain joint without an effort limit: the servos' force is unbounded.
     #[error(
         "joint `{joint}`: no effort limit in the URDF; the servos need <limit effort=\"...\"> > 0"
     )]
-    NoEffort { joint: String },
+    NoEffort {
+        /// The joint.
+        joint: String,
+    },
+    /// A collision mesh that was not loaded.
     #[error("link `{link}`: collision mesh `{file}` is not loaded; the simulator needs collision geometry (fix the path or the package roots)")]
-    MeshMissing { link: String, file: String },
+    MeshMissing {
+        /// The link.
+        link: String,
+        /// The mesh `filename` as written.
+        file: String,
+    },
+    /// A collision mesh without volume.
     #[error("link `{link}`: collision mesh `{file}` has no convex hull (degenerate or empty)")]
-    MeshDegenerate { link: String, file: String },
+    MeshDegenerate {
+        /// The link.
+        link: String,
+        /// The mesh `filename` as written.
+        file: String,
+    },
+    /// Joint values that do not fit the chain.
     #[error("initial configuration: {count} joint values given, the chain has {dof} joints")]
-    WrongCount { count: usize, dof: usize },
+    WrongCount {
+        /// Values given.
+        count: usize,
+        /// Joints of the chain.
+        dof: usize,
+    },
 }
 
 /// How the plate is placed and sized (the target frame is at the centre of the
 /// marker face, z along its normal towards the markers).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlateGeometry {
+    /// The target frame in the world.
     pub pose: Isometry3<f64>,
+    /// Side of the square marker face, m.
     pub size_m: f64,
+    /// Depth of the plate behind the marker face, m.
     pub thickness_m: f64,
 }
 
 /// Physics settings shared by runs and benchmarks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhysicsSettings {
+    /// The physics step, s.
     pub dt_s: f64,
+    /// Rapier's solver iterations per step.
     pub solver_iterations: usize,
+    /// Gravity along -z of the world, m/s^2.
     pub gravity_m_s2: f64,
 }
 
@@ -74,6 +114,7 @@ struct ActuatedJoint {
 /// A rigid body of the world and the robot links it carries.
 #[derive(Debug, Clone)]
 pub struct BodyLinks {
+    /// The Rapier body.
     pub body: RigidBodyHandle,
     /// `(robot link index, pose of the link frame in the body frame)`.
     pub links: Vec<(usize, Isometry3<f64>)>,
@@ -81,6 +122,7 @@ pub struct BodyLinks {
 
 /// The simulated arm and target.
 pub struct ArmWorld {
+    /// Rapier's sets and pipeline.
     pub physics: PhysicsWorld,
     multibody_root: RigidBodyHandle,
     joints: Vec<ActuatedJoint>,
@@ -524,6 +566,7 @@ mod tests {
     use super::*;
     use crate::servo::{JointServos, ServoParams};
     use servo_robot::{LoadOptions, MeshLoading};
+    use std::f64::consts::FRAC_PI_2;
 
     fn arm() -> (Robot, servo_robot::RobotChain) {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
@@ -555,7 +598,7 @@ mod tests {
     }
 
     /// A configuration away from singularities and limits.
-    const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
+    const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -FRAC_PI_2, 0.4];
 
     fn world_at(robot: &Robot, chain: &servo_robot::RobotChain, q: &[f64]) -> ArmWorld {
         let base = robot.link_index(&chain.base).unwrap();
@@ -694,7 +737,7 @@ mod tests {
     fn servos_hold_the_arm_against_gravity() {
         let (robot, chain) = arm();
         // Stretched horizontally: the worst gravity load on the shoulder.
-        let q = [0.0, 0.0, 0.0, -1.5708, -1.5708, 0.0];
+        let q = [0.0, 0.0, 0.0, -FRAC_PI_2, -FRAC_PI_2, 0.0];
         let mut world = world_at(&robot, &chain, &q);
         let n = q.len();
         let params = ServoParams {

@@ -3,30 +3,30 @@
 //! runs any [`Controller`] and returns the [`RunSummary`].
 //!
 //! A run (DESIGN.md, "Teach then servo"):
-//! 1. [`setup`]: the robot file, the chain, and the desired and initial joint
+//! 1. `setup`: the robot file, the chain, and the desired and initial joint
 //!    values (a camera placement is solved by pose IK with the true mount).
-//! 2. [`teach`]: the arm settles at the desired configuration; `teach_frames`
+//! 2. `teach`: the arm settles at the desired configuration; `teach_frames`
 //!    noisy frames are averaged into p*; the taught pose is the true camera pose
 //!    at the last teach frame. The arm is then placed at the initial
 //!    configuration and settles again.
 //! 3. Servoing, one tick per camera period T, tick k at t = k T:
-//!    - [`capture`]: the camera images the target from the true pose and the
+//!    - `capture`: the camera images the target from the true pose and the
 //!      frame is stamped with its capture time and the encoder R_0 of that
 //!      instant; latency and drops decide which frame (if any) is delivered;
-//!    - [`perceive`]: the delivered frame goes through the one path from image
+//!    - `perceive`: the delivered frame goes through the one path from image
 //!      points to a [`servo_control::Measurement`] (the control crate's
 //!      `Perceiver`, shared with its ideal loop);
-//!    - [`command`]: the controller turns the measurement into a twist; a
+//!    - `command`: the controller turns the measurement into a twist; a
 //!      dropped or rejected frame holds the last twist;
-//!    - [`resolve_rates`]: the plant's resolved-rate IK turns the twist into
+//!    - `resolve_rates`: the plant's resolved-rate IK turns the twist into
 //!      joint velocities (limits over one period);
-//!    - [`judge`]: the convergence window and the stop decision;
-//!    - [`actuate`]: the period's physics steps under the joint servos;
-//!    - [`observe`]: the tick's snapshot goes to the observers (a failing
+//!    - `judge`: the convergence window and the stop decision;
+//!    - `actuate`: the period's physics steps under the joint servos;
+//!    - `observe`: the tick's snapshot goes to the observers (a failing
 //!      observer stops the run there, as a fault).
-//! 4. [`safe_stop`]: after a fault the arm is stepped under the servo hold
+//! 4. `safe_stop`: after a fault the arm is stepped under the servo hold
 //!    until it is at rest (every |qdot| < 1e-3 rad/s), for at most 2 s.
-//! 5. [`judge`]: the run's statistics build the summary.
+//! 5. `judge`: the run's statistics build the summary.
 //!
 //! The [`plant`] hides whether the arm is simulated (Rapier, servos, IK) or an
 //! ideal flange moves exactly as commanded (kinematic mode): no stage matches
@@ -192,6 +192,25 @@ impl Simulation {
     /// Runs `controller` (validated first) and returns the summary. A
     /// controller given here gets no law-specific checks: the envelope and the
     /// assumptions belong to the scenario's robust law alone.
+    ///
+    /// # Example
+    ///
+    /// The shipped `default` scenario on the ideal kinematic plant (no arm
+    /// dynamics: a fraction of a second of wall time), servoed by its own law
+    /// handed over as a user's controller would be:
+    ///
+    /// ```
+    /// use servo_sim::{Simulation, StopFlag, StopReason};
+    ///
+    /// let sim = Simulation::load("default", &["mode=\"kinematic\"".to_owned()])?;
+    /// let mut controller = sim.controller()?;
+    /// let summary = sim.run(&mut *controller, &mut [], &StopFlag::new())?;
+    /// assert_eq!(summary.stop_reason, StopReason::Converged);
+    /// // The true camera pose error at the stop, against the taught pose.
+    /// assert!(summary.final_error.translation_m < 1e-4);
+    /// assert!(summary.robust_law.is_none(), "a given controller gets no law checks");
+    /// # Ok::<(), servo_sim::SimError>(())
+    /// ```
     pub fn run(
         &self,
         controller: &mut dyn Controller,

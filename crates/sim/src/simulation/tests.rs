@@ -261,7 +261,11 @@ impl Controller for Chattering {
     fn compute(&mut self, m: &Measurement) -> Result<EndEffectorTwist, ControlError> {
         let mut twist = self.inner.compute(m)?;
         self.calls += 1;
-        let sign = if self.calls % 2 == 0 { 1.0 } else { -1.0 };
+        let sign = if self.calls.is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        };
         // About the flange z axis, which is close to the optical axis here.
         twist.angular += m.flange_rotation * Vector3::z() * (sign * self.amplitude_rad_s);
         Ok(twist)
