@@ -1,7 +1,7 @@
 //! servo-scenario: the description of one run of the bench.
 //!
 //! A scenario file is flat TOML ([`schema`]) so that `--set key.path=value`
-//! reaches every key ([`overrides`]); it may start from another scenario
+//! reaches every key (`overrides`); it may start from another scenario
 //! (`base = "default"`, [`files`]). [`validate`] checks every range once, with
 //! an error naming the dotted key and what is allowed, and returns a typed
 //! [`Config`] ([`config`]): the law as an enum with its own settings, poses
@@ -11,6 +11,8 @@
 //! Pure: no physics, no recording; the only files read are scenario files.
 //! The shipped scenarios and their arm are compiled in and written out to a
 //! cache directory on first use ([`shipped_dir`]).
+
+#![warn(missing_docs)]
 
 pub mod config;
 pub mod files;
