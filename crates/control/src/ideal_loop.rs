@@ -334,23 +334,29 @@ impl<C: Controller> IdealLoop<C> {
         time_s: f64,
     ) -> Result<Measurement, LoopError> {
         let camera = flange * self.scene.mount;
-        let mut current = Vec::with_capacity(self.scene.points.len());
-        let mut local_points = Vec::with_capacity(self.scene.points.len());
-        for point in &self.scene.points {
-            let local = camera.inverse_transform_point(&point.position).coords;
-            let pixel = project(&self.scene, point.id, &local, time_s)?;
-            current.push((pixel, Vector2::new(local.x / local.z, local.y / local.z)));
-            local_points.push(local);
-        }
         let flange_rotation = flange.rotation.to_rotation_matrix();
         let camera_period_s = self.timing.step_s();
+        let local = |point: &TargetPoint| camera.inverse_transform_point(&point.position).coords;
         if let Eye::Vision(perceiver) = &mut self.eye {
-            let pixels: Vec<Option<Vector2<f64>>> = current.iter().map(|(p, _)| Some(*p)).collect();
+            let pixels = self
+                .scene
+                .points
+                .iter()
+                .map(|point| project(&self.scene, point.id, &local(point), time_s).map(Some))
+                .collect::<Result<Vec<_>, _>>()?;
             // The ideal camera has no latency: capture time is the current time.
             return perceiver
                 .perceive(&pixels, &flange_rotation, time_s, camera_period_s)
                 .map(|perceived| perceived.measurement)
                 .map_err(|source| LoopError::Perception { time_s, source });
+        }
+        let mut current = Vec::with_capacity(self.scene.points.len());
+        let mut local_points = Vec::with_capacity(self.scene.points.len());
+        for point in &self.scene.points {
+            let local = local(point);
+            let pixel = project(&self.scene, point.id, &local, time_s)?;
+            current.push((pixel, Vector2::new(local.x / local.z, local.y / local.z)));
+            local_points.push(local);
         }
         let (motion, alpha) = self.exact_motion(&camera, &local_points);
         let features = self

@@ -106,6 +106,17 @@ pub struct Perceiver {
     taught: Vec<TaughtFeature>,
     reference_slot: usize,
     tracker: HomographyTracker,
+    buffers: FrameBuffers,
+}
+
+/// Per-frame buffers, kept so that a frame allocates only what it returns.
+#[derive(Debug, Clone, Default)]
+struct FrameBuffers {
+    /// The taught slots seen in the frame, in taught order.
+    seen: Vec<usize>,
+    /// Their normalized points, current (`m_i`) and desired (`m_i*`), third component 1.
+    current: Vec<Vector3<f64>>,
+    desired: Vec<Vector3<f64>>,
 }
 
 impl Perceiver {
@@ -181,6 +192,7 @@ impl Perceiver {
             taught,
             reference_slot,
             tracker,
+            buffers: FrameBuffers::default(),
         })
     }
 
@@ -268,18 +280,19 @@ impl Perceiver {
                 got: pixels.len(),
             });
         }
-        let seen: Vec<(&TaughtFeature, Vector2<f64>)> = self
-            .taught
-            .iter()
-            .zip(pixels)
-            .filter_map(|(taught, pixel)| pixel.map(|p| (taught, p)))
-            .collect();
+        let FrameBuffers {
+            seen,
+            current,
+            desired,
+        } = &mut self.buffers;
+        seen.clear();
+        seen.extend((0..pixels.len()).filter(|&k| pixels[k].is_some()));
         let reference_visible = pixels[self.reference_slot].is_some();
         if seen.len() < MIN_FEATURES || !reference_visible {
             return Err(PerceptionError::FeaturesLost {
                 visible: seen.len(),
                 taught: self.taught.len(),
-                reference_id: self.reference_id(),
+                reference_id: self.taught[self.reference_slot].id,
                 reference_visible,
                 lost: self
                     .taught
@@ -291,34 +304,34 @@ impl Perceiver {
             });
         }
         // The only place a delivered pixel becomes a normalized point.
-        let current: Vec<Vector2<f64>> = seen
-            .iter()
-            .map(|(taught, pixel)| {
-                self.camera.pixel_to_normalized(pixel).map_err(|error| {
-                    PerceptionError::Undistortion {
-                        id: taught.id,
-                        error,
-                    }
-                })
-            })
-            .collect::<Result<_, _>>()?;
-        let desired_h: Vec<Vector3<f64>> = seen
-            .iter()
-            .map(|(taught, _)| taught.normalized.push(1.0))
-            .collect();
-        let current_h: Vec<Vector3<f64>> = current.iter().map(|m| m.push(1.0)).collect();
-        let estimate = self.tracker.update(&desired_h, &current_h)?;
+        current.clear();
+        desired.clear();
+        for &k in seen.iter() {
+            let (taught, pixel) = (&self.taught[k], pixels[k].expect("seen"));
+            let m = self.camera.pixel_to_normalized(&pixel).map_err(|error| {
+                PerceptionError::Undistortion {
+                    id: taught.id,
+                    error,
+                }
+            })?;
+            current.push(m.push(1.0));
+            desired.push(taught.normalized.push(1.0));
+        }
+        let estimate = self.tracker.update(desired, current)?;
         let features: Vec<FeatureObservation> = seen
             .iter()
-            .zip(&current)
+            .zip(current.iter())
             .zip(&estimate.alpha)
-            .map(|(((taught, pixel), m), &alpha)| FeatureObservation {
-                id: taught.id,
-                pixel: *pixel,
-                desired_pixel: taught.pixel,
-                normalized: *m,
-                desired_normalized: taught.normalized,
-                alpha,
+            .map(|((&k, m), &alpha)| {
+                let taught = &self.taught[k];
+                FeatureObservation {
+                    id: taught.id,
+                    pixel: pixels[k].expect("seen"),
+                    desired_pixel: taught.pixel,
+                    normalized: m.xy(),
+                    desired_normalized: taught.normalized,
+                    alpha,
+                }
             })
             .collect();
         let reference_id = self.reference_id();

@@ -236,7 +236,9 @@ pub(crate) struct GateWork {
 /// of size 6 per point).
 ///
 /// `inliers` and `work` are caller-owned buffers (no allocation per frame);
-/// on return `inliers` holds the mask and `work.distances` the `d_i` of every point.
+/// on return `inliers` holds the mask and `work.distances` the `d_i` of every
+/// point (empty when there are at most [`MIN_INLIERS`] points: then no point
+/// can go, and none is measured).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gated_fit(
     desired: &[Vector2<f64>],
@@ -269,12 +271,22 @@ pub(crate) fn gated_fit(
             });
         }
         state = fit.state;
+        let kept = inliers.iter().filter(|&&inlier| inlier).count();
+        if kept == count && kept <= MIN_INLIERS {
+            // Every point is in and none may go: the mask cannot change, and
+            // the distances are not needed.
+            distances.clear();
+            return Ok(GatedFit {
+                rotation: state.0,
+                x_h: state.1,
+                iterations,
+            });
+        }
         // The rows at the final state (the driver stops at a linearization
         // except after a rejected round-off step).
         let information = problem.information_at(&state);
         let cholesky = Cholesky6::of(&information);
         leave_one_out(problem.rows, problem.inliers, cholesky.as_ref(), distances);
-        let kept = inliers.iter().filter(|&&inlier| inlier).count();
         // The robust scale: the median leave-one-out distance of the inliers
         // (Rayleigh under the noise); it resists several outliers where the
         // variance of the others does not, and that variance resists the pull of

@@ -317,24 +317,35 @@ pub fn validate_correspondences(
         }
     }
     for (view, points) in [(View::Desired, src), (View::Current, dst)] {
-        let spread = Normalization::of(points).rms_spread;
+        let spread = rms_spread(points);
         // Squared distances: this O(N^2) scan must stay cheap next to the solve.
         let limit = (DUPLICATE_SEPARATION * spread).powi(2);
-        for i in 0..points.len() {
-            for j in i + 1..points.len() {
-                let squared = (points[i] - points[j]).norm_squared();
-                if !(squared > limit) {
-                    return Err(VisionError::DuplicatePoints {
-                        view,
-                        first: i,
-                        second: j,
-                        separation: squared.sqrt() / spread,
-                    });
-                }
+        for (i, p) in points.iter().enumerate() {
+            // The first pair of points closer than the limit, if any.
+            let close = points[i + 1..]
+                .iter()
+                .map(|q| (p - q).norm_squared())
+                .enumerate()
+                .find(|(_, squared)| !(*squared > limit));
+            if let Some((offset, squared)) = close {
+                return Err(VisionError::DuplicatePoints {
+                    view,
+                    first: i,
+                    second: i + 1 + offset,
+                    separation: squared.sqrt() / spread,
+                });
             }
         }
     }
     Ok(())
+}
+
+/// The RMS distance of the points to their centroid (the duplicate test's unit).
+fn rms_spread(points: &[Vector2<f64>]) -> f64 {
+    let n = points.len() as f64;
+    let centre = points.iter().sum::<Vector2<f64>>() / n;
+    let square: f64 = points.iter().map(|p| (p - centre).norm_squared()).sum();
+    (square / n).sqrt()
 }
 
 /// A similarity `T` with `T p` centred at the origin and at mean distance sqrt 2.
@@ -342,25 +353,16 @@ pub fn validate_correspondences(
 struct Normalization {
     centre: Vector2<f64>,
     scale: f64,
-    /// RMS distance to the centroid (for the duplicate test).
-    rms_spread: f64,
 }
 
 impl Normalization {
     fn of(points: &[Vector2<f64>]) -> Self {
         let n = points.len() as f64;
         let centre = points.iter().sum::<Vector2<f64>>() / n;
-        let (mut mean, mut square) = (0.0, 0.0);
-        for p in points {
-            let d = (p - centre).norm();
-            mean += d;
-            square += d * d;
-        }
-        mean /= n;
+        let mean = points.iter().map(|p| (p - centre).norm()).sum::<f64>() / n;
         Self {
             centre,
             scale: std::f64::consts::SQRT_2 / mean,
-            rms_spread: (square / n).sqrt(),
         }
     }
     fn apply(&self, p: &Vector2<f64>) -> Vector2<f64> {
@@ -417,6 +419,68 @@ fn lambda_rows(s: &Vector2<f64>, d: &Vector2<f64>) -> ([f64; 8], [f64; 8]) {
         [s.x, s.y, 1.0, 0.0, 0.0, 0.0, -d.x * s.x, -d.x * s.y],
         [0.0, 0.0, 0.0, s.x, s.y, 1.0, -d.y * s.x, -d.y * s.y],
     )
+}
+
+/// The normal equations `J^T J`, `J^T (w_1, w_2)` of a sum over points of
+/// row pairs shaped like those of `Lambda` (eq. 16) and of the reprojection
+/// Jacobian: `[s^T, 0, c_u^T]` and `[0, s^T, c_v^T]` with `s` a 3-vector,
+/// `c_u = -t_x (s_1, s_2)`, `c_v = -t_y (s_1, s_2)` for a 2D point `t`.
+/// Accumulated by blocks (parameters `a = 0..3`, `b = 3..6`, `c = 6..8`):
+/// `aa = bb = sum s s^T`, `ab = 0`, `ac = sum s c_u^T`, `bc = sum s c_v^T`,
+/// `cc = sum c_u c_u^T + c_v c_v^T`: 21 products a point instead of 72, and
+/// the same sums, term by term, as the dense accumulation (its other terms
+/// are exact zeros).
+#[derive(Debug, Default)]
+struct HomographyNormalEquations {
+    /// Upper triangle of `sum s s^T`.
+    ss: [[f64; 3]; 3],
+    /// `sum s c_u^T`, `sum s c_v^T` (3x2).
+    sc_u: [[f64; 2]; 3],
+    sc_v: [[f64; 2]; 3],
+    /// Upper triangle of `sum c_u c_u^T + c_v c_v^T`.
+    cc: [[f64; 2]; 2],
+    /// `sum row_u w_1 + row_v w_2`.
+    gradient: [f64; 8],
+}
+
+impl HomographyNormalEquations {
+    #[inline]
+    fn add(&mut self, s: &[f64; 3], t: &Vector2<f64>, weights: &Vector2<f64>) {
+        let c_u = [-t.x * s[0], -t.x * s[1]];
+        let c_v = [-t.y * s[0], -t.y * s[1]];
+        for i in 0..3 {
+            for j in i..3 {
+                self.ss[i][j] += s[i] * s[j];
+            }
+            for j in 0..2 {
+                self.sc_u[i][j] += s[i] * c_u[j];
+                self.sc_v[i][j] += s[i] * c_v[j];
+            }
+            self.gradient[i] += s[i] * weights.x;
+            self.gradient[3 + i] += s[i] * weights.y;
+        }
+        for i in 0..2 {
+            for j in i..2 {
+                self.cc[i][j] += c_u[i] * c_u[j] + c_v[i] * c_v[j];
+            }
+            self.gradient[6 + i] += c_u[i] * weights.x + c_v[i] * weights.y;
+        }
+    }
+
+    /// `(J^T J, J^T w)`.
+    fn finish(&self) -> (SMatrix<f64, 8, 8>, SVector<f64, 8>) {
+        let upper = |i: usize, j: usize| match (i, j) {
+            (0..3, 0..3) => self.ss[i][j],
+            (3..6, 3..6) => self.ss[i - 3][j - 3],
+            (0..3, 6..8) => self.sc_u[i][j - 6],
+            (3..6, 6..8) => self.sc_v[i - 3][j - 6],
+            (6..8, 6..8) => self.cc[i - 6][j - 6],
+            _ => 0.0,
+        };
+        let matrix =
+            SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { upper(i, j) } else { upper(j, i) });
+        (matrix, SVector::<f64, 8>::from(self.gradient))
+    }
 }
 
 /// Eqs. (15)-(16) in Hartley coordinates: the 8x8 system for four points, its
@@ -480,21 +544,14 @@ fn linear_fit_normalized(normalized: &Normalized) -> Result<LinearFit, VisionErr
         }
         solve_checked(solve_full_pivot(lambda, rhs), |r| r)?
     } else {
-        // Plain arrays and the upper triangle only (this accumulation is most of the DLT's cost).
-        let mut normal = [[0.0f64; 8]; 8];
-        let mut rhs = [0.0f64; 8];
+        // The rows of Lambda (eq. 16) have the structure of `HomographyRows`
+        // with s = (x*, y*, 1) and t = (x, y); the right-hand side is
+        // sum ru x + rv y, the gradient with weights t.
+        let mut equations = HomographyNormalEquations::default();
         for (s, d) in src_n.iter().zip(dst_n) {
-            let (ru, rv) = lambda_rows(s, d);
-            for i in 0..8 {
-                rhs[i] += ru[i] * d.x + rv[i] * d.y;
-                for j in i..8 {
-                    normal[i][j] += ru[i] * ru[j] + rv[i] * rv[j];
-                }
-            }
+            equations.add(&[s.x, s.y, 1.0], d, d);
         }
-        let normal =
-            SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { normal[i][j] } else { normal[j][i] });
-        let rhs = SVector::<f64, 8>::from(rhs);
+        let (normal, rhs) = equations.finish();
         // The normal equations square the condition number: report that of Lambda.
         solve_checked(solve_symmetric_pivoted(&normal, &rhs), f64::sqrt)?
     };
@@ -607,29 +664,20 @@ impl LeastSquares<8> for Reprojection<'_> {
 
     fn linearize(&mut self, xi: &Self::State) -> (f64, SMatrix<f64, 8, 8>, SVector<f64, 8>) {
         let h = from_parameters(xi);
-        // Plain arrays and the upper triangle only: this loop is the refinement's cost.
-        let mut jtj = [[0.0f64; 8]; 8];
-        let mut jtr = [0.0f64; 8];
+        let mut equations = HomographyNormalEquations::default();
         let mut cost = 0.0;
         for (s, d) in self.src.iter().zip(self.dst) {
             let q = h * Vector3::new(s.x, s.y, 1.0);
             let w = 1.0 / q.z;
-            let (u, v) = (q.x * w, q.y * w);
-            let (ru, rv) = (u - d.x, v - d.y);
-            cost += ru * ru + rv * rv;
-            // d(u, v) / d xi: u = q1 / q3, v = q2 / q3 with q = H [s; 1].
-            let (a, b) = (s.x * w, s.y * w);
-            let ju = [a, b, w, 0.0, 0.0, 0.0, -u * a, -u * b];
-            let jv = [0.0, 0.0, 0.0, a, b, w, -v * a, -v * b];
-            for i in 0..8 {
-                jtr[i] += ju[i] * ru + jv[i] * rv;
-                for j in i..8 {
-                    jtj[i][j] += ju[i] * ju[j] + jv[i] * jv[j];
-                }
-            }
+            let projected = Vector2::new(q.x * w, q.y * w);
+            let r = projected - d;
+            cost += r.x * r.x + r.y * r.y;
+            // d(u, v) / d xi, u = q1 / q3 and v = q2 / q3 with q = H [s; 1]:
+            // the rows of `HomographyNormalEquations` with s' = w (x*, y*, 1), t = (u, v).
+            equations.add(&[s.x * w, s.y * w, w], &projected, &r);
         }
-        let jtj = SMatrix::<f64, 8, 8>::from_fn(|i, j| if i <= j { jtj[i][j] } else { jtj[j][i] });
-        (cost, jtj, SVector::<f64, 8>::from(jtr))
+        let (jtj, jtr) = equations.finish();
+        (cost, jtj, jtr)
     }
 
     fn retract(&self, xi: &Self::State, delta: &SVector<f64, 8>) -> Self::State {
@@ -826,5 +874,67 @@ mod tests {
             );
         }
         assert!(jtj.cholesky().is_some());
+        // J^T J and J^T r against a finite-difference Jacobian of the residuals.
+        let residuals = |xi: &SVector<f64, 8>| -> Vec<f64> {
+            let h = from_parameters(xi);
+            src.iter()
+                .zip(&dst)
+                .flat_map(|(s, d)| {
+                    let r = transfer(&h, s) - d;
+                    [r.x, r.y]
+                })
+                .collect()
+        };
+        let columns: Vec<Vec<f64>> = (0..8)
+            .map(|k| {
+                let mut e = SVector::<f64, 8>::zeros();
+                e[k] = step;
+                let (plus, minus) = (residuals(&(xi + e)), residuals(&(xi - e)));
+                plus.iter()
+                    .zip(&minus)
+                    .map(|(p, m)| (p - m) / (2.0 * step))
+                    .collect()
+            })
+            .collect();
+        let r = residuals(&xi);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        for i in 0..8 {
+            // O(1) entries from differences of O(1) residuals: errors ~1e-9.
+            assert!((jtr[i] - dot(&columns[i], &r)).abs() < 1e-7, "J^T r {i}");
+            for j in 0..8 {
+                let fd = dot(&columns[i], &columns[j]);
+                assert!(
+                    (jtj[(i, j)] - fd).abs() < 1e-7,
+                    "J^T J ({i}, {j}): {} vs {fd}",
+                    jtj[(i, j)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_block_normal_equations_are_the_dense_sums_of_the_dlt_rows() {
+        let points = [
+            (Vector2::new(-1.0, -0.8), Vector2::new(-0.9, -0.7)),
+            (Vector2::new(1.2, -0.9), Vector2::new(1.3, -1.0)),
+            (Vector2::new(0.9, 1.1), Vector2::new(1.0, 1.3)),
+            (Vector2::new(-1.1, 0.7), Vector2::new(-1.2, 0.6)),
+            (Vector2::new(0.1, 0.2), Vector2::new(0.2, 0.1)),
+        ];
+        let mut equations = HomographyNormalEquations::default();
+        let (mut dense, mut rhs) = (SMatrix::<f64, 8, 8>::zeros(), SVector::<f64, 8>::zeros());
+        for (s, d) in &points {
+            equations.add(&[s.x, s.y, 1.0], d, d);
+            let (ru, rv) = lambda_rows(s, d);
+            let (ru, rv) = (SVector::<f64, 8>::from(ru), SVector::<f64, 8>::from(rv));
+            dense += ru * ru.transpose() + rv * rv.transpose();
+            rhs += ru * d.x + rv * d.y;
+        }
+        let (normal, gradient) = equations.finish();
+        assert!(
+            (normal - dense).norm() < 1e-14 * dense.norm(),
+            "{normal} vs {dense}"
+        );
+        assert!((gradient - rhs).norm() < 1e-14 * rhs.norm());
     }
 }

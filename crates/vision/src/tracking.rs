@@ -280,6 +280,8 @@ struct Scratch {
     current_px: Vec<Vector2<f64>>,
     desired_inliers: Vec<Vector3<f64>>,
     current_inliers: Vec<Vector3<f64>>,
+    /// The decomposed frame's desired inliers as image-plane points.
+    desired_inliers_2d: Vec<Vector2<f64>>,
     rival_inliers: Vec<bool>,
     common_inliers: Vec<bool>,
     work: GateWork,
@@ -503,6 +505,7 @@ impl HomographyTracker {
             (&*current, current_inliers),
         ] {
             out.clear();
+            out.reserve(points.len());
             out.extend(
                 points
                     .iter()
@@ -544,13 +547,17 @@ impl HomographyTracker {
             });
         }
         inside.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
-        let inlier_desired: Vec<Vector2<f64>> = scratch
-            .desired
-            .iter()
-            .zip(&g.inliers)
-            .filter(|(_, &inlier)| inlier)
-            .map(|(p, _)| *p)
-            .collect();
+        scratch.desired_inliers_2d.clear();
+        scratch.desired_inliers_2d.reserve(scratch.desired.len());
+        scratch.desired_inliers_2d.extend(
+            scratch
+                .desired
+                .iter()
+                .zip(&g.inliers)
+                .filter(|(_, &inlier)| inlier)
+                .map(|(p, _)| *p),
+        );
+        let inlier_desired = &scratch.desired_inliers_2d;
         let metric = a.pixel_metric();
         let hypothesis = |k: usize| {
             let candidate = &decomposition.candidates[k];
@@ -563,7 +570,7 @@ impl HomographyTracker {
         let contender = |k: usize| {
             let hypothesis = hypothesis(k);
             let belief = NormalBelief::from_frame(
-                &inlier_desired,
+                inlier_desired,
                 &hypothesis.normal,
                 &hypothesis.rotation,
                 &hypothesis.x_h,
@@ -913,6 +920,7 @@ fn to_image_plane(
     out: &mut Vec<Vector2<f64>>,
 ) -> Result<(), VisionError> {
     out.clear();
+    out.reserve(points.len());
     for (index, m) in points.iter().enumerate() {
         let p = Vector2::new(m.x / m.z, m.y / m.z);
         if !(m.z > 0.0 && p.x.is_finite() && p.y.is_finite()) {
