@@ -296,6 +296,16 @@ pub fn validate_correspondences(
     src: &[Vector2<f64>],
     dst: &[Vector2<f64>],
 ) -> Result<(), VisionError> {
+    validate_with_known_source(src, dst, false)
+}
+
+/// [`validate_correspondences`], the checks of `src`'s own points skipped when
+/// `src_known_valid` (a desired image that passed them before: the tracker's).
+pub(crate) fn validate_with_known_source(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    src_known_valid: bool,
+) -> Result<(), VisionError> {
     if src.len() != dst.len() {
         return Err(VisionError::CountMismatch {
             desired: src.len(),
@@ -308,7 +318,9 @@ pub fn validate_correspondences(
             required: 4,
         });
     }
-    for (view, points) in [(View::Desired, src), (View::Current, dst)] {
+    let views = [(View::Desired, src), (View::Current, dst)];
+    let checked = &views[usize::from(src_known_valid)..];
+    for &(view, points) in checked {
         if let Some(index) = points
             .iter()
             .position(|p| !(p.x.is_finite() && p.y.is_finite()))
@@ -316,7 +328,7 @@ pub fn validate_correspondences(
             return Err(VisionError::NonFinite { view, index });
         }
     }
-    for (view, points) in [(View::Desired, src), (View::Current, dst)] {
+    for &(view, points) in checked {
         let spread = rms_spread(points);
         // Squared distances: this O(N^2) scan must stay cheap next to the solve.
         let limit = (DUPLICATE_SEPARATION * spread).powi(2);

@@ -154,16 +154,19 @@ pub(crate) fn levenberg_marquardt<const P: usize, L: LeastSquares<P>>(
             let negligible = delta.amax() <= 1e-15;
             if candidate_cost <= cost {
                 // Nielsen's rule: the damping follows the gain ratio (actual over
-                // predicted decrease of the damped linear model).
-                let predicted = -2.0 * delta.dot(&jtr) - (jtj * delta).dot(&delta);
-                let gain = (cost - candidate_cost) / predicted;
+                // predicted decrease of the damped linear model). A Gauss-Newton
+                // step keeps it at 0 whatever the ratio (the factor is at least 1/3).
+                if lambda > 0.0 {
+                    let predicted = -2.0 * delta.dot(&jtr) - (jtj * delta).dot(&delta);
+                    let gain = (cost - candidate_cost) / predicted;
+                    lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
+                    if lambda < 1e-9 {
+                        lambda = 0.0;
+                    }
+                }
                 state = candidate;
                 cost = candidate_cost;
                 accepted = !negligible;
-                lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
-                if lambda < 1e-9 {
-                    lambda = 0.0;
-                }
                 growth = 2.0;
                 break;
             }

@@ -71,7 +71,7 @@ use crate::fixed_normal::{
     gated_fit, masked_cost, masked_normal_standard_error, GateSettings, GateWork, NormalBelief,
 };
 use crate::homography::{
-    estimate_homography, refined_homography, transfer, validate_correspondences, Method,
+    estimate_homography, refined_homography, transfer, validate_with_known_source, Method,
     RobustOptions,
 };
 use crate::{Intrinsics, PlanarMotion, View, VisionError};
@@ -282,6 +282,8 @@ struct Scratch {
     current_inliers: Vec<Vector3<f64>>,
     /// The decomposed frame's desired inliers as image-plane points.
     desired_inliers_2d: Vec<Vector2<f64>>,
+    /// The last desired image that passed validation.
+    validated_desired: Vec<Vector2<f64>>,
     rival_inliers: Vec<bool>,
     common_inliers: Vec<bool>,
     work: GateWork,
@@ -407,7 +409,13 @@ impl HomographyTracker {
     ) -> Result<FrameEstimate, VisionError> {
         to_image_plane(View::Desired, desired, &mut scratch.desired)?;
         to_image_plane(View::Current, current, &mut scratch.current)?;
-        validate_correspondences(&scratch.desired, &scratch.current)?;
+        // The desired image is the same frame after frame: its own checks
+        // (finite, distinct) are not repeated while it is unchanged.
+        let desired_known_valid = scratch.validated_desired == scratch.desired;
+        validate_with_known_source(&scratch.desired, &scratch.current, desired_known_valid)?;
+        if !desired_known_valid {
+            scratch.validated_desired.clone_from(&scratch.desired);
+        }
         let mut inliers = Vec::with_capacity(desired.len());
         let (branch, status, iterations, initial) = match &self.branch {
             Branch::Establishing(last) => {
@@ -959,6 +967,56 @@ pub(crate) fn chi_square_quantile(freedom: usize, tail: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_changed_desired_image_is_validated_again() {
+        use crate::synthetic::{random_scene, SceneConfig};
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(87);
+        let scene = random_scene(&mut rng, &SceneConfig::with_points(8));
+        let (desired, current) = (scene.desired_normalized(), scene.current_normalized());
+        // Noise-free points (the tracker told so), the true normal as the prior
+        // and a narrow cone: confirmed on the first frame, so the next ones
+        // take the fixed-normal path.
+        let mut tracker = HomographyTracker::from_config(TrackerConfig {
+            normal_cone: 0.1,
+            noise_px: 0.01,
+            ..TrackerConfig::new(scene.normal, scene.intrinsics)
+        })
+        .unwrap();
+        tracker.update(&desired, &current).unwrap();
+        let second = tracker.update(&desired, &current).unwrap();
+        assert_eq!(second.normal_status, NormalStatus::Confirmed);
+        assert!(!second.initial);
+        let mut repeated = desired.clone();
+        repeated[3] = repeated[1];
+        let refused = tracker.update(&repeated, &current).unwrap_err();
+        assert!(
+            matches!(
+                refused,
+                VisionError::DuplicatePoints {
+                    view: View::Desired,
+                    first: 1,
+                    second: 3,
+                    ..
+                }
+            ),
+            "{refused:?}"
+        );
+        let mut broken = desired.clone();
+        broken[2].x = f64::NAN;
+        let refused = tracker.update(&broken, &current).unwrap_err();
+        assert!(
+            matches!(
+                refused,
+                VisionError::NonFinite {
+                    view: View::Desired,
+                    index: 2
+                }
+            ),
+            "{refused:?}"
+        );
+    }
 
     #[test]
     fn chi_square_quantiles_match_tables() {
