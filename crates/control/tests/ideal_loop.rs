@@ -12,7 +12,6 @@ use servo_control::{
     ReferenceFeature, Validation,
 };
 use servo_geometry::{integrate_world_twist, rotation_angle_between};
-use servo_vision::{HomographyTracker, TrackerConfig};
 
 #[derive(Debug)]
 struct ConstantTwist(EndEffectorTwist);
@@ -154,13 +153,7 @@ fn vision_perception_agrees_with_the_exact_one() {
             law(),
         )
         .unwrap();
-        // Noise-free images, and the tracker told so: it then resolves to round-off.
-        let tracker = HomographyTracker::from_config(TrackerConfig {
-            normal_cone: 0.1,
-            noise_px: 1e-9,
-            ..TrackerConfig::new(prior, common::intrinsics())
-        })
-        .unwrap();
+        let tracker = common::noise_free_tracker(prior);
         let mut vision = IdealLoop::new(
             common::scene(&s, mount, false, false),
             timing,

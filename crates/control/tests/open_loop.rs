@@ -12,7 +12,6 @@ use servo_control::error_system::open_loop_rates;
 use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{ControlError, Controller, EndEffectorTwist, Measurement, Truth, Validation};
 use servo_geometry::integrate_world_twist;
-use servo_vision::{HomographyTracker, TrackerConfig};
 
 fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -189,13 +188,7 @@ fn established_tracker(prior: nalgebra::Unit<Vector3<f64>>) -> Perception {
                 Vector3::new(0.12, -0.05, 0.08),
                 Vector3::new(0.1, angle, -0.1),
             );
-        // Noise-free images, and the tracker told so: it then resolves to round-off.
-        let tracker = HomographyTracker::from_config(TrackerConfig {
-            normal_cone: 0.1,
-            noise_px: 1e-9,
-            ..TrackerConfig::new(prior, common::intrinsics())
-        })
-        .expect("valid prior");
+        let tracker = common::noise_free_tracker(prior);
         let Ok(mut ideal) = IdealLoop::new(
             common::scene(&teach, identity, true, false),
             Timing::ZeroOrderHold {

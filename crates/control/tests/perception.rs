@@ -9,8 +9,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{
-    Controller, EndEffectorTwist, Measurement, Perceiver, PerceptionError, ReferenceFeature, Truth,
-    Validation,
+    Controller, EndEffectorTwist, Measurement, Perceived, Perceiver, PerceptionError,
+    ReferenceFeature, Truth, Validation,
 };
 use servo_vision::{CameraModel, Distortion, HomographyTracker, TrackerConfig};
 
@@ -72,6 +72,40 @@ fn start(seed: u64) -> Isometry3<f64> {
         .sample(&mut ChaCha8Rng::seed_from_u64(seed), &common::plate(false))
 }
 
+/// The perceived features, depth ratios and errors against the truth of the
+/// plate seen from `camera` (the normalized points to `tolerance`, the ratios
+/// and errors to 1e-9), and the delivered pixels kept.
+fn assert_measures_the_truth(
+    p: &Perceived,
+    frame: &[Option<Vector2<f64>>],
+    camera: &Isometry3<f64>,
+    tolerance: f64,
+) {
+    let desired = common::desired_camera();
+    for (f, point) in p.measurement.features.iter().zip(common::plate(false)) {
+        assert_eq!(Some(f.pixel), frame[f.id as usize]);
+        let now = camera.inverse_transform_point(&point.position);
+        let goal = desired.inverse_transform_point(&point.position);
+        assert!((f.normalized - now.coords.xy() / now.z).norm() < tolerance);
+        assert!((f.desired_normalized - goal.coords.xy() / goal.z).norm() < tolerance);
+        assert!(
+            (f.alpha - goal.z / now.z).abs() < 1e-9,
+            "{} vs {}",
+            f.alpha,
+            goal.z / now.z
+        );
+    }
+    let truth = Truth::from_poses(
+        camera,
+        &desired,
+        &common::plate(false)[0].position,
+        &Isometry3::identity(),
+    );
+    let (e_w, e_v) = truth.errors();
+    assert!((p.e_w - e_w).norm() < 1e-9, "{} vs {e_w}", p.e_w);
+    assert!((p.e_v - e_v).norm() < 1e-9, "{} vs {e_v}", p.e_v);
+}
+
 /// Noise-free pixels give the true normalized points, depth ratios and errors; the
 /// measurement carries the capture time, the period and the encoder rotation handed in.
 #[test]
@@ -89,29 +123,8 @@ fn a_frame_becomes_the_measurement_of_its_capture_time() {
     assert_eq!(p.reference_id, 0);
     assert_eq!(p.ids, vec![0, 1, 2, 3, 4]);
     assert!(p.estimate.initial);
-    let desired = common::desired_camera();
-    for (f, point) in m.features.iter().zip(common::plate(false)) {
-        assert_eq!(Some(f.pixel), frame[f.id as usize]);
-        let now = camera.inverse_transform_point(&point.position);
-        let goal = desired.inverse_transform_point(&point.position);
-        assert!((f.normalized - now.coords.xy() / now.z).norm() < 1e-12);
-        assert!((f.desired_normalized - goal.coords.xy() / goal.z).norm() < 1e-12);
-        assert!(
-            (f.alpha - goal.z / now.z).abs() < 1e-9,
-            "{} vs {}",
-            f.alpha,
-            goal.z / now.z
-        );
-    }
-    let truth = Truth::from_poses(
-        &camera,
-        &desired,
-        &common::plate(false)[0].position,
-        &Isometry3::identity(),
-    );
-    let (e_w, e_v) = truth.errors();
-    assert!((p.e_w - e_w).norm() < 1e-9, "{} vs {e_w}", p.e_w);
-    assert!((p.e_v - e_v).norm() < 1e-9, "{} vs {e_v}", p.e_v);
+    // Noise-free pixels through a pinhole: the normalized points to round-off.
+    assert_measures_the_truth(&p, &frame, &camera, 1e-12);
 }
 
 /// Fewer than 4 features, or the reference lost: a typed error that says how many and
@@ -280,24 +293,8 @@ fn a_believed_lens_is_undone_before_vision_sees_the_points() {
     let p = distorted_perceiver(believed)
         .perceive(&frame, &r0, 0.5, 0.01)
         .unwrap();
-    let desired = common::desired_camera();
-    for (f, point) in p.measurement.features.iter().zip(common::plate(false)) {
-        assert_eq!(Some(f.pixel), frame[f.id as usize]);
-        let now = camera.inverse_transform_point(&point.position);
-        let goal = desired.inverse_transform_point(&point.position);
-        assert!((f.normalized - now.coords.xy() / now.z).norm() < 1e-9);
-        assert!((f.desired_normalized - goal.coords.xy() / goal.z).norm() < 1e-9);
-        assert!((f.alpha - goal.z / now.z).abs() < 1e-9);
-    }
-    let truth = Truth::from_poses(
-        &camera,
-        &desired,
-        &common::plate(false)[0].position,
-        &Isometry3::identity(),
-    );
-    let (e_w, e_v) = truth.errors();
-    assert!((p.e_w - e_w).norm() < 1e-9, "{} vs {e_w}", p.e_w);
-    assert!((p.e_v - e_v).norm() < 1e-9, "{} vs {e_v}", p.e_v);
+    // Through the believed lens, inverted by iteration: to 1e-9.
+    assert_measures_the_truth(&p, &frame, &camera, 1e-9);
 
     // The same pixels read as a pinhole: the lens's error reaches the measurement.
     let ignored = distorted_perceiver(CameraModel::pinhole(common::intrinsics()))

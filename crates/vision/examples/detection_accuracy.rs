@@ -33,6 +33,37 @@ struct Row {
     bias_px: f64,
 }
 
+/// The table of median / max centroid bias (px) by image radius and tilt, over the rows `keep` accepts.
+fn bias_table(doc: &mut String, rows: &[Row], keep: impl Fn(&Row) -> bool) {
+    let sizes = [(5.0, 10.0), (10.0, 15.0), (15.0, 20.0)];
+    let tilts = [(0.0, 20.0), (20.0, 40.0), (40.0, 60.0)];
+    write!(doc, "| image radius \\ tilt |").unwrap();
+    for (lo, hi) in tilts {
+        write!(doc, " {lo:.0}-{hi:.0} deg |").unwrap();
+    }
+    writeln!(doc, "\n|---|---|---|---|").unwrap();
+    for (s_lo, s_hi) in sizes {
+        write!(doc, "| {s_lo:.0}-{s_hi:.0} px |").unwrap();
+        for (t_lo, t_hi) in tilts {
+            let mut b: Vec<f64> = rows
+                .iter()
+                .filter(|r| keep(r))
+                .filter(|r| {
+                    (s_lo..s_hi).contains(&r.radius_px) && (t_lo..t_hi).contains(&r.tilt_deg)
+                })
+                .map(|r| r.bias_px)
+                .collect();
+            if b.is_empty() {
+                write!(doc, " - |").unwrap();
+            } else {
+                let (m, _, x) = summary(&mut b);
+                write!(doc, " {m:.3} / {x:.3} |").unwrap();
+            }
+        }
+        writeln!(doc).unwrap();
+    }
+}
+
 fn main() {
     let renderers = common::renderers();
     let detector = Detector::new(DetectorConfig::default()).expect("defaults");
@@ -178,58 +209,9 @@ fn main() {
          Median / max of |centroid - projected centre|, px, all lenses:\n"
     )
     .unwrap();
-    let sizes = [(5.0, 10.0), (10.0, 15.0), (15.0, 20.0)];
-    let tilts = [(0.0, 20.0), (20.0, 40.0), (40.0, 60.0)];
-    write!(doc, "| image radius \\ tilt |").unwrap();
-    for (lo, hi) in tilts {
-        write!(doc, " {lo:.0}-{hi:.0} deg |").unwrap();
-    }
-    writeln!(doc, "\n|---|---|---|---|").unwrap();
-    for (s_lo, s_hi) in sizes {
-        write!(doc, "| {s_lo:.0}-{s_hi:.0} px |").unwrap();
-        for (t_lo, t_hi) in tilts {
-            let mut b: Vec<f64> = rows
-                .iter()
-                .filter(|r| {
-                    (s_lo..s_hi).contains(&r.radius_px) && (t_lo..t_hi).contains(&r.tilt_deg)
-                })
-                .map(|r| r.bias_px)
-                .collect();
-            if b.is_empty() {
-                write!(doc, " - |").unwrap();
-            } else {
-                let (m, _, x) = summary(&mut b);
-                write!(doc, " {m:.3} / {x:.3} |").unwrap();
-            }
-        }
-        writeln!(doc).unwrap();
-    }
+    bias_table(&mut doc, &rows, |_| true);
     writeln!(doc, "\nPinhole only (perspective alone):\n").unwrap();
-    write!(doc, "| image radius \\ tilt |").unwrap();
-    for (lo, hi) in tilts {
-        write!(doc, " {lo:.0}-{hi:.0} deg |").unwrap();
-    }
-    writeln!(doc, "\n|---|---|---|---|").unwrap();
-    for (s_lo, s_hi) in sizes {
-        write!(doc, "| {s_lo:.0}-{s_hi:.0} px |").unwrap();
-        for (t_lo, t_hi) in tilts {
-            let mut b: Vec<f64> = rows
-                .iter()
-                .filter(|r| r.camera == 0)
-                .filter(|r| {
-                    (s_lo..s_hi).contains(&r.radius_px) && (t_lo..t_hi).contains(&r.tilt_deg)
-                })
-                .map(|r| r.bias_px)
-                .collect();
-            if b.is_empty() {
-                write!(doc, " - |").unwrap();
-            } else {
-                let (m, _, x) = summary(&mut b);
-                write!(doc, " {m:.3} / {x:.3} |").unwrap();
-            }
-        }
-        writeln!(doc).unwrap();
-    }
+    bias_table(&mut doc, &rows, |r| r.camera == 0);
     let (r_med, _, r_max) = summary(&mut render_ms);
     let (d_med, _, d_max) = summary(&mut detect_ms);
     writeln!(doc, "\n## Time per 640 x 480 frame, one core\n").unwrap();

@@ -112,15 +112,7 @@ pub fn normal_standard_error(
     metric: &Matrix2<f64>,
     sigma: f64,
 ) -> f64 {
-    let chart = NormalChart::at(normal);
-    let information = free_normal_information(
-        desired,
-        None,
-        &chart,
-        &(*rotation, *x_h, Vector2::zeros()),
-        metric,
-    );
-    schur_complement(&information).map_or(f64::INFINITY, |s| standard_error(&s, sigma))
+    standard_error_over(desired, None, normal, &(*rotation, *x_h), metric, sigma)
 }
 
 /// [`normal_standard_error`] over the points of `mask` only.
@@ -128,19 +120,46 @@ pub(crate) fn masked_normal_standard_error(
     desired: &[Vector2<f64>],
     mask: &[bool],
     normal: &Unit<Vector3<f64>>,
+    state: &(Rotation3<f64>, Vector3<f64>),
+    metric: &Matrix2<f64>,
+    sigma: f64,
+) -> f64 {
+    standard_error_over(desired, Some(mask), normal, state, metric, sigma)
+}
+
+/// [`normal_standard_error`] over the points of `mask` (all when `None`).
+fn standard_error_over(
+    desired: &[Vector2<f64>],
+    mask: Option<&[bool]>,
+    normal: &Unit<Vector3<f64>>,
     (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
     metric: &Matrix2<f64>,
     sigma: f64,
 ) -> f64 {
+    let (_, information) = frame_normal_information(desired, mask, normal, rotation, x_h, metric);
+    information.map_or(f64::INFINITY, |s| standard_error(&s, sigma))
+}
+
+/// The gnomonic chart at `normal` and one frame's information on the normal
+/// in it (the Schur complement of the 8x8 `J^T J` at `u = 0`, the motion
+/// free), over the points of `mask`; `None` when the motion block is singular.
+fn frame_normal_information(
+    desired: &[Vector2<f64>],
+    mask: Option<&[bool]>,
+    normal: &Unit<Vector3<f64>>,
+    rotation: &Rotation3<f64>,
+    x_h: &Vector3<f64>,
+    metric: &Matrix2<f64>,
+) -> (NormalChart, Option<Matrix2<f64>>) {
     let chart = NormalChart::at(normal);
     let information = free_normal_information(
         desired,
-        Some(mask),
+        mask,
         &chart,
         &(*rotation, *x_h, Vector2::zeros()),
         metric,
     );
-    schur_complement(&information).map_or(f64::INFINITY, |s| standard_error(&s, sigma))
+    (chart, schur_complement(&information))
 }
 
 /// `sigma / sqrt(lambda_min(information))` (rad), infinite when not positive definite.
@@ -926,18 +945,12 @@ impl NormalBelief {
         x_h: &Vector3<f64>,
         metric: &Matrix2<f64>,
     ) -> Self {
-        let chart = NormalChart::at(normal);
-        let information = free_normal_information(
-            desired,
-            None,
-            &chart,
-            &(*rotation, *x_h, Vector2::zeros()),
-            metric,
-        );
+        let (chart, information) =
+            frame_normal_information(desired, None, normal, rotation, x_h, metric);
         Self {
             chart,
             mean: Vector2::zeros(),
-            information: schur_complement(&information).unwrap_or_else(Matrix2::zeros),
+            information: information.unwrap_or_else(Matrix2::zeros),
         }
     }
 

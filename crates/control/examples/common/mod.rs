@@ -15,14 +15,25 @@
 //! 0.1 m in front of the camera and inside the 640 x 480 image with a 20 px margin.
 #![allow(dead_code)] // each including test uses a part
 
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::Rng;
 use servo_control::ideal_loop::{IdealLoop, Perception, Scene, TargetPoint, Timing};
 use servo_control::robust::translational_loop_gain;
 use servo_control::{
     Evaluator, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop,
 };
-use servo_vision::Intrinsics;
+use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
+
+/// A tracker for noise-free images, told so (it then resolves to round-off),
+/// with `prior` and a 0.1 rad cone.
+pub fn noise_free_tracker(prior: Unit<Vector3<f64>>) -> HomographyTracker {
+    HomographyTracker::from_config(TrackerConfig {
+        normal_cone: 0.1,
+        noise_px: 1e-9,
+        ..TrackerConfig::new(prior, intrinsics())
+    })
+    .expect("a valid prior")
+}
 
 /// Desired depth of the plate centre, m.
 pub const Z1_STAR: f64 = 0.5;
