@@ -6,10 +6,25 @@
 //! (`ForceBased`, max force = URDF effort). The motor receives the reference
 //! from the start of the step: Rapier's motor aims at `target + dt * velocity`,
 //! so passing the advanced reference would put the joint a step ahead.
-//! While a joint's estimated PD force saturates in the direction the
-//! reference is running, the reference stops integrating (anti-windup), so the
-//! arm never jumps when the load comes off. "Saturates" is judged on the
-//! spring term `K (q_ref - q) >= effort`. A safe stop holds the measured q.
+//!
+//! Anti-windup: while the reference leads the measured position by the
+//! effort's worth of spring, `K |q_ref - q| >= effort`, in the direction it is
+//! running, the reference position waits (it does not integrate that step),
+//! so a blocked joint's reference stays within `effort / K` plus one step's
+//! advance of the joint and the arm never jumps when the load comes off. The
+//! rate-limited velocity state is kept and still reaches the motor as its
+//! target velocity. The earlier rule zeroed that velocity instead, so the
+//! limiter restarted it from rest: with one solver iteration at 500 Hz the
+//! solver's own lag on a light wrist link (2e-4 rad against effort / K =
+//! 1.4e-4 rad) crosses the bound in ordinary motion, and the joint stalled
+//! (`near-singularity`: wrist 1 frozen 9.7 deg from the goal). Bounding the
+//! reference against the position at the end of the step (`q_ref + v dt`
+//! within `q +- effort / K`) was tried too: it clamps ordinary motion at 500 Hz
+//! (one step at 0.1 rad/s is 2e-4 rad) and moved `default`'s and `mount-80`'s
+//! outcomes away from their 1 kHz figures, which this rule reproduces
+//! (DESIGN.md, "The physics A/B"). The applied motor impulse, the better
+//! judge of saturation, is not reported by Rapier for multibody joints. A
+//! safe stop holds the measured q.
 
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,16 +124,17 @@ impl JointServos {
         for i in 0..n {
             let mut velocity =
                 self.reference_velocity[i] + (desired(i) - self.reference_velocity[i]) / excess;
-            // Anti-windup: the reference has run ahead by more than the effort can pull
+            // Anti-windup: the reference already leads by more than the effort can pull
             // (the spring term alone; the damping term would freeze a joint at rest that
-            // is just being asked to move).
+            // is just being asked to move): its position waits, its velocity state runs on.
             let spring = p.stiffness[i] * (self.reference[i] - q[i]);
             let saturated = spring.abs() >= p.effort[i] && spring * velocity > 0.0;
-            if saturated {
-                velocity = 0.0;
-            }
-            // Clamp the reference to the limits over this step.
-            let next = self.reference[i] + velocity * dt;
+            let next = if saturated {
+                self.reference[i]
+            } else {
+                self.reference[i] + velocity * dt
+            };
+            // Clamp the reference to the limits over this step: at a limit it stops.
             let clamped = next.clamp(p.lower[i], p.upper[i]);
             if clamped != next {
                 velocity = (clamped - self.reference[i]) / dt;
@@ -206,19 +222,18 @@ mod tests {
     }
 
     #[test]
-    fn saturated_joint_stops_integrating() {
+    fn a_blocked_joints_reference_stays_within_the_efforts_lead_of_it() {
         let q = [0.0, 0.0];
         let mut servos = JointServos::new(params(), &q);
         servos.restart(&q);
         let mut commands = Vec::new();
         // The joint does not move at all: the reference runs ahead until the
-        // PD force would exceed the effort, then freezes.
+        // spring force k (q_ref - q) reaches the effort, after a lead of effort / k;
+        // from then on it waits there (within one step's advance, at most
+        // 0.5 rad/s * 1 ms). Without anti-windup it would run on to the limits.
         for _ in 0..5000 {
             servos.step(&[0.5, 0.5], &q, 1e-3, &mut commands);
         }
-        // The spring force k (q_ref - q) reaches the effort after the reference has run
-        // ahead by effort / k; from then on it is frozen there (within one step's advance,
-        // at most 0.5 rad/s * 1 ms).
         for (i, effort) in [(0, 150.0), (1, 28.0)] {
             let reference = servos.reference()[i];
             assert!(
@@ -226,11 +241,39 @@ mod tests {
                 "joint {i}: {reference}"
             );
         }
-        // ... and its velocity never builds up past one acceleration step (10 rad/s^2 * 1 ms).
-        assert!(servos
-            .reference_velocity()
-            .iter()
-            .all(|v| *v <= 0.01 + 1e-15));
+        // The velocity state is not reset: it has reached the command, and the
+        // motor is still asked for it (its force is capped at the effort).
+        assert_eq!(servos.reference_velocity(), &[0.5, 0.5]);
+        assert!(commands.iter().all(|c| c.1 == 0.5), "{commands:?}");
+    }
+
+    #[test]
+    fn a_joint_that_lags_past_the_effort_bound_but_moves_keeps_its_speed() {
+        // At 500 Hz with one solver iteration a light wrist link lags its
+        // reference by more than effort / K while it moves normally (the
+        // solver's lag, not saturation). Model: each joint moves at its motor's
+        // target velocity, 4e-4 rad behind its reference: past joint 1's bound
+        // (28 N m / 1e5 N m/rad = 2.8e-4 rad), within joint 0's (1.5e-3 rad).
+        let dt = 2e-3;
+        let reference = [0.0, 0.0];
+        let mut q = [-4e-4, -4e-4];
+        let mut servos = JointServos::new(params(), &reference);
+        servos.restart(&reference);
+        let mut commands = Vec::new();
+        let steps = 500;
+        for _ in 0..steps {
+            servos.step(&[0.4, 0.4], &q, dt, &mut commands);
+            for (qi, c) in q.iter_mut().zip(&commands) {
+                *qi += c.1 * dt;
+            }
+        }
+        // The rate limiter's travel over 1 s: a ramp of 0.04 s at 10 rad/s^2 to
+        // 0.4 rad/s, then 0.96 s at 0.4 rad/s: 0.392 rad. The old rule (zero the
+        // velocity while the spring term reads saturated) left it at rest.
+        for (i, qi) in q.iter().enumerate() {
+            let travel = qi + 4e-4;
+            assert!((travel - 0.392).abs() < 1e-3, "joint {i}: {travel} rad");
+        }
     }
 
     #[test]
