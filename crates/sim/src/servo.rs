@@ -9,22 +9,24 @@
 //!
 //! Anti-windup: while the reference leads the measured position by the
 //! effort's worth of spring, `K |q_ref - q| >= effort`, in the direction it is
-//! running, the reference position waits (it does not integrate that step),
-//! so a blocked joint's reference stays within `effort / K` plus one step's
-//! advance of the joint and the arm never jumps when the load comes off. The
-//! rate-limited velocity state is kept and still reaches the motor as its
-//! target velocity. The earlier rule zeroed that velocity instead, so the
-//! limiter restarted it from rest: with one solver iteration at 500 Hz the
-//! solver's own lag on a light wrist link (2e-4 rad against effort / K =
-//! 1.4e-4 rad) crosses the bound in ordinary motion, and the joint stalled
-//! (`near-singularity`: wrist 1 frozen 9.7 deg from the goal). Bounding the
-//! reference against the position at the end of the step (`q_ref + v dt`
-//! within `q +- effort / K`) was tried too: it clamps ordinary motion at 500 Hz
-//! (one step at 0.1 rad/s is 2e-4 rad) and moved `default`'s and `mount-80`'s
-//! outcomes away from their 1 kHz figures, which this rule reproduces
-//! (DESIGN.md, "The physics A/B"). The applied motor impulse, the better
-//! judge of saturation, is not reported by Rapier for multibody joints. A
-//! safe stop holds the measured q.
+//! running, it advances no faster than the joint did over the last step, so
+//! the lead does not grow: a blocked joint's reference waits within
+//! `effort / K` plus one step's advance of it, and the arm never jumps when
+//! the load comes off. The rate-limited velocity state is kept and still
+//! reaches the motor as its target velocity.
+//!
+//! Why this rule (DESIGN.md, "The physics A/B", has the figures): the earlier
+//! one zeroed that velocity instead, so the limiter restarted it from rest;
+//! with one solver iteration at 500 Hz the solver's own lag on a light wrist
+//! link (2.3e-4 rad at rest against effort / K = 1.4e-4 rad) reads as
+//! saturation, and the joint stalled (`near-singularity`: wrist 1 frozen
+//! 9.7 deg from the goal). Holding the reference still while the lead is past
+//! the bound let it move, but slower; bounding `q_ref + v dt` within
+//! `q +- effort / K` acts in ordinary motion at 500 Hz (one step at 0.1 rad/s
+//! is 2e-4 rad) and moved `default` and `mount-80` away from their 1 kHz
+//! outcomes, which this rule reproduces. The impulse the motor applied would
+//! judge saturation better, but Rapier 0.36 writes none back for multibody
+//! joints. A safe stop holds the measured q.
 
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,6 +56,8 @@ pub struct JointServos {
     params: ServoParams,
     reference: Vec<f64>,
     reference_velocity: Vec<f64>,
+    /// The measured q of the previous step (the joints' own advance, for the anti-windup).
+    previous_q: Vec<f64>,
     holding: bool,
 }
 
@@ -65,6 +69,7 @@ impl JointServos {
             params,
             reference: q.to_vec(),
             reference_velocity: vec![0.0; n],
+            previous_q: q.to_vec(),
             holding: true,
         }
     }
@@ -73,6 +78,7 @@ impl JointServos {
     pub fn restart(&mut self, q: &[f64]) {
         self.reference.copy_from_slice(q);
         self.reference_velocity.fill(0.0);
+        self.previous_q.copy_from_slice(q);
         self.holding = false;
     }
 
@@ -80,6 +86,7 @@ impl JointServos {
     pub fn hold(&mut self, q: &[f64]) {
         self.reference.copy_from_slice(q);
         self.reference_velocity.fill(0.0);
+        self.previous_q.copy_from_slice(q);
         self.holding = true;
     }
 
@@ -124,16 +131,22 @@ impl JointServos {
         for i in 0..n {
             let mut velocity =
                 self.reference_velocity[i] + (desired(i) - self.reference_velocity[i]) / excess;
-            // Anti-windup: the reference already leads by more than the effort can pull
+            // Anti-windup: while the reference leads by the effort's worth of spring
             // (the spring term alone; the damping term would freeze a joint at rest that
-            // is just being asked to move): its position waits, its velocity state runs on.
+            // is just being asked to move), it advances no faster than the joint did over
+            // the last step, so the lead does not grow; its velocity state runs on.
             let spring = p.stiffness[i] * (self.reference[i] - q[i]);
             let saturated = spring.abs() >= p.effort[i] && spring * velocity > 0.0;
-            let next = if saturated {
-                self.reference[i]
-            } else {
-                self.reference[i] + velocity * dt
-            };
+            let mut advance = velocity * dt;
+            if saturated {
+                let joint_advance = q[i] - self.previous_q[i];
+                advance = if velocity > 0.0 {
+                    advance.min(joint_advance.max(0.0))
+                } else {
+                    advance.max(joint_advance.min(0.0))
+                };
+            }
+            let next = self.reference[i] + advance;
             // Clamp the reference to the limits over this step: at a limit it stops.
             let clamped = next.clamp(p.lower[i], p.upper[i]);
             if clamped != next {
@@ -151,6 +164,7 @@ impl JointServos {
                 });
             }
         }
+        self.previous_q.copy_from_slice(q);
         worst
     }
 }

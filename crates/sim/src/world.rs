@@ -691,6 +691,76 @@ mod tests {
     }
 
     #[test]
+    fn at_500_hz_a_wrist_lagging_past_effort_over_k_still_follows_its_command() {
+        // near-singularity's desired configuration with default's servos, the
+        // physics at 500 Hz: one solver iteration leaves wrist 1 lagging its
+        // reference at rest by more than its effort / K = 1.4e-4 rad, which the
+        // servos' anti-windup once read as saturation: asked to move the way
+        // it lags, the wrist then never started (near-singularity stalled).
+        let (robot, chain) = arm();
+        let q = [0.0, -1.5708, 1.5708, -1.5708, 0.2, 0.0];
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        let dt = 2e-3;
+        let settings = PhysicsSettings {
+            dt_s: dt,
+            ..settings()
+        };
+        let mut world =
+            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings).unwrap();
+        let n = q.len();
+        let params = ServoParams {
+            stiffness: vec![2e5; n],
+            damping: vec![2e3; n],
+            max_acceleration: vec![5.0, 5.0, 5.0, 10.0, 10.0, 10.0],
+            lower: vec![-6.0; n],
+            upper: vec![6.0; n],
+            effort: vec![150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
+            following_error: 0.05,
+        };
+        let mut servos = JointServos::new(params, &q);
+        servos.restart(&q);
+        let mut commands = Vec::new();
+        let mut drive = |world: &mut ArmWorld, qdot: &[f64], steps: usize| {
+            for _ in 0..steps {
+                let qm = world.positions();
+                assert!(servos.step(qdot, &qm, dt, &mut commands).is_none());
+                world.set_motors(&commands);
+                world.step();
+            }
+            servos.reference()[3] - world.positions()[3]
+        };
+        let wrist_1 = 3;
+        // One second at rest: the lag settles past the bound.
+        let lag = drive(&mut world, &[0.0; 6], 500);
+        assert!(lag.abs() > 28.0 / 2e5, "wrist 1 lags {lag:.3e} rad at rest");
+        // Then 2 s at 0.02 rad/s the way it lags. The anti-windup keeps the lead
+        // at effort / K, short of the lag the solver holds at rest: the missing
+        // spring force K (|lag| - effort / K) has to come from the damping term
+        // D (v - qdot), so the joint may fall short of the command by up to that
+        // over D in speed (9e-3 rad/s here; measured: 14%). It must not stall.
+        let bound = 28.0 / 2e5;
+        let speed = 0.02 * lag.signum();
+        let deficit = 2e5 * (lag.abs() - bound) / 2e3;
+        let mut qdot = [0.0; 6];
+        qdot[wrist_1] = speed;
+        let before = world.positions()[wrist_1];
+        drive(&mut world, &qdot, 1000);
+        let travel = (world.positions()[wrist_1] - before).abs();
+        // After the 2 ms ramp (10 rad/s^2), 2 s at the command's speed at most.
+        let commanded = 0.02 * (2.0 - 1e-3);
+        let least = (0.02 - deficit) * 2.0;
+        assert!(
+            least > 0.0,
+            "the bound says nothing: deficit {deficit:.3e} rad/s"
+        );
+        assert!(
+            travel >= least && travel <= 1.02 * commanded,
+            "wrist 1 travelled {travel:.5} rad: the command {commanded:.5} rad, at least {least:.5} rad"
+        );
+    }
+
+    #[test]
     fn servos_hold_the_arm_against_gravity() {
         let (robot, chain) = arm();
         // Stretched horizontally: the worst gravity load on the shoulder.
