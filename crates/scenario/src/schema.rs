@@ -262,9 +262,10 @@ pub struct PhysicsSpec {
 
 impl Default for PhysicsSpec {
     fn default() -> Self {
-        // DESIGN.md, Rapier notes: 1 kHz, one solver iteration tracks as well as 4 at a third of the cost.
+        // The shipped choice (DESIGN.md, "The physics A/B"): 500 Hz, and one solver
+        // iteration, which tracks as well as 4 at a third of the cost.
         Self {
-            rate_hz: 1000.0,
+            rate_hz: 500.0,
             solver_iterations: 1,
             gravity_m_s2: 9.81,
         }

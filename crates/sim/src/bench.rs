@@ -21,8 +21,8 @@ use servo_vision::synthetic::{add_noise, normalize, random_scene, Scene, SceneCo
 use servo_vision::{HomographyTracker, NormalStatus, TrackerConfig};
 
 use crate::observe::{Observer, ObserverError, Snapshot};
-use crate::servo::{JointServos, ServoParams};
-use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
+use crate::servo::JointServos;
+use crate::world::ArmWorld;
 use crate::{SimError, Simulation, StopFlag};
 
 /// Schema tag of [`BenchReport`].
@@ -240,45 +240,17 @@ fn time_each(options: &BenchOptions, mut f: impl FnMut() -> f64) -> Figure {
 /// scenario's physics, its motors holding there (the scenario's stiffness
 /// and damping, zero velocity), and the matching servos.
 pub fn arm_at_rest(simulation: &Simulation) -> Result<(ArmWorld, JointServos), SimError> {
-    let config = simulation.config();
-    let robot = simulation.robot();
-    let chain = simulation.chain();
-    let (desired, _) = simulation.configurations();
-    let plate = PlateGeometry {
-        pose: config.target.pose,
-        size_m: config.target.size_m,
-        thickness_m: config.target.thickness_m,
-    };
-    let settings = PhysicsSettings {
-        dt_s: config.physics.dt_s,
-        solver_iterations: config.physics.solver_iterations,
-        gravity_m_s2: config.physics.gravity_m_s2,
-    };
-    let base = robot.link_index(&chain.base).expect("the chain's base");
-    let tip = robot.link_index(&chain.tip).expect("the chain's tip");
-    let mut world = ArmWorld::build(robot, base, tip, &chain.joints, desired, &plate, settings)?;
-    let joints = chain.chain.joints();
-    let s = &config.servo;
-    let params = ServoParams {
-        stiffness: s.stiffness_nm_per_rad.clone(),
-        damping: s.damping_nms_per_rad.clone(),
-        max_acceleration: s.max_acceleration_rad_s2.clone(),
-        lower: joints.iter().map(|j| j.limits.lower).collect(),
-        upper: joints.iter().map(|j| j.limits.upper).collect(),
-        effort: joints
-            .iter()
-            .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
-            .collect(),
-        following_error: s.following_error_rad,
-    };
-    let holding: Vec<_> = desired
+    let (mut world, servos) = simulation.arm_at_desired()?;
+    let s = &simulation.config().servo;
+    let holding: Vec<_> = servos
+        .reference()
         .iter()
         .zip(&s.stiffness_nm_per_rad)
         .zip(&s.damping_nms_per_rad)
         .map(|((&q, &k), &d)| (q, 0.0, k, d))
         .collect();
     world.set_motors(&holding);
-    Ok((world, JointServos::new(params, desired)))
+    Ok((world, servos))
 }
 
 /// One physics step of the arm alone, us: the motors hold the desired

@@ -28,6 +28,9 @@
 //! judge saturation better, but Rapier 0.36 writes none back for multibody
 //! joints. A safe stop holds the measured q.
 
+use servo_kinematics::Joint;
+use servo_scenario::ServoConfig;
+
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoParams {
@@ -38,6 +41,26 @@ pub struct ServoParams {
     pub upper: Vec<f64>,
     pub effort: Vec<f64>,
     pub following_error: f64,
+}
+
+impl ServoParams {
+    /// The scenario's servos on the chain's `joints`: their gains and
+    /// acceleration limits from `servo`, position limits and efforts from the
+    /// robot (a joint without an effort limit never saturates).
+    pub fn from_config(servo: &ServoConfig, joints: &[Joint]) -> Self {
+        ServoParams {
+            stiffness: servo.stiffness_nm_per_rad.clone(),
+            damping: servo.damping_nms_per_rad.clone(),
+            max_acceleration: servo.max_acceleration_rad_s2.clone(),
+            lower: joints.iter().map(|j| j.limits.lower).collect(),
+            upper: joints.iter().map(|j| j.limits.upper).collect(),
+            effort: joints
+                .iter()
+                .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
+                .collect(),
+            following_error: servo.following_error_rad,
+        }
+    }
 }
 
 /// A motor command for one joint: `(target position, target velocity, stiffness, damping)`.

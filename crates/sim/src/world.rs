@@ -21,6 +21,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use servo_robot::{Geometry, JointType, Robot};
+use servo_scenario::{PhysicsConfig, TargetConfig};
 
 use crate::convert;
 use crate::link_shapes::LinkShapes;
@@ -53,12 +54,34 @@ pub struct PlateGeometry {
     pub thickness_m: f64,
 }
 
+impl PlateGeometry {
+    /// The scenario's target plate.
+    pub fn of_target(target: &TargetConfig) -> Self {
+        PlateGeometry {
+            pose: target.pose,
+            size_m: target.size_m,
+            thickness_m: target.thickness_m,
+        }
+    }
+}
+
 /// Physics settings shared by runs and benchmarks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhysicsSettings {
     pub dt_s: f64,
     pub solver_iterations: usize,
     pub gravity_m_s2: f64,
+}
+
+impl PhysicsSettings {
+    /// The scenario's physics.
+    pub fn from_config(physics: &PhysicsConfig) -> Self {
+        PhysicsSettings {
+            dt_s: physics.dt_s,
+            solver_iterations: physics.solver_iterations,
+            gravity_m_s2: physics.gravity_m_s2,
+        }
+    }
 }
 
 /// One actuated joint of the chain inside the multibody.

@@ -20,9 +20,7 @@ use crate::camera::{Camera, Sensor};
 use crate::observe::{FeatureSample, Observer, RunInfo};
 use crate::render::{CameraRenderer, LinkShapes};
 use crate::rendered::RenderedCamera;
-use crate::servo::{JointServos, ServoParams};
 use crate::summary::{Fault, FaultKind, RunSummary, StopReason};
-use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 
 /// The robust law's bookkeeping: its gains and bounds, for the ground-truth
 /// envelope and assumption checks. Other laws have none.
@@ -346,40 +344,7 @@ impl<'s> Run<'s> {
 
 fn arm_plant(sim: &Simulation) -> Result<ArmPlant, SimError> {
     let config = sim.config();
-    let plate = PlateGeometry {
-        pose: config.target.pose,
-        size_m: config.target.size_m,
-        thickness_m: config.target.thickness_m,
-    };
-    let settings = PhysicsSettings {
-        dt_s: config.physics.dt_s,
-        solver_iterations: config.physics.solver_iterations,
-        gravity_m_s2: config.physics.gravity_m_s2,
-    };
-    let world = ArmWorld::build(
-        &sim.robot,
-        sim.base,
-        sim.tip,
-        &sim.chain.joints,
-        &sim.desired_q,
-        &plate,
-        settings,
-    )?;
-    let joints = sim.chain.chain.joints();
-    let s = &config.servo;
-    let params = ServoParams {
-        stiffness: s.stiffness_nm_per_rad.clone(),
-        damping: s.damping_nms_per_rad.clone(),
-        max_acceleration: s.max_acceleration_rad_s2.clone(),
-        lower: joints.iter().map(|j| j.limits.lower).collect(),
-        upper: joints.iter().map(|j| j.limits.upper).collect(),
-        effort: joints
-            .iter()
-            .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
-            .collect(),
-        following_error: s.following_error_rad,
-    };
-    let servos = JointServos::new(params, &sim.desired_q);
+    let (world, servos) = sim.arm_at_desired()?;
     let ik = servo_kinematics::ResolvedRate::new(
         sim.chain.chain.clone(),
         config.ik,

@@ -9,6 +9,8 @@ use servo_robot::{LoadOptions, MeshLoading, Robot, RobotChain};
 use servo_scenario::{Config, LoadedScenario, Placement};
 
 use super::{SimError, Simulation};
+use crate::servo::{JointServos, ServoParams};
+use crate::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 
 impl Simulation {
     /// Resolves a loaded scenario: robot file, chain, servo arrays, placements.
@@ -43,6 +45,24 @@ impl Simulation {
             desired_q,
             initial_q,
         })
+    }
+
+    /// The scenario's arm world (its robot, target plate and physics) at the
+    /// desired configuration, and its servos holding there: what a run starts
+    /// from, and what the benchmarks step.
+    pub fn arm_at_desired(&self) -> Result<(ArmWorld, JointServos), SimError> {
+        let config = self.config();
+        let world = ArmWorld::build(
+            &self.robot,
+            self.base,
+            self.tip,
+            &self.chain.joints,
+            &self.desired_q,
+            &PlateGeometry::of_target(&config.target),
+            PhysicsSettings::from_config(&config.physics),
+        )?;
+        let params = ServoParams::from_config(&config.servo, self.chain.chain.joints());
+        Ok((world, JointServos::new(params, &self.desired_q)))
     }
 }
 
