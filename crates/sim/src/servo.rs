@@ -6,10 +6,30 @@
 //! (`ForceBased`, max force = URDF effort). The motor receives the reference
 //! from the start of the step: Rapier's motor aims at `target + dt * velocity`,
 //! so passing the advanced reference would put the joint a step ahead.
-//! While a joint's estimated PD force saturates in the direction the
-//! reference is running, the reference stops integrating (anti-windup), so the
-//! arm never jumps when the load comes off. "Saturates" is judged on the
-//! spring term `K (q_ref - q) >= effort`. A safe stop holds the measured q.
+//!
+//! Anti-windup: while the reference leads the measured position by the
+//! effort's worth of spring, `K |q_ref - q| >= effort`, in the direction it is
+//! running, it advances no faster than the joint did over the last step, so
+//! the lead does not grow: a blocked joint's reference waits within
+//! `effort / K` plus one step's advance of it, and the arm never jumps when
+//! the load comes off. The rate-limited velocity state is kept and still
+//! reaches the motor as its target velocity.
+//!
+//! Why this rule (DESIGN.md, "The physics A/B", has the figures): the earlier
+//! one zeroed that velocity instead, so the limiter restarted it from rest;
+//! with one solver iteration at 500 Hz the solver's own lag on a light wrist
+//! link (2.3e-4 rad at rest against effort / K = 1.4e-4 rad) reads as
+//! saturation, and the joint stalled (`near-singularity`: wrist 1 frozen
+//! 9.7 deg from the goal). Holding the reference still while the lead is past
+//! the bound let it move, but slower; bounding `q_ref + v dt` within
+//! `q +- effort / K` acts in ordinary motion at 500 Hz (one step at 0.1 rad/s
+//! is 2e-4 rad) and moved `default` and `mount-80` away from their 1 kHz
+//! outcomes, which this rule reproduces. The impulse the motor applied would
+//! judge saturation better, but Rapier 0.36 writes none back for multibody
+//! joints. A safe stop holds the measured q.
+
+use servo_kinematics::Joint;
+use servo_scenario::ServoConfig;
 
 /// Per-joint servo parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +50,26 @@ pub struct ServoParams {
     pub following_error: f64,
 }
 
+impl ServoParams {
+    /// The scenario's servos on the chain's `joints`: their gains and
+    /// acceleration limits from `servo`, position limits and efforts from the
+    /// robot (a joint without an effort limit never saturates).
+    pub fn from_config(servo: &ServoConfig, joints: &[Joint]) -> Self {
+        ServoParams {
+            stiffness: servo.stiffness_nm_per_rad.clone(),
+            damping: servo.damping_nms_per_rad.clone(),
+            max_acceleration: servo.max_acceleration_rad_s2.clone(),
+            lower: joints.iter().map(|j| j.limits.lower).collect(),
+            upper: joints.iter().map(|j| j.limits.upper).collect(),
+            effort: joints
+                .iter()
+                .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
+                .collect(),
+            following_error: servo.following_error_rad,
+        }
+    }
+}
+
 /// A motor command for one joint: `(target position, target velocity, stiffness, damping)`.
 pub type MotorCommand = (f64, f64, f64, f64);
 
@@ -48,6 +88,8 @@ pub struct JointServos {
     params: ServoParams,
     reference: Vec<f64>,
     reference_velocity: Vec<f64>,
+    /// The measured q of the previous step (the joints' own advance, for the anti-windup).
+    previous_q: Vec<f64>,
     holding: bool,
 }
 
@@ -59,6 +101,7 @@ impl JointServos {
             params,
             reference: q.to_vec(),
             reference_velocity: vec![0.0; n],
+            previous_q: q.to_vec(),
             holding: true,
         }
     }
@@ -67,6 +110,7 @@ impl JointServos {
     pub fn restart(&mut self, q: &[f64]) {
         self.reference.copy_from_slice(q);
         self.reference_velocity.fill(0.0);
+        self.previous_q.copy_from_slice(q);
         self.holding = false;
     }
 
@@ -74,6 +118,7 @@ impl JointServos {
     pub fn hold(&mut self, q: &[f64]) {
         self.reference.copy_from_slice(q);
         self.reference_velocity.fill(0.0);
+        self.previous_q.copy_from_slice(q);
         self.holding = true;
     }
 
@@ -120,16 +165,23 @@ impl JointServos {
         for i in 0..n {
             let mut velocity =
                 self.reference_velocity[i] + (desired(i) - self.reference_velocity[i]) / excess;
-            // Anti-windup: the reference has run ahead by more than the effort can pull
+            // Anti-windup: while the reference leads by the effort's worth of spring
             // (the spring term alone; the damping term would freeze a joint at rest that
-            // is just being asked to move).
+            // is just being asked to move), it advances no faster than the joint did over
+            // the last step, so the lead does not grow; its velocity state runs on.
             let spring = p.stiffness[i] * (self.reference[i] - q[i]);
             let saturated = spring.abs() >= p.effort[i] && spring * velocity > 0.0;
+            let mut advance = velocity * dt;
             if saturated {
-                velocity = 0.0;
+                let joint_advance = q[i] - self.previous_q[i];
+                advance = if velocity > 0.0 {
+                    advance.min(joint_advance.max(0.0))
+                } else {
+                    advance.max(joint_advance.min(0.0))
+                };
             }
-            // Clamp the reference to the limits over this step.
-            let next = self.reference[i] + velocity * dt;
+            let next = self.reference[i] + advance;
+            // Clamp the reference to the limits over this step: at a limit it stops.
             let clamped = next.clamp(p.lower[i], p.upper[i]);
             if clamped != next {
                 velocity = (clamped - self.reference[i]) / dt;
@@ -146,6 +198,7 @@ impl JointServos {
                 });
             }
         }
+        self.previous_q.copy_from_slice(q);
         worst
     }
 }
@@ -217,19 +270,18 @@ mod tests {
     }
 
     #[test]
-    fn saturated_joint_stops_integrating() {
+    fn a_blocked_joints_reference_stays_within_the_efforts_lead_of_it() {
         let q = [0.0, 0.0];
         let mut servos = JointServos::new(params(), &q);
         servos.restart(&q);
         let mut commands = Vec::new();
         // The joint does not move at all: the reference runs ahead until the
-        // PD force would exceed the effort, then freezes.
+        // spring force k (q_ref - q) reaches the effort, after a lead of effort / k;
+        // from then on it waits there (within one step's advance, at most
+        // 0.5 rad/s * 1 ms). Without anti-windup it would run on to the limits.
         for _ in 0..5000 {
             servos.step(&[0.5, 0.5], &q, 1e-3, &mut commands);
         }
-        // The spring force k (q_ref - q) reaches the effort after the reference has run
-        // ahead by effort / k; from then on it is frozen there (within one step's advance,
-        // at most 0.5 rad/s * 1 ms).
         for (i, effort) in [(0, 150.0), (1, 28.0)] {
             let reference = servos.reference()[i];
             assert!(
@@ -237,11 +289,39 @@ mod tests {
                 "joint {i}: {reference}"
             );
         }
-        // ... and its velocity never builds up past one acceleration step (10 rad/s^2 * 1 ms).
-        assert!(servos
-            .reference_velocity()
-            .iter()
-            .all(|v| *v <= 0.01 + 1e-15));
+        // The velocity state is not reset: it has reached the command, and the
+        // motor is still asked for it (its force is capped at the effort).
+        assert_eq!(servos.reference_velocity(), &[0.5, 0.5]);
+        assert!(commands.iter().all(|c| c.1 == 0.5), "{commands:?}");
+    }
+
+    #[test]
+    fn a_joint_that_lags_past_the_effort_bound_but_moves_keeps_its_speed() {
+        // At 500 Hz with one solver iteration a light wrist link lags its
+        // reference by more than effort / K while it moves normally (the
+        // solver's lag, not saturation). Model: each joint moves at its motor's
+        // target velocity, 4e-4 rad behind its reference: past joint 1's bound
+        // (28 N m / 1e5 N m/rad = 2.8e-4 rad), within joint 0's (1.5e-3 rad).
+        let dt = 2e-3;
+        let reference = [0.0, 0.0];
+        let mut q = [-4e-4, -4e-4];
+        let mut servos = JointServos::new(params(), &reference);
+        servos.restart(&reference);
+        let mut commands = Vec::new();
+        let steps = 500;
+        for _ in 0..steps {
+            servos.step(&[0.4, 0.4], &q, dt, &mut commands);
+            for (qi, c) in q.iter_mut().zip(&commands) {
+                *qi += c.1 * dt;
+            }
+        }
+        // The rate limiter's travel over 1 s: a ramp of 0.04 s at 10 rad/s^2 to
+        // 0.4 rad/s, then 0.96 s at 0.4 rad/s: 0.392 rad. The old rule (zero the
+        // velocity while the spring term reads saturated) left it at rest.
+        for (i, qi) in q.iter().enumerate() {
+            let travel = qi + 4e-4;
+            assert!((travel - 0.392).abs() < 1e-3, "joint {i}: {travel} rad");
+        }
     }
 
     #[test]
