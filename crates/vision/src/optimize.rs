@@ -295,12 +295,16 @@ pub(crate) fn solve_symmetric_pivoted<const N: usize>(
         if !(pivot > 0.0 && pivot.is_finite()) {
             return None;
         }
-        m.swap(k, p);
-        for row in m.iter_mut() {
-            row.swap(k, p);
+        if p != k {
+            // Rows above k are done: their entries right of the diagonal are
+            // never read again, so only the rows from k on swap columns.
+            m.swap(k, p);
+            for row in m[k..].iter_mut() {
+                row.swap(k, p);
+            }
+            y.swap(k, p);
+            order.swap(k, p);
         }
-        y.swap(k, p);
-        order.swap(k, p);
         largest = largest.max(pivot);
         smallest = smallest.min(pivot);
         // The whole trailing block is updated (it stays symmetric, so the

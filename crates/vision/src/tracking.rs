@@ -527,34 +527,44 @@ impl HomographyTracker {
             desired_inliers,
             current_inliers,
         )?;
-        let valid = decomposition.valid();
+        let prior = config.normal_prior;
+        // The valid candidates (at most 4) with their angles to the prior, on the stack.
+        let mut valid = [(0usize, 0.0f64); 4];
+        let mut valid_count = 0;
+        for (k, candidate) in decomposition.candidates.iter().enumerate() {
+            if candidate.valid && valid_count < valid.len() {
+                let angle = candidate.normal.map_or(0.0, |n| vector_angle(&n, &prior));
+                valid[valid_count] = (k, angle);
+                valid_count += 1;
+            }
+        }
+        let valid = &valid[..valid_count];
         if valid.is_empty() {
             return Err(VisionError::NoValidSolution {
                 candidates: decomposition.candidates.len(),
             });
         }
-        let prior = config.normal_prior;
-        let angle = |k: &usize| {
-            decomposition.candidates[*k]
-                .normal
-                .map_or(0.0, |n| vector_angle(&n, &prior))
-        };
-        let mut inside: Vec<usize> = valid
-            .iter()
-            .copied()
-            .filter(|k| angle(k) <= config.normal_cone)
-            .collect();
+        let mut inside = [0usize; 4];
+        let mut inside_count = 0;
+        for &(k, angle) in valid {
+            if angle <= config.normal_cone {
+                inside[inside_count] = k;
+                inside_count += 1;
+            }
+        }
+        let inside = &mut inside[..inside_count];
         if inside.is_empty() {
             return Err(VisionError::NoSolutionInCone {
                 closest_deg: valid
                     .iter()
-                    .map(angle)
+                    .map(|&(_, angle)| angle)
                     .fold(f64::INFINITY, f64::min)
                     .to_degrees(),
                 cone_deg: config.normal_cone.to_degrees(),
             });
         }
-        inside.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+        let angle_of = |k: &usize| valid.iter().find(|(j, _)| j == k).map_or(0.0, |v| v.1);
+        inside.sort_by(|a, b| angle_of(a).total_cmp(&angle_of(b)));
         scratch.desired_inliers_2d.clear();
         scratch.desired_inliers_2d.reserve(scratch.desired.len());
         scratch.desired_inliers_2d.extend(
