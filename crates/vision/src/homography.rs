@@ -330,12 +330,10 @@ pub(crate) fn validate_with_known_source(
     }
     for &(view, points) in checked {
         let spread = rms_spread(points);
+        // Squared distances: this O(N^2) scan must stay cheap next to the solve.
         let limit = (DUPLICATE_SEPARATION * spread).powi(2);
-        if !may_have_close_pair(points, limit) {
-            continue;
-        }
-        // The first pair, in index order, closer than the limit.
         for (i, p) in points.iter().enumerate() {
+            // The first pair of points closer than the limit, if any.
             let close = points[i + 1..]
                 .iter()
                 .map(|q| (p - q).norm_squared())
@@ -352,40 +350,6 @@ pub(crate) fn validate_with_known_source(
         }
     }
     Ok(())
-}
-
-/// Most points the sorted scan of [`may_have_close_pair`] handles (a stack buffer).
-const SORTED_SCAN_MAX: usize = 64;
-
-/// `false` only when no two of the (finite) points are within squared distance
-/// `limit`. Beyond 8 points, by a scan in order of `x` that compares each
-/// point with the next ones while their `x` differ by at most the limit (a
-/// pair closer than it is that close in `x`, and rounding keeps
-/// `dx^2 <= |p - q|^2`): O(n log n) instead of the n^2 / 2 pairs, which cost
-/// more than the rest of a 16-point tracker frame's validation.
-fn may_have_close_pair(points: &[Vector2<f64>], limit: f64) -> bool {
-    let n = points.len();
-    if n <= 8 || n > SORTED_SCAN_MAX {
-        return true;
-    }
-    let mut order = [0usize; SORTED_SCAN_MAX];
-    for (k, slot) in order[..n].iter_mut().enumerate() {
-        *slot = k;
-    }
-    let order = &mut order[..n];
-    order.sort_unstable_by(|&a, &b| points[a].x.total_cmp(&points[b].x));
-    for (rank, &a) in order.iter().enumerate() {
-        for &b in &order[rank + 1..] {
-            let dx = points[b].x - points[a].x;
-            if dx * dx > limit {
-                break;
-            }
-            if !((points[a] - points[b]).norm_squared() > limit) {
-                return true;
-            }
-        }
-    }
-    false
 }
 
 /// The RMS distance of the points to their centroid (the duplicate test's unit).
@@ -957,31 +921,6 @@ mod tests {
                     jtj[(i, j)]
                 );
             }
-        }
-    }
-
-    #[test]
-    fn the_sorted_scan_finds_a_close_pair_exactly_when_the_full_scan_does() {
-        let mut rng = ChaCha8Rng::seed_from_u64(88);
-        for case in 0..600 {
-            let n = [9, 16, 33, 64][case % 4];
-            // Coordinates on a coarse grid, so that equal x (and near pairs) are common.
-            let mut points: Vec<Vector2<f64>> = (0..n)
-                .map(|_| {
-                    Vector2::new(
-                        rng.random_range(0..40) as f64 * 10.0,
-                        rng.random_range(0..30) as f64 * 10.0,
-                    )
-                })
-                .collect();
-            if case % 3 == 0 {
-                let (i, j) = (rng.random_range(0..n), rng.random_range(0..n));
-                points[i] = points[j] + Vector2::new(1e-9, -1e-9);
-            }
-            let limit = [1e-12, 1.0, 150.0][case % 3];
-            let brute = (0..n)
-                .any(|i| (i + 1..n).any(|j| !((points[i] - points[j]).norm_squared() > limit)));
-            assert_eq!(may_have_close_pair(&points, limit), brute, "case {case}");
         }
     }
 
