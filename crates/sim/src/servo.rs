@@ -306,7 +306,8 @@ mod tests {
         }
         // The rate limiter's travel over 1 s: a ramp of 0.04 s at 10 rad/s^2 to
         // 0.4 rad/s, then 0.96 s at 0.4 rad/s: 0.392 rad. The old rule (zero the
-        // velocity while the spring term reads saturated) left it at rest.
+        // velocity while the spring term reads saturated) left joint 1 at rest,
+        // and joint 0 short (0.385 rad: one acceleration scale for both).
         for (i, qi) in q.iter().enumerate() {
             let travel = qi + 4e-4;
             assert!((travel - 0.392).abs() < 1e-3, "joint {i}: {travel} rad");
