@@ -18,7 +18,8 @@
 //!   `sigma_min` threshold; its `|qdot|` bound is documented there).
 //! - [`ResolvedRate`]: a twist to joint velocities every control tick, velocity
 //!   and position limits enforced by one uniform scale.
-//! - [`PoseIk`]: joint values for a target tip pose, within the limits.
+//! - [`PoseIk`]: joint values for a target tip pose, within the limits;
+//!   [`PoseIk::reach_rate`]: how often it reaches random reachable poses from one seed.
 //!
 //! The per-tick calls allocate nothing once their buffers are sized.
 //!
