@@ -522,7 +522,10 @@ mod tests {
             robust.contains("\n880 | 100% of 1, 3.000 mm, 10.0 s | -\n"),
             "{robust}"
         );
-        assert!(ibvs.contains("\n800 | 100% of 1, 5.000 mm, 10.0 s | -\n"), "{ibvs}");
+        assert!(
+            ibvs.contains("\n800 | 100% of 1, 5.000 mm, 10.0 s | -\n"),
+            "{ibvs}"
+        );
         assert!(ibvs.contains("\n880 | 0% of 1, -, - | -\n"), "{ibvs}");
         let unknown = Cross::parse("camera.fx_px,camera.distortion.0").unwrap();
         let error = write(&dir, &manifest, &[], &records, &[unknown])
