@@ -11,7 +11,16 @@
 //!    map between two views) sends it: `(X w, Y w, w) = M m`, with `w > 0` exactly
 //!    when the intersection is in front of the camera. Per pixel: `M` at its 4
 //!    corners.
-//! 3. A pixel whose corner quadrilateral lies wholly inside one region (a disc,
+//! 3. Flat fills first: the image is tiled in blocks of 8 x 8 pixels, and a
+//!    block that provably lies wholly on the bare plate (no disc's bounds reach
+//!    it) or wholly off it is filled without evaluating a corner. The proof is
+//!    exact: in undistorted coordinates the plate's inside is the intersection of
+//!    5 half-planes (`M m` is linear in the ray), a linear function over the
+//!    bilinear patch of a block's 4 corner rays is bounded by its corner values,
+//!    and each block stores at construction how far its true corner rays stray
+//!    from that patch (zero for the pinhole), which widens the bounds. Every
+//!    other pixel is classified by its own corners:
+//!    a pixel whose corner quadrilateral lies wholly inside one region (a disc,
 //!    the bare plate, or off the plate) takes that colour. A pixel straddling an
 //!    edge is supersampled on an `N x N` grid: the sample's homogeneous plate
 //!    point is the bilinear interpolation of the 4 corners' (exact for the pinhole,
@@ -24,6 +33,8 @@
 //! plate) shows the plate colour without discs. Rows are independent:
 //! [`PlateScene::render_rows`] renders any band of rows, so callers may split a
 //! frame across threads; the output does not depend on the split.
+
+use std::ops::Range;
 
 use nalgebra::{Isometry3, Matrix3, Vector2, Vector3};
 
@@ -148,9 +159,39 @@ pub struct Renderer {
     width: usize,
     height: usize,
     options: RenderOptions,
-    /// `(W + 1) x (H + 1)` corner rays `(x, y)` (row-major); NaN where the lens
-    /// images no ray of its invertible region.
-    corners: Vec<Vector2<f64>>,
+    /// `(W + 1) x (H + 1)` corner rays `(x, y)` (row-major), as two arrays (the
+    /// per-frame map over them vectorizes); NaN where the lens images no ray of
+    /// its invertible region.
+    corners_x: Vec<f64>,
+    corners_y: Vec<f64>,
+    /// `(a + 1/2) / N` for the `N` samples along a pixel side.
+    sample_offsets: Vec<f64>,
+    /// Blocks per image row.
+    blocks_across: usize,
+    /// The [`BLOCK`]-pixel tiles, row-major.
+    blocks: Vec<BlockRays>,
+}
+
+/// Side of the flat-fill tiles, px.
+const BLOCK: usize = 8;
+
+/// A tile's corner rays and how far its pixel-corner rays stray from them.
+#[derive(Debug, Clone, Copy)]
+struct BlockRays {
+    /// Rays `(x, y)` of its top-left, top-right, bottom-left, bottom-right corners.
+    corners: [Vector2<f64>; 4],
+    /// Largest distance of a pixel corner's ray from the bilinear interpolation of
+    /// `corners`; infinite when a ray is missing.
+    deviation: f64,
+}
+
+/// What covers a whole tile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum BlockCover {
+    Plate,
+    Background,
+    /// Decided pixel by pixel.
+    Mixed,
 }
 
 impl Renderer {
@@ -190,15 +231,46 @@ impl Renderer {
         if !(1..=64).contains(&options.samples_per_axis) {
             return Err(RasterError::Samples(options.samples_per_axis));
         }
-        let mut corners = Vec::with_capacity((width + 1) * (height + 1));
+        let mut corners_x = Vec::with_capacity((width + 1) * (height + 1));
+        let mut corners_y = Vec::with_capacity((width + 1) * (height + 1));
         for j in 0..=height {
             for i in 0..=width {
                 let pixel = Vector2::new(i as f64 - 0.5, j as f64 - 0.5);
-                corners.push(
-                    camera
-                        .pixel_to_normalized(&pixel)
-                        .unwrap_or(Vector2::new(f64::NAN, f64::NAN)),
-                );
+                let m = camera
+                    .pixel_to_normalized(&pixel)
+                    .unwrap_or(Vector2::new(f64::NAN, f64::NAN));
+                corners_x.push(m.x);
+                corners_y.push(m.y);
+            }
+        }
+        let ray = |i: usize, j: usize| {
+            let k = j * (width + 1) + i;
+            Vector2::new(corners_x[k], corners_y[k])
+        };
+        let (blocks_across, blocks_down) = (width.div_ceil(BLOCK), height.div_ceil(BLOCK));
+        let mut blocks = Vec::with_capacity(blocks_across * blocks_down);
+        for b in 0..blocks_down {
+            let (j0, j1) = (b * BLOCK, ((b + 1) * BLOCK).min(height));
+            for a in 0..blocks_across {
+                let (i0, i1) = (a * BLOCK, ((a + 1) * BLOCK).min(width));
+                let corners = [ray(i0, j0), ray(i1, j0), ray(i0, j1), ray(i1, j1)];
+                let mut deviation = 0.0_f64;
+                for j in j0..=j1 {
+                    let t = (j - j0) as f64 / (j1 - j0) as f64;
+                    let left = corners[0] * (1.0 - t) + corners[2] * t;
+                    let right = corners[1] * (1.0 - t) + corners[3] * t;
+                    for i in i0..=i1 {
+                        let s = (i - i0) as f64 / (i1 - i0) as f64;
+                        let d = (ray(i, j) - (left * (1.0 - s) + right * s)).norm();
+                        // NaN (a missing ray) makes the tile undecidable.
+                        deviation = if d.is_nan() {
+                            f64::INFINITY
+                        } else {
+                            deviation.max(d)
+                        };
+                    }
+                }
+                blocks.push(BlockRays { corners, deviation });
             }
         }
         Ok(Self {
@@ -206,7 +278,13 @@ impl Renderer {
             width,
             height,
             options,
-            corners,
+            corners_x,
+            corners_y,
+            sample_offsets: (0..options.samples_per_axis)
+                .map(|a| (a as f64 + 0.5) / options.samples_per_axis as f64)
+                .collect(),
+            blocks_across,
+            blocks,
         })
     }
 
@@ -263,13 +341,35 @@ impl Renderer {
         } else {
             Vec::new()
         };
+        let half_size = plate.size / 2.0;
+        let block_covers = self
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(k, block)| {
+                let (a, b) = (k % self.blocks_across, k / self.blocks_across);
+                let columns = (a * BLOCK, ((a + 1) * BLOCK).min(self.width) - 1);
+                let rows = (b * BLOCK, ((b + 1) * BLOCK).min(self.height) - 1);
+                let near_disc = discs.iter().any(|d: &DiscBounds| {
+                    d.rows.0 <= rows.1
+                        && rows.0 <= d.rows.1
+                        && d.columns.0 <= columns.1
+                        && columns.0 <= d.columns.1
+                });
+                match block.cover(&to_plate, &half_size) {
+                    BlockCover::Plate if near_disc => BlockCover::Mixed,
+                    cover => cover,
+                }
+            })
+            .collect();
         Ok(PlateScene {
             renderer: self,
             plate,
             to_plate,
             camera_height: o.z.abs(),
-            half_size: plate.size / 2.0,
+            half_size,
             discs,
+            block_covers,
         })
     }
 
@@ -319,6 +419,43 @@ impl Renderer {
     }
 }
 
+impl BlockRays {
+    /// Whether the tile is wholly on the plate, wholly off it, or neither, under
+    /// `to_plate` (`M`) for a plate of half sides `half` (module docs, step 3).
+    fn cover(&self, to_plate: &Matrix3<f64>, half: &Vector2<f64>) -> BlockCover {
+        if !self.deviation.is_finite() {
+            return BlockCover::Mixed;
+        }
+        let row = |k: usize| to_plate.row(k).transpose();
+        let (hx, hy, w) = (row(0), row(1), row(2));
+        // (min, max) of the linear function g(x, y) = g . (x, y, 1) over every
+        // pixel corner of the tile, with a margin for round-off.
+        let bounds = |g: Vector3<f64>| {
+            let values = self.corners.map(|m| g.dot(&m.push(1.0)));
+            let reach = g.xy().norm() * self.deviation + 1e-12 * g.abs().sum();
+            let low = values.iter().copied().fold(f64::INFINITY, f64::min) - reach;
+            let high = values.iter().copied().fold(f64::NEG_INFINITY, f64::max) + reach;
+            (low, high)
+        };
+        // Inside: X >= -half_x, X <= half_x, Y >= -half_y, Y <= half_y, times w > 0.
+        let edges = [
+            bounds(hx + w * half.x),
+            bounds(w * half.x - hx),
+            bounds(hy + w * half.y),
+            bounds(w * half.y - hy),
+        ];
+        let (front_low, front_high) = bounds(w);
+        if front_low > 0.0 && edges.iter().all(|(low, _)| *low > 0.0) {
+            BlockCover::Plate
+        } else if front_high < 0.0 || (front_low > 0.0 && edges.iter().any(|(_, high)| *high < 0.0))
+        {
+            BlockCover::Background
+        } else {
+            BlockCover::Mixed
+        }
+    }
+}
+
 /// Inclusive pixel ranges a disc may touch (`first > last` when none).
 #[derive(Debug, Clone, Copy)]
 struct DiscBounds {
@@ -338,13 +475,47 @@ impl DiscBounds {
 /// [`Corner::outside`] bit: the corner's ray misses the plane (or has no ray).
 const BEHIND: u8 = 1 << 4;
 
-/// A pixel corner on the plate: `M m`, its plate point, and which of the plate's
-/// edges `-x, +x, -y, +y` (bits 0-3) it lies beyond, or [`BEHIND`].
+/// A pixel corner on the plate: `M m`, and which of the plate's edges `-x, +x,
+/// -y, +y` (bits 0-3) it lies beyond, or [`BEHIND`].
 #[derive(Debug, Clone, Copy)]
 struct Corner {
     h: Vector3<f64>,
-    p: Vector2<f64>,
     outside: u8,
+}
+
+/// One row of corners, as arrays.
+#[derive(Debug, Clone)]
+struct CornerRow {
+    hx: Vec<f64>,
+    hy: Vec<f64>,
+    hz: Vec<f64>,
+    outside: Vec<u8>,
+}
+
+impl CornerRow {
+    /// A row of `width + 1` corners.
+    fn new(width: usize) -> Self {
+        Self {
+            hx: vec![0.0; width + 1],
+            hy: vec![0.0; width + 1],
+            hz: vec![0.0; width + 1],
+            outside: vec![0; width + 1],
+        }
+    }
+
+    fn get(&self, i: usize) -> Corner {
+        Corner {
+            h: Vector3::new(self.hx[i], self.hy[i], self.hz[i]),
+            outside: self.outside[i],
+        }
+    }
+}
+
+impl Corner {
+    /// Its plate point (only for pixels near a disc: a division).
+    fn p(&self) -> Vector2<f64> {
+        Vector2::new(self.h.x / self.h.z, self.h.y / self.h.z)
+    }
 }
 
 /// What covers a whole pixel, or that it needs samples.
@@ -367,6 +538,8 @@ pub struct PlateScene<'a> {
     half_size: Vector2<f64>,
     /// Empty when the camera sees the plate's back.
     discs: Vec<DiscBounds>,
+    /// Per tile (row-major), what covers it.
+    block_covers: Vec<BlockCover>,
 }
 
 impl PlateScene<'_> {
@@ -401,32 +574,51 @@ impl PlateScene<'_> {
             first_row + rows <= self.renderer.height,
             "rows past the image"
         );
-        let mut top = self.corner_row(first_row);
+        let (mut top, mut bottom) = (CornerRow::new(width), CornerRow::new(width));
         let mut candidates = Vec::with_capacity(self.discs.len());
         let mut near = Vec::with_capacity(self.discs.len());
+        let across = self.renderer.blocks_across;
         for (row, pixels) in out.chunks_exact_mut(stride).enumerate() {
             let j = first_row + row;
-            let bottom = self.corner_row(j + 1);
+            let covers = &self.block_covers[(j / BLOCK) * across..(j / BLOCK + 1) * across];
             candidates.clear();
             candidates.extend((0..self.discs.len()).filter(|&k| self.discs[k].has_row(j)));
-            for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
-                let quad = [&top[i], &top[i + 1], &bottom[i], &bottom[i + 1]];
-                near.clear();
-                near.extend(
-                    candidates
-                        .iter()
-                        .copied()
-                        .filter(|&k| self.discs[k].has_column(i)),
-                );
-                let colour = match self.cover(&quad, &near) {
-                    Cover::Background => self.renderer.options.background,
-                    Cover::Plate => self.plate.colour,
-                    Cover::Disc(k) => self.plate.discs[k].colour,
-                    Cover::Mixed => self.supersample(&quad, &near),
+            for (a, cover) in covers.iter().enumerate() {
+                let columns = a * BLOCK..((a + 1) * BLOCK).min(width);
+                let span = &mut pixels[3 * columns.start..3 * columns.end];
+                let fill = match cover {
+                    BlockCover::Plate => self.plate.colour,
+                    BlockCover::Background => self.renderer.options.background,
+                    BlockCover::Mixed => {
+                        // Pixel by pixel, from the corners of these columns only.
+                        self.corner_row(j, columns.start..=columns.end, &mut top);
+                        self.corner_row(j + 1, columns.start..=columns.end, &mut bottom);
+                        for (i, pixel) in columns.zip(span.chunks_exact_mut(3)) {
+                            let quad =
+                                [top.get(i), top.get(i + 1), bottom.get(i), bottom.get(i + 1)];
+                            let any = quad.iter().fold(0, |acc, c| acc | c.outside);
+                            near.clear();
+                            near.extend(
+                                candidates
+                                    .iter()
+                                    .copied()
+                                    .filter(|&k| self.discs[k].has_column(i)),
+                            );
+                            let colour = match self.cover(&quad, any, &near) {
+                                Cover::Background => self.renderer.options.background,
+                                Cover::Plate => self.plate.colour,
+                                Cover::Disc(k) => self.plate.discs[k].colour,
+                                Cover::Mixed => self.supersample(&quad, any, &near),
+                            };
+                            pixel.copy_from_slice(&colour);
+                        }
+                        continue;
+                    }
                 };
-                pixel.copy_from_slice(&colour);
+                for pixel in span.chunks_exact_mut(3) {
+                    pixel.copy_from_slice(&fill);
+                }
             }
-            top = bottom;
         }
     }
 
@@ -435,53 +627,104 @@ impl PlateScene<'_> {
     pub fn depth(&self) -> Vec<f32> {
         let (width, height) = (self.renderer.width, self.renderer.height);
         let mut depth = Vec::with_capacity(width * height);
-        let mut top = self.corner_row(0);
+        let (mut top, mut bottom) = (CornerRow::new(width), CornerRow::new(width));
+        self.corner_row(0, 0..=width, &mut top);
         for j in 0..height {
-            let bottom = self.corner_row(j + 1);
+            self.corner_row(j + 1, 0..=width, &mut bottom);
             for i in 0..width {
-                let h = (top[i].h + top[i + 1].h + bottom[i].h + bottom[i + 1].h) / 4.0;
+                let h =
+                    (top.get(i).h + top.get(i + 1).h + bottom.get(i).h + bottom.get(i + 1).h) / 4.0;
                 depth.push(if self.on_plate(&h) {
                     (self.camera_height / h.z) as f32
                 } else {
                     f32::INFINITY
                 });
             }
-            top = bottom;
+            std::mem::swap(&mut top, &mut bottom);
         }
         depth
     }
 
-    /// The corners of row `j` (corner `(i, j)` at pixel `(i - 0.5, j - 0.5)`).
-    fn corner_row(&self, j: usize) -> Vec<Corner> {
-        let width = self.renderer.width;
+    /// The corners `columns` of row `j` into the same entries of `out` (corner
+    /// `(i, j)` at pixel `(i - 0.5, j - 0.5)`).
+    fn corner_row(&self, j: usize, columns: std::ops::RangeInclusive<usize>, out: &mut CornerRow) {
+        let start = j * (self.renderer.width + 1);
+        let rays = (start + columns.start())..=(start + columns.end());
+        let (xs, ys) = (
+            &self.renderer.corners_x[rays.clone()],
+            &self.renderer.corners_y[rays],
+        );
+        let m = &self.to_plate;
         let half = self.half_size;
-        self.renderer.corners[j * (width + 1)..(j + 1) * (width + 1)]
-            .iter()
-            .map(|m| {
-                let h = self.to_plate * m.push(1.0);
-                let p = Vector2::new(h.x / h.z, h.y / h.z);
-                let outside = if h.z > 0.0 {
-                    u8::from(p.x < -half.x)
-                        | u8::from(p.x > half.x) << 1
-                        | u8::from(p.y < -half.y) << 2
-                        | u8::from(p.y > half.y) << 3
-                } else {
-                    BEHIND
-                };
-                Corner { h, p, outside }
-            })
-            .collect()
+        let hx = &mut out.hx[columns.clone()];
+        let hy = &mut out.hy[columns.clone()];
+        let hz = &mut out.hz[columns.clone()];
+        let outside = &mut out.outside[columns];
+        for k in 0..xs.len() {
+            let (x, y) = (xs[k], ys[k]);
+            hx[k] = m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)];
+            hy[k] = m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)];
+            hz[k] = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
+            // X < -half_x is x < -half_x w for w > 0: no division.
+            let (lx, ly) = (half.x * hz[k], half.y * hz[k]);
+            let bits = u8::from(hx[k] < -lx)
+                | u8::from(hx[k] > lx) << 1
+                | u8::from(hy[k] < -ly) << 2
+                | u8::from(hy[k] > ly) << 3;
+            outside[k] = if hz[k] > 0.0 { bits } else { BEHIND };
+        }
+    }
+
+    /// The samples `a` of one sample row, at `h = left (1 - s_a) + right s_a`, that
+    /// are on the plate: an index range, since the plate's inside is convex (5
+    /// half-spaces of `h`, module docs) and each constraint is linear in `s`.
+    fn samples_on_plate(&self, left: &Vector3<f64>, right: &Vector3<f64>) -> Range<usize> {
+        let n = self.renderer.options.samples_per_axis;
+        let half = self.half_size;
+        let mut range = 0..n;
+        let constraints = [
+            Vector3::new(1.0, 0.0, half.x),
+            Vector3::new(-1.0, 0.0, half.x),
+            Vector3::new(0.0, 1.0, half.y),
+            Vector3::new(0.0, -1.0, half.y),
+            Vector3::z(),
+        ];
+        for c in constraints {
+            let (at_left, at_right) = (c.dot(left), c.dot(right));
+            if !(at_left.is_finite() && at_right.is_finite()) {
+                return 0..0;
+            }
+            // g(s) = g_l + (g_r - g_l) s >= 0; s_a = (a + 1/2) / n.
+            let slope = at_right - at_left;
+            if slope == 0.0 {
+                if at_left < 0.0 || (at_left == 0.0 && c == Vector3::z()) {
+                    return 0..0;
+                }
+                continue;
+            }
+            let root = n as f64 * (-at_left / slope) - 0.5;
+            let clamp = |x: f64| x.clamp(0.0, n as f64) as usize;
+            if slope > 0.0 {
+                range.start = range.start.max(clamp(root.ceil()));
+            } else {
+                range.end = range.end.min(clamp(root.floor() + 1.0));
+            }
+        }
+        if range.start > range.end {
+            0..0
+        } else {
+            range
+        }
     }
 
     /// Is the homogeneous plate point `(X w, Y w, w)` in front and on the plate?
     fn on_plate(&self, h: &Vector3<f64>) -> bool {
-        h.z > 0.0 && (h.x / h.z).abs() <= self.half_size.x && (h.y / h.z).abs() <= self.half_size.y
+        h.z > 0.0 && h.x.abs() <= self.half_size.x * h.z && h.y.abs() <= self.half_size.y * h.z
     }
 
     /// Classifies a pixel by its corners' plate points (the pixel's footprint lies in
     /// their convex hull: the samples interpolate them, and `M` keeps lines straight).
-    fn cover(&self, quad: &[&Corner; 4], near: &[usize]) -> Cover {
-        let any = quad.iter().fold(0, |acc, c| acc | c.outside);
+    fn cover(&self, quad: &[Corner; 4], any: u8, near: &[usize]) -> Cover {
         if any != 0 {
             let all = quad.iter().fold(!0, |acc, c| acc & c.outside);
             // All four beyond one edge of the plate (and in front): off the plate.
@@ -494,11 +737,9 @@ impl PlateScene<'_> {
         if near.is_empty() {
             return Cover::Plate;
         }
-        let centre = quad.iter().map(|c| c.p).sum::<Vector2<f64>>() / 4.0;
-        let reach = quad
-            .iter()
-            .map(|c| (c.p - centre).norm())
-            .fold(0.0, f64::max);
+        let p = quad.map(|c| c.p());
+        let centre = p.iter().sum::<Vector2<f64>>() / 4.0;
+        let reach = p.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
         let mut cover = Cover::Plate;
         for &k in near {
             let disc = &self.plate.discs[k];
@@ -512,33 +753,172 @@ impl PlateScene<'_> {
         cover
     }
 
-    /// The mean colour of an `N x N` grid of samples in the pixel, rounded.
-    fn supersample(&self, quad: &[&Corner; 4], near: &[usize]) -> [u8; 3] {
+    /// The mean colour of an `N x N` grid of samples in the pixel, rounded; `any`
+    /// is the union of the corners' [`Corner::outside`] bits (none: every sample is
+    /// on the plate, the corners' hull being on it).
+    fn supersample(&self, quad: &[Corner; 4], any: u8, near: &[usize]) -> [u8; 3] {
         let n = self.renderer.options.samples_per_axis;
+        let offsets = &self.renderer.sample_offsets;
         let mut sum = [0u32; 3];
-        for b in 0..n {
-            let t = (b as f64 + 0.5) / n as f64;
+        let mut add = |colour: [u8; 3], count: usize| {
+            for (total, c) in sum.iter_mut().zip(colour) {
+                *total += u32::from(c) * count as u32;
+            }
+        };
+        for &t in offsets {
             let left = quad[0].h * (1.0 - t) + quad[2].h * t;
             let right = quad[1].h * (1.0 - t) + quad[3].h * t;
-            for a in 0..n {
-                let s = (a as f64 + 0.5) / n as f64;
+            let on_plate = if any == 0 {
+                0..n
+            } else {
+                self.samples_on_plate(&left, &right)
+            };
+            add(self.renderer.options.background, n - on_plate.len());
+            if near.is_empty() {
+                add(self.plate.colour, on_plate.len());
+                continue;
+            }
+            for &s in &offsets[on_plate] {
                 let h = left * (1.0 - s) + right * s;
-                let colour = if self.on_plate(&h) {
-                    let p = Vector2::new(h.x / h.z, h.y / h.z);
-                    near.iter()
-                        .rev()
-                        .map(|&k| &self.plate.discs[k])
-                        .find(|disc| (p - disc.centre).norm_squared() <= disc.radius * disc.radius)
-                        .map_or(self.plate.colour, |disc| disc.colour)
-                } else {
-                    self.renderer.options.background
-                };
-                for (total, c) in sum.iter_mut().zip(colour) {
-                    *total += u32::from(c);
-                }
+                // |p - c|^2 <= r^2 with p = (X, Y) = h_xy / w, times w^2 > 0.
+                let colour = near
+                    .iter()
+                    .rev()
+                    .map(|&k| &self.plate.discs[k])
+                    .find(|disc| {
+                        (h.xy() - disc.centre * h.z).norm_squared()
+                            <= disc.radius * disc.radius * h.z * h.z
+                    })
+                    .map_or(self.plate.colour, |disc| disc.colour);
+                add(colour, 1);
             }
         }
         let count = (n * n) as u32;
         sum.map(|total| ((2 * total + count) / (2 * count)) as u8)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Distortion, Intrinsics};
+
+    /// Every pixel by the definition alone (module docs, step 3, without tiles,
+    /// classification or sample ranges): the rounded mean of its `N x N` samples,
+    /// each tested by dividing out `w`.
+    fn brute_force(scene: &PlateScene<'_>) -> Vec<u8> {
+        let renderer = scene.renderer;
+        let (width, height, n) = (
+            renderer.width,
+            renderer.height,
+            renderer.options.samples_per_axis,
+        );
+        let corner = |i: usize, j: usize| {
+            let k = j * (width + 1) + i;
+            scene.to_plate * Vector3::new(renderer.corners_x[k], renderer.corners_y[k], 1.0)
+        };
+        let mut data = Vec::with_capacity(3 * width * height);
+        for j in 0..height {
+            for i in 0..width {
+                let quad = [
+                    corner(i, j),
+                    corner(i + 1, j),
+                    corner(i, j + 1),
+                    corner(i + 1, j + 1),
+                ];
+                let mut sum = [0u32; 3];
+                for b in 0..n {
+                    let t = (b as f64 + 0.5) / n as f64;
+                    for a in 0..n {
+                        let s = (a as f64 + 0.5) / n as f64;
+                        let h = (quad[0] * (1.0 - s) + quad[1] * s) * (1.0 - t)
+                            + (quad[2] * (1.0 - s) + quad[3] * s) * t;
+                        let p = Vector2::new(h.x / h.z, h.y / h.z);
+                        let on_plate = h.z > 0.0
+                            && p.x.abs() <= scene.half_size.x
+                            && p.y.abs() <= scene.half_size.y;
+                        let colour = if !on_plate {
+                            renderer.options.background
+                        } else if scene.discs.is_empty() {
+                            scene.plate.colour
+                        } else {
+                            scene
+                                .plate
+                                .discs
+                                .iter()
+                                .rev()
+                                .find(|d| (p - d.centre).norm() <= d.radius)
+                                .map_or(scene.plate.colour, |d| d.colour)
+                        };
+                        for (total, c) in sum.iter_mut().zip(colour) {
+                            *total += u32::from(c);
+                        }
+                    }
+                }
+                let count = (n * n) as u32;
+                data.extend(sum.map(|total| ((2 * total + count) / (2 * count)) as u8));
+            }
+        }
+        data
+    }
+
+    #[test]
+    fn tiles_classes_and_sample_ranges_render_exactly_what_the_definition_gives() {
+        let intrinsics = Intrinsics::new(200.0, 200.0, 79.5, 59.5, 0.0).unwrap();
+        let lenses = [
+            Distortion::default(),
+            Distortion::new(-0.3, 0.1, 0.0, 0.0, 0.0).unwrap(),
+            Distortion::new(0.3, -0.1, 0.002, -0.002, 0.02).unwrap(),
+        ];
+        let plate = Plate {
+            size: Vector2::new(0.2, 0.15),
+            colour: [225, 225, 225],
+            discs: vec![
+                Disc {
+                    centre: Vector2::new(0.03, 0.02),
+                    radius: 0.012,
+                    colour: [210, 75, 75],
+                },
+                // Overlapping the first and painted over it; one on the plate's edge.
+                Disc {
+                    centre: Vector2::new(0.04, 0.025),
+                    radius: 0.01,
+                    colour: [56, 97, 207],
+                },
+                Disc {
+                    centre: Vector2::new(-0.1, -0.05),
+                    radius: 0.015,
+                    colour: [30, 165, 165],
+                },
+            ],
+        };
+        // Facing the plate from 0.3 m with its edges in view, tilted, grazing (the
+        // horizon in view: rays that miss the plane), and from behind.
+        let poses = [
+            Isometry3::new(
+                Vector3::new(0.01, -0.02, 0.3),
+                Vector3::new(std::f64::consts::PI, 0.0, 0.0),
+            ),
+            Isometry3::new(Vector3::new(0.1, 0.05, 0.25), Vector3::new(2.6, 0.4, 0.3)),
+            Isometry3::new(Vector3::new(0.0, -0.3, 0.05), Vector3::new(1.75, 0.0, 0.2)),
+            Isometry3::new(Vector3::new(0.02, 0.0, -0.3), Vector3::new(0.0, 0.1, 0.0)),
+        ];
+        let mut seen = std::collections::BTreeSet::new();
+        for lens in lenses {
+            let camera = CameraModel::new(intrinsics, lens);
+            let renderer = Renderer::new(camera, 160, 120, RenderOptions::default()).unwrap();
+            for pose in &poses {
+                let scene = renderer.scene(&plate, pose).unwrap();
+                let image = scene.render();
+                let expected = brute_force(&scene);
+                let differing = (0..160 * 120)
+                    .filter(|&k| image.data[3 * k..3 * k + 3] != expected[3 * k..3 * k + 3])
+                    .count();
+                assert_eq!(differing, 0, "{lens:?} at {pose}");
+                seen.extend(scene.block_covers.iter().map(|c| format!("{c:?}")));
+            }
+        }
+        // Every kind of tile was met (the flat fills were exercised).
+        assert_eq!(seen.len(), 3, "{seen:?}");
     }
 }
