@@ -8,9 +8,9 @@
 //!    renderer ([`servo_vision::raster`]): the plate is intersected analytically
 //!    through the plane-induced homography, never ray cast, and disc edges are
 //!    supersampled so that sub-pixel centroids are possible.
-//! 2. The links are a query structure built once per tick, [`PosedLinks`]: the
-//!    parry shape of every link at the pose the world reports, with its world
-//!    bounding box. Each box is clipped to the space in front of the camera and
+//! 2. The links are the query structure built once per tick,
+//!    [`PosedLinks`] ([`crate::link_shapes`]): the parry shape of every link at
+//!    the pose the world reports, with its world bounding box. Each box is clipped to the space in front of the camera and
 //!    projected to a rectangle of normalized image coordinates (the projection of
 //!    a convex polytope lies in the hull of its vertices' projections), and a ray
 //!    is cast only through pixels whose centre ray falls in one of these
@@ -18,33 +18,28 @@
 //!    with the link's URDF colour under simple shading (ambient plus Lambert
 //!    towards the camera); link edges get one sample per pixel (no
 //!    anti-aliasing: a marker a link cuts is partly hidden anyway).
-//! 3. The shapes are the links' visual geometry where it is loaded (primitives
-//!    as they are, meshes as triangle meshes), else their collision shapes, in
-//!    the visual's material colour (grey without one). The links carried by the
-//!    camera's own body (the tip's, where the camera is mounted) are not drawn:
-//!    the camera looks out of them.
+//! 3. The shapes are [`LinkShapes::seen_by_camera`]: the links' visual
+//!    geometry where it is loaded, else their collision shapes, in the visual's
+//!    material colour (grey without one), without the camera's own body.
 //!
 //! The same [`PosedLinks`] answers the occlusion rays of the projected feature
 //! mode ([`PosedLinks::segment_blocked`]), so both feature modes see the same
 //! occluders.
 
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
-use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::Pose;
-use parry3d_f64::query::{Ray, RayCast};
-use parry3d_f64::shape::SharedShape;
-use servo_robot::{Geometry, JointType, Robot};
+use parry3d_f64::query::Ray;
 use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
 use servo_vision::{CameraModel, RgbImage, PALETTE};
 
 use crate::convert;
+#[cfg(doc)]
+use crate::link_shapes::LinkShapes;
+use crate::link_shapes::{PosedLinks, ShapeError};
 
 /// Light reaching a surface facing away from the camera, as a fraction of its colour.
 const AMBIENT: f64 = 0.35;
 /// Added for a surface facing the camera: `AMBIENT + DIFFUSE |n . d|`.
 const DIFFUSE: f64 = 0.65;
-/// Link colour without a URDF material (linear RGB).
-const DEFAULT_LINK_COLOUR: [f64; 3] = [0.7, 0.7, 0.7];
 /// Bounding boxes are clipped to `z >= NEAR_M` in the camera frame.
 const NEAR_M: f64 = 1e-3;
 /// The plate's colour (neutral, as the detector requires).
@@ -58,16 +53,9 @@ pub enum RenderError {
     /// The plate renderer refused the camera or the plate.
     #[error("camera view: {0}")]
     Raster(#[from] RasterError),
-    /// A link mesh cannot be drawn.
-    #[error("link `{link}`: mesh `{file}` {reason}")]
-    Mesh {
-        /// The link.
-        link: String,
-        /// The mesh file as written.
-        file: String,
-        /// What is wrong.
-        reason: String,
-    },
+    /// A link's geometry cannot be drawn.
+    #[error(transparent)]
+    Shape(#[from] ShapeError),
     /// More markers than palette colours.
     #[error("{count} markers; the palette identifies at most {max}")]
     TooManyMarkers {
@@ -76,232 +64,6 @@ pub enum RenderError {
         /// `PALETTE.len()`.
         max: usize,
     },
-}
-
-/// One link shape in its link's frame.
-#[derive(Clone)]
-struct LinkShape {
-    link: usize,
-    in_link: Isometry3<f64>,
-    shape: SharedShape,
-    colour: [f64; 3],
-}
-
-/// The drawable and occluding shapes of a robot's links, built once per run.
-#[derive(Clone, Default)]
-pub struct LinkShapes {
-    shapes: Vec<LinkShape>,
-}
-
-impl std::fmt::Debug for LinkShapes {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LinkShapes")
-            .field("shapes", &self.shapes.len())
-            .finish()
-    }
-}
-
-impl LinkShapes {
-    /// No shapes (the kinematic mode's ideal flange has no links).
-    pub fn none() -> Self {
-        Self::default()
-    }
-
-    /// The shapes of every link of `robot` except those rigidly carried by the
-    /// body of link `tip` (the camera's own body): per link its visual geometry
-    /// when every visual of it is loaded, else its collision geometry.
-    pub fn of_robot(robot: &Robot, tip: usize) -> Result<Self, RenderError> {
-        let hidden = rigid_body_of(robot, tip);
-        let mut shapes = Vec::new();
-        for (index, link) in robot.links.iter().enumerate() {
-            if hidden.contains(&index) {
-                continue;
-            }
-            let visuals_loaded = !link.visuals.is_empty()
-                && link
-                    .visuals
-                    .iter()
-                    .all(|v| !matches!(&v.geometry, Geometry::Mesh(m) if m.mesh.is_none()));
-            let sources: Vec<(&Geometry, Isometry3<f64>, [f64; 3])> = if visuals_loaded {
-                link.visuals
-                    .iter()
-                    .map(|v| {
-                        let colour = v
-                            .material
-                            .as_ref()
-                            .and_then(|m| m.color)
-                            .map_or(DEFAULT_LINK_COLOUR, |c| [c[0], c[1], c[2]]);
-                        (&v.geometry, v.origin.isometry(), colour)
-                    })
-                    .collect()
-            } else {
-                link.collisions
-                    .iter()
-                    .map(|c| (&c.geometry, c.origin.isometry(), DEFAULT_LINK_COLOUR))
-                    .collect()
-            };
-            for (geometry, origin, colour) in sources {
-                let Some((shape, local)) = shape(geometry, &link.name)? else {
-                    continue;
-                };
-                shapes.push(LinkShape {
-                    link: index,
-                    in_link: origin * local,
-                    shape,
-                    colour,
-                });
-            }
-        }
-        Ok(Self { shapes })
-    }
-
-    /// A box of half extents `half_m` (m) carried by link `link` at `in_link`, in
-    /// linear RGB `colour`, added to the shapes (scenes for tests and tables).
-    pub fn with_box(
-        mut self,
-        link: usize,
-        in_link: Isometry3<f64>,
-        half_m: Vector3<f64>,
-        colour: [f64; 3],
-    ) -> Self {
-        self.shapes.push(LinkShape {
-            link,
-            in_link,
-            shape: SharedShape::cuboid(half_m.x, half_m.y, half_m.z),
-            colour,
-        });
-        self
-    }
-
-    /// Number of shapes.
-    pub fn len(&self) -> usize {
-        self.shapes.len()
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.shapes.is_empty()
-    }
-
-    /// The shapes at this tick's link poses, `(robot link index, world pose)` as
-    /// the world reports them; a link without a pose is left out.
-    pub fn at(&self, link_poses: &[(usize, Isometry3<f64>)]) -> PosedLinks<'_> {
-        let items = self
-            .shapes
-            .iter()
-            .filter_map(|s| {
-                let (_, link_pose) = link_poses.iter().find(|(link, _)| *link == s.link)?;
-                let pose = convert::pose(&(link_pose * s.in_link));
-                Some(PosedShape {
-                    shape: &s.shape,
-                    aabb: s.shape.compute_aabb(&pose),
-                    pose,
-                    colour: s.colour,
-                })
-            })
-            .collect();
-        PosedLinks { items }
-    }
-}
-
-/// Links rigidly joined to `link`'s body: up through fixed joints to the body's
-/// root, then every descendant of it (off-chain joints are held, as the world does).
-fn rigid_body_of(robot: &Robot, link: usize) -> Vec<usize> {
-    let mut root = link;
-    while let Some(j) = robot.links[root].parent_joint {
-        if robot.joints[j].joint_type != JointType::Fixed {
-            break;
-        }
-        root = robot.joints[j].parent;
-    }
-    let mut body = vec![root];
-    let mut k = 0;
-    while k < body.len() {
-        for &j in &robot.links[body[k]].child_joints {
-            body.push(robot.joints[j].child);
-        }
-        k += 1;
-    }
-    body
-}
-
-/// A parry shape for a URDF geometry and its pose in the geometry frame; `None`
-/// for a mesh that is not loaded (its link then falls back to collisions, or
-/// draws nothing of it).
-fn shape(
-    geometry: &Geometry,
-    link: &str,
-) -> Result<Option<(SharedShape, Isometry3<f64>)>, RenderError> {
-    let identity = Isometry3::identity();
-    Ok(Some(match geometry {
-        Geometry::Box { size } => (
-            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
-            identity,
-        ),
-        // Parry's cylinders are along y, URDF's along z: turn y onto z.
-        Geometry::Cylinder { radius, length } => (
-            SharedShape::cylinder(length / 2.0, *radius),
-            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
-        ),
-        Geometry::Capsule { radius, length } => {
-            (SharedShape::capsule_z(length / 2.0, *radius), identity)
-        }
-        Geometry::Sphere { radius } => (SharedShape::ball(*radius), identity),
-        Geometry::Mesh(mesh) => {
-            let (Some(points), Some(data)) = (mesh.scaled_vertices(), mesh.mesh.as_ref()) else {
-                return Ok(None);
-            };
-            let vertices = points.iter().map(|p| convert::vector(&p.coords)).collect();
-            let trimesh = SharedShape::trimesh(vertices, data.indices.clone()).map_err(|e| {
-                RenderError::Mesh {
-                    link: link.to_owned(),
-                    file: mesh.filename.clone(),
-                    reason: format!("is not a valid triangle mesh: {e}"),
-                }
-            })?;
-            (trimesh, identity)
-        }
-    }))
-}
-
-/// One shape at its world pose.
-#[derive(Clone)]
-struct PosedShape<'a> {
-    shape: &'a SharedShape,
-    pose: Pose,
-    aabb: Aabb,
-    colour: [f64; 3],
-}
-
-/// The link shapes at one tick's poses: the query structure for occlusion rays
-/// and for drawing the links.
-#[derive(Clone)]
-pub struct PosedLinks<'a> {
-    items: Vec<PosedShape<'a>>,
-}
-
-impl PosedLinks<'_> {
-    /// Is the segment from `from` to `to` (world) blocked by a link? The end
-    /// point itself (a feature on the plate) is excluded by 1 um.
-    pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
-        let direction = to - from;
-        let length = direction.norm();
-        if length.is_nan() || length <= 0.0 {
-            return false;
-        }
-        let ray = Ray::new(
-            convert::vector(from),
-            convert::vector(&(direction / length)),
-        );
-        let max_toi = length - 1e-6;
-        self.items.iter().any(|item| {
-            item.aabb.cast_local_ray(&ray, max_toi, true).is_some()
-                && item
-                    .shape
-                    .cast_ray(&item.pose, &ray, max_toi, true)
-                    .is_some()
-        })
-    }
 }
 
 /// The camera's renderer: the plate layer and the pixel-centre rays, built once
@@ -531,18 +293,14 @@ impl CameraRenderer {
                     if !(m.x >= f.low.x && m.x <= f.high.x && m.y >= f.low.y && m.y <= f.high.y) {
                         continue;
                     }
-                    let item = &links.items[f.item];
+                    let item = &links.items()[f.item];
                     let direction = rotation * m.push(1.0);
                     let ray = Ray::new(origin, convert::vector(&direction));
                     let limit = nearest.as_ref().map_or(f64::MAX, |h| h.depth);
-                    if let Some(hit) = item
-                        .shape
-                        .cast_ray_and_get_normal(&item.pose, &ray, limit, true)
-                    {
-                        let n = Vector3::new(hit.normal.x, hit.normal.y, hit.normal.z);
+                    if let Some(hit) = item.cast(&ray, limit) {
                         nearest = Some(LinkHit {
                             depth: hit.time_of_impact,
-                            facing: n.dot(&direction.normalize()).abs().min(1.0),
+                            facing: hit.normal.dot(&direction.normalize()).abs().min(1.0),
                             colour: item.colour,
                         });
                     }
@@ -564,7 +322,7 @@ impl CameraRenderer {
     fn footprints(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> Vec<Footprint> {
         let to_camera = camera_pose.inverse();
         links
-            .items
+            .items()
             .iter()
             .enumerate()
             .filter_map(|(item, posed)| {

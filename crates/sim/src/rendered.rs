@@ -28,11 +28,16 @@
 //! taught view) the frame bootstraps its own areas from three detections of the
 //! same image, none of them using the truth: (1) with the taught areas times 16,
 //! so that every marker seen as one blob comes back "partly hidden" with its
-//! measured area; (2) with the taught areas times the median ratio of measured
-//! to taught area (the global change of scale); (3) with the areas mapped by a
-//! homography fitted (DLT, believed-undistorted points) to the markers (2)
-//! detected, as above. The frame is (3)'s report; with fewer than 4 markers in
-//! (2), it is (2)'s.
+//! measured area; (2) with each such marker's own measured area, so that each
+//! comes back detected with its blob's centroid; (3) with the areas mapped by a
+//! homography fitted (DLT, believed-undistorted points) to those centroids, as
+//! above. The frame is (3)'s report. A partly hidden marker's blob enters the
+//! fit of (2) slightly biased but is judged in (3) against its mapped area, so it
+//! is reported, not used. With fewer than 4 blobs the frame is instead judged
+//! against the taught areas times the median ratio of measured to taught area
+//! (the global change of scale). (A global scale alone, judged in (2), lost
+//! every marker whose area a tilted first view changes by more than 5% from the
+//! median, and a hidden marker could then leave fewer than 4.)
 //!
 //! At teach time the expected areas are the truth's (`projected_disc` at the
 //! true pose): teaching is the simulator's setup, like its check that every
@@ -56,7 +61,8 @@ use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::{estimate_homography, CameraModel, Method, PlanarMotion, RgbImage};
 
 use crate::camera::Unseen;
-use crate::render::{CameraRenderer, PosedLinks};
+use crate::link_shapes::PosedLinks;
+use crate::render::CameraRenderer;
 
 /// Entries of the noise table: the inverse normal CDF at `(k + 0.5) / 2^16`.
 const NOISE_TABLE: usize = 1 << 16;
@@ -313,24 +319,26 @@ impl RenderedCamera {
         const WIDE: f64 = 16.0;
         let taught: Vec<f64> = self.taught.iter().map(|(_, a)| *a).collect();
         let wide: Vec<f64> = taught.iter().map(|a| a * WIDE).collect();
-        let mut ratios: Vec<f64> = self
+        // Each marker's measured area when it is one blob; its taught area otherwise.
+        let measured: Vec<Option<f64>> = self
             .detect(image, &wide)
             .iter()
             .zip(&taught)
-            .filter_map(|(report, area)| match report.status {
-                MarkerStatus::PartlyHidden { visible_fraction } => Some(visible_fraction * WIDE),
-                MarkerStatus::Detected(d) => Some(d.area_px / area),
+            .map(|(report, area)| match report.status {
+                MarkerStatus::PartlyHidden { visible_fraction } => {
+                    Some(visible_fraction * WIDE * area)
+                }
+                MarkerStatus::Detected(d) => Some(d.area_px),
                 _ => None,
             })
             .collect();
-        if ratios.is_empty() {
-            return self.detect(image, &taught);
-        }
-        ratios.sort_by(f64::total_cmp);
-        let scale = ratios[ratios.len() / 2];
-        let scaled: Vec<f64> = taught.iter().map(|a| a * scale).collect();
-        let coarse = self.detect(image, &scaled);
-        let (from, to): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = coarse
+        let own: Vec<f64> = measured
+            .iter()
+            .zip(&taught)
+            .map(|(m, a)| m.unwrap_or(*a))
+            .collect();
+        let (from, to): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = self
+            .detect(image, &own)
             .iter()
             .zip(&self.taught)
             .filter_map(|(report, (taught_px, _))| {
@@ -343,16 +351,24 @@ impl RenderedCamera {
                 ))
             })
             .unzip();
-        if from.len() < 4 {
-            return coarse;
-        }
-        match estimate_homography(&from, &to, Method::Dlt) {
-            Ok(fit) => {
+        if from.len() >= 4 {
+            if let Ok(fit) = estimate_homography(&from, &to, Method::Dlt) {
                 let expected = self.mapped_areas(&fit.matrix);
-                self.detect(image, &expected)
+                return self.detect(image, &expected);
             }
-            Err(_) => coarse,
         }
+        let mut ratios: Vec<f64> = measured
+            .iter()
+            .zip(&taught)
+            .filter_map(|(m, a)| Some(m.as_ref()? / a))
+            .collect();
+        if ratios.is_empty() {
+            return self.detect(image, &taught);
+        }
+        ratios.sort_by(f64::total_cmp);
+        let scale = ratios[ratios.len() / 2];
+        let scaled: Vec<f64> = taught.iter().map(|a| a * scale).collect();
+        self.detect(image, &scaled)
     }
 }
 

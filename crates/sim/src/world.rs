@@ -12,18 +12,18 @@
 //!   damping (viscous, integrated implicitly by Rapier) and friction (dry);
 //!   they replace Rapier's default 0.1 stabilisation damping.
 //! - Self-contacts off (URDF collision shapes overlap at the joints), sleeping off.
-//! - Primitive shapes as they are; meshes as convex hulls; the shapes of one
-//!   body joined in one compound shape. The arm can touch nothing but the plate,
-//!   so the shapes are not Rapier colliders (their broad and narrow phase cost
-//!   every step): they form the query-only [`LinkShapes`], which the occlusion
-//!   rays and the plate-contact check (a `collision` fault) use.
+//! - The arm can touch nothing but the plate, so its collision shapes are not
+//!   Rapier colliders (their broad and narrow phase cost every step): they are
+//!   the query-only [`LinkShapes::collision`] (primitives as they are, meshes
+//!   as convex hulls), posed at the link poses for the plate-contact check (a
+//!   `collision` fault).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
-use servo_robot::{Geometry, JointType, Robot};
+use servo_robot::{JointType, Robot};
 
 use crate::convert;
-use crate::link_shapes::LinkShapes;
+use crate::link_shapes::{LinkShapes, ShapeError};
 
 /// Errors of building the world from a robot model; each names the element.
 #[derive(Debug, thiserror::Error)]
@@ -36,10 +36,8 @@ pub enum WorldError {
         "joint `{joint}`: no effort limit in the URDF; the servos need <limit effort=\"...\"> > 0"
     )]
     NoEffort { joint: String },
-    #[error("link `{link}`: collision mesh `{file}` is not loaded; the simulator needs collision geometry (fix the path or the package roots)")]
-    MeshMissing { link: String, file: String },
-    #[error("link `{link}`: collision mesh `{file}` has no convex hull (degenerate or empty)")]
-    MeshDegenerate { link: String, file: String },
+    #[error(transparent)]
+    Shape(#[from] ShapeError),
     #[error("initial configuration: {count} joint values given, the chain has {dof} joints")]
     WrongCount { count: usize, dof: usize },
 }
@@ -87,10 +85,10 @@ pub struct ArmWorld {
     bodies: Vec<BodyLinks>,
     tip_body: RigidBodyHandle,
     tip_in_body: Isometry3<f64>,
-    /// The bodies' shapes at their poses (updated after every step), and the
-    /// rigid body of each.
-    shapes: LinkShapes,
-    shape_bodies: Vec<RigidBodyHandle>,
+    /// The links' collision shapes, and the plate's (world pose).
+    collision: LinkShapes,
+    plate_shape: SharedShape,
+    plate_pose: Isometry3<f64>,
     /// Positions before the last step, for the encoder velocity.
     previous_positions: Vec<f64>,
     encoder_velocities: Vec<f64>,
@@ -153,7 +151,6 @@ impl ArmWorld {
         let base_inverse = link_poses[base].inverse();
 
         let mut bodies = Vec::with_capacity(groups.len());
-        let mut body_shapes = Vec::new();
         let tip_group = body_of_link[tip].expect("the tip is below the base").0;
         for (g, members) in groups.iter().enumerate() {
             let root_link = members[0].0;
@@ -185,27 +182,6 @@ impl ArmWorld {
             };
             let pose = base_inverse * link_poses[root_link];
             let handle = physics.insert_body(builder.pose(convert::pose(&pose)));
-            let mut shapes = Vec::new();
-            for (link, offset) in members {
-                for collision in &robot.links[*link].collisions {
-                    let frame = offset * collision.origin.isometry();
-                    let (shape, local) = shape(&collision.geometry, &robot.links[*link].name)?;
-                    shapes.push((convert::pose(&(frame * local)), shape));
-                }
-            }
-            // One compound per body: one ray cast and one intersection test per body.
-            if !shapes.is_empty() {
-                let links = members.iter().map(|(link, _)| *link).collect();
-                body_shapes.push((
-                    handle,
-                    (
-                        links,
-                        SharedShape::compound(shapes),
-                        convert::pose(&pose),
-                        g == tip_group,
-                    ),
-                ));
-            }
             bodies.push(BodyLinks {
                 body: handle,
                 links: members.clone(),
@@ -276,7 +252,6 @@ impl ArmWorld {
             plate.thickness_m / 2.0,
         );
         let plate_pose = plate.pose * Isometry3::translation(0.0, 0.0, -plate.thickness_m / 2.0);
-        let (shape_bodies, body_shapes) = body_shapes.into_iter().unzip();
 
         let mut world = ArmWorld {
             physics,
@@ -285,8 +260,9 @@ impl ArmWorld {
             bodies,
             tip_body,
             tip_in_body,
-            shapes: LinkShapes::new(body_shapes, plate_shape, convert::pose(&plate_pose)),
-            shape_bodies,
+            collision: LinkShapes::collision(robot)?,
+            plate_shape,
+            plate_pose,
             previous_positions: Vec::new(),
             encoder_velocities: Vec::new(),
         };
@@ -379,20 +355,6 @@ impl ArmWorld {
         }
         self.previous_positions = self.positions();
         self.encoder_velocities = vec![0.0; self.joints.len()];
-        self.update_shapes();
-    }
-
-    /// Moves the link shapes to the bodies' current poses.
-    fn update_shapes(&mut self) {
-        for (index, handle) in self.shape_bodies.iter().enumerate() {
-            self.shapes
-                .set_pose(index, *self.physics.bodies[*handle].position());
-        }
-    }
-
-    /// The link shapes at the arm's current pose, and the plate's.
-    pub fn link_shapes(&self) -> &LinkShapes {
-        &self.shapes
     }
 
     /// Measured joint positions (encoders), base first.
@@ -440,7 +402,6 @@ impl ArmWorld {
             *v = (now - before) / dt;
         }
         self.previous_positions = q;
-        self.update_shapes();
     }
 
     /// True pose of the tip link (e.g. the flange) in the world.
@@ -462,17 +423,11 @@ impl ArmWorld {
         poses
     }
 
-    /// Is the segment from `from` to `to` blocked by a link shape other than
-    /// those of the tip's body (the camera's own link)? The plate is not an
-    /// obstacle ([`LinkShapes::segment_blocked`]).
-    pub fn segment_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>) -> bool {
-        self.shapes.segment_blocked(from, to)
-    }
-
-    /// The robot link (index) of the first body touching the plate, if any.
+    /// The robot link (index) of the first collision shape touching the plate, if any.
     pub fn plate_contact(&self) -> Option<usize> {
-        let body = self.shapes.plate_contact()?;
-        Some(self.shapes.bodies()[body].links[0])
+        self.collision
+            .at(&self.link_poses())
+            .touching(&*self.plate_shape, &self.plate_pose)
     }
 }
 
@@ -482,41 +437,6 @@ fn mat3(m: &nalgebra::Matrix3<f64>) -> rapier3d_f64::math::Matrix {
         Vector::new(m[(0, 1)], m[(1, 1)], m[(2, 1)]),
         Vector::new(m[(0, 2)], m[(1, 2)], m[(2, 2)]),
     )
-}
-
-/// A shape for a URDF geometry and its pose in the geometry frame.
-fn shape(geometry: &Geometry, link: &str) -> Result<(SharedShape, Isometry3<f64>), WorldError> {
-    let identity = Isometry3::identity();
-    Ok(match geometry {
-        Geometry::Box { size } => (
-            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
-            identity,
-        ),
-        // Parry's cylinders are along y, URDF's along z: turn y onto z.
-        Geometry::Cylinder { radius, length } => (
-            SharedShape::cylinder(length / 2.0, *radius),
-            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
-        ),
-        Geometry::Capsule { radius, length } => {
-            (SharedShape::capsule_z(length / 2.0, *radius), identity)
-        }
-        Geometry::Sphere { radius } => (SharedShape::ball(*radius), identity),
-        Geometry::Mesh(mesh) => {
-            let points = mesh
-                .scaled_vertices()
-                .ok_or_else(|| WorldError::MeshMissing {
-                    link: link.to_owned(),
-                    file: mesh.filename.clone(),
-                })?;
-            let points: Vec<Vector> = points.iter().map(|p| convert::vector(&p.coords)).collect();
-            let hull =
-                SharedShape::convex_hull(&points).ok_or_else(|| WorldError::MeshDegenerate {
-                    link: link.to_owned(),
-                    file: mesh.filename.clone(),
-                })?;
-            (hull, identity)
-        }
-    })
 }
 
 #[cfg(test)]
@@ -577,77 +497,6 @@ mod tests {
         // Rapier composes the same transforms in another order (and through glam): round-off only.
         assert!((fk.translation.vector - sim.translation.vector).norm() < 1e-12);
         assert!(fk.rotation.angle_to(&sim.rotation) < 1e-12);
-    }
-
-    #[test]
-    fn segments_are_blocked_by_link_shapes_except_the_tip_body_and_the_plate() {
-        let (robot, chain) = arm();
-        let world = world_at(&robot, &chain, &BENT);
-        let pose_of = |name: &str| {
-            let index = robot.link_index(name).unwrap();
-            world
-                .link_poses()
-                .into_iter()
-                .find(|(link, _)| *link == index)
-                .unwrap()
-                .1
-        };
-        // A segment of half-length `reach` along a link's y, across one of its
-        // collision shapes, `offset` m along the link's z from the shape's centre.
-        let across = |link: &str, centre: Vector3<f64>, reach: f64, offset: f64| {
-            let pose = pose_of(link);
-            let a = pose * nalgebra::Point3::from(centre + Vector3::new(0.0, -reach, offset));
-            let b = pose * nalgebra::Point3::from(centre + Vector3::new(0.0, reach, offset));
-            world.segment_blocked(&a.coords, &b.coords)
-        };
-        // The upper arm: a cylinder of radius 0.054 m along x, centred at x = -0.2125 m.
-        let upper_arm = Vector3::new(-0.2125, 0.0, 0.0);
-        assert!(across("upper_arm_link", upper_arm, 0.5, 0.0));
-        assert!(across("upper_arm_link", upper_arm, 0.5, 0.05));
-        assert!(!across("upper_arm_link", upper_arm, 0.5, 0.058));
-        // The camera's own body (wrist 3 carries the flange) never blocks its view:
-        // a segment inside its disc (radius 0.0375 m at z = 0.0698 m) is free.
-        let wrist_3 = Vector3::new(0.0, 0.0, 0.0698);
-        assert!(!across("wrist_3_link", wrist_3, 0.03, 0.0));
-        // Nor does the plate: features lie on it.
-        let centre = plate().pose.translation.vector;
-        assert!(!world.segment_blocked(
-            &(centre + Vector3::new(0.0, 0.0, 0.3)),
-            &(centre - Vector3::new(0.0, 0.0, 0.3))
-        ));
-    }
-
-    #[test]
-    fn a_ray_reports_the_distance_to_the_first_link_surface_it_meets() {
-        let (robot, chain) = arm();
-        let world = world_at(&robot, &chain, &BENT);
-        let index = robot.link_index("upper_arm_link").unwrap();
-        let body = world
-            .link_shapes()
-            .bodies()
-            .iter()
-            .position(|b| b.links.contains(&index))
-            .unwrap();
-        let (_, pose) = world
-            .link_poses()
-            .into_iter()
-            .find(|(link, _)| *link == index)
-            .unwrap();
-        // From 0.5 m off the upper arm's axis (a cylinder of radius 0.054 m along x,
-        // centred at x = -0.2125 m), straight at the axis: the surface is 0.446 m away.
-        let origin = pose * nalgebra::Point3::new(-0.2125, -0.5, 0.0);
-        let direction = pose.rotation * Vector3::y();
-        let hit = world
-            .link_shapes()
-            .cast_ray(&origin.coords, &direction, 1.0, false)
-            .expect("the ray meets the upper arm");
-        assert_eq!(hit.body, body);
-        assert!((hit.distance_m - 0.446).abs() < 1e-9, "{hit:?}");
-        // Not within a shorter reach.
-        assert!(world
-            .link_shapes()
-            .cast_ray(&origin.coords, &direction, 0.44, false)
-            .is_none());
     }
 
     #[test]

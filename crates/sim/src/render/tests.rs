@@ -7,7 +7,8 @@ use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerStatu
 use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::{CameraModel, Intrinsics};
 
-use super::{CameraRenderer, LinkShapes, BACKGROUND, PLATE_COLOUR};
+use super::{CameraRenderer, BACKGROUND, PLATE_COLOUR};
+use crate::link_shapes::LinkShapes;
 use crate::rendered::unseen_of;
 
 const LINK_COLOUR: [f64; 3] = [0.6, 0.6, 0.6];

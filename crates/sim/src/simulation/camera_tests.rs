@@ -1,14 +1,16 @@
 //! Tests of the camera models and the rendered feature mode through whole runs:
 //! a believed model equal to the truth changes nothing; a believed model that
 //! differs changes the measurement as the closed form says; a marker cut by the
-//! image border is reported and not used, and the loop carries on with the rest.
+//! image border or hidden behind a link is reported and not used, and the loop
+//! carries on with the rest (or, when it hides the reference feature, stops with
+//! `features_lost`).
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 
 use super::{Simulation, StopFlag};
 use crate::camera::Unseen;
 use crate::observe::{FeatureSample, Observer, ObserverError, Snapshot};
-use crate::summary::StopReason;
+use crate::summary::{FaultKind, StopReason};
 
 /// Keeps each tick's measured errors and features (not the images).
 #[derive(Default)]
@@ -114,4 +116,128 @@ fn a_marker_cut_by_the_border_is_reported_and_not_used_and_the_loop_servoes_on_t
         assert!(sample.used && sample.unseen.is_none(), "{sample:?}");
     }
     assert!(ticks.e_v[0].is_some());
+}
+
+/// The shipped arm with a static cube of side `side_m` on a fixed joint from
+/// `base_link` at `centre` (base frame), written to a file of its own.
+fn arm_with_cube(centre: &Vector3<f64>, side_m: f64) -> std::path::PathBuf {
+    let shipped = include_str!("../../../../urdf/servo_arm.urdf");
+    let cube = format!(
+        r#"  <link name="cube">
+    <visual>
+      <geometry><box size="{side_m} {side_m} {side_m}"/></geometry>
+    </visual>
+    <collision>
+      <geometry><box size="{side_m} {side_m} {side_m}"/></geometry>
+    </collision>
+  </link>
+  <joint name="cube_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="cube"/>
+    <origin xyz="{} {} {}" rpy="0 0 0"/>
+  </joint>
+</robot>"#,
+        centre.x, centre.y, centre.z
+    );
+    let urdf = shipped.replace("</robot>", &cube);
+    let path = std::env::temp_dir().join(format!(
+        "servo-sim-cube-{}-{:.4}-{:.4}-{:.4}.urdf",
+        std::process::id(),
+        centre.x,
+        centre.y,
+        centre.z
+    ));
+    std::fs::write(&path, urdf).expect("the temporary URDF is written");
+    path
+}
+
+/// `rendered`, short, with a 1 cm cube 70% of the way from the initial camera
+/// to marker `hidden` (clear of the taught view), and feature `reference` as O_1.
+fn run_behind_a_cube(hidden: usize, reference: usize) -> (Ticks, crate::RunSummary) {
+    let short = ["duration_s=0.3".to_string(), "teach_frames=2".to_string()];
+    let plain = Simulation::load("rendered", &short).unwrap();
+    let config = plain.config();
+    let (desired, initial) = plain.configurations();
+    let (from_initial, _) = plain.poses_at(initial);
+    let (from_desired, _) = plain.poses_at(desired);
+    let markers: Vec<Vector3<f64>> = config
+        .target
+        .features
+        .iter()
+        .map(|f| (config.target.pose * Point3::from(*f)).coords)
+        .collect();
+    let camera = from_initial.translation.vector;
+    let centre = camera + (markers[hidden] - camera) * 0.7;
+    // The taught view must see every marker whole: no ray from the desired pose
+    // to a marker centre passes within 2 cm of the cube's centre (its corners are
+    // 8.7 mm from it, a marker's cone of rays at most 8 mm around that ray).
+    let taught = from_desired.translation.vector;
+    for (k, marker) in markers.iter().enumerate() {
+        let ray = (marker - taught).normalize();
+        let offset = centre - taught;
+        let miss = (offset - ray * offset.dot(&ray)).norm();
+        assert!(
+            miss > 0.02,
+            "marker {k}: the taught ray passes {miss} m from the cube"
+        );
+    }
+    let urdf = arm_with_cube(&centre, 0.01);
+    let mut overrides = short.to_vec();
+    overrides.push(format!("robot.file={:?}", urdf.to_str().unwrap()));
+    overrides.push(format!("controller.reference_feature={reference}"));
+    let simulation = Simulation::load("rendered", &overrides).expect("the scenario loads");
+    let mut ticks = Ticks::default();
+    let summary = simulation
+        .run_default(&mut [&mut ticks], &StopFlag::new())
+        .expect("the run starts: the taught view is clear");
+    std::fs::remove_file(urdf).ok();
+    (ticks, summary)
+}
+
+#[test]
+fn a_marker_behind_a_link_is_reported_and_not_used_and_the_loop_servoes_on_the_others() {
+    let (ticks, summary) = run_behind_a_cube(2, 4);
+    assert_eq!(
+        summary.stop_reason,
+        StopReason::Timeout,
+        "no fault: {summary:#?}"
+    );
+    let (clear, _) = run(
+        "rendered",
+        &[
+            "duration_s=0.3",
+            "teach_frames=2",
+            "controller.reference_feature=4",
+        ],
+    );
+    let (hidden, seen) = (&ticks.features[0], &clear.features[0]);
+    // Marker 2 (lime), used in the clear view, is behind the cube: at most slivers
+    // of it are seen, and it is reported, not used.
+    assert!(seen[2].used, "{:?}", seen[2]);
+    assert!(
+        matches!(
+            hidden[2].unseen,
+            Some(Unseen::Missing | Unseen::PartlyHidden { .. } | Unseen::Fragmented { .. })
+        ),
+        "{:?}",
+        hidden[2]
+    );
+    assert!(hidden[2].pixel.is_none() && !hidden[2].used);
+    // Every other marker is as in the clear view (marker 0 is outside the image
+    // there), and the loop measures an error from them.
+    for k in (0..8).filter(|&k| k != 2) {
+        assert_eq!(hidden[k], seen[k], "marker {k}");
+    }
+    assert!(hidden.iter().filter(|s| s.used).count() >= 4);
+    assert!(ticks.e_v[0].is_some());
+}
+
+#[test]
+fn a_link_hiding_the_reference_feature_is_a_features_lost_fault_at_the_first_frame() {
+    let (ticks, summary) = run_behind_a_cube(2, 2);
+    assert_eq!(summary.stop_reason, StopReason::Fault, "{summary:#?}");
+    let fault = summary.fault.expect("a fault");
+    assert_eq!(fault.kind, FaultKind::FeaturesLost, "{fault:?}");
+    assert!(fault.time_s.abs() < 1e-12, "{fault:?}");
+    assert!(ticks.features[0][2].unseen.is_some() && ticks.e_v[0].is_none());
 }

@@ -7,7 +7,7 @@
 //!   with the detector's reason.
 //!
 //! Both modes ask the same per-tick query structure of the links
-//! ([`crate::render::PosedLinks`]). The frame is stamped with its capture time
+//! ([`crate::link_shapes::PosedLinks`]). The frame is stamped with its capture time
 //! and the encoder reading of R_0 at that instant, then latency and drops
 //! decide which frame, if any, is delivered this tick.
 
@@ -15,8 +15,8 @@ use nalgebra::Vector2;
 
 use super::run::{Run, Taught};
 use crate::camera::{Frame, Unseen};
+use crate::link_shapes::PosedLinks;
 use crate::observe::FeatureSample;
-use crate::render::PosedLinks;
 
 impl Run<'_> {
     /// The ideal pixel of each feature at the true camera pose, or why it is not

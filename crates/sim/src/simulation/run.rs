@@ -17,8 +17,9 @@ use super::observe::{lyapunov_sample, Observers};
 use super::plant::{ArmPlant, FlangePlant, Plant, RateResolution};
 use super::{SimError, Simulation, StopFlag};
 use crate::camera::{Camera, Sensor};
+use crate::link_shapes::LinkShapes;
 use crate::observe::{FeatureSample, Observer, RunInfo};
-use crate::render::{CameraRenderer, LinkShapes};
+use crate::render::{CameraRenderer, RenderError};
 use crate::rendered::RenderedCamera;
 use crate::servo::{JointServos, ServoParams};
 use crate::summary::{Fault, FaultKind, RunSummary, StopReason};
@@ -149,7 +150,7 @@ impl<'s> Run<'s> {
                 c.imperfections,
                 ChaCha8Rng::seed_from_u64(config.seed),
             ),
-            links: LinkShapes::of_robot(&sim.robot, sim.tip)?,
+            links: LinkShapes::seen_by_camera(&sim.robot, sim.tip).map_err(RenderError::from)?,
             rendered,
             features_world: config
                 .target

@@ -7,7 +7,8 @@ use nalgebra::Isometry3;
 use servo_vision::RgbImage;
 
 use super::{SimError, Simulation};
-use crate::render::{CameraRenderer, LinkShapes};
+use crate::link_shapes::LinkShapes;
+use crate::render::{CameraRenderer, RenderError};
 
 /// A scenario's camera with the scene it looks at.
 pub struct CameraView {
@@ -52,7 +53,7 @@ impl Simulation {
     pub fn camera_view(&self) -> Result<CameraView, SimError> {
         Ok(CameraView {
             renderer: CameraRenderer::for_scenario(self.config())?,
-            links: LinkShapes::of_robot(&self.robot, self.tip)?,
+            links: LinkShapes::seen_by_camera(&self.robot, self.tip).map_err(RenderError::from)?,
         })
     }
 
