@@ -523,24 +523,25 @@ impl Detector {
     /// Segments and labels 8-connected foreground components; returns their moments.
     fn label(&self, image: &ImageView<'_>) -> Vec<Blob> {
         let (width, height) = (image.width, image.height);
-        // |3 c_perp|^2 = sum (3 c_i - s)^2 with s = r + g + b: integer test.
-        let threshold = (3.0 * self.config.min_chroma).powi(2);
+        // |3 c_perp|^2 = sum (3 c_i - s)^2 with s = r + g + b: an integer, at most
+        // 3 * 510^2, so `>= x` is `>= ceil(x)` in integers.
+        let threshold = (3.0 * self.config.min_chroma).powi(2).ceil().min(1e7) as i32;
         let mut parent: Vec<usize> = Vec::new();
         let mut blobs: Vec<Blob> = Vec::new();
         // Runs `(start, end, label)` (end exclusive) of the previous and current row.
         let mut previous: Vec<(usize, usize, usize)> = Vec::new();
         let mut current: Vec<(usize, usize, usize)> = Vec::new();
+        // The row's foreground mask, one pass over its bytes.
+        let mut mask: Vec<bool> = Vec::with_capacity(width);
         for (j, row) in image.data.chunks_exact(3 * width).enumerate() {
-            let foreground = |i: usize| {
-                let (r, g, b) = (
-                    i32::from(row[3 * i]),
-                    i32::from(row[3 * i + 1]),
-                    i32::from(row[3 * i + 2]),
-                );
+            mask.clear();
+            mask.extend(row.chunks_exact(3).map(|pixel| {
+                let [r, g, b] = [pixel[0], pixel[1], pixel[2]].map(i32::from);
                 let s = r + g + b;
-                let d = [3 * r - s, 3 * g - s, 3 * b - s];
-                f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) >= threshold
-            };
+                let (dr, dg, db) = (3 * r - s, 3 * g - s, 3 * b - s);
+                dr * dr + dg * dg + db * db >= threshold
+            }));
+            let foreground = |i: usize| mask[i];
             current.clear();
             let mut i = 0;
             while i < width {
