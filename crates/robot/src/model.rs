@@ -170,11 +170,54 @@ impl MeshGeometry {
 /// how (COLLADA `<unit meter>`); STL and OBJ carry no unit and are taken as
 /// metres, as ROS does. COLLADA `<up_axis>` is ignored (no rotation), which is
 /// what rviz and MoveIt's geometric_shapes do with ROS meshes.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct TriangleMesh {
+    /// One vertex per distinct (position, normal) pair of the file (a file
+    /// without normals: per distinct position), so that triangles share the
+    /// vertices of a smooth surface and a crease keeps one vertex per side.
+    /// The normals only decide which corners are one vertex; they are not kept.
     pub vertices: Vec<Point3<f64>>,
-    /// Counter-clockwise triangles (outward normals), indices into `vertices`.
+    /// Counter-clockwise triangles (outward normals), indices into `vertices`,
+    /// in the file's order.
     pub indices: Vec<[u32; 3]>,
+}
+
+impl TriangleMesh {
+    /// The mesh cut into parts of at most `max_vertices` vertices each, for
+    /// consumers with a vertex limit. Whole triangles in the mesh's order; a
+    /// vertex used on both sides of a cut is repeated in each part. A mesh
+    /// within the limit is one part, equal to itself.
+    ///
+    /// # Panics
+    /// If `max_vertices < 3` (no triangle would fit).
+    pub fn split(&self, max_vertices: usize) -> Vec<TriangleMesh> {
+        assert!(max_vertices >= 3, "a part holds at least one triangle");
+        if self.vertices.len() <= max_vertices {
+            return vec![self.clone()];
+        }
+        let mut parts = Vec::new();
+        let mut part = TriangleMesh::default();
+        // Index of each of the whole mesh's vertices in the current part.
+        let mut local: Vec<Option<u32>> = vec![None; self.vertices.len()];
+        for triangle in &self.indices {
+            let new = triangle
+                .iter()
+                .filter(|&&i| local[i as usize].is_none())
+                .count();
+            if part.vertices.len() + new > max_vertices {
+                parts.push(std::mem::take(&mut part));
+                local.iter_mut().for_each(|l| *l = None);
+            }
+            part.indices.push(triangle.map(|i| {
+                *local[i as usize].get_or_insert_with(|| {
+                    part.vertices.push(self.vertices[i as usize]);
+                    (part.vertices.len() - 1) as u32
+                })
+            }));
+        }
+        parts.push(part);
+        parts
+    }
 }
 
 /// A visual's material.
