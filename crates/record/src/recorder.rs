@@ -550,7 +550,7 @@ impl RobotScene {
 /// at 31.25 Hz about 6 images per simulated second.
 pub const IMAGE_EVERY_N_TICKS: u64 = 5;
 /// JPEG quality of the logged camera images (the flat plate and discs compress
-/// to about 20-40 KB per 640x480 frame).
+/// to about 10-40 KB per 640x480 frame).
 const JPEG_QUALITY: u8 = 85;
 
 /// The rendered image, JPEG-encoded, under the camera's pinhole at `(tick, time)`
@@ -561,12 +561,20 @@ fn log_image(
     image: &servo_sim::RgbImage,
 ) -> Result<(), RecordError> {
     let mut bytes = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, JPEG_QUALITY)
+    let side = |pixels: usize| {
+        u16::try_from(pixels).map_err(|_| {
+            RecordError::Jpeg(format!(
+                "a {}x{} image is too large for JPEG (at most 65535 px a side)",
+                image.width, image.height
+            ))
+        })
+    };
+    jpeg_encoder::Encoder::new(&mut bytes, JPEG_QUALITY)
         .encode(
             &image.data,
-            image.width as u32,
-            image.height as u32,
-            image::ExtendedColorType::Rgb8,
+            side(image.width)?,
+            side(image.height)?,
+            jpeg_encoder::ColorType::Rgb,
         )
         .map_err(|e| RecordError::Jpeg(e.to_string()))?;
     stream.set_time_sequence(paths::TIMELINE_TICK, tick as i64);

@@ -602,7 +602,7 @@ mod tests {
         // servos' anti-windup once read as saturation: asked to move the way
         // it lags, the wrist then never started (near-singularity stalled).
         let (robot, chain) = arm();
-        let q = [0.0, -1.5708, 1.5708, -1.5708, 0.2, 0.0];
+        let q = [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, 0.2, 0.0];
         let base = robot.link_index(&chain.base).unwrap();
         let tip = robot.link_index(&chain.tip).unwrap();
         let dt = 2e-3;

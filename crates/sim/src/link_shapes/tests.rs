@@ -10,7 +10,7 @@ use super::LinkShapes;
 use crate::convert;
 
 /// A configuration away from singularities and limits.
-const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -1.5708, 0.4];
+const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -std::f64::consts::FRAC_PI_2, 0.4];
 
 /// The shipped arm and its link poses at [`BENT`].
 fn arm() -> (Robot, usize, Vec<(usize, Isometry3<f64>)>) {
