@@ -20,6 +20,9 @@ pub mod simulation;
 pub mod summary;
 pub mod world;
 
+#[cfg(test)]
+mod test_support;
+
 pub use servo_scenario as scenario;
 pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
 pub use servo_vision::RgbImage;

@@ -497,21 +497,8 @@ fn mat3(m: &nalgebra::Matrix3<f64>) -> rapier3d_f64::math::Matrix {
 mod tests {
     use super::*;
     use crate::servo::{JointServos, ServoParams};
-    use servo_robot::{LoadOptions, MeshLoading};
+    use crate::test_support::shipped_arm as arm;
     use std::f64::consts::FRAC_PI_2;
-
-    fn arm() -> (Robot, servo_robot::RobotChain) {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
-        let robot = Robot::from_urdf_file(
-            path,
-            &LoadOptions::default().with_meshes(MeshLoading::Required),
-        )
-        .expect("the shipped arm loads");
-        let chain = robot
-            .chain(None, Some("flange"))
-            .expect("base_link -> flange");
-        (robot, chain)
-    }
 
     fn settings() -> PhysicsSettings {
         PhysicsSettings {

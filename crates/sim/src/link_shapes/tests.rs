@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::Cuboid;
-use servo_robot::{LoadOptions, MeshLoading, Robot};
+use servo_robot::Robot;
 
 use super::LinkShapes;
 use crate::convert;
@@ -14,15 +14,7 @@ const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -std::f64::consts::FRAC_PI_2, 0.4]
 
 /// The shipped arm and its link poses at [`BENT`].
 fn arm() -> (Robot, usize, Vec<(usize, Isometry3<f64>)>) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
-    let robot = Robot::from_urdf_file(
-        path,
-        &LoadOptions::default().with_meshes(MeshLoading::Required),
-    )
-    .expect("the shipped arm loads");
-    let chain = robot
-        .chain(None, Some("flange"))
-        .expect("base_link -> flange");
+    let (robot, chain) = crate::test_support::shipped_arm();
     let mut all = vec![0.0; robot.joints.len()];
     for (&j, &q) in chain.joints.iter().zip(&BENT) {
         all[j] = q;
