@@ -361,16 +361,7 @@ pub fn vision_frame(points: usize, options: &BenchOptions) -> VisionFigures {
 /// One resolved-rate IK tick of the scenario's arm at its desired
 /// configuration, with its IK settings and camera period, us.
 pub fn ik_tick(simulation: &Simulation, options: &BenchOptions) -> Result<Figure, SimError> {
-    let config = simulation.config();
-    let mut ik = servo_kinematics::ResolvedRate::new(
-        simulation.chain().chain.clone(),
-        config.ik,
-        config.camera_period_s(),
-    )
-    .map_err(|e| SimError::Placement {
-        key: "ik".into(),
-        message: e.to_string(),
-    })?;
+    let mut ik = simulation.resolved_rate()?;
     let (desired, _) = simulation.configurations();
     let twist = Vector6::new(0.05, -0.02, 0.03, 0.1, 0.0, -0.2);
     Ok(time_calls(options, || {

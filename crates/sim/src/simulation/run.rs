@@ -344,18 +344,8 @@ impl<'s> Run<'s> {
 }
 
 fn arm_plant(sim: &Simulation) -> Result<ArmPlant, SimError> {
-    let config = sim.config();
     let (world, servos) = sim.arm_at_desired()?;
-    let ik = servo_kinematics::ResolvedRate::new(
-        sim.chain.chain.clone(),
-        config.ik,
-        config.camera_period_s(),
-    )
-    .map_err(|e| SimError::Placement {
-        key: "ik".into(),
-        message: e.to_string(),
-    })?;
-    Ok(ArmPlant::new(world, servos, ik))
+    Ok(ArmPlant::new(world, servos, sim.resolved_rate()?))
 }
 
 /// Why a controller's error is a fault of one kind or another.

@@ -65,6 +65,22 @@ impl Simulation {
         let params = ServoParams::from_config(&config.servo, self.chain.chain.joints());
         Ok((world, JointServos::new(params, &self.desired_q)))
     }
+
+    /// The scenario's resolved-rate IK layer on the chain, with its IK
+    /// settings and camera period: what the arm plant runs, and what the
+    /// benchmarks time.
+    pub fn resolved_rate(&self) -> Result<servo_kinematics::ResolvedRate, SimError> {
+        let config = self.config();
+        servo_kinematics::ResolvedRate::new(
+            self.chain.chain.clone(),
+            config.ik,
+            config.camera_period_s(),
+        )
+        .map_err(|e| SimError::Placement {
+            key: "ik".into(),
+            message: e.to_string(),
+        })
+    }
 }
 
 fn check_servo_arrays(config: &Config, chain: &RobotChain) -> Result<(), SimError> {
