@@ -74,10 +74,14 @@ impl ScalarColumn {
     }
 }
 
-/// A rigid transform per row (`Transform3D`: translation and quaternion).
+/// A rigid transform per row (`Transform3D`: translation and quaternion, and
+/// the named frames it relates when it has them).
 #[derive(Debug)]
 pub(crate) struct TransformColumn {
     path: EntityPath,
+    /// `(parent_frame, child_frame)`; without them the transform relates the
+    /// entity's implicit frame to its parent entity's.
+    frames: Option<(String, String)>,
     index: TimeIndex,
     translations: Vec<[f32; 3]>,
     /// xyzw, Rerun's order.
@@ -85,12 +89,28 @@ pub(crate) struct TransformColumn {
 }
 
 impl TransformColumn {
+    /// The pose of the entity in its parent entity.
     pub(crate) fn new(path: impl Into<EntityPath>) -> Self {
         Self {
             path: path.into(),
+            frames: None,
             index: TimeIndex::default(),
             translations: Vec::new(),
             quaternions: Vec::new(),
+        }
+    }
+
+    /// The pose of the named frame `child` in the named frame `parent`, logged
+    /// at `path`. Rerun reads a transform's frames row by row, so every row
+    /// carries them.
+    pub(crate) fn between_frames(
+        path: impl Into<EntityPath>,
+        parent: impl Into<String>,
+        child: impl Into<String>,
+    ) -> Self {
+        Self {
+            frames: Some((parent.into(), child.into())),
+            ..Self::new(path)
         }
     }
 
@@ -108,11 +128,17 @@ impl TransformColumn {
         let quaternions = std::mem::take(&mut self.quaternions)
             .into_iter()
             .map(rerun::Quaternion::from_xyzw);
-        let columns: Vec<SerializedComponentColumn> = rerun::Transform3D::new()
+        let rows = self.translations.len();
+        let mut transform = rerun::Transform3D::new()
             .with_many_translation(std::mem::take(&mut self.translations))
-            .with_many_quaternion(quaternions)
-            .columns_of_unit_batches()?
-            .collect();
+            .with_many_quaternion(quaternions);
+        if let Some((parent, child)) = &self.frames {
+            transform = transform
+                .with_many_parent_frame(std::iter::repeat_n(parent.as_str(), rows))
+                .with_many_child_frame(std::iter::repeat_n(child.as_str(), rows));
+        }
+        let columns: Vec<SerializedComponentColumn> =
+            transform.columns_of_unit_batches()?.collect();
         stream.send_columns(self.path.clone(), self.index.take_columns(), columns)
     }
 }

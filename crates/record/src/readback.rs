@@ -208,6 +208,50 @@ impl RecordingContents {
         .collect()
     }
 
+    /// The named frames of every row of the `Transform3D` at one entity, sorted
+    /// by time on `timeline`: `(time, parent_frame, child_frame)`, `None` where
+    /// the row leaves a frame implicit (the entity's, or its parent entity's).
+    pub fn transform_frames(
+        &self,
+        entity_path: &str,
+        timeline: &str,
+    ) -> Vec<(i64, Option<String>, Option<String>)> {
+        let frames = |component| -> BTreeMap<i64, String> {
+            self.component_samples::<rerun::components::TransformFrameId>(
+                entity_path,
+                component,
+                timeline,
+            )
+            .into_iter()
+            .filter_map(|s| Some((s.time, s.values.first()?.as_str().to_owned())))
+            .collect()
+        };
+        let mut parents = frames(rerun::Transform3D::descriptor_parent_frame().component);
+        let mut children = frames(rerun::Transform3D::descriptor_child_frame().component);
+        self.component_samples::<rerun::components::Translation3D>(
+            entity_path,
+            rerun::Transform3D::descriptor_translation().component,
+            timeline,
+        )
+        .into_iter()
+        .map(|s| (s.time, parents.remove(&s.time), children.remove(&s.time)))
+        .collect()
+    }
+
+    /// The frame a `CoordinateFrame` puts one entity's data in, if one is logged
+    /// (the last one on `timeline`).
+    pub fn coordinate_frame(&self, entity_path: &str, timeline: &str) -> Option<String> {
+        self.component_samples::<rerun::components::TransformFrameId>(
+            entity_path,
+            rerun::CoordinateFrame::descriptor_frame().component,
+            timeline,
+        )
+        .pop()?
+        .values
+        .first()
+        .map(|frame| frame.as_str().to_owned())
+    }
+
     /// Does any chunk at `entity_path` (with or without the leading `/`) carry archetype `A`?
     pub fn has_archetype<A: rerun::Archetype>(&self, entity_path: &str) -> bool {
         let key = rerun::EntityPath::from(entity_path).to_string();

@@ -14,10 +14,15 @@ use crate::columns::{Points2DColumn, ScalarColumn, Segments2DColumn, TransformCo
 use crate::robot_scene::{self, JointMap, LinkTree};
 use crate::{convert, paths, world_scene, Destination, RecordError};
 
-/// Buffered rows are sent at least this often (wall time), so a live viewer
-/// lags by no more than this; the content of a recording does not depend on it.
+/// Buffered rows are sent to a live viewer at least this often (wall time), so
+/// it lags by no more than this; the content of a recording does not depend on
+/// it. A file gets them every [`FLUSH_TICKS`] only: each flush makes one chunk
+/// per entity, and chunks, not rows, are what the file writer pays for (IPC
+/// schema, compression, manifest entry): wall-time flushes gave a `default`
+/// file 455 chunks on a loaded machine (about 10 per entity), and more the
+/// slower the machine.
 const FLUSH_INTERVAL: Duration = Duration::from_millis(250);
-/// ... or when this many ticks are buffered (bounds memory on slow sinks).
+/// Buffered rows are sent when this many ticks are buffered (bounds memory).
 const FLUSH_TICKS: usize = 1000;
 
 /// Pixel centres: `vision` puts (0, 0) at the centre of the top-left pixel,
@@ -58,6 +63,8 @@ pub struct Recorder {
     stream: RecordingStream,
     options: RecordOptions,
     scene: Option<Scene>,
+    /// [`FLUSH_INTERVAL`] for a live viewer, `None` for a file.
+    flush_interval: Option<Duration>,
     last_flush: Instant,
     buffered_ticks: usize,
     /// Tick and time of the latest tick seen: untimed events (the summary) go there.
@@ -112,10 +119,15 @@ impl Recorder {
             });
         }
         let stream = destination.open(recording_name, crate::default_blueprint())?;
+        let flush_interval = match destination {
+            Destination::File(_) => None,
+            Destination::Spawn | Destination::Connect(_) => Some(FLUSH_INTERVAL),
+        };
         Ok(Self {
             stream,
             options,
             scene: None,
+            flush_interval,
             last_flush: Instant::now(),
             buffered_ticks: 0,
             latest: (0, 0.0),
@@ -198,12 +210,7 @@ impl Recorder {
             let tree = LinkTree::new(&robot);
             warnings.extend(robot_scene::log_robot(stream, &robot, base_link, &tree)?);
             let map = JointMap::new(&robot, info.chain_joints);
-            let links = robot
-                .joints
-                .iter()
-                .filter(|j| j.joint_type != servo_robot::JointType::Fixed)
-                .map(|j| (j.child, TransformColumn::new(tree.paths[j.child].clone())))
-                .collect();
+            let links = robot_scene::link_columns(&robot, &tree);
             Some(RobotScene { robot, map, links })
         };
 
@@ -320,7 +327,10 @@ impl Recorder {
                 ),
             )?;
         }
-        if self.buffered_ticks >= FLUSH_TICKS || self.last_flush.elapsed() >= FLUSH_INTERVAL {
+        let interval_passed = self
+            .flush_interval
+            .is_some_and(|interval| self.last_flush.elapsed() >= interval);
+        if self.buffered_ticks >= FLUSH_TICKS || interval_passed {
             self.flush()?;
         }
         Ok(())

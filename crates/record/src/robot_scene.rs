@@ -1,12 +1,23 @@
 //! The robot's static geometry: an entity tree that mirrors the URDF link tree
 //! (`world/robot/<root>/<child>/...`), each link with its visuals.
+//!
+//! Frames are named as Rerun's own URDF loader (`re_importer`'s
+//! `importer_urdf`, 0.36) names them: each link's frame is the link's name,
+//! unprefixed; a joint is a `Transform3D` from `child_frame` = the child link
+//! to `parent_frame` = the parent link; a link's geometry sits in its link's
+//! frame. Our transforms stay where the tree puts them (the entity of each
+//! child link) and carry those names, so a URDF that Rerun logs into the same
+//! recording has its geometry moved by our link transforms. The root link's
+//! frame is placed in the world's implicit frame (`tf#/world`) by the
+//! transform at `world/robot`.
 
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{EntityPath, EntityPathPart, RecordingStream};
-use servo_robot::{Collision, Geometry, Material, MeshGeometry, Robot, Visual};
+use servo_robot::{Collision, Geometry, Material, MeshGeometry, Robot, TriangleMesh, Visual};
 
+use crate::columns::TransformColumn;
 use crate::{convert, paths, RecordError};
 
 /// Colour of a visual without a material (RViz's default grey).
@@ -129,6 +140,24 @@ impl JointMap {
     }
 }
 
+/// One transform column per movable joint, at its child link's entity,
+/// relating the child link's frame to the parent link's; indexed by child link.
+pub(crate) fn link_columns(robot: &Robot, tree: &LinkTree) -> Vec<(usize, TransformColumn)> {
+    robot
+        .joints
+        .iter()
+        .filter(|j| j.joint_type != servo_robot::JointType::Fixed)
+        .map(|j| {
+            let column = TransformColumn::between_frames(
+                tree.paths[j.child].clone(),
+                robot.links[j.parent].name.as_str(),
+                robot.links[j.child].name.as_str(),
+            );
+            (j.child, column)
+        })
+        .collect()
+}
+
 /// Logs the link tree's static part: the visuals of every link and the
 /// transforms of the fixed joints (movable joints are logged per tick).
 /// Returns the warnings about geometry that could not be drawn as written.
@@ -143,19 +172,29 @@ pub(crate) fn log_robot(
     // link sits at the world origin (joints between them held at zero).
     let zero = vec![0.0; robot.joints.len()];
     let base_in_root = robot.link_poses(&zero)[base_link];
-    stream.log_static(paths::ROBOT, &convert::transform(&base_in_root.inverse()))?;
+    stream.log_static(
+        paths::ROBOT,
+        &convert::transform(&base_in_root.inverse())
+            .with_child_frame(robot.links[robot.root].name.as_str()),
+    )?;
     for joint in &robot.joints {
         if joint.joint_type == servo_robot::JointType::Fixed {
             stream.log_static(
                 tree.paths[joint.child].clone(),
-                &convert::transform(&joint.origin.isometry()),
+                &convert::transform(&joint.origin.isometry())
+                    .with_parent_frame(robot.links[joint.parent].name.as_str())
+                    .with_child_frame(robot.links[joint.child].name.as_str()),
             )?;
         }
     }
     for (index, link) in robot.links.iter().enumerate() {
+        stream.log_static(
+            tree.paths[index].clone(),
+            &rerun::CoordinateFrame::new(link.name.as_str()),
+        )?;
         for (v, visual) in link.visuals.iter().enumerate() {
             let path = tree.paths[index].join(&EntityPath::from(format!("visual_{v}").as_str()));
-            let drawn = log_visual(stream, &path, visual)?;
+            let drawn = log_visual(stream, &path, &link.name, visual)?;
             if let Drawn::No(reason) = drawn {
                 let warning = fallback_to_collisions(
                     stream,
@@ -195,6 +234,7 @@ enum Drawn {
 fn log_visual(
     stream: &RecordingStream,
     path: &EntityPath,
+    link_frame: &str,
     visual: &Visual,
 ) -> Result<Drawn, RecordError> {
     let rgba = visual
@@ -205,17 +245,42 @@ fn log_visual(
     log_geometry(
         stream,
         path,
-        &visual.origin.isometry(),
+        Placement {
+            link_frame,
+            origin: &visual.origin.isometry(),
+        },
         &visual.geometry,
         rgba,
     )
 }
 
-/// Logs one geometry at `path` (its pose in the link frame as a static transform).
+/// Where a geometry sits: its pose `origin` in the named frame of its link.
+#[derive(Clone, Copy)]
+struct Placement<'a> {
+    link_frame: &'a str,
+    origin: &'a Isometry3<f64>,
+}
+
+impl Placement<'_> {
+    /// The static transform of the geometry's entity (its implicit frame) in
+    /// the link's frame.
+    fn transform(&self) -> rerun::Transform3D {
+        convert::transform(self.origin).with_parent_frame(self.link_frame)
+    }
+}
+
+/// Meshes are logged in parts of at most this many vertices, the 16-bit index
+/// range: an unwelded UR5 upper arm (88 308 vertices) was not drawn by the
+/// Rerun 0.36 web viewer on software WebGL.
+const MAX_MESH_VERTICES: usize = 65_535;
+
+/// Logs one geometry at `path` (its pose in the link frame as a static
+/// transform). A mesh above [`MAX_MESH_VERTICES`] is logged as `part_<k>`
+/// children of `path`, which holds the transform.
 fn log_geometry(
     stream: &RecordingStream,
     path: &EntityPath,
-    origin: &Isometry3<f64>,
+    placement: Placement<'_>,
     geometry: &Geometry,
     rgba: [f64; 4],
 ) -> Result<Drawn, RecordError> {
@@ -248,12 +313,23 @@ fn log_geometry(
                 .with_fill_mode(solid),
         )?,
         Geometry::Mesh(mesh) => {
-            if let Some(vertices) = mesh.scaled_vertices() {
-                let triangles = mesh.mesh.as_ref().map_or(&[][..], |m| &m.indices[..]);
-                stream.log_static(
-                    path.clone(),
-                    &mesh3d(&vertices, triangles, mesh.scale, color),
-                )?;
+            if let (Some(vertices), Some(loaded)) = (mesh.scaled_vertices(), &mesh.mesh) {
+                let scaled = TriangleMesh {
+                    vertices,
+                    indices: loaded.indices.clone(),
+                };
+                let mirrored = mesh.scale.x * mesh.scale.y * mesh.scale.z < 0.0;
+                let parts = scaled.split(MAX_MESH_VERTICES);
+                if let [whole] = &parts[..] {
+                    stream.log_static(path.clone(), &mesh3d(whole, mirrored, color))?;
+                } else {
+                    for (k, part) in parts.iter().enumerate() {
+                        stream.log_static(
+                            path.join(&EntityPath::from(format!("part_{k}").as_str())),
+                            &mesh3d(part, mirrored, color),
+                        )?;
+                    }
+                }
             } else if let Some(file) = asset_file(mesh) {
                 let asset = rerun::Asset3D::from_file_path(file).map_err(|source| {
                     RecordError::MeshFile {
@@ -264,7 +340,7 @@ fn log_geometry(
                 stream.log_static(path.clone(), &asset.with_albedo_factor(color.0))?;
                 stream.log_static(
                     path.clone(),
-                    &convert::transform(origin).with_scale([
+                    &placement.transform().with_scale([
                         mesh.scale.x as f32,
                         mesh.scale.y as f32,
                         mesh.scale.z as f32,
@@ -283,7 +359,7 @@ fn log_geometry(
             }
         }
     }
-    stream.log_static(path.clone(), &convert::transform(origin))?;
+    stream.log_static(path.clone(), &placement.transform())?;
     Ok(Drawn::Yes)
 }
 
@@ -311,7 +387,10 @@ fn fallback_to_collisions(
         if let Drawn::Yes = log_geometry(
             stream,
             &path,
-            &collision.origin.isometry(),
+            Placement {
+                link_frame: link_name,
+                origin: &collision.origin.isometry(),
+            },
             &collision.geometry,
             DEFAULT_RGBA,
         )? {
@@ -327,16 +406,13 @@ fn fallback_to_collisions(
     })
 }
 
-/// A `Mesh3D` with smooth vertex normals and one albedo colour. A mirroring
-/// scale (negative determinant) flips the triangles' winding, so it is restored.
-fn mesh3d(
-    vertices: &[Point3<f64>],
-    triangles: &[[u32; 3]],
-    scale: Vector3<f64>,
-    color: rerun::Color,
-) -> rerun::Mesh3D {
-    let mirrored = scale.x * scale.y * scale.z < 0.0;
-    let triangles: Vec<[u32; 3]> = triangles
+/// A `Mesh3D` with vertex normals and one albedo colour. `mirrored`: the mesh
+/// was scaled with a negative determinant, which flips the triangles' winding,
+/// so it is restored.
+fn mesh3d(mesh: &TriangleMesh, mirrored: bool, color: rerun::Color) -> rerun::Mesh3D {
+    let vertices = &mesh.vertices;
+    let triangles: Vec<[u32; 3]> = mesh
+        .indices
         .iter()
         .map(|&[a, b, c]| if mirrored { [a, c, b] } else { [a, b, c] })
         .collect();
@@ -351,7 +427,11 @@ fn mesh3d(
     .with_albedo_factor(color.0)
 }
 
-/// Area-weighted vertex normals (the cross product's length is twice the area).
+/// Area-weighted vertex normals (the cross product's length is twice the
+/// area). Computed from the triangles rather than taken from the file, which
+/// need not hold any (OBJ, zeroed STL facets) and whose COLLADA node
+/// transforms mesh-loader applies to positions only; the file's normals
+/// decided which corners share a vertex, so a crease stays sharp.
 fn vertex_normals(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Vec<[f32; 3]> {
     let mut sums = vec![Vector3::<f64>::zeros(); vertices.len()];
     for &[a, b, c] in triangles {
@@ -376,13 +456,13 @@ fn vertex_normals(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Vec<[f32;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::columns::TransformColumn;
     use crate::readback::RecordingContents;
     use crate::test_support::{open_test_stream, temp_rrd};
     use nalgebra::{Quaternion, Translation3, UnitQuaternion};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use servo_robot::{LoadOptions, MeshLoading};
+    use std::collections::HashMap;
 
     fn manifest_path(relative: &str) -> std::path::PathBuf {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
@@ -434,10 +514,11 @@ mod tests {
     }
 
     /// The shipped arm: every visual is drawn with the archetype of its URDF
-    /// geometry, and composing the read-back transforms down the entity tree
-    /// reproduces the model's forward kinematics of every link at random
-    /// configurations (so the tree mirrors the URDF and each transform is the
-    /// child's pose in its parent).
+    /// geometry in its link's frame, frames are named after the links as
+    /// Rerun's URDF loader names them, and composing the read-back transforms
+    /// along those named frames reproduces the model's forward kinematics of
+    /// every link at random configurations (so each transform is the child
+    /// link's pose in its parent link).
     #[test]
     fn shipped_arm_tree_and_transforms_read_back_as_forward_kinematics() {
         let robot = load("../../urdf/servo_arm.urdf", MeshLoading::Required);
@@ -450,11 +531,9 @@ mod tests {
         let warnings = log_robot(&stream, &robot, base, &tree).unwrap();
         assert!(warnings.is_empty(), "{warnings:?}");
 
-        let mut columns: Vec<TransformColumn> = robot
-            .joints
-            .iter()
-            .filter(|j| j.joint_type != servo_robot::JointType::Fixed)
-            .map(|j| TransformColumn::new(tree.paths[j.child].clone()))
+        let mut columns: Vec<TransformColumn> = link_columns(&robot, &tree)
+            .into_iter()
+            .map(|(_, column)| column)
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(6);
         let mut q = vec![0.0; chain.joints.len()];
@@ -485,8 +564,47 @@ mod tests {
                 assert!(found.contains("Transform3D"), "{entity}: {found:?}");
             }
         }
+        // Frames as Rerun's URDF loader names them: every link entity is in its
+        // link's frame, every link transform names its joint's parent and child
+        // links, every visual is placed in its link's frame.
+        let tick = crate::paths::TIMELINE_TICK;
+        for (index, link) in robot.links.iter().enumerate() {
+            let entity = tree.paths[index].to_string();
+            assert_eq!(
+                contents.coordinate_frame(&entity, tick).as_deref(),
+                Some(link.name.as_str())
+            );
+            if let Some(j) = link.parent_joint {
+                let parent = &robot.links[robot.joints[j].parent].name;
+                let rows = contents.transform_frames(&entity, tick);
+                assert!(!rows.is_empty(), "{entity}");
+                for (_, p, c) in rows {
+                    assert_eq!(p.as_deref(), Some(parent.as_str()), "{entity}");
+                    assert_eq!(c.as_deref(), Some(link.name.as_str()), "{entity}");
+                }
+            }
+            for v in 0..link.visuals.len() {
+                let visual = tree.paths[index]
+                    .join(&EntityPath::from(format!("visual_{v}").as_str()))
+                    .to_string();
+                assert_eq!(
+                    contents.transform_frames(&visual, tick),
+                    vec![(i64::MIN, Some(link.name.clone()), None)],
+                    "{visual}: in its link's frame, its own frame implicit"
+                );
+            }
+        }
+        let root = &robot.links[robot.root].name;
+        assert_eq!(
+            contents.transform_frames(crate::paths::ROBOT, tick),
+            vec![(i64::MIN, None, Some(root.clone()))],
+            "the root link's frame is placed in the world's implicit frame"
+        );
+
         // Static transforms (fixed joints, root placement) have no tick; temporal
-        // ones have the last tick. Compose from the world down.
+        // ones have the last tick. Compose from the world down the named frames:
+        // each link's pose is its parent frame's times the transform whose
+        // child frame it is.
         let static_pose = |path: &EntityPath| {
             let samples = contents.component_samples::<rerun::components::Translation3D>(
                 &path.to_string(),
@@ -503,18 +621,26 @@ mod tests {
         let base_in_root = robot.link_poses(&vec![0.0; robot.joints.len()])[base];
         let placement = last_pose(&contents, &EntityPath::from(crate::paths::ROBOT)).unwrap();
         assert!(static_pose(&EntityPath::from(crate::paths::ROBOT)).is_some());
+        // child frame -> (parent frame, entity holding the transform), as read back.
+        let edges: HashMap<String, (String, EntityPath)> = tree
+            .paths
+            .iter()
+            .flat_map(|path| {
+                contents
+                    .transform_frames(&path.to_string(), tick)
+                    .pop()
+                    .and_then(|(_, parent, child)| Some((child?, (parent?, path.clone()))))
+            })
+            .collect();
         for (index, link) in robot.links.iter().enumerate() {
-            let mut pose = placement;
-            let mut chain_of_links = vec![index];
-            let mut l = index;
-            while let Some(j) = robot.links[l].parent_joint {
-                l = robot.joints[j].parent;
-                chain_of_links.push(l);
+            let mut pose = Isometry3::identity();
+            let mut frame = link.name.clone();
+            while let Some((parent, entity)) = edges.get(&frame) {
+                pose = last_pose(&contents, entity).unwrap() * pose;
+                frame = parent.clone();
             }
-            for &l in chain_of_links.iter().rev().skip(1) {
-                pose *= last_pose(&contents, &tree.paths[l])
-                    .unwrap_or_else(|| panic!("no transform for link {}", robot.links[l].name));
-            }
+            assert_eq!(&frame, root, "link {} reaches the root frame", link.name);
+            pose = placement * pose;
             let want = base_in_root.inverse() * expected[index];
             // f32 storage: ~6e-8 relative per value, composed over <= 8 frames of
             // <= 1 m: well under 1e-5 m and 1e-5 rad.
@@ -593,6 +719,67 @@ mod tests {
             ["dae", "stl", "obj"].iter().all(|f| formats.contains(*f)),
             "the fixture covers COLLADA, STL and OBJ: {formats:?}"
         );
+        std::fs::remove_file(path).unwrap();
+    }
+
+    /// A mesh above the vertex limit is logged in parts below its entity, each
+    /// within the limit, together holding every triangle; the entity keeps the
+    /// placement in the link's frame.
+    #[test]
+    fn a_mesh_above_the_vertex_limit_is_logged_in_parts() {
+        // A 300 x 300 grid: 90 000 vertices, 2 x 299 x 299 triangles.
+        let n = 300u32;
+        let vertices = (0..n * n)
+            .map(|i| Point3::new((i % n) as f64, (i / n) as f64, 0.0))
+            .collect();
+        let indices = (0..n - 1)
+            .flat_map(|y| (0..n - 1).map(move |x| y * n + x))
+            .flat_map(|i| [[i, i + 1, i + n + 1], [i, i + n + 1, i + n]])
+            .collect::<Vec<_>>();
+        let triangles = indices.len();
+        let geometry = Geometry::Mesh(MeshGeometry {
+            filename: "grid.stl".to_owned(),
+            path: None,
+            scale: Vector3::repeat(0.001),
+            mesh: Some(std::sync::Arc::new(TriangleMesh { vertices, indices })),
+        });
+        let path = temp_rrd("split");
+        let stream = open_test_stream(&path);
+        let entity = EntityPath::from("world/robot/l/visual_0");
+        let placement = Placement {
+            link_frame: "l",
+            origin: &Isometry3::identity(),
+        };
+        assert!(matches!(
+            log_geometry(&stream, &entity, placement, &geometry, DEFAULT_RGBA).unwrap(),
+            Drawn::Yes
+        ));
+        drop(stream);
+        let contents = RecordingContents::read(&path).unwrap();
+        let tick = crate::paths::TIMELINE_TICK;
+        assert_eq!(
+            contents.transform_frames(&entity.to_string(), tick),
+            vec![(i64::MIN, Some("l".to_owned()), None)]
+        );
+        let (mut parts, mut logged) = (0, 0);
+        while let [sample] = &contents.component_samples::<rerun::components::Position3D>(
+            &format!("{entity}/part_{parts}"),
+            rerun::Mesh3D::descriptor_vertex_positions().component,
+            tick,
+        )[..]
+        {
+            assert!(sample.values.len() <= MAX_MESH_VERTICES);
+            logged += contents.component_samples::<rerun::components::TriangleIndices>(
+                &format!("{entity}/part_{parts}"),
+                rerun::Mesh3D::descriptor_triangle_indices().component,
+                tick,
+            )[0]
+            .values
+            .len();
+            parts += 1;
+        }
+        assert_eq!(parts, 2);
+        assert_eq!(logged, triangles);
         std::fs::remove_file(path).unwrap();
     }
 
