@@ -1,5 +1,6 @@
-//! `servo bench --quick`: every figure of the speed table, with its spread and
-//! the machine, as `servo.bench/1` JSON and as the README's markdown table.
+//! `servo bench --quick`: every figure of the speed table (the simulator's,
+//! the rendered camera's, the sweep's throughput), with its spread and the
+//! machine, as `servo.bench/1` JSON and as the README's markdown table.
 
 use serde_json::Value;
 
@@ -19,7 +20,18 @@ fn a_quick_bench_prints_every_figure_with_its_spread_and_the_machine() {
         &report["closed_loop_tick_us"],
         &report["ik_tick_us"],
         &report["real_time_factor"],
+        &report["render_and_detect_ms"],
+        &report["rendered_real_time_factor"],
+        &report["sweep"]["one_core_episodes_per_s"],
+        &report["sweep"]["all_cores_episodes_per_s"],
+        &report["sweep"]["speedup"],
     ];
+    assert_eq!(report["rendered_scenario"], "rendered");
+    assert_eq!(report["sweep"]["episodes"], 4);
+    assert_eq!(
+        report["sweep"]["cores"].as_u64(),
+        report["machine"]["cores"].as_u64()
+    );
     let vision = report["vision"].as_array().unwrap();
     let points: Vec<u64> = vision
         .iter()
@@ -47,4 +59,9 @@ fn a_quick_bench_prints_every_figure_with_its_spread_and_the_machine() {
         "{text}"
     );
     assert!(text.contains("| real-time factor of `default`"), "{text}");
+    assert!(
+        text.contains("| render plus detect, one 640x480 frame of `rendered`"),
+        "{text}"
+    );
+    assert!(text.contains("| sweep speedup, "), "{text}");
 }

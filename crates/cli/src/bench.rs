@@ -1,12 +1,21 @@
 //! `servo bench [--json] [--quick]`: the speed figures of `servo_sim::bench`
-//! for the `default` scenario, measured on one pinned thread, printed beside
+//! for the `default` and `rendered` scenarios, measured on one pinned thread,
+//! and the throughput of a sweep on one core and on all cores, printed beside
 //! the machine they were measured on.
 
+use std::time::Instant;
+
+use anyhow::Context;
 use clap::Args as ClapArgs;
-use servo_sim::bench::{self, BenchOptions, BenchReport, Figure};
-use servo_sim::Simulation;
+use rayon::prelude::*;
+use serde::Serialize;
+use servo_sim::bench::{self, BenchOptions, BenchReport, Cores, Figure};
+use servo_sim::{Simulation, StopFlag};
+use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
+use servo_sweep::Episode;
 
 use crate::output::print_line;
+use crate::sweep::{plan_of, run_episode, Recording};
 use crate::Outcome;
 
 /// Measure the simulator's speed: medians over repeats, with their spread.
@@ -20,16 +29,126 @@ pub struct Args {
     pub quick: bool,
 }
 
+/// `servo.bench/1`: the simulator's figures and the sweep's throughput.
+#[derive(Debug, Serialize)]
+struct Report {
+    #[serde(flatten)]
+    simulator: BenchReport,
+    sweep: SweepThroughput,
+}
+
+/// A sweep's episodes per second on one core and on every core, measured in
+/// interleaved rounds (one core, all cores, one core, ...) on the same episodes.
+#[derive(Debug, Serialize)]
+struct SweepThroughput {
+    /// The sweep, as `servo sweep` arguments.
+    sweep: String,
+    /// Episodes per round.
+    episodes: usize,
+    /// Cores of the all-cores rounds (one worker thread pinned to each).
+    cores: usize,
+    /// Episodes per second on one core, per round.
+    one_core_episodes_per_s: Figure,
+    /// Episodes per second on all cores, per round.
+    all_cores_episodes_per_s: Figure,
+    /// Per round: the all-cores rate over the one-core rate of the round before.
+    speedup: Figure,
+}
+
+/// The throughput sweep: `default` with its mount and start turned about random
+/// axes, so that episodes differ in length as a sweep's do.
+const THROUGHPUT_VARY: [&str; 2] = ["mount=rotation(0,40)", "initial.camera=rotation(0,10)"];
+
+/// Runs `episodes` once on a pool of one worker pinned to each of `workers`
+/// (indices into `cores`), and returns episodes per second.
+fn episodes_per_second(
+    scenario: &str,
+    episodes: &[Episode],
+    cores: &Cores,
+    workers: &[usize],
+) -> anyhow::Result<f64> {
+    let (cores, workers) = (cores.clone(), workers.to_vec());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(workers.len())
+        .start_handler(move |i| {
+            cores.pin(workers[i]);
+        })
+        .build()
+        .context("the sweep's thread pool")?;
+    let stop = StopFlag::new();
+    let start = Instant::now();
+    pool.install(|| {
+        episodes.par_iter().try_for_each(|episode| {
+            run_episode(scenario, episode, &Recording::none(), &stop).map(drop)
+        })
+    })?;
+    Ok(episodes.len() as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Measures [`SweepThroughput`]: `cases` episodes, `rounds` rounds of each.
+fn sweep_throughput(cores: &Cores, cases: u64, rounds: usize) -> anyhow::Result<SweepThroughput> {
+    let manifest = Manifest {
+        schema: MANIFEST_SCHEMA.to_owned(),
+        servo_version: env!("CARGO_PKG_VERSION").to_owned(),
+        scenario: "default".to_owned(),
+        runs: cases,
+        seed: 1,
+        set: Vec::new(),
+        vary: THROUGHPUT_VARY.iter().map(|v| v.to_string()).collect(),
+        controllers: Vec::new(),
+        shard: None,
+    };
+    let plan = plan_of(&manifest)?;
+    let episodes: Vec<Episode> = (0..plan.episodes())
+        .map(|id| plan.episode(id))
+        .collect::<Result<_, _>>()?;
+    let all: Vec<usize> = (0..cores.len().max(1)).collect();
+    let last = [all.len() - 1];
+    let (mut one, mut every, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        one.push(episodes_per_second(
+            &manifest.scenario,
+            &episodes,
+            cores,
+            &last,
+        )?);
+        every.push(episodes_per_second(
+            &manifest.scenario,
+            &episodes,
+            cores,
+            &all,
+        )?);
+        speedup.push(every[every.len() - 1] / one[one.len() - 1]);
+    }
+    Ok(SweepThroughput {
+        sweep: format!(
+            "{} --runs {cases} --seed 1 {}",
+            manifest.scenario,
+            THROUGHPUT_VARY.map(|v| format!("--vary '{v}'")).join(" ")
+        ),
+        episodes: episodes.len(),
+        cores: all.len(),
+        one_core_episodes_per_s: Figure::of(one),
+        all_cores_episodes_per_s: Figure::of(every),
+        speedup: Figure::of(speedup),
+    })
+}
+
 /// Runs the measurements and prints them.
 pub fn run(args: Args) -> anyhow::Result<Outcome> {
-    let pinned = bench::pin_to_one_core();
+    let cores = Cores::available();
+    let pinned = cores.pin(usize::MAX);
     let simulation = Simulation::load("default", &[])?;
-    let options = if args.quick {
-        BenchOptions::QUICK
+    let rendered = Simulation::load("rendered", &[])?;
+    let (options, cases, rounds) = if args.quick {
+        (BenchOptions::QUICK, 4, 1)
     } else {
-        BenchOptions::FULL
+        (BenchOptions::FULL, 48, 3)
     };
-    let report = bench::measure(&simulation, &options, pinned)?;
+    let report = Report {
+        simulator: bench::measure(&simulation, &rendered, &options, pinned)?,
+        sweep: sweep_throughput(&cores, cases, rounds)?,
+    };
     if args.json {
         print_line(serde_json::to_string_pretty(&report)?)?;
     } else {
@@ -46,7 +165,8 @@ fn cell(f: &Figure, digits: usize) -> String {
 }
 
 /// The report as the README's speed table (markdown).
-fn table(r: &BenchReport) -> String {
+fn table(report: &Report) -> String {
+    let r = &report.simulator;
     let m = &r.machine;
     let load = m.load_average.map_or("unknown".into(), |[a, b, c]| {
         format!("{a:.2} {b:.2} {c:.2}")
@@ -93,6 +213,36 @@ fn table(r: &BenchReport) -> String {
             r.scenario
         ),
         cell(&r.real_time_factor, 1),
+    );
+    row(
+        format!(
+            "render plus detect, one 640x480 frame of `{}` at its desired pose, ms",
+            r.rendered_scenario
+        ),
+        cell(&r.render_and_detect_ms, 2),
+    );
+    row(
+        format!(
+            "real-time factor of `{}` (render, noise, detect every frame), one run each",
+            r.rendered_scenario
+        ),
+        cell(&r.rendered_real_time_factor, 2),
+    );
+    let t = &report.sweep;
+    row(
+        format!(
+            "sweep, episodes/s on 1 core (`servo sweep {}`: {} episodes a round)",
+            t.sweep, t.episodes
+        ),
+        cell(&t.one_core_episodes_per_s, 2),
+    );
+    row(
+        format!("sweep, episodes/s on all {} cores", t.cores),
+        cell(&t.all_cores_episodes_per_s, 2),
+    );
+    row(
+        format!("sweep speedup, {} cores against 1 (per round)", t.cores),
+        cell(&t.speedup, 2),
     );
     out
 }

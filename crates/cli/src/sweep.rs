@@ -189,7 +189,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<Outcome> {
 
 /// The plan a manifest describes (the scenario is loaded once to check it, and
 /// to name its own controller when no --controller is given).
-fn plan_of(manifest: &Manifest) -> anyhow::Result<Plan> {
+pub(crate) fn plan_of(manifest: &Manifest) -> anyhow::Result<Plan> {
     let varies = manifest
         .vary
         .iter()
@@ -236,15 +236,26 @@ pub(crate) fn episode_input(spec: &str) -> anyhow::Result<(String, Vec<String>)>
 }
 
 /// Which episodes are recorded, and where.
-struct Recording {
+pub(crate) struct Recording {
     dir: PathBuf,
     ids: BTreeSet<u64>,
     failures: bool,
 }
 
+impl Recording {
+    /// Record nothing.
+    pub(crate) fn none() -> Recording {
+        Recording {
+            dir: PathBuf::new(),
+            ids: BTreeSet::new(),
+            failures: false,
+        }
+    }
+}
+
 /// Runs one episode single-threaded; a scenario the bench refuses is a record
 /// with its error.
-fn run_episode(
+pub(crate) fn run_episode(
     scenario: &str,
     episode: &Episode,
     recording: &Recording,

@@ -1,7 +1,9 @@
 //! The speed figures of `servo bench`, as a library a user can call: the
 //! physics step of the arm alone, one closed-loop tick, one vision frame at 4,
-//! 8 and 16 points, one IK tick and the real-time factor of a scenario, each a
-//! median over repeats with its spread, measured on the calling thread.
+//! 8 and 16 points, one IK tick and the real-time factor of a scenario, render
+//! plus detect of one rendered frame and the real-time factor of a rendered
+//! scenario, each a median over repeats with its spread, measured on the
+//! calling thread.
 //!
 //! The figures are wall-clock times: on a shared machine they drift with the
 //! load, so [`Machine`] records what the machine was and how loaded it was when
@@ -12,16 +14,18 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use nalgebra::{Rotation3, Vector3, Vector6};
+use nalgebra::{Isometry3, Rotation3, Vector3, Vector6};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use servo_geometry::log_rotation;
+use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerReport};
 use servo_vision::synthetic::{add_noise, normalize, random_scene, Scene, SceneConfig};
-use servo_vision::{HomographyTracker, NormalStatus, TrackerConfig};
+use servo_vision::{HomographyTracker, NormalStatus, RgbImage, TrackerConfig};
 
 use crate::observe::{Observer, ObserverError, Snapshot};
 use crate::servo::JointServos;
+use crate::simulation::CameraView;
 use crate::world::ArmWorld;
 use crate::{SimError, Simulation, StopFlag};
 
@@ -63,6 +67,18 @@ impl Figure {
             q1: quantile(0.25),
             q3: quantile(0.75),
             repeats: samples.len(),
+        }
+    }
+
+    /// The same figure in another unit: every statistic times `factor` (> 0).
+    pub fn scaled(self, factor: f64) -> Figure {
+        Figure {
+            median: self.median * factor,
+            min: self.min * factor,
+            max: self.max * factor,
+            q1: self.q1 * factor,
+            q3: self.q3 * factor,
+            repeats: self.repeats,
         }
     }
 }
@@ -121,12 +137,42 @@ fn cores() -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
+/// The cores the process may use, read when made: read them before pinning
+/// a thread, whose threads then inherit its single core.
+#[derive(Debug, Clone)]
+pub struct Cores(Vec<core_affinity::CoreId>);
+
+impl Cores {
+    /// The cores available to the process now (none where the platform
+    /// does not say).
+    pub fn available() -> Cores {
+        Cores(core_affinity::get_core_ids().unwrap_or_default())
+    }
+
+    /// How many.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether the platform named no core.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Pins the calling thread to core `index` of these (the last one when
+    /// `index` is past the end); returns the core's id, or `None` when the
+    /// platform refuses (the thread then runs unpinned).
+    pub fn pin(&self, index: usize) -> Option<usize> {
+        let core = *self.0.get(index).or(self.0.last())?;
+        core_affinity::set_for_current(core).then_some(core.id)
+    }
+}
+
 /// Pins the calling thread to the last core the process may use; returns its
 /// id, or `None` when the platform refuses (the measurement then runs on one
 /// unpinned thread).
 pub fn pin_to_one_core() -> Option<usize> {
-    let core = core_affinity::get_core_ids()?.pop()?;
-    core_affinity::set_for_current(core).then_some(core.id)
+    Cores::available().pin(usize::MAX)
 }
 
 /// How much to measure.
@@ -136,21 +182,27 @@ pub struct BenchOptions {
     pub repeats: usize,
     /// Full runs of the scenario for the real-time factor and the tick.
     pub runs: usize,
+    /// Full runs of the rendered scenario for its real-time factor.
+    pub rendered_runs: usize,
     /// Calls per repeat are chosen so that a repeat lasts about this long, s.
     pub repeat_s: f64,
 }
 
 impl BenchOptions {
-    /// The full measurement: 11 repeats of 0.2 s, 5 runs (about a minute).
+    /// The full measurement: 11 repeats of 0.2 s, 5 runs, 3 rendered runs
+    /// (about a minute and a half).
     pub const FULL: BenchOptions = BenchOptions {
         repeats: 11,
         runs: 5,
+        rendered_runs: 3,
         repeat_s: 0.2,
     };
-    /// A smoke measurement for CI: 3 repeats of 0.02 s, 1 run (seconds).
+    /// A smoke measurement for CI: 3 repeats of 0.02 s, 1 run of each scenario
+    /// (seconds).
     pub const QUICK: BenchOptions = BenchOptions {
         repeats: 3,
         runs: 1,
+        rendered_runs: 1,
         repeat_s: 0.02,
     };
 }
@@ -191,6 +243,14 @@ pub struct BenchReport {
     /// Real-time factor of the scenario's servoing, headless, no observers
     /// but the tick clock (simulated servo seconds per wall second).
     pub real_time_factor: Figure,
+    /// The rendered scenario the next two figures come from.
+    pub rendered_scenario: String,
+    /// Rendering and detecting one full frame of the rendered scenario at its
+    /// desired pose ([`RenderedFrame`]), ms.
+    pub render_and_detect_ms: Figure,
+    /// Real-time factor of the rendered scenario (render, noise and detection
+    /// on every camera frame), headless.
+    pub rendered_real_time_factor: Figure,
 }
 
 /// Times `f` in repeats of about `options.repeat_s`; returns microseconds per call.
@@ -373,16 +433,85 @@ pub fn ik_tick(simulation: &Simulation, options: &BenchOptions) -> Result<Figure
     }))
 }
 
+/// One frame of a rendered scenario's camera, ready to render and detect: the
+/// view at the desired configuration (the arm placed kinematically), and the
+/// markers' true areas as the detector's expectations, as at teach time. The
+/// benchmarks' fixture (`servo bench`, `cargo bench --bench render`).
+pub struct RenderedFrame {
+    view: CameraView,
+    camera_pose: Isometry3<f64>,
+    link_poses: Vec<(usize, Isometry3<f64>)>,
+    detector: Detector,
+    expected: Vec<ExpectedMarker>,
+}
+
+impl RenderedFrame {
+    /// The frame of `simulation`'s camera at its desired configuration.
+    pub fn at_desired(simulation: &Simulation) -> Result<RenderedFrame, SimError> {
+        let view = simulation.camera_view()?;
+        let (desired, _) = simulation.configurations();
+        let (camera_pose, link_poses) = simulation.poses_at(desired);
+        let in_plate = view.renderer().plate_pose().inverse() * camera_pose;
+        let expected = view
+            .renderer()
+            .true_areas_px(&in_plate)
+            .into_iter()
+            .enumerate()
+            .map(|(id, area_px)| ExpectedMarker {
+                id: id as u32,
+                area_px,
+            })
+            .collect();
+        Ok(RenderedFrame {
+            view,
+            camera_pose,
+            link_poses,
+            detector: Detector::new(DetectorConfig::default()).expect("default thresholds"),
+            expected,
+        })
+    }
+
+    /// Renders the frame (the links posed, then the image), as a tick does.
+    pub fn render(&self) -> RgbImage {
+        self.view.render(&self.camera_pose, &self.link_poses)
+    }
+
+    /// Detects the markers in `image` against the true areas.
+    pub fn detect(&self, image: &RgbImage) -> Vec<MarkerReport> {
+        self.detector
+            .detect(&image.view(), &self.expected)
+            .expect("IDs from the plate's discs, areas finite and > 0")
+    }
+}
+
+/// Render plus detect of `frame`, ms.
+pub fn render_and_detect(frame: &RenderedFrame, options: &BenchOptions) -> Figure {
+    time_calls(options, || {
+        black_box(frame.detect(&frame.render()));
+    })
+    .scaled(1e-3)
+}
+
 /// Everything `servo bench` prints, for `simulation`'s scenario (`default`
-/// in the command). Call [`pin_to_one_core`] first and pass its answer.
+/// in the command) and the rendered scenario `rendered` (`rendered`). Call
+/// [`pin_to_one_core`] first and pass its answer.
 pub fn measure(
     simulation: &Simulation,
+    rendered: &Simulation,
     options: &BenchOptions,
     pinned_core: Option<usize>,
 ) -> Result<BenchReport, SimError> {
     let machine = Machine::describe(pinned_core);
     let physics_step_us = physics_step(simulation, options)?;
     let (closed_loop_tick_us, real_time_factor) = closed_loop(simulation, options)?;
+    let render_and_detect_ms = render_and_detect(&RenderedFrame::at_desired(rendered)?, options);
+    let (_, rendered_real_time_factor) = closed_loop(
+        rendered,
+        &BenchOptions {
+            runs: options.rendered_runs,
+            ..*options
+        },
+    )?;
     let vision = [4, 8, 16]
         .into_iter()
         .map(|points| vision_frame(points, options))
@@ -400,6 +529,9 @@ pub fn measure(
         vision,
         ik_tick_us,
         real_time_factor,
+        rendered_scenario: rendered.scenario().name.clone(),
+        render_and_detect_ms,
+        rendered_real_time_factor,
     })
 }
 
@@ -417,12 +549,43 @@ mod tests {
         // An even count interpolates between the middle two.
         let g = Figure::of(vec![4.0, 1.0, 2.0, 3.0]);
         assert_eq!((g.median, g.q1, g.q3), (2.5, 1.75, 3.25));
+        let h = g.scaled(0.5);
+        assert_eq!(
+            (h.median, h.min, h.max, h.q1, h.q3, h.repeats),
+            (1.25, 0.5, 2.0, 0.875, 1.625, 4)
+        );
+    }
+
+    /// The rendered fixture is a frame the loop could use: every marker of
+    /// `rendered` is detected whole at its desired pose, against its true area.
+    #[test]
+    fn the_rendered_frame_detects_every_marker_at_the_desired_pose() {
+        let rendered = Simulation::load("rendered", &[]).unwrap();
+        let frame = RenderedFrame::at_desired(&rendered).unwrap();
+        let reports = frame.detect(&frame.render());
+        assert_eq!(reports.len(), rendered.config().target.features.len());
+        for r in &reports {
+            assert!(
+                matches!(r.status, servo_vision::MarkerStatus::Detected(_)),
+                "marker {}: {:?}",
+                r.id,
+                r.status
+            );
+        }
     }
 
     #[test]
     fn a_quick_report_of_default_holds_every_figure_and_the_machine() {
         let simulation = Simulation::load("default", &[]).unwrap();
-        let report = measure(&simulation, &BenchOptions::QUICK, pin_to_one_core()).unwrap();
+        let rendered = Simulation::load("rendered", &[]).unwrap();
+        let report = measure(
+            &simulation,
+            &rendered,
+            &BenchOptions::QUICK,
+            pin_to_one_core(),
+        )
+        .unwrap();
+        assert_eq!(report.rendered_scenario, "rendered");
         assert_eq!(report.steps_per_tick, simulation.config().steps_per_frame());
         let points: Vec<usize> = report.vision.iter().map(|v| v.points).collect();
         assert_eq!(points, [4, 8, 16]);
@@ -431,6 +594,8 @@ mod tests {
             report.closed_loop_tick_us,
             report.ik_tick_us,
             report.real_time_factor,
+            report.render_and_detect_ms,
+            report.rendered_real_time_factor,
         ];
         for f in all.iter().chain(
             report

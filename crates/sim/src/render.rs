@@ -28,6 +28,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use parry3d_f64::query::Ray;
+use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
 use servo_vision::{CameraModel, RgbImage, PALETTE};
 
@@ -195,6 +196,27 @@ impl CameraRenderer {
     /// The plate as drawn (its discs in marker order).
     pub fn plate(&self) -> &Plate {
         &self.plate
+    }
+
+    /// The target frame in the world.
+    pub fn plate_pose(&self) -> &Isometry3<f64> {
+        &self.plate_pose
+    }
+
+    /// Each marker's true image area, px^2, with the camera at `camera_in_plate`
+    /// (its pose in the target frame), through the true lens; the smallest
+    /// positive area for a disc that does not project. The truth: for teaching
+    /// and for benchmarks, never for the loop (`crate::rendered`, "Expected areas").
+    pub fn true_areas_px(&self, camera_in_plate: &Isometry3<f64>) -> Vec<f64> {
+        let camera = self.camera();
+        self.plate
+            .discs
+            .iter()
+            .map(|disc| {
+                let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
+                projected_disc(camera, &seen).map_or(f64::MIN_POSITIVE, |p| p.area_px)
+            })
+            .collect()
     }
 
     /// The RGB image seen from `camera_pose` (world) with `links` in the scene.

@@ -39,8 +39,8 @@
 //! every marker whose area a tilted first view changes by more than 5% from the
 //! median, and a hidden marker could then leave fewer than 4.)
 //!
-//! At teach time the expected areas are the truth's (`projected_disc` at the
-//! true pose): teaching is the simulator's setup, like its check that every
+//! At teach time the expected areas are the truth's
+//! ([`CameraRenderer::true_areas_px`] at the true pose): teaching is the simulator's setup, like its check that every
 //! feature is seen where the image is taught; what is taught is the measured area.
 //!
 //! # Sensor effects
@@ -57,7 +57,6 @@ use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 use servo_vision::detect::MarkerReport;
 use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerStatus};
-use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::{estimate_homography, CameraModel, Method, PlanarMotion, RgbImage};
 
 use crate::camera::Unseen;
@@ -260,17 +259,7 @@ impl RenderedCamera {
         camera_in_plate: &Isometry3<f64>,
         links: &PosedLinks<'_>,
     ) -> Detected {
-        let camera = *self.renderer.camera();
-        let expected: Vec<f64> = self
-            .renderer
-            .plate()
-            .discs
-            .iter()
-            .map(|disc| {
-                let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
-                projected_disc(&camera, &seen).map_or(f64::MIN_POSITIVE, |p| p.area_px)
-            })
-            .collect();
+        let expected = self.renderer.true_areas_px(camera_in_plate);
         let image = self.expose(camera_pose, links);
         let reports = self.detect(&image, &expected);
         Self::detected(image, &reports)
