@@ -13,9 +13,9 @@
 #   RUN ARGS go to `servo run` (e.g. --set robot.file=...).
 # The docs' images:
 #   docs/recording-default.png   screenshot.sh docs/recording-default.png 0.03
-#   docs/recording-rendered.png  screenshot.sh docs/recording-rendered.png 0.03 rendered
+#   docs/recording-rendered.png  screenshot.sh docs/recording-rendered.png 0.5 rendered
 #   docs/recording-ur5.png       screenshot.sh docs/recording-ur5.png 0.03 default \
-#       --set robot.file=UR5.urdf --set robot.tip_link=tool0 --set 'robot.package_paths=["DIR"]'
+#       --set 'robot.file="UR5.urdf"' --set 'robot.tip_link="tool0"' --set 'robot.package_paths=["DIR"]'
 #     with UR5.urdf expanded by `xacro ur_description/urdf/ur5.xacro` from
 #     ros-industrial/universal_robot (BSD; `$(find ur_description)` replaced by
 #     its path, as pip's xacro has no ROS), DIR the folder holding ur_description.
