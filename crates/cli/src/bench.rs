@@ -53,6 +53,17 @@ struct SweepThroughput {
     all_cores_episodes_per_s: Figure,
     /// Per round: the all-cores rate over the one-core rate of the round before.
     speedup: Figure,
+    /// CPU time per episode on one core, per round, s (where the platform says).
+    one_core_cpu_s_per_episode: Option<Figure>,
+    /// CPU time per episode on all cores, per round, s: above the one-core
+    /// figure, the cores slow each other down (shared caches, clocks, the host).
+    all_cores_cpu_s_per_episode: Option<Figure>,
+}
+
+/// One round's episodes per second and CPU seconds per episode.
+struct Round {
+    episodes_per_s: f64,
+    cpu_s_per_episode: Option<f64>,
 }
 
 /// The throughput sweep: `default` with its mount and start turned about random
@@ -60,13 +71,13 @@ struct SweepThroughput {
 const THROUGHPUT_VARY: [&str; 2] = ["mount=rotation(0,40)", "initial.camera=rotation(0,10)"];
 
 /// Runs `episodes` once on a pool of one worker pinned to each of `workers`
-/// (indices into `cores`), and returns episodes per second.
-fn episodes_per_second(
+/// (indices into `cores`).
+fn round(
     scenario: &str,
     episodes: &[Episode],
     cores: &Cores,
     workers: &[usize],
-) -> anyhow::Result<f64> {
+) -> anyhow::Result<Round> {
     let (cores, workers) = (cores.clone(), workers.to_vec());
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(workers.len())
@@ -76,13 +87,19 @@ fn episodes_per_second(
         .build()
         .context("the sweep's thread pool")?;
     let stop = StopFlag::new();
-    let start = Instant::now();
+    let (start, cpu_start) = (Instant::now(), bench::process_cpu_seconds());
     pool.install(|| {
         episodes.par_iter().try_for_each(|episode| {
             run_episode(scenario, episode, &Recording::none(), &stop).map(drop)
         })
     })?;
-    Ok(episodes.len() as f64 / start.elapsed().as_secs_f64())
+    let n = episodes.len() as f64;
+    Ok(Round {
+        episodes_per_s: n / start.elapsed().as_secs_f64(),
+        cpu_s_per_episode: cpu_start
+            .zip(bench::process_cpu_seconds())
+            .map(|(a, b)| (b - a) / n),
+    })
 }
 
 /// Measures [`SweepThroughput`]: `cases` episodes, `rounds` rounds of each.
@@ -104,22 +121,21 @@ fn sweep_throughput(cores: &Cores, cases: u64, rounds: usize) -> anyhow::Result<
         .collect::<Result<_, _>>()?;
     let all: Vec<usize> = (0..cores.len().max(1)).collect();
     let last = [all.len() - 1];
-    let (mut one, mut every, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut one, mut every) = (Vec::new(), Vec::new());
     for _ in 0..rounds {
-        one.push(episodes_per_second(
-            &manifest.scenario,
-            &episodes,
-            cores,
-            &last,
-        )?);
-        every.push(episodes_per_second(
-            &manifest.scenario,
-            &episodes,
-            cores,
-            &all,
-        )?);
-        speedup.push(every[every.len() - 1] / one[one.len() - 1]);
+        one.push(round(&manifest.scenario, &episodes, cores, &last)?);
+        every.push(round(&manifest.scenario, &episodes, cores, &all)?);
     }
+    let rates = |rounds: &[Round]| Figure::of(rounds.iter().map(|r| r.episodes_per_s).collect());
+    let cpu = |rounds: &[Round]| {
+        let cpu: Option<Vec<f64>> = rounds.iter().map(|r| r.cpu_s_per_episode).collect();
+        cpu.map(Figure::of)
+    };
+    let speedup = one
+        .iter()
+        .zip(&every)
+        .map(|(one, every)| every.episodes_per_s / one.episodes_per_s)
+        .collect();
     Ok(SweepThroughput {
         sweep: format!(
             "{} --runs {cases} --seed 1 {}",
@@ -128,9 +144,11 @@ fn sweep_throughput(cores: &Cores, cases: u64, rounds: usize) -> anyhow::Result<
         ),
         episodes: episodes.len(),
         cores: all.len(),
-        one_core_episodes_per_s: Figure::of(one),
-        all_cores_episodes_per_s: Figure::of(every),
+        one_core_episodes_per_s: rates(&one),
+        all_cores_episodes_per_s: rates(&every),
         speedup: Figure::of(speedup),
+        one_core_cpu_s_per_episode: cpu(&one),
+        all_cores_cpu_s_per_episode: cpu(&every),
     })
 }
 
@@ -244,5 +262,15 @@ fn table(report: &Report) -> String {
         format!("sweep speedup, {} cores against 1 (per round)", t.cores),
         cell(&t.speedup, 2),
     );
+    if let (Some(one), Some(all)) = (
+        &t.one_core_cpu_s_per_episode,
+        &t.all_cores_cpu_s_per_episode,
+    ) {
+        row("sweep, CPU s per episode on 1 core".into(), cell(one, 3));
+        row(
+            format!("sweep, CPU s per episode on all {} cores", t.cores),
+            cell(all, 3),
+        );
+    }
     out
 }

@@ -137,6 +137,20 @@ fn cores() -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
+/// CPU time the process has used so far (user plus system, all threads), s,
+/// from /proc/self/stat (`None` elsewhere); 10 ms resolution.
+pub fn process_cpu_seconds() -> Option<f64> {
+    /// Linux reports these times in USER_HZ ticks, 100 on every architecture it runs on.
+    const TICKS_PER_S: f64 = 100.0;
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name, which may hold spaces: state is field 3,
+    // utime and stime are fields 14 and 15.
+    let mut fields = stat.rsplit_once(')')?.1.split_whitespace().skip(11);
+    let user: f64 = fields.next()?.parse().ok()?;
+    let system: f64 = fields.next()?.parse().ok()?;
+    Some((user + system) / TICKS_PER_S)
+}
+
 /// The cores the process may use, read when made: read them before pinning
 /// a thread, whose threads then inherit its single core.
 #[derive(Debug, Clone)]
@@ -607,5 +621,22 @@ mod tests {
             assert!(f.median <= f.q3 && f.q3 <= f.max, "{f:?}");
         }
         assert!(!report.machine.cpu.is_empty() && report.machine.cores >= 1);
+    }
+
+    /// The process's CPU time grows by what a busy loop burns, within the
+    /// 10 ms resolution (and what other threads of the test binary add).
+    #[test]
+    fn process_cpu_time_counts_a_busy_loop() {
+        let before = process_cpu_seconds().expect("Linux has /proc/self/stat");
+        let start = Instant::now();
+        let mut x = 0u64;
+        while start.elapsed().as_secs_f64() < 0.3 {
+            x = black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+        let used = process_cpu_seconds().unwrap() - before;
+        assert!(
+            used >= 0.3 - 0.02,
+            "{used} s of CPU for 0.3 s of busy wall time"
+        );
     }
 }
