@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates the robustness map and the calibration table of docs/sweep-map.md:
-# four sweeps (8 500 + 1 600 episodes), then their reports, sweep.json and
-# episodes.parquet into docs/sweep-map-{31hz,125hz,soft}/ and docs/sweep-calibration/.
+# five sweeps (9 500 + 1 600 episodes), then their reports, sweep.json and
+# episodes.parquet into docs/sweep-map-{31hz,125hz,soft,latency}/ and docs/sweep-calibration/.
 # Usage: tools/sweep-map.sh [SWEEPS_DIR]   (default: sweeps/; a stopped run resumes)
 # Env: SERVO (default `cargo run --release --quiet --`).
-# Took 1 h 26 min of wall time on the 2-core development VM (docs/sweep-map.md).
+# Took 50 min of wall time on the 2-core development VM (docs/sweep-map.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 servo=${SERVO:-cargo run --release --quiet --}
@@ -19,6 +19,7 @@ sweep() { local name=$1; shift; echo "== $name: started $(date +%T)"; $servo swe
 sweep map-31hz default --runs 1000 --seed 1 "${common[@]}"
 sweep map-125hz default --runs 500 --seed 2 --set camera.rate_hz=125.0 "${common[@]}"
 sweep map-soft soft-servos --runs 200 --seed 3 "${common[@]}"
+sweep map-latency default --runs 200 --seed 5 "${common[@]}" --vary 'camera.latency_frames=choice(0,1,2)'
 sweep calibration default --runs 400 --seed 4 \
     --set 'vision.believed.distortion=[0.0,0.0,0.0,0.0,0.0]' \
     --vary 'vision.believed.fx_px=choice(800.0,820.0,840.0,860.0,880.0)' \
@@ -36,4 +37,5 @@ report() {
 report map-31hz docs/sweep-map-31hz
 report map-125hz docs/sweep-map-125hz
 report map-soft docs/sweep-map-soft
+report map-latency docs/sweep-map-latency
 report calibration docs/sweep-calibration --cross vision.believed.fx_px,camera.distortion.0

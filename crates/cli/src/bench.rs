@@ -199,78 +199,93 @@ fn table(report: &Report) -> String {
          | what | median (min-max, IQR) |\n| --- | --- |\n",
         m.cpu, m.cores, r.scenario, r.physics_rate_hz, r.steps_per_tick, r.physics_step_us.repeats,
     );
-    let mut row = |what: String, value: String| out.push_str(&format!("| {what} | {value} |\n"));
-    row(
-        "physics step of the arm alone, us".into(),
-        cell(&r.physics_step_us, 2),
-    );
-    row(
-        format!(
-            "one closed-loop tick ({} physics steps, vision, law, IK), us; every tick of {} run(s)",
-            r.steps_per_tick, r.real_time_factor.repeats
+    // (what, figure, decimals), in the README's order.
+    let mut rows: Vec<(String, &Figure, usize)> = vec![
+        ("physics step of the arm alone, us".into(), &r.physics_step_us, 2),
+        (
+            format!(
+                "one closed-loop tick ({} physics steps, vision, law, IK), us; every tick of {} run(s)",
+                r.steps_per_tick, r.real_time_factor.repeats
+            ),
+            &r.closed_loop_tick_us,
+            1,
         ),
-        cell(&r.closed_loop_tick_us, 1),
-    );
+    ];
     for v in &r.vision {
-        row(
+        rows.push((
             format!("vision: tracker update, confirmed, {} points, us", v.points),
-            cell(&v.update_us, 2),
-        );
-        row(
+            &v.update_us,
+            2,
+        ));
+        rows.push((
             format!("vision: first-frame estimate, {} points, us", v.points),
-            cell(&v.first_frame_us, 2),
-        );
+            &v.first_frame_us,
+            2,
+        ));
     }
-    row(
-        "IK tick (FK, Jacobian, damped solve, limits), us".into(),
-        cell(&r.ik_tick_us, 2),
-    );
-    row(
-        format!(
-            "real-time factor of `{}`, headless, one run each",
-            r.scenario
-        ),
-        cell(&r.real_time_factor, 1),
-    );
-    row(
-        format!(
-            "render plus detect, one 640x480 frame of `{}` at its desired pose, ms",
-            r.rendered_scenario
-        ),
-        cell(&r.render_and_detect_ms, 2),
-    );
-    row(
-        format!(
-            "real-time factor of `{}` (render, noise, detect every frame), one run each",
-            r.rendered_scenario
-        ),
-        cell(&r.rendered_real_time_factor, 2),
-    );
     let t = &report.sweep;
-    row(
-        format!(
-            "sweep, episodes/s on 1 core (`servo sweep {}`: {} episodes a round)",
-            t.sweep, t.episodes
+    rows.extend([
+        (
+            "IK tick (FK, Jacobian, damped solve, limits), us".into(),
+            &r.ik_tick_us,
+            2,
         ),
-        cell(&t.one_core_episodes_per_s, 2),
-    );
-    row(
-        format!("sweep, episodes/s on all {} cores", t.cores),
-        cell(&t.all_cores_episodes_per_s, 2),
-    );
-    row(
-        format!("sweep speedup, {} cores against 1 (per round)", t.cores),
-        cell(&t.speedup, 2),
-    );
+        (
+            format!(
+                "real-time factor of `{}`, headless, one run each",
+                r.scenario
+            ),
+            &r.real_time_factor,
+            1,
+        ),
+        (
+            format!(
+                "render plus detect, one 640x480 frame of `{}` at its desired pose, ms",
+                r.rendered_scenario
+            ),
+            &r.render_and_detect_ms,
+            2,
+        ),
+        (
+            format!(
+                "real-time factor of `{}` (render, noise, detect every frame), one run each",
+                r.rendered_scenario
+            ),
+            &r.rendered_real_time_factor,
+            2,
+        ),
+        (
+            format!(
+                "sweep, episodes/s on 1 core (`servo sweep {}`: {} episodes a round)",
+                t.sweep, t.episodes
+            ),
+            &t.one_core_episodes_per_s,
+            2,
+        ),
+        (
+            format!("sweep, episodes/s on all {} cores", t.cores),
+            &t.all_cores_episodes_per_s,
+            2,
+        ),
+        (
+            format!("sweep speedup, {} cores against 1 (per round)", t.cores),
+            &t.speedup,
+            2,
+        ),
+    ]);
     if let (Some(one), Some(all)) = (
         &t.one_core_cpu_s_per_episode,
         &t.all_cores_cpu_s_per_episode,
     ) {
-        row("sweep, CPU s per episode on 1 core".into(), cell(one, 3));
-        row(
+        rows.push(("sweep, CPU s per episode on 1 core".into(), one, 3));
+        rows.push((
             format!("sweep, CPU s per episode on all {} cores", t.cores),
-            cell(all, 3),
-        );
+            all,
+            3,
+        ));
+    }
+    for (what, figure, digits) in rows {
+        out.push_str(&format!("| {what} | {} |\n", cell(figure, digits)));
     }
     out
 }
