@@ -18,13 +18,15 @@ use crate::output::print_line;
 use crate::sweep::{plan_of, run_episode, Recording};
 use crate::Outcome;
 
-/// Measure the simulator's speed: medians over repeats, with their spread.
+/// Measure the simulator's speed and a sweep's throughput: medians over
+/// repeats, with their spread.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
     /// Print the report as one JSON object (`servo.bench/1`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
-    /// A smoke measurement in seconds (3 short repeats, one run), for CI.
+    /// A smoke measurement in seconds (3 short repeats, one run of each
+    /// scenario, one round of 4 sweep episodes), for CI.
     #[arg(long)]
     pub quick: bool,
 }
