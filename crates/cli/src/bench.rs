@@ -157,7 +157,7 @@ fn sweep_throughput(cores: &Cores, cases: u64, rounds: usize) -> anyhow::Result<
 /// Runs the measurements and prints them.
 pub fn run(args: Args) -> anyhow::Result<Outcome> {
     let cores = Cores::available();
-    let pinned = cores.pin(usize::MAX);
+    let pinned = cores.pin_last();
     let simulation = Simulation::load("default", &[])?;
     let rendered = Simulation::load("rendered", &[])?;
     let (options, cases, rounds) = if args.quick {

@@ -173,12 +173,17 @@ impl Cores {
         self.0.is_empty()
     }
 
-    /// Pins the calling thread to core `index` of these (the last one when
-    /// `index` is past the end); returns the core's id, or `None` when the
-    /// platform refuses (the thread then runs unpinned).
+    /// Pins the calling thread to core `index` of these; returns the core's
+    /// id, or `None` when there is no such core or the platform refuses (the
+    /// thread then runs unpinned).
     pub fn pin(&self, index: usize) -> Option<usize> {
-        let core = *self.0.get(index).or(self.0.last())?;
+        let core = *self.0.get(index)?;
         core_affinity::set_for_current(core).then_some(core.id)
+    }
+
+    /// Pins the calling thread to the last of these, as [`Cores::pin`].
+    pub fn pin_last(&self) -> Option<usize> {
+        self.pin(self.0.len().checked_sub(1)?)
     }
 }
 
@@ -186,7 +191,7 @@ impl Cores {
 /// id, or `None` when the platform refuses (the measurement then runs on one
 /// unpinned thread).
 pub fn pin_to_one_core() -> Option<usize> {
-    Cores::available().pin(usize::MAX)
+    Cores::available().pin_last()
 }
 
 /// How much to measure.

@@ -201,16 +201,6 @@ impl LinkShapes {
         self
     }
 
-    /// Number of shapes.
-    pub fn len(&self) -> usize {
-        self.shapes.len()
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.shapes.is_empty()
-    }
-
     /// The shapes at this tick's link poses, `(robot link index, world pose)` as
     /// the world reports them; a link without a pose is left out.
     pub fn at(&self, link_poses: &[(usize, Isometry3<f64>)]) -> PosedLinks<'_> {

@@ -373,6 +373,23 @@ pub fn write(
         let (Some(row_bins), Some(column_bins)) = (row_bins, column_bins) else {
             continue;
         };
+        // Each run's outcome in its (controller, row bin, column bin), in one pass.
+        let mut cells: BTreeMap<(&str, usize, usize), Vec<&Outcome>> = BTreeMap::new();
+        for ((record, outcome), (row, column)) in records
+            .iter()
+            .zip(&outcomes)
+            .zip(row_values.iter().zip(column_values))
+        {
+            if let (Some(i), Some(j)) = (
+                row.and_then(|v| row_bins.index(v)),
+                column.and_then(|v| column_bins.index(v)),
+            ) {
+                cells
+                    .entry((record.episode.controller.as_str(), i, j))
+                    .or_default()
+                    .push(outcome);
+            }
+        }
         let _ = writeln!(
             md,
             "\n## `{}` against `{}`\n\nEach cell: converged rate of the runs in it, then the median final error and the median time to converge of the converged runs.",
@@ -393,18 +410,10 @@ pub fn write(
             for i in 0..row_bins.len() {
                 let cells: Vec<String> = (0..column_bins.len())
                     .map(|j| {
-                        cross_cell(&Group::new(
-                            records
-                                .iter()
-                                .zip(&outcomes)
-                                .zip(row_values.iter().zip(column_values))
-                                .filter(|((r, _), (row, column))| {
-                                    &r.episode.controller == c
-                                        && row.and_then(|v| row_bins.index(v)) == Some(i)
-                                        && column.and_then(|v| column_bins.index(v)) == Some(j)
-                                })
-                                .map(|((_, o), _)| o),
-                        ))
+                        let cell = cells
+                            .get(&(c.as_str(), i, j))
+                            .map_or(&[][..], Vec::as_slice);
+                        cross_cell(&Group::new(cell.iter().copied()))
                     })
                     .collect();
                 let _ = writeln!(md, "{} | {}", row_bins.label(i), cells.join(" | "));

@@ -591,7 +591,11 @@ impl PlateScene<'_> {
                     BlockCover::Background => self.renderer.options.background,
                     BlockCover::Mixed => {
                         // Pixel by pixel, from the corners of these columns only.
-                        self.corner_row(j, columns.start..=columns.end, &mut top);
+                        // Within a tile row every row has the same mixed tiles,
+                        // so the previous row's bottom corners are this row's top.
+                        if row == 0 || j.is_multiple_of(BLOCK) {
+                            self.corner_row(j, columns.start..=columns.end, &mut top);
+                        }
                         self.corner_row(j + 1, columns.start..=columns.end, &mut bottom);
                         for (i, pixel) in columns.zip(span.chunks_exact_mut(3)) {
                             let quad =
@@ -619,6 +623,7 @@ impl PlateScene<'_> {
                     pixel.copy_from_slice(&fill);
                 }
             }
+            std::mem::swap(&mut top, &mut bottom);
         }
     }
 

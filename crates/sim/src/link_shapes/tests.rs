@@ -95,7 +95,7 @@ fn a_link_through_the_plate_touches_it_and_a_clear_arm_does_not() {
     // On the upper arm's axis (mid-cylinder): that link touches it.
     assert_eq!(posed.touching(&plate, &axis), Some(index));
     // 0.06 m off the axis along the link's z, the plate (5 mm thick) clears the
-    // cylinder of radius 0.054 m; at 0.055 m it does not.
+    // cylinder of radius 0.054 m; at 0.053 m it does not.
     let off = |z: f64| axis * Isometry3::translation(0.0, 0.0, z + 0.0025);
     assert_eq!(posed.touching(&plate, &off(0.06)), None);
     assert_eq!(posed.touching(&plate, &off(0.053)), Some(index));

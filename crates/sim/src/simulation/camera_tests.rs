@@ -140,13 +140,11 @@ fn arm_with_cube(centre: &Vector3<f64>, side_m: f64) -> std::path::PathBuf {
         centre.x, centre.y, centre.z
     );
     let urdf = shipped.replace("</robot>", &cube);
-    let path = std::env::temp_dir().join(format!(
-        "servo-sim-cube-{}-{:.4}-{:.4}-{:.4}.urdf",
-        std::process::id(),
-        centre.x,
-        centre.y,
-        centre.z
-    ));
+    // One file per call: tests running in parallel may place the same cube.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path =
+        std::env::temp_dir().join(format!("servo-sim-cube-{}-{call}.urdf", std::process::id()));
     std::fs::write(&path, urdf).expect("the temporary URDF is written");
     path
 }
