@@ -55,6 +55,9 @@ pub struct Config {
     pub convergence: ConvergenceRule,
     /// When a near-singular Jacobian is a fault.
     pub singularity: SingularityRule,
+    /// The judge's tolerance on the true pose: evaluation only, never read by
+    /// the loop.
+    pub evaluation: TrueTolerance,
     /// Doubts that do not forbid running (e.g. a gain near its minimum).
     pub warnings: Vec<String>,
 }
@@ -285,6 +288,16 @@ pub struct ConvergenceRule {
     pub max_rotation_rad: f64,
     /// The window, s.
     pub hold_s: f64,
+}
+
+/// The tolerance the true pose error is judged against after the fact
+/// (`[evaluation]`): the truth scores a run, it never steers one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueTolerance {
+    /// Bound on the mean true translation error over the final window, m.
+    pub translation_m: f64,
+    /// Bound on the mean true rotation error over the final window, deg.
+    pub rotation_deg: f64,
 }
 
 /// When a near-singular Jacobian is a fault.

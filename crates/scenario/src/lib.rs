@@ -29,7 +29,7 @@ use std::path::PathBuf;
 
 pub use config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
+    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;

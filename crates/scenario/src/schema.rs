@@ -68,6 +68,10 @@ pub struct Scenario {
     pub vision: VisionSpec,
     /// `[stop]`: convergence and singularity rules.
     pub stop: StopSpec,
+    /// `[evaluation]`: the tolerance the true pose is judged against, after
+    /// the fact; the loop never reads it.
+    #[serde(default)]
+    pub evaluation: EvaluationSpec,
 }
 
 fn default_teach_frames() -> usize {
@@ -519,4 +523,37 @@ pub struct StopSpec {
 
 fn default_hold_s() -> f64 {
     1.0
+}
+
+/// The judge's tolerance on the true pose (DESIGN.md, "Verdicts against the
+/// truth"): a run truly converged when the mean true error over its last
+/// second is within both bounds. Evaluation only: the summary and the sweep
+/// tables report it beside the measured verdict, and nothing in the loop
+/// reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluationSpec {
+    /// Bound on the mean true translation error, m.
+    #[serde(default = "default_true_translation_m")]
+    pub true_translation_m: f64,
+    /// Bound on the mean true rotation error, degrees.
+    #[serde(default = "default_true_rotation_deg")]
+    pub true_rotation_deg: f64,
+}
+
+impl Default for EvaluationSpec {
+    fn default() -> Self {
+        Self {
+            true_translation_m: default_true_translation_m(),
+            true_rotation_deg: default_true_rotation_deg(),
+        }
+    }
+}
+
+fn default_true_translation_m() -> f64 {
+    1e-3
+}
+
+fn default_true_rotation_deg() -> f64 {
+    0.1
 }

@@ -20,7 +20,7 @@ use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, VisionConfig,
+    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
 };
 use crate::schema::{self, FeatureMode, LawName, Scenario};
 use crate::{invalid, ScenarioError};
@@ -118,6 +118,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         vision: vision(&s.vision, &camera)?,
         convergence,
         singularity,
+        evaluation: evaluation(&s.evaluation)?,
         warnings: warnings
             .into_iter()
             .chain(
@@ -864,6 +865,15 @@ fn believed(
         camera.height_px,
     )?;
     Ok(model)
+}
+
+fn evaluation(e: &schema::EvaluationSpec) -> Result<TrueTolerance, ScenarioError> {
+    positive("evaluation.true_translation_m", e.true_translation_m)?;
+    positive("evaluation.true_rotation_deg", e.true_rotation_deg)?;
+    Ok(TrueTolerance {
+        translation_m: e.true_translation_m,
+        rotation_deg: e.true_rotation_deg,
+    })
 }
 
 /// `camera_rate_hz` (validated before) sizes the convergence window.

@@ -2,6 +2,9 @@
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
 //!
+//! Changes from `servo.run/2`: `true_check`, the verdict of the true pose
+//! against `[evaluation]`'s tolerance beside the measured `converged`.
+//!
 //! Changes from `servo.run/1`: `warnings`; `robust_law` (the robust law's
 //! assumption checks, envelope and certificate, or `null` for any other law)
 //! replaces `assumptions_held`; `safe_stop`; `vision` (rejected points and
@@ -11,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/2";
+pub const SCHEMA: &str = "servo.run/3";
 
 /// Why a run stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -97,6 +100,25 @@ pub struct WindowError {
     pub translation_m: f64,
     /// Mean rotation error, deg.
     pub rotation_deg: f64,
+}
+
+/// The truth's verdict (DESIGN.md, "Verdicts against the truth"): the
+/// scenario's `[evaluation]` tolerance and how the true pose met it. Computed
+/// after the fact from the snapshots; the loop never reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrueCheck {
+    /// The tolerance on the mean true translation error, m.
+    pub translation_m: f64,
+    /// The tolerance on the mean true rotation error, deg.
+    pub rotation_deg: f64,
+    /// Truly converged: no fault, and `final_error_window` within both
+    /// tolerances, whatever the measured rule said.
+    pub converged: bool,
+    /// Declared converged by the measured rule, but not truly converged.
+    pub declared_but_wrong: bool,
+    /// From when every servo tick's true error stayed within both tolerances
+    /// up to the stop, s; `null` when the last tick's was outside.
+    pub within_since_s: Option<f64>,
 }
 
 /// Largest |qdot_i| / qdot_max_i over the run.
@@ -207,7 +229,7 @@ pub struct VisionStatistics {
     pub branch_revisions: u32,
 }
 
-/// The summary of one run (`servo.run/2`). Field order is the JSON order.
+/// The summary of one run (`servo.run/3`). Field order is the JSON order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
     /// [`SCHEMA`].
@@ -232,6 +254,8 @@ pub struct RunSummary {
     pub final_error: PoseError,
     /// Mean true error over the last second before the stop.
     pub final_error_window: WindowError,
+    /// The true pose against `[evaluation]`'s tolerance.
+    pub true_check: TrueCheck,
     /// The fault, when one stopped the run.
     pub fault: Option<Fault>,
     /// How the arm came to rest after the fault.

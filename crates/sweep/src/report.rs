@@ -18,8 +18,12 @@ use crate::SweepError;
 pub struct Group {
     /// Episodes.
     pub runs: u64,
-    /// Converged episodes.
+    /// Converged episodes (the measured verdict).
     pub converged: u64,
+    /// Truly converged episodes (`true_check.converged`).
+    pub true_converged: u64,
+    /// Episodes declared converged whose true error is outside the tolerance.
+    pub declared_but_wrong: u64,
     /// Final window errors of the converged episodes, m.
     pub errors_m: Vec<f64>,
     /// Final window rotation errors of the converged episodes, deg.
@@ -35,6 +39,8 @@ impl Group {
         let mut g = Group {
             runs: 0,
             converged: 0,
+            true_converged: 0,
+            declared_but_wrong: 0,
             errors_m: vec![],
             errors_deg: vec![],
             times_s: vec![],
@@ -42,6 +48,8 @@ impl Group {
         };
         for o in outcomes {
             g.runs += 1;
+            g.true_converged += u64::from(o.true_converged == Some(true));
+            g.declared_but_wrong += u64::from(o.declared_but_wrong == Some(true));
             match o.failure() {
                 None => {
                     g.converged += 1;
@@ -56,7 +64,15 @@ impl Group {
     }
 
     fn row(&self) -> String {
-        let (low, high) = wilson(self.converged, self.runs);
+        let rate = |count: u64| {
+            let (low, high) = wilson(count, self.runs);
+            format!(
+                "{:.0}% [{:.0}, {:.0}]",
+                100.0 * count as f64 / self.runs.max(1) as f64,
+                100.0 * low,
+                100.0 * high
+            )
+        };
         let p = |values: &[f64], q: f64, scale: f64, digits: usize| {
             quantile(values, q)
                 .map_or_else(|| "-".to_owned(), |v| format!("{:.digits$}", v * scale))
@@ -71,11 +87,11 @@ impl Group {
                 .join(", ")
         };
         format!(
-            "{} | {:.0}% [{:.0}, {:.0}] | {} / {} / {} | {} / {} | {} / {} | {}",
+            "{} | {} | {} | {} | {} / {} / {} | {} / {} | {} / {} | {}",
             self.runs,
-            100.0 * self.converged as f64 / self.runs.max(1) as f64,
-            100.0 * low,
-            100.0 * high,
+            rate(self.converged),
+            rate(self.true_converged),
+            self.declared_but_wrong,
             p(&self.errors_m, 0.5, 1e3, 3),
             p(&self.errors_m, 0.9, 1e3, 3),
             p(&self.errors_m, 1.0, 1e3, 3),
@@ -88,8 +104,8 @@ impl Group {
     }
 }
 
-const GROUP_HEADER: &str = "runs | converged [95% CI] | final error p50 / p90 / max (mm) | rotation p50 / p90 (deg) | time to converge p50 / p90 (s) | failures";
-const GROUP_RULE: &str = "--- | --- | --- | --- | --- | ---";
+const GROUP_HEADER: &str = "runs | converged [95% CI] | truly converged [95% CI] | declared but wrong | final error p50 / p90 / max (mm) | rotation p50 / p90 (deg) | time to converge p50 / p90 (s) | failures";
+const GROUP_RULE: &str = "--- | --- | --- | --- | --- | --- | --- | ---";
 
 /// A two-way table asked for by `servo report --cross ROWS,COLUMNS`: for each
 /// controller, the converged rate and the median final error in each pair of
@@ -119,8 +135,8 @@ impl Cross {
     }
 }
 
-/// One cell of a cross table: `converged% of runs, median final error, median
-/// time to converge`.
+/// One cell of a cross table: `converged% (truly converged%) of runs, median
+/// final error, median time to converge`.
 fn cross_cell(group: &Group) -> String {
     if group.runs == 0 {
         return "-".to_owned();
@@ -132,8 +148,9 @@ fn cross_cell(group: &Group) -> String {
         )
     };
     format!(
-        "{:.0}% of {}, {}, {}",
+        "{:.0}% (truly {:.0}%) of {}, {}, {}",
         100.0 * group.converged as f64 / group.runs as f64,
+        100.0 * group.true_converged as f64 / group.runs as f64,
         group.runs,
         median(&group.errors_m, 1e3, "mm", 3),
         median(&group.times_s, 1.0, "s", 1),
@@ -195,7 +212,7 @@ pub fn write(
     );
     let _ = writeln!(
         md,
-        "{} of {} episodes finished{}. A run not converged within `duration_s` counts as `timeout`; `invalid` is a sampled scenario the bench refused (its error is in the Parquet `error` column). Errors are the true camera pose errors averaged over the last second, over the converged runs; the interval is Wilson's.\n",
+        "{} of {} episodes finished{}. A run not converged within `duration_s` counts as `timeout`; `invalid` is a sampled scenario the bench refused (its error is in the Parquet `error` column). `converged` is the bench's measured verdict; `truly converged` is the truth's (no fault, and the true pose error averaged over the last second within the scenario's `[evaluation]` tolerance, whatever the measured rule said), and `declared but wrong` counts the runs declared converged that are not truly converged. Errors are the true camera pose errors averaged over the last second, over the converged runs; the intervals are Wilson's.\n",
         records.len(),
         total,
         if (records.len() as u64) < total { " (the sweep is incomplete)" } else { "" }
@@ -321,7 +338,10 @@ pub fn write(
 mod tests {
     use super::*;
 
+    /// An episode whose true window error is `id + 1` mm, so that against a
+    /// 1 mm tolerance only id 0 can truly converge.
     fn episode(id: u64, controller: &str, fx: f64, k1: f64, converged: bool) -> Record {
+        let truly = converged && id == 0;
         let params = [
             ("vision.believed.fx_px".to_owned(), serde_json::json!(fx)),
             (
@@ -346,6 +366,7 @@ mod tests {
                 "converged": converged,
                 "time_to_converge_s": if converged { Some(10.0) } else { None },
                 "final_error_window": { "translation_m": 1e-3 * (id + 1) as f64, "rotation_deg": 0.1 },
+                "true_check": { "converged": truly, "declared_but_wrong": converged && !truly },
             })),
             error: None,
         }
@@ -384,18 +405,28 @@ mod tests {
         let ibvs = table.split("\nibvs\n").nth(1).unwrap();
         // Columns sorted: k1 -0.3, then 0.
         assert!(
-            robust.contains("\n800 | - | 50% of 2, 1.000 mm, 10.0 s\n"),
+            robust.contains("\n800 | - | 50% (truly 50%) of 2, 1.000 mm, 10.0 s\n"),
             "{robust}"
         );
         assert!(
-            robust.contains("\n880 | 100% of 1, 3.000 mm, 10.0 s | -\n"),
+            robust.contains("\n880 | 100% (truly 0%) of 1, 3.000 mm, 10.0 s | -\n"),
             "{robust}"
         );
         assert!(
-            ibvs.contains("\n800 | 100% of 1, 5.000 mm, 10.0 s | -\n"),
+            ibvs.contains("\n800 | 100% (truly 0%) of 1, 5.000 mm, 10.0 s | -\n"),
             "{ibvs}"
         );
-        assert!(ibvs.contains("\n880 | 0% of 1, -, - | -\n"), "{ibvs}");
+        assert!(ibvs.contains("\n880 | 0% (truly 0%) of 1, -, - | -\n"), "{ibvs}");
+        // By controller, the two verdicts side by side: robust declared 2 of
+        // 3 (one truly), ibvs 1 of 2 (none truly).
+        assert!(
+            md.contains("\nrobust | 3 | 67% [21, 94] | 33% [6, 79] | 1 | "),
+            "{md}"
+        );
+        assert!(
+            md.contains("\nibvs | 2 | 50% [9, 91] | 0% [0, 66] | 1 | "),
+            "{md}"
+        );
         let unknown = Cross::parse("camera.fx_px,camera.distortion.0").unwrap();
         let error = write(&dir, &manifest, &[], &records, &[unknown])
             .unwrap_err()

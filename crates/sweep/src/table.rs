@@ -37,6 +37,11 @@ pub struct Outcome {
     pub final_error_m: Option<f64>,
     /// Mean true rotation error over the last window, deg.
     pub final_error_deg: Option<f64>,
+    /// The truth's verdict (`true_check.converged`); `None` for a refused
+    /// scenario or a summary older than `servo.run/3`.
+    pub true_converged: Option<bool>,
+    /// Declared converged by the measured rule but not truly converged.
+    pub declared_but_wrong: Option<bool>,
 }
 
 impl Outcome {
@@ -50,6 +55,8 @@ impl Outcome {
                 fault_kind: None,
                 final_error_m: None,
                 final_error_deg: None,
+                true_converged: None,
+                declared_but_wrong: None,
             };
         };
         Outcome {
@@ -59,6 +66,8 @@ impl Outcome {
             fault_kind: s["fault"]["kind"].as_str().map(str::to_owned),
             final_error_m: s["final_error_window"]["translation_m"].as_f64(),
             final_error_deg: s["final_error_window"]["rotation_deg"].as_f64(),
+            true_converged: s["true_check"]["converged"].as_bool(),
+            declared_but_wrong: s["true_check"]["declared_but_wrong"].as_bool(),
         }
     }
 
@@ -141,6 +150,14 @@ pub fn columns(records: &[Record]) -> Vec<(String, Column)> {
         (
             "converged".to_owned(),
             Column::Bool(outcomes.iter().map(|o| Some(o.converged)).collect()),
+        ),
+        (
+            "true_converged".to_owned(),
+            Column::Bool(outcomes.iter().map(|o| o.true_converged).collect()),
+        ),
+        (
+            "declared_but_wrong".to_owned(),
+            Column::Bool(outcomes.iter().map(|o| o.declared_but_wrong).collect()),
         ),
         (
             "time_to_converge_s".to_owned(),

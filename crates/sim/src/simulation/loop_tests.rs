@@ -9,7 +9,7 @@ use servo_geometry::rotation_angle_between;
 use servo_scenario::ConvergenceRule;
 
 use super::{ConvergenceWindow, Simulation, StopFlag};
-use crate::observe::{History, Observer, Phase};
+use crate::observe::{History, Observer, Phase, Snapshot};
 use crate::summary::{FaultKind, StopReason};
 
 const PERIOD: f64 = 0.032;
@@ -458,4 +458,44 @@ fn the_snapshot_carries_the_worlds_joint_transforms_and_limit_margins() {
             .collect();
         assert_eq!(s.limit_margins, margins);
     }
+}
+
+#[test]
+fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
+    let run = |overrides: &[&str]| {
+        let sim = kinematic(overrides);
+        let mut law = sim.controller().unwrap();
+        run_with_history(&sim, law.as_mut())
+    };
+    let (loose, history) = run(&[]);
+    assert_eq!(loose.stop_reason, StopReason::Converged, "{loose:?}");
+    let check = loose.true_check;
+    assert!(check.converged && !check.declared_but_wrong, "{check:?}");
+    // `within_since_s` is the first tick of the last stretch within tolerance.
+    let since = check.within_since_s.expect("within at the stop");
+    let servo: Vec<_> = history
+        .snapshots
+        .iter()
+        .filter(|s| s.phase == Phase::Servo)
+        .collect();
+    let within = |s: &&&Snapshot| {
+        s.true_error.translation_m <= check.translation_m
+            && s.true_error.rotation_deg <= check.rotation_deg
+    };
+    let first = servo.iter().position(|s| s.time_s >= since).unwrap();
+    assert_eq!(servo[first].time_s, since);
+    assert!(servo[first..].iter().all(|s| within(&s)));
+    assert!(first == 0 || !within(&&servo[first - 1]));
+
+    // A tolerance nothing meets: the same run to the bit, now declared but wrong.
+    let (strict, _) = run(&[
+        "evaluation.true_translation_m=1e-12",
+        "evaluation.true_rotation_deg=1e-12",
+    ]);
+    assert_eq!(strict.time_to_converge_s, loose.time_to_converge_s);
+    assert_eq!(strict.final_error, loose.final_error);
+    assert_eq!(strict.sim_time_s, loose.sim_time_s);
+    let check = strict.true_check;
+    assert!(!check.converged && check.declared_but_wrong, "{check:?}");
+    assert_eq!(check.within_since_s, None);
 }

@@ -4,6 +4,7 @@ use std::collections::VecDeque;
 
 use servo_control::{Evaluation, Evaluator};
 use servo_kinematics::JointLimits;
+use servo_scenario::TrueTolerance;
 
 use super::convergence::TIME_SLACK_S;
 use super::law_checks::RobustChecks;
@@ -12,7 +13,8 @@ use crate::observe::Snapshot;
 use crate::plant::StepWatcher;
 use crate::summary::{
     AssumptionsHeld, CertificateCoverage, EnvelopeCheck, Fault, PoseError, RobustLawChecks,
-    RunSummary, SafeStop, SpeedRatio, StopReason, VisionStatistics, WindowError, SCHEMA,
+    RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics, WindowError,
+    SCHEMA,
 };
 
 /// Length of the window `final_error_window` averages over, s.
@@ -33,6 +35,10 @@ pub(crate) struct RunStatistics {
     max_measured_ratio: f64,
     min_limit_margin: f64,
     recent_errors: VecDeque<(f64, PoseError)>,
+    /// `[evaluation]`: scores the truth, steers nothing.
+    tolerance: TrueTolerance,
+    /// Since when every tick's true error is within `tolerance`.
+    within_since: Option<f64>,
     converged_at: Option<f64>,
     vision: VisionStatistics,
     envelope_worst_ratio: f64,
@@ -60,6 +66,8 @@ impl RunStatistics {
             max_measured_ratio: 0.0,
             min_limit_margin: f64::INFINITY,
             recent_errors: VecDeque::new(),
+            tolerance: config.evaluation,
+            within_since: None,
             converged_at: None,
             vision: VisionStatistics {
                 rejected_points: 0,
@@ -109,6 +117,11 @@ impl RunStatistics {
     pub(crate) fn observe(&mut self, snapshot: &Snapshot, evaluation: &Evaluation) {
         let t = snapshot.time_s;
         self.recent_errors.push_back((t, snapshot.true_error));
+        if self.within(snapshot.true_error.translation_m, snapshot.true_error.rotation_deg) {
+            self.within_since.get_or_insert(t);
+        } else {
+            self.within_since = None;
+        }
         while self
             .recent_errors
             .front()
@@ -146,6 +159,23 @@ impl RunStatistics {
                 translation_m: f64::NAN,
                 rotation_deg: f64::NAN,
             })
+    }
+
+    /// Whether a true error is within `[evaluation]`'s tolerance (NaN is not).
+    fn within(&self, translation_m: f64, rotation_deg: f64) -> bool {
+        translation_m <= self.tolerance.translation_m && rotation_deg <= self.tolerance.rotation_deg
+    }
+
+    fn true_check(&self, stop_reason: StopReason, window: &WindowError) -> TrueCheck {
+        let converged = stop_reason != StopReason::Fault
+            && self.within(window.translation_m, window.rotation_deg);
+        TrueCheck {
+            translation_m: self.tolerance.translation_m,
+            rotation_deg: self.tolerance.rotation_deg,
+            converged,
+            declared_but_wrong: stop_reason == StopReason::Converged && !converged,
+            within_since_s: self.within_since,
+        }
     }
 
     fn window_error(&self) -> WindowError {
@@ -214,6 +244,7 @@ impl RunStatistics {
     /// Builds the summary.
     pub(crate) fn summary(&self, inputs: SummaryInputs<'_>) -> RunSummary {
         let wall = inputs.wall_time_s;
+        let final_error_window = self.window_error();
         RunSummary {
             schema: SCHEMA.to_owned(),
             scenario: self.scenario.clone(),
@@ -225,7 +256,8 @@ impl RunStatistics {
             converged: inputs.stop_reason == StopReason::Converged,
             time_to_converge_s: self.converged_at,
             final_error: inputs.final_error,
-            final_error_window: self.window_error(),
+            true_check: self.true_check(inputs.stop_reason, &final_error_window),
+            final_error_window,
             fault: inputs.fault,
             safe_stop: inputs.safe_stop,
             sim_time_s: inputs.sim_time_s,
