@@ -35,8 +35,12 @@ pub struct SweepRun<'a> {
     /// The episodes of the shard, in id order.
     mine: Vec<Episode>,
     store: Store,
-    /// The ids finished before this run.
+    /// The ids finished, before this run and by it.
     done: BTreeSet<u64>,
+    /// How many were finished before this run.
+    earlier: u64,
+    /// How many this run finished.
+    fresh: u64,
     recording: Option<Recording<'a>>,
 }
 
@@ -99,6 +103,8 @@ impl<'a> SweepRun<'a> {
             scenario: manifest.scenario.clone(),
             mine,
             store,
+            earlier: done.len() as u64,
+            fresh: 0,
             done,
             recording,
         })
@@ -111,7 +117,7 @@ impl<'a> SweepRun<'a> {
 
     /// The episodes finished before this run.
     pub fn finished_before(&self) -> u64 {
-        self.done.len() as u64
+        self.earlier
     }
 
     /// Runs the pending episodes on rayon's pool (each on one thread: the
@@ -120,13 +126,32 @@ impl<'a> SweepRun<'a> {
     /// `stop` ends the episodes in flight (they stay pending, for the next
     /// run) and starts no more. Then writes `episodes.parquet` from all the
     /// finished episodes.
-    pub fn run(self, progress: &dyn Progress, stop: &StopFlag) -> Result<SweepOutcome, BatchError> {
-        let (failures, fresh) = (AtomicU64::new(0), AtomicU64::new(0));
+    pub fn run(
+        mut self,
+        progress: &dyn Progress,
+        stop: &StopFlag,
+    ) -> Result<SweepOutcome, BatchError> {
+        self.run_chosen(&|_| true, progress, stop)?;
+        self.finish()
+    }
+
+    /// Runs the pending episodes that `chosen` picks, as [`SweepRun::run`]
+    /// runs them all, and returns how many finished: a search that spends
+    /// its budget on a part of a sweep's episodes at a time (`servo tune`)
+    /// calls it once per step, then [`SweepRun::finish`].
+    pub fn run_chosen(
+        &mut self,
+        chosen: &(dyn Fn(&Episode) -> bool + Sync),
+        progress: &dyn Progress,
+        stop: &StopFlag,
+    ) -> Result<u64, BatchError> {
+        let failures = AtomicU64::new(0);
         let pending: Vec<&Episode> = self
             .mine
             .iter()
-            .filter(|e| !self.done.contains(&e.id))
+            .filter(|e| !self.done.contains(&e.id) && chosen(e))
             .collect();
+        let finished = std::sync::Mutex::new(Vec::new());
         pending
             .par_iter()
             .try_for_each(|episode| -> Result<(), BatchError> {
@@ -146,12 +171,30 @@ impl<'a> SweepRun<'a> {
                 let failed = u64::from(!converged(&record));
                 let failures = failures.fetch_add(failed, Ordering::Relaxed) + failed;
                 self.store.append(&record)?;
-                fresh.fetch_add(1, Ordering::Relaxed);
+                finished
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(episode.id);
                 progress.finished(&record, failures);
                 Ok(())
             })?;
+        let finished = finished.into_inner().unwrap_or_else(|e| e.into_inner());
+        let count = finished.len() as u64;
+        self.fresh += count;
+        self.done.extend(finished);
+        Ok(count)
+    }
+
+    /// Every finished episode of the directory, in the order they finished.
+    pub fn records(&self) -> Result<Vec<Record>, BatchError> {
+        Ok(store::read_records(&self.dir.join(store::EPISODES))?)
+    }
+
+    /// Writes `episodes.parquet` from all the finished episodes and says what
+    /// the runs came to.
+    pub fn finish(self) -> Result<SweepOutcome, BatchError> {
+        let records = self.records()?;
         drop(self.store);
-        let records = store::read_records(&self.dir.join(store::EPISODES))?;
         let parquet = self.dir.join(servo_sweep::parquet::PARQUET);
         servo_sweep::parquet::write(&parquet, &records)?;
         let finished: BTreeSet<u64> = records.iter().map(|r| r.episode.id).collect();
@@ -162,8 +205,8 @@ impl<'a> SweepRun<'a> {
                 .iter()
                 .filter(|e| finished.contains(&e.id))
                 .count() as u64,
-            fresh: fresh.into_inner(),
-            earlier: self.done.len() as u64,
+            fresh: self.fresh,
+            earlier: self.earlier,
             failed: records.iter().filter(|r| !converged(r)).count() as u64,
             parquet,
         })

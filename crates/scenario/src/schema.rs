@@ -343,6 +343,27 @@ impl LawName {
     pub fn as_str(self) -> &'static str {
         self.into()
     }
+
+    /// The numeric `[controller]` keys this law reads (its gains and the
+    /// user's bounds), as dotted keys: what `servo tune` may search. Any
+    /// other key is one the law ignores.
+    pub fn numeric_settings(self) -> &'static [&'static str] {
+        match self {
+            LawName::Robust => &[
+                "controller.k_v",
+                "controller.k_w",
+                "controller.k_n1",
+                "controller.theta_0_max_deg",
+                "controller.z_max_m",
+                "controller.z_min_m",
+                "controller.t_max_m",
+                "controller.reference_offset_max",
+            ],
+            LawName::Classic | LawName::Ibvs | LawName::Pbvs => {
+                &["controller.k_v", "controller.k_w", "controller.z_guess_m"]
+            }
+        }
+    }
 }
 
 impl std::fmt::Display for LawName {

@@ -601,3 +601,30 @@ fn every_law_name_validates_into_the_law_of_that_name() {
         assert_eq!(loaded.config.controller.law.name(), *law);
     }
 }
+
+#[test]
+fn the_settings_a_law_reads_are_those_its_validation_does_not_call_ignored() {
+    let every: Vec<&str> = {
+        let mut keys: Vec<&str> = LawName::all()
+            .iter()
+            .flat_map(|law| law.numeric_settings().iter().copied())
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys
+    };
+    for law in LawName::all() {
+        // `default` writes every robust key; the baselines' guess is added.
+        let name = format!("controller.name=\"{law}\"");
+        let loaded = load("default", &[name, "controller.z_guess_m=0.45".into()]).unwrap();
+        let warnings = loaded.config.warnings.join("\n");
+        for key in &every {
+            let read = law.numeric_settings().contains(key);
+            assert_eq!(
+                !warnings.contains(key),
+                read,
+                "{law} {key}: read {read}, warnings: {warnings}"
+            );
+        }
+    }
+}

@@ -16,6 +16,7 @@
 
 pub mod bins;
 pub mod dist;
+pub mod paired;
 pub mod parquet;
 pub mod plan;
 mod plots;
