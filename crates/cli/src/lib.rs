@@ -22,6 +22,7 @@ mod report;
 mod run;
 mod scenario;
 mod sweep;
+mod tune;
 mod urdf;
 
 pub use exit::{BadInput, Outcome};
@@ -61,6 +62,8 @@ enum Command {
     Scenario(scenario::ScenarioArgs),
     /// Run randomized episodes of a scenario on all cores (resumable, shardable); `sweep merge` joins shards.
     Sweep(sweep::SweepArgs),
+    /// Tune a law's gains by one procedure for every law, then check them on held-out cases.
+    Tune(tune::TuneArgs),
     /// Check a URDF robot: chain, tip pose and Jacobian at q, manipulability, warnings.
     Urdf(urdf::Args),
 }
@@ -92,6 +95,7 @@ fn dispatch(command: Command) -> anyhow::Result<Outcome> {
         Command::Run(args) => run::run(args),
         Command::Scenario(args) => scenario::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Tune(args) => tune::run(args),
         Command::Urdf(args) => urdf::run(args),
     }
 }

@@ -159,7 +159,7 @@ impl EpisodeRecorder for RerunEpisodes {
 }
 
 /// The progress bar, told of each finished episode.
-struct Bar(indicatif::ProgressBar);
+pub(crate) struct Bar(pub(crate) indicatif::ProgressBar);
 
 impl Progress for Bar {
     fn finished(&self, _: &Record, failures: u64) {
@@ -169,7 +169,7 @@ impl Progress for Bar {
 }
 
 /// done/total, the rate, the ETA and the failures so far, on a terminal only.
-fn progress_bar(total: u64, done: u64) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(total: u64, done: u64) -> indicatif::ProgressBar {
     if !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
     }
