@@ -13,6 +13,7 @@ mod render;
 mod run;
 mod scenarios;
 mod sweep;
+mod tune;
 mod urdf;
 mod xacro;
 

@@ -416,7 +416,10 @@ mod tests {
             ibvs.contains("\n800 | 100% (truly 0%) of 1, 5.000 mm, 10.0 s | -\n"),
             "{ibvs}"
         );
-        assert!(ibvs.contains("\n880 | 0% (truly 0%) of 1, -, - | -\n"), "{ibvs}");
+        assert!(
+            ibvs.contains("\n880 | 0% (truly 0%) of 1, -, - | -\n"),
+            "{ibvs}"
+        );
         // By controller, the two verdicts side by side: robust declared 2 of
         // 3 (one truly), ibvs 1 of 2 (none truly).
         assert!(

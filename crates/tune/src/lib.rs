@@ -22,10 +22,12 @@ pub mod objective;
 mod range;
 mod report;
 pub mod search;
+mod spec;
 mod tuning;
 
 pub use range::TuneRange;
-pub use tuning::{TuneOutcome, TuneSpec, Tuning, TUNE_SCHEMA};
+pub use spec::{TuneSpec, TUNE_SCHEMA};
+pub use tuning::{TuneOutcome, Tuning};
 
 use std::path::PathBuf;
 

@@ -10,9 +10,10 @@ use servo_sweep::Record;
 /// Whether a record is a success of the objective: declared converged and
 /// truly converged.
 pub fn succeeded(record: &Record) -> bool {
-    record.summary.as_ref().is_some_and(|s| {
-        s["converged"] == true && s["true_check"]["converged"] == true
-    })
+    record
+        .summary
+        .as_ref()
+        .is_some_and(|s| s["converged"] == true && s["true_check"]["converged"] == true)
 }
 
 /// One episode's score, s: its time to converge on a success, else

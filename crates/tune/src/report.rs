@@ -13,7 +13,7 @@ use servo_sweep::Record;
 
 use crate::objective::{episode_score, succeeded};
 use crate::search::Schedule;
-use crate::tuning::{command_line, TuneSpec};
+use crate::spec::{command_line, TuneSpec};
 
 /// One episode of a candidate, as `candidates.jsonl` lists it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -138,7 +138,10 @@ impl Comparison {
                     .filter(|r| succeeded(r))
                     .filter_map(|r| r.summary.as_ref()?["time_to_converge_s"].as_f64())
                     .collect(),
-                mean_score_s: mine.iter().map(|r| episode_score(r, duration_s)).sum::<f64>()
+                mean_score_s: mine
+                    .iter()
+                    .map(|r| episode_score(r, duration_s))
+                    .sum::<f64>()
                     / mine.len().max(1) as f64,
             }
         };
@@ -184,7 +187,12 @@ pub(crate) struct Inputs<'a> {
 pub(crate) fn markdown(inputs: &Inputs) -> String {
     let mut md = String::new();
     let spec = inputs.spec;
-    let _ = writeln!(md, "# Tuning report\n\n`{}` (servo {}).\n", command_line(spec), spec.servo_version);
+    let _ = writeln!(
+        md,
+        "# Tuning report\n\n`{}` (servo {}).\n",
+        command_line(spec),
+        spec.servo_version
+    );
     let _ = writeln!(
         md,
         "Method: successive halving over {} candidates drawn as a Latin hypercube of the log-scaled ranges; each rung scores its candidates on the same first cases of the training set (common random numbers), keeps the better half, and doubles the cases. {} training episodes over {} cases. Objective (the same for every law): per episode, the time to converge when the run was declared converged and truly converged within the scenario's `[evaluation]` tolerance, else twice `duration_s` = {} s; the mean over the cases. A candidate the law's gain check refuses fails every case.\n",
@@ -210,7 +218,11 @@ pub(crate) fn markdown(inputs: &Inputs) -> String {
                 md,
                 "{} | {} | {:.3} | {} / {} | {}",
                 s.candidate,
-                s.gains.values().map(|g| format!("{g}")).collect::<Vec<_>>().join(" | "),
+                s.gains
+                    .values()
+                    .map(|g| format!("{g}"))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
                 s.score_s,
                 s.episodes.iter().filter(|e| e.converged).count(),
                 s.episodes.iter().filter(|e| e.true_converged).count(),

@@ -8,7 +8,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
 use servo_batch::{plan_of, Progress, SweepRun};
 use servo_scenario::LawName;
 use servo_sim::{SimError, StopFlag};
@@ -18,10 +17,8 @@ use servo_sweep::{ControllerVariant, Record, Vary};
 use crate::objective::episode_score;
 use crate::report::{self, Comparison, RungTrace};
 use crate::search::{best, latin_hypercube, Schedule};
+use crate::spec::{command_line, TuneSpec};
 use crate::{TuneError, TuneRange};
-
-/// Schema tag of `tune.json`.
-pub const TUNE_SCHEMA: &str = "servo.tune/1";
 
 /// The file names of a tune directory.
 const SPEC: &str = "tune.json";
@@ -32,37 +29,6 @@ const REPORT: &str = "report.md";
 /// The ChaCha8 seed of the candidates: the tune's seed on a stream of its own,
 /// apart from the cases' (which the sweep plan draws from the seed itself).
 const CANDIDATE_STREAM: u64 = 0x7475_6e65; // "tune"
-
-/// Everything that decides a tuning run: what `tune.json` keeps and a resume
-/// must match.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TuneSpec {
-    /// [`TUNE_SCHEMA`].
-    pub schema: String,
-    /// The `servo` version that made it.
-    pub servo_version: String,
-    /// A shipped scenario name or a path.
-    pub scenario: String,
-    /// The law, as `--controller [LABEL:]NAME[,KEY=VALUE...]`.
-    pub controller: String,
-    /// `KEY=LO..HI`, one a searched key.
-    pub tune: Vec<String>,
-    /// `--set` overrides of every episode.
-    pub set: Vec<String>,
-    /// `--vary KEY=DIST`: the distribution of the cases.
-    pub vary: Vec<String>,
-    /// Training episodes at most.
-    pub budget: u64,
-    /// Candidates of the first rung.
-    pub candidates: usize,
-    /// The training cases' and the candidates' seed.
-    pub seed: u64,
-    /// Held-out cases.
-    pub holdout: u64,
-    /// The held-out cases' seed (not `seed`: no case is shared).
-    pub holdout_seed: u64,
-}
 
 /// What a tuning run came to.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,11 +85,13 @@ impl Tuning {
             .iter()
             .copied()
             .find(|law| law.as_str() == name)
-            .ok_or_else(|| TuneError::Search(format!(
-                "--controller {}: `{name}` is not a law; allowed: {}",
-                spec.controller,
-                LawName::names().join(", ")
-            )))?;
+            .ok_or_else(|| {
+                TuneError::Search(format!(
+                    "--controller {}: `{name}` is not a law; allowed: {}",
+                    spec.controller,
+                    LawName::names().join(", ")
+                ))
+            })?;
         let ranges = ranges(&spec.tune, law, &variant)?;
         let varies = spec
             .vary
@@ -214,7 +182,11 @@ impl Tuning {
     /// Runs the search, then the held-out check, telling `progress` of each
     /// episode; a raised `stop` ends the episodes in flight and returns an
     /// incomplete outcome (running again resumes).
-    pub fn run(mut self, progress: &dyn Progress, stop: &StopFlag) -> Result<TuneOutcome, TuneError> {
+    pub fn run(
+        mut self,
+        progress: &dyn Progress,
+        stop: &StopFlag,
+    ) -> Result<TuneOutcome, TuneError> {
         let incomplete = TuneOutcome {
             complete: false,
             chosen: None,
@@ -227,7 +199,8 @@ impl Tuning {
         let mut alive: Vec<usize> = (0..self.candidates.len()).collect();
         let mut trace: Vec<RungTrace> = Vec::new();
         for (r, rung) in self.schedule.rungs.clone().iter().enumerate() {
-            let wanted = |candidate: usize| (0..rung.cases).map(move |case| case * count + candidate as u64);
+            let wanted =
+                |candidate: usize| (0..rung.cases).map(move |case| case * count + candidate as u64);
             let ids: std::collections::BTreeSet<u64> =
                 alive.iter().flat_map(|&c| wanted(c)).collect();
             self.training
@@ -282,7 +255,11 @@ impl Tuning {
         let winner = alive[0];
         let training_score_s = trace
             .last()
-            .and_then(|t| t.scores.iter().find(|s| s.candidate == self.candidates[winner].label))
+            .and_then(|t| {
+                t.scores
+                    .iter()
+                    .find(|s| s.candidate == self.candidates[winner].label)
+            })
             .map(|s| s.score_s)
             .expect("the last rung scored the winner");
         let tuned = self.write_tuned(winner, training_score_s)?;
@@ -359,7 +336,8 @@ impl Tuning {
             ],
             shard: None,
         };
-        let outcome = SweepRun::open(&self.dir.join("holdout"), &manifest, None)?.run(progress, stop)?;
+        let outcome =
+            SweepRun::open(&self.dir.join("holdout"), &manifest, None)?.run(progress, stop)?;
         if !outcome.complete() {
             return Ok(None);
         }
@@ -437,7 +415,8 @@ fn ranges(
 ) -> Result<Vec<TuneRange>, TuneError> {
     if texts.is_empty() {
         return Err(TuneError::Search(
-            "nothing to tune: give at least one --tune KEY=LO..HI (e.g. controller.k_v=0.05..2)".into(),
+            "nothing to tune: give at least one --tune KEY=LO..HI (e.g. controller.k_v=0.05..2)"
+                .into(),
         ));
     }
     let mut ranges: Vec<TuneRange> = Vec::new();
@@ -528,28 +507,6 @@ fn check_or_write_spec(dir: &Path, spec: &TuneSpec) -> Result<(), TuneError> {
         let text = serde_json::to_string_pretty(spec).expect("a spec serializes") + "\n";
         write_atomically(&path, &text)
     }
-}
-
-/// The command that makes (and resumes) this tuning run.
-pub(crate) fn command_line(spec: &TuneSpec) -> String {
-    let mut line = format!(
-        "servo tune {} --controller '{}'",
-        spec.scenario, spec.controller
-    );
-    for t in &spec.tune {
-        line.push_str(&format!(" --tune {t}"));
-    }
-    for s in &spec.set {
-        line.push_str(&format!(" --set '{s}'"));
-    }
-    for v in &spec.vary {
-        line.push_str(&format!(" --vary '{v}'"));
-    }
-    line.push_str(&format!(
-        " --budget {} --candidates {} --seed {} --holdout {} --holdout-seed {}",
-        spec.budget, spec.candidates, spec.seed, spec.holdout, spec.holdout_seed
-    ));
-    line
 }
 
 fn write_atomically(path: &Path, text: &str) -> Result<(), TuneError> {

@@ -13,8 +13,7 @@ use crate::observe::Snapshot;
 use crate::plant::StepWatcher;
 use crate::summary::{
     AssumptionsHeld, CertificateCoverage, EnvelopeCheck, Fault, PoseError, RobustLawChecks,
-    RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics, WindowError,
-    SCHEMA,
+    RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics, WindowError, SCHEMA,
 };
 
 /// Length of the window `final_error_window` averages over, s.
@@ -117,7 +116,10 @@ impl RunStatistics {
     pub(crate) fn observe(&mut self, snapshot: &Snapshot, evaluation: &Evaluation) {
         let t = snapshot.time_s;
         self.recent_errors.push_back((t, snapshot.true_error));
-        if self.within(snapshot.true_error.translation_m, snapshot.true_error.rotation_deg) {
+        if self.within(
+            snapshot.true_error.translation_m,
+            snapshot.true_error.rotation_deg,
+        ) {
             self.within_since.get_or_insert(t);
         } else {
             self.within_since = None;
