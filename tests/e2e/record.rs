@@ -179,6 +179,7 @@ fn interrupted_run_leaves_a_valid_recording_and_exits_130() {
     let child = Command::new(env!("CARGO_BIN_EXE_servo"))
         .args(["run", "default", "--json", "--rrd", path.to_str().unwrap()])
         .args(["--set", "duration_s=3600", "--set", "stop.hold_s=3600"])
+        .args(["--set", "stop.hold_max_s=3600"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

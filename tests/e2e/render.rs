@@ -35,8 +35,8 @@ fn rendered_and_calibration_error_converge_as_the_readme_states() {
     let rendered = thread::spawn(|| summary(&["run", "rendered", "--json"]));
     let calibration = thread::spawn(|| summary(&["run", "calibration-error", "--json"]));
     for (name, (exit, s), time_s) in [
-        ("rendered", rendered.join().unwrap(), 28.83),
-        ("calibration-error", calibration.join().unwrap(), 22.66),
+        ("rendered", rendered.join().unwrap(), 25.47),
+        ("calibration-error", calibration.join().unwrap(), 39.68),
     ] {
         assert_eq!(s["stop_reason"], "converged", "{name}: {s:#}");
         assert_eq!(exit, Some(0), "{name}");

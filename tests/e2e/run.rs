@@ -243,6 +243,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         "final_error",
         "final_error_window",
         "true_check",
+        "convergence_rule",
         "fault",
         "safe_stop",
         "sim_time_s",
@@ -390,4 +391,45 @@ fn a_controller_failing_at_run_time_is_a_controller_fault_with_a_safe_stop() {
         // The final error is the one at the fault, before the safe stop moved the arm.
         assert!(json["final_error"]["translation_m"].as_f64().unwrap() > 0.0);
     }
+}
+
+/// Rounded pixels (`camera.quantize`) bias a still camera's estimate, and no
+/// window averages the bias away: `default` with them is never declared
+/// converged, and when the user states the rounding
+/// (`vision.quantization_px = 1`) the summary says the stated measurement
+/// resolves no better than about 1 deg, ten times the tolerance.
+#[test]
+fn quantized_pixels_are_not_declared_converged_and_the_summary_says_what_is_resolvable() {
+    let run = |extra: &[&str]| -> Value {
+        let mut args = vec!["run", "default", "--json", "--set", "camera.quantize=true"];
+        args.extend_from_slice(extra);
+        let out = servo(&args);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let unstated = run(&[]);
+    let stated = run(&["--set", "vision.quantization_px=1.0"]);
+    for s in [&unstated, &stated] {
+        assert_eq!(s["stop_reason"], "timeout", "{s:#}");
+        assert_eq!(s["true_check"]["declared_but_wrong"], false);
+    }
+    let resolved = stated["convergence_rule"]["resolved_rotation_deg"]
+        .as_f64()
+        .unwrap();
+    let asked = stated["convergence_rule"]["true_rotation_deg"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        resolved > 5.0 * asked,
+        "resolved {resolved} deg, asked {asked}"
+    );
+    let unstated_resolved = unstated["convergence_rule"]["resolved_rotation_deg"]
+        .as_f64()
+        .unwrap();
+    assert!(unstated_resolved < asked, "{unstated_resolved}");
 }

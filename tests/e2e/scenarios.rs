@@ -114,26 +114,23 @@ fn assert_converged_within(r: &Run, max_m: f64, max_deg: f64) {
     );
 }
 
-/// `default`'s stop keys, for a run of another scenario judged as `default` is.
-const DEFAULT_STOP: [&str; 4] = [
-    "stop.image_error=1e-4",
-    "stop.rotation_deg=0.025",
-    "stop.image_error_max=5e-3",
-    "stop.rotation_deg_max=2.0",
+/// `default`'s stop keys and noise statement, for a run of another scenario
+/// judged as `default` is.
+const DEFAULT_STOP: [&str; 3] = [
+    "stop.true_rotation_deg=0.1",
+    "stop.true_translation=2.2e-3",
+    "vision.noise_px=0.3",
 ];
 
 #[test]
 fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
-    // Noise off by --set, told to vision, and stop thresholds tightened to match
-    // (noise-free maxima: five times the bounds on the mean, as in the noise-free
-    // shipped scenarios).
+    // Noise off by --set, told to vision, and the tolerance tightened to what
+    // a noise-free camera resolves (as in the noise-free shipped scenarios).
     let noise_free_default = [
         "camera.noise_px=0.0",
         "vision.noise_px=1e-9",
-        "stop.image_error=1e-5",
-        "stop.rotation_deg=0.002",
-        "stop.image_error_max=5e-5",
-        "stop.rotation_deg_max=0.01",
+        "stop.true_rotation_deg=0.002",
+        "stop.true_translation=1e-5",
     ];
     let mut noisy_large_rotation = vec!["camera.noise_px=0.3"];
     noisy_large_rotation.extend_from_slice(&DEFAULT_STOP);
@@ -177,21 +174,28 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     let get = |label: &str| runs.iter().find(|r| r.label == label).expect("ran");
 
     // The README's scenario table, figure by figure.
-    assert_converged(get("default"), 0.66e-3, 0.089, Some(35.55));
-    assert_converged(get("default-noise-free"), 0.017e-3, 0.002, None);
-    assert_converged(get("paper-ideal"), 6.5e-11, 9.9e-9, None);
-    assert_converged(get("large-rotation"), 1.1e-5, 0.002, None);
-    assert_converged(get("mount-80"), 7e-5, 0.010, Some(205.0));
-    assert_converged(get("latency-drops"), 0.25e-3, 0.036, Some(70.0));
+    assert_converged(get("default"), 0.465e-3, 0.057, Some(40.83));
+    assert_converged(get("default-noise-free"), 3.37e-6, 0.00055, None);
+    assert_converged(get("paper-ideal"), 3.47e-11, 7.0e-9, None);
+    assert_converged(get("large-rotation"), 2.67e-6, 0.00082, None);
+    assert_converged(get("mount-80"), 9.6e-6, 0.00255, Some(257.8));
+    assert_converged(get("latency-drops"), 0.165e-3, 0.0283, Some(60.93));
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.
     assert_converged_within(get("large-rotation-noisy"), 1e-3, 0.1);
 
-    // 5% outliers of up to 20 px: the tracker's gate keeps them out.
+    // 5% outliers of up to 20 px: the tracker's gate rejects them, but the
+    // reference feature's outliers still reach e_v and kick the arm, so the
+    // camera wanders by about 2 mm and the honest rule does not declare it
+    // converged (a 120 s run ends 1.9 mm / 0.24 deg off).
     let outliers = get("default-outliers");
-    assert_converged_within(outliers, 1e-3, 0.1);
     assert!(f(&outliers.summary, &["vision", "rejected_points"]) > 0.0);
+    assert_eq!(
+        outliers.summary["true_check"]["declared_but_wrong"], false,
+        "{:#}",
+        outliers.summary
+    );
 
     // The law's assumption violated (70 deg against a bound of 45): the run runs,
     // and its summary names the broken assumption and gives no envelope.
@@ -223,7 +227,7 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     assert!(default_checks["envelope"].is_object(), "{default_checks:#}");
 
     let near = get("near-singularity");
-    assert_converged(near, 1.4e-5, 0.002, None);
+    assert_converged(near, 4.0e-6, 0.00049, None);
     // The IK never commands a joint beyond its speed limit (uniform scaling), and the
     // servos track it: measured speeds stay under 1.1 times the limit.
     assert!(f(&near.summary, &["max_joint_speed_ratio", "commanded"]) <= 1.0);

@@ -280,6 +280,32 @@ fn human_summary(
         s.final_error_window.translation_m * 1e3,
         s.final_error_window.rotation_deg
     ));
+    let t = &s.true_check;
+    lines.push(format!(
+        "  truth's verdict (evaluation only): {} the [evaluation] tolerance of {} mm and {} deg{}{}",
+        if t.converged { "within" } else { "not within" },
+        t.translation_m * 1e3,
+        t.rotation_deg,
+        t.within_since_s
+            .map_or(String::new(), |since| format!(" since {since:.2} s")),
+        if t.declared_but_wrong {
+            "; the measured verdict `converged` is wrong"
+        } else {
+            ""
+        }
+    ));
+    let r = &s.convergence_rule;
+    lines.push(format!(
+        "  measured rule: asked to resolve {} deg and {} of d* at {:.0}% confidence; resolved {}",
+        r.true_rotation_deg,
+        r.true_translation,
+        100.0 * r.confidence,
+        match (r.resolved_rotation_deg, r.resolved_translation) {
+            (Some(rotation), Some(translation)) =>
+                format!("{rotation:.4} deg and {translation:.2e} at best"),
+            _ => "nothing (no full window)".to_owned(),
+        }
+    ));
     lines.push(format!(
         "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
         s.sim_time_s, s.wall_time_s, s.real_time_factor

@@ -13,9 +13,10 @@
 //! same instant, as (39)-(40) assume; latency is the caller's to model (the gain
 //! check's [`crate::SampledLoop::latency_frames`]).
 
-use nalgebra::{Rotation3, Vector2, Vector3};
+use nalgebra::{Matrix6, Rotation3, Vector2, Vector3};
 use servo_vision::{
-    CameraModel, FrameEstimate, HomographyTracker, Intrinsics, LensError, VisionError,
+    fixed_normal_information, CameraModel, FrameEstimate, HomographyTracker, Intrinsics, LensError,
+    VisionError,
 };
 
 use crate::error_system::{rotation_error, translation_error};
@@ -51,6 +52,12 @@ pub struct Perceived {
     pub e_w: Vector3<f64>,
     /// The IDs of the features the tracker used, in taught order.
     pub ids: Vec<u32>,
+    /// `J^T J` of the estimate's fixed-normal fit over its inlier points, in
+    /// pixels (tangent order `[w; dx]` of `R <- exp(w) R`, `x_h <- x_h + dx`):
+    /// with pixel noise of standard deviation `sigma` the estimate's covariance
+    /// is about `sigma^2 (J^T J)^-1`. What the convergence rule weighs the
+    /// frame by.
+    pub pose_information: Matrix6<f64>,
 }
 
 /// Why a frame gave no [`Measurement`], or a taught image no [`Perceiver`].
@@ -317,7 +324,21 @@ impl Perceiver {
             current.push(m.push(1.0));
             desired.push(taught.normalized.push(1.0));
         }
+        let metric = self.camera.intrinsics().pixel_metric();
         let estimate = self.tracker.update(desired, current)?;
+        let inlier_desired: Vec<Vector2<f64>> = desired
+            .iter()
+            .zip(&estimate.inliers)
+            .filter(|(_, &inlier)| inlier)
+            .map(|(m, _)| m.xy())
+            .collect();
+        let pose_information = fixed_normal_information(
+            &inlier_desired,
+            &estimate.motion.normal,
+            &estimate.motion.rotation,
+            &estimate.motion.x_h,
+            &metric,
+        );
         let features: Vec<FeatureObservation> = seen
             .iter()
             .zip(current.iter())
@@ -350,6 +371,7 @@ impl Perceiver {
             e_v,
             reference_id,
             ids,
+            pose_information,
             measurement: Measurement {
                 features,
                 motion: estimate.motion.clone(),
@@ -359,5 +381,111 @@ impl Perceiver {
             },
             estimate,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Isometry3, Matrix6, Point3, Rotation3, Unit, Vector2, Vector3, Vector6};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+    use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
+
+    use super::Perceiver;
+    use crate::measurement::ReferenceFeature;
+
+    /// The pose information predicts the estimate's scatter: over 3000 frames
+    /// with 0.3 px of pixel noise near the taught pose, the sample covariance of
+    /// `[log R; x_h]` along each eigenvector of `sigma^2 (J^T J)^-1` is within
+    /// 12% of the prediction (3000 draws resolve a variance to 2.6%; the
+    /// linearization and the tracker's normal belief account for the rest).
+    #[test]
+    fn the_pose_information_predicts_the_estimates_scatter_under_pixel_noise() {
+        let a = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).unwrap();
+        let plate: Vec<Point3<f64>> = [
+            (-0.080, -0.070),
+            (0.070, -0.080),
+            (0.085, 0.060),
+            (-0.060, 0.080),
+            (0.000, -0.030),
+            (0.030, 0.025),
+            (-0.035, 0.010),
+            (0.050, -0.045),
+        ]
+        .iter()
+        .map(|&(x, y)| Point3::new(x, y, 0.45))
+        .collect();
+        let seen_from = |camera: &Isometry3<f64>| -> Vec<Vector2<f64>> {
+            plate
+                .iter()
+                .map(|p| {
+                    a.project(&camera.inverse_transform_point(p).coords)
+                        .unwrap()
+                })
+                .collect()
+        };
+        let taught: Vec<(u32, Vector2<f64>)> = seen_from(&Isometry3::identity())
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| (i as u32, p))
+            .collect();
+        let tracker = HomographyTracker::from_config(TrackerConfig {
+            noise_px: 0.3,
+            ..TrackerConfig::new(Unit::new_normalize(Vector3::z()), a)
+        })
+        .unwrap();
+        let mut perceiver = Perceiver::new(
+            a,
+            &taught,
+            ReferenceFeature::NearestDesiredPrincipalPoint,
+            tracker,
+        )
+        .unwrap();
+        // 2 mm and 0.2 deg from the taught pose, as a converged loop sits.
+        let camera = Isometry3::new(
+            Vector3::new(0.002, -0.001, 0.001),
+            Vector3::new(0.002, -0.003, 0.001),
+        );
+        let exact = seen_from(&camera);
+        let noise = Normal::new(0.0, 0.3).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut samples, mut information) = (Vec::new(), Matrix6::zeros());
+        for k in 0..3000 {
+            let frame: Vec<Option<Vector2<f64>>> = exact
+                .iter()
+                .map(|p| Some(p + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng))))
+                .collect();
+            let perceived = perceiver
+                .perceive(&frame, &Rotation3::identity(), k as f64 * 0.032, 0.032)
+                .unwrap();
+            let motion = &perceived.measurement.motion;
+            samples.push(Vector6::new(
+                perceived.e_w.x,
+                perceived.e_w.y,
+                perceived.e_w.z,
+                motion.x_h.x,
+                motion.x_h.y,
+                motion.x_h.z,
+            ));
+            information += perceived.pose_information;
+        }
+        let n = samples.len() as f64;
+        let mean = samples.iter().sum::<Vector6<f64>>() / n;
+        let sample = samples
+            .iter()
+            .map(|s| (s - mean) * (s - mean).transpose())
+            .sum::<Matrix6<f64>>()
+            / (n - 1.0);
+        let predicted = (information / n).try_inverse().unwrap() * 0.3f64.powi(2);
+        let eigen = predicted.symmetric_eigen();
+        for (i, value) in eigen.eigenvalues.iter().enumerate() {
+            let v = eigen.eigenvectors.column(i);
+            let ratio = (v.transpose() * sample * v)[(0, 0)] / value;
+            assert!(
+                (0.88..1.12).contains(&ratio),
+                "eigenvector {i} ({value:.3e}): sample / predicted variance = {ratio:.3}"
+            );
+        }
     }
 }

@@ -1,7 +1,8 @@
 //! Small robust statistics shared by the crates: the median, the Rayleigh scale
 //! of 2D residuals (the noise standard deviation from the median residual
 //! length, a MAD-style estimate that a few outliers do not move), type-7
-//! quantiles, and nearest-rank quantiles.
+//! quantiles, and nearest-rank quantiles; and the quantiles of the normal and
+//! chi-square distributions that confidence bounds need.
 //!
 //! Each function is the one arithmetic the crates used before they shared it,
 //! operation for operation, so that moving a caller onto it changes no result
@@ -129,6 +130,68 @@ pub fn quantile(values: &[f64], p: f64) -> Option<f64> {
     }
     sorted.sort_by(f64::total_cmp);
     Some(sorted_quantile(&sorted, p))
+}
+
+/// The standard normal quantile: the `z` with `P(Z <= z) = p`, for `p` in
+/// (0, 1), by Acklam's rational approximation (relative error below 1.2e-9,
+/// far finer than a confidence bound needs); NaN outside.
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    const LOW: f64 = 0.024_25;
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if !(p > 0.0 && p < 1.0) {
+        return f64::NAN;
+    }
+    if p < LOW {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - LOW {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// The chi-square quantile with `dof` degrees of freedom at `p`, by the
+/// Wilson-Hilferty cube-root approximation: within 2% of the exact value at
+/// 3 degrees of freedom and 0.2% from 30 on, for p in [0.9, 0.9999] (the
+/// tests hold it to tabled values).
+pub fn chi_square_quantile(dof: f64, p: f64) -> f64 {
+    let h = 2.0 / (9.0 * dof);
+    dof * (1.0 - h + normal_quantile(p) * h.sqrt()).powi(3)
 }
 
 #[cfg(test)]
@@ -486,5 +549,38 @@ mod tests {
         assert_eq!(quantile(&[], 0.5), None);
         assert_eq!(quantile(&[f64::NAN, f64::NEG_INFINITY], 0.5), None);
         assert_eq!(sorted_quantile(&[5.0], 0.3), 5.0);
+    }
+
+    #[test]
+    fn normal_and_chi_square_quantiles_match_tabled_values() {
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.95, 1.644_853_626_951_472_2),
+            (0.99, 2.326_347_874_040_841),
+            (0.999, 3.090_232_306_167_813_5),
+            (0.01, -2.326_347_874_040_841),
+            (1e-6, -4.753_424_308_822_899),
+        ] {
+            let got = normal_quantile(p);
+            assert!(
+                (got - z).abs() <= 1.2e-9 * z.abs().max(1.0),
+                "z({p}) = {got}, not {z}"
+            );
+        }
+        assert!(normal_quantile(0.0).is_nan() && normal_quantile(1.0).is_nan());
+        // Tabled chi-square quantiles (Abramowitz and Stegun, table 26.8).
+        for (dof, p, x, tolerance) in [
+            (3.0, 0.95, 7.814_73, 0.02),
+            (3.0, 0.999, 16.266_2, 0.02),
+            (6.0, 0.999, 22.457_7, 0.01),
+            (30.0, 0.999, 59.703_1, 0.002),
+            (100.0, 0.999, 149.449, 0.002),
+        ] {
+            let got = chi_square_quantile(dof, p);
+            assert!(
+                ((got - x) / x).abs() < tolerance,
+                "chi2_{dof}({p}) = {got}, not {x}"
+            );
+        }
     }
 }

@@ -269,25 +269,33 @@ pub struct VisionConfig {
     pub normal_cone_rad: f64,
     /// The pixel noise the user expects, px.
     pub noise_px: f64,
+    /// The rounding step of the delivered pixels the user states, px.
+    pub quantization_px: f64,
     /// The camera model vision and the controller undistort with (the user's
     /// calibration; equal to the true model unless `[vision.believed]` says otherwise).
     pub believed: CameraModel,
 }
 
-/// When a run has converged: over a full window of `hold_s`, the norm of the
-/// mean measured error is under `mean_*` and every frame's norm under `max_*`.
+/// When a run has converged (`[stop]`; DESIGN.md, "The convergence rule"):
+/// what the user states about the tolerance and the measurement, nothing else.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConvergenceRule {
-    /// Bound on ||mean e_v||.
-    pub mean_image_error: f64,
-    /// Bound on ||mean u theta||, rad.
-    pub mean_rotation_rad: f64,
-    /// Bound on every frame's ||e_v||.
-    pub max_image_error: f64,
-    /// Bound on every frame's ||u theta||, rad.
-    pub max_rotation_rad: f64,
-    /// The window, s.
+    /// The rotation error to resolve, rad.
+    pub true_rotation_rad: f64,
+    /// The translation error over d* to resolve (`|x_h|`).
+    pub true_translation: f64,
+    /// One-sided confidence of the bound.
+    pub confidence: f64,
+    /// The shortest window, s.
     pub hold_s: f64,
+    /// The longest window, s.
+    pub hold_max_s: f64,
+    /// The stated white pixel noise (`vision.noise_px`), px.
+    pub noise_px: f64,
+    /// The stated rounding step of the pixels (`vision.quantization_px`), px.
+    pub quantization_px: f64,
+    /// Frames averaged into the taught image (`teach_frames`).
+    pub teach_frames: usize,
 }
 
 /// The tolerance the true pose error is judged against after the fact

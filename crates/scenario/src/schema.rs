@@ -455,6 +455,12 @@ pub struct VisionSpec {
     /// floor of the tracker's robust scale and the unit of its branch test.
     #[serde(default = "default_noise_px")]
     pub noise_px: f64,
+    /// The rounding step of the delivered pixel coordinates, px (1 for a
+    /// detector that reports whole pixels; 0: none). Its error does not
+    /// average over the frames of a still camera, so the convergence rule
+    /// counts it as a bias.
+    #[serde(default)]
+    pub quantization_px: f64,
     /// The camera model vision and the controller believe in (a calibration);
     /// each key defaults to the true camera's value.
     #[serde(default, skip_serializing_if = "BelievedCameraSpec::is_empty")]
@@ -467,6 +473,7 @@ impl Default for VisionSpec {
             normal_prior: default_normal_prior(),
             normal_cone_deg: default_normal_cone_deg(),
             noise_px: default_noise_px(),
+            quantization_px: 0.0,
             believed: BelievedCameraSpec::default(),
         }
     }
@@ -517,29 +524,46 @@ fn default_noise_px() -> f64 {
 
 /// Convergence and fault thresholds, on measured quantities only.
 ///
-/// Converged: over the frames of the last `hold_s` (a full window), the norm of
-/// the mean of the measured error vectors e_v and e_w = u theta is below
-/// `image_error` and `rotation_deg`, and the largest per-frame norm is below
-/// `image_error_max` and `rotation_deg_max` (so a loop that chatters with zero
-/// mean does not pass).
+/// Converged (DESIGN.md, "The convergence rule"): over some window of the
+/// last `hold_s` to `hold_max_s` of frames, the tracker's pose estimates are
+/// still (no drift between the window's halves, no scatter beyond what
+/// `vision.noise_px` predicts), and the mean estimate's confidence bound, at
+/// `confidence`, with the pixel noise propagated through each frame's fit,
+/// the taught image's own noise and `vision.quantization_px`, lies within
+/// `true_rotation_deg` and `true_translation`. What the stated measurement
+/// cannot resolve it never declares.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StopSpec {
-    /// Bound on ||mean e_v|| over the window (dimensionless, eqs. 21-24).
-    pub image_error: f64,
-    /// Bound on ||mean u theta|| over the window, degrees.
-    pub rotation_deg: f64,
-    /// Bound on every frame's ||e_v|| in the window.
-    pub image_error_max: f64,
-    /// Bound on every frame's ||u theta|| in the window, degrees.
-    pub rotation_deg_max: f64,
-    /// Length of the window, s.
+    /// The rotation from the taught pose the rule must show the camera to be
+    /// within, degrees.
+    pub true_rotation_deg: f64,
+    /// The translation from the taught pose over the plane distance d*
+    /// (|x_f| / d* = |x_h|, dimensionless: 2.2e-3 is 1 mm at d* = 0.45 m) the
+    /// rule must show the camera to be within; a planar image gives no
+    /// metric scale.
+    pub true_translation: f64,
+    /// One-sided confidence of the bound.
+    #[serde(default = "default_confidence")]
+    pub confidence: f64,
+    /// The shortest window, s.
     #[serde(default = "default_hold_s")]
     pub hold_s: f64,
+    /// The longest window, s (a longer window averages more noise down).
+    #[serde(default = "default_hold_max_s")]
+    pub hold_max_s: f64,
     /// `singularity` fault when sigma_min stays below this ...
     pub sigma_min: f64,
     /// ... for longer than this, s.
     pub singular_for_s: f64,
+}
+
+fn default_confidence() -> f64 {
+    0.95
+}
+
+fn default_hold_max_s() -> f64 {
+    10.0
 }
 
 fn default_hold_s() -> f64 {

@@ -245,11 +245,11 @@ fn every_size_and_duration_has_an_upper_bound_named_in_its_error() {
         ("duration_s=inf", "duration_s", "<= 86400 s"),
         ("teach_frames=10001", "teach_frames", "1 ..= 10000"),
         ("servo.settle_s=600.5", "servo.settle_s", "1 ..= 600 s"),
-        // 31.25 Hz x 32 001 s: just over a million frames in the window.
+        // 31.25 Hz x 4801 s: just over 150 000 frames in the window.
         (
-            "stop.hold_s=32001.0",
-            "stop.hold_s",
-            "hold_s * camera.rate_hz <= 1000000",
+            "stop.hold_max_s=4801.0",
+            "stop.hold_max_s",
+            "hold_max_s * camera.rate_hz <= 150000",
         ),
         ("camera.width_px=8193", "camera.width_px", "2 ..= 8192"),
         ("camera.height_px=8193", "camera.height_px", "2 ..= 8192"),
@@ -267,7 +267,15 @@ fn every_size_and_duration_has_an_upper_bound_named_in_its_error() {
 fn the_bounds_admit_what_ci_runs_and_their_own_limits() {
     let text = default_text();
     // CI's interrupted run: an hour's budget and an hour's hold.
-    let ci = load_text(&text, &["duration_s=3600", "stop.hold_s=3600"]).unwrap();
+    let ci = load_text(
+        &text,
+        &[
+            "duration_s=3600",
+            "stop.hold_s=3600",
+            "stop.hold_max_s=3600",
+        ],
+    )
+    .unwrap();
     assert_eq!(
         (ci.config.duration_s, ci.config.convergence.hold_s),
         (3600.0, 3600.0)
@@ -279,7 +287,7 @@ fn the_bounds_admit_what_ci_runs_and_their_own_limits() {
             "duration_s=86400",
             "teach_frames=10000",
             "servo.settle_s=600.0",
-            "stop.hold_s=32000.0",
+            "stop.hold_max_s=4800.0",
             "camera.width_px=8192",
             "camera.height_px=8192",
             &most,

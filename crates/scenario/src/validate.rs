@@ -33,9 +33,10 @@ pub const MAX_DURATION_S: f64 = 86_400.0;
 pub const MAX_TEACH_FRAMES: usize = 10_000;
 /// Longest settle at each configuration, `servo.settle_s`.
 pub const MAX_SETTLE_S: f64 = 600.0;
-/// Most frames in the convergence window (`stop.hold_s` times `camera.rate_hz`):
-/// the window keeps every frame's errors.
-pub const MAX_WINDOW_FRAMES: f64 = 1_000_000.0;
+/// Most frames in the convergence window (`stop.hold_max_s` times
+/// `camera.rate_hz`): the window keeps every frame's cumulative sums, about
+/// 1 KB a frame, so this is about 150 MB.
+pub const MAX_WINDOW_FRAMES: f64 = 150_000.0;
 /// Most features on the target, `target.features_m`: vision's cost per frame
 /// and the distinctness check grow with their number.
 pub const MAX_FEATURES: usize = 256;
@@ -95,7 +96,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
             e.to_string(),
         )
     })?;
-    let (convergence, singularity) = stop(&s.stop, s.camera.rate_hz)?;
+    let (convergence, singularity) = stop(&s.stop, s.camera.rate_hz, &s.vision, s.teach_frames)?;
     let law = controller.name();
     Ok(Config {
         name: s.name.clone(),
@@ -830,10 +831,12 @@ fn vision(v: &schema::VisionSpec, camera: &CameraConfig) -> Result<VisionConfig,
         },
     )?;
     positive("vision.noise_px", v.noise_px)?;
+    non_negative("vision.quantization_px", v.quantization_px)?;
     Ok(VisionConfig {
         normal_prior,
         normal_cone_rad: v.normal_cone_deg.to_radians(),
         noise_px: v.noise_px,
+        quantization_px: v.quantization_px,
         believed: believed(&v.believed, camera)?,
     })
 }
@@ -876,52 +879,51 @@ fn evaluation(e: &schema::EvaluationSpec) -> Result<TrueTolerance, ScenarioError
     })
 }
 
-/// `camera_rate_hz` (validated before) sizes the convergence window.
+/// `camera_rate_hz` (validated before) sizes the convergence window; the
+/// vision statements and `teach_frames` are the rule's measurement model.
 fn stop(
     s: &schema::StopSpec,
     camera_rate_hz: f64,
+    vision: &schema::VisionSpec,
+    teach_frames: usize,
 ) -> Result<(ConvergenceRule, SingularityRule), ScenarioError> {
-    positive("stop.image_error", s.image_error)?;
-    positive("stop.rotation_deg", s.rotation_deg)?;
-    positive("stop.image_error_max", s.image_error_max)?;
-    positive("stop.rotation_deg_max", s.rotation_deg_max)?;
+    positive("stop.true_rotation_deg", s.true_rotation_deg)?;
+    positive("stop.true_translation", s.true_translation)?;
     check(
-        "stop.image_error_max",
-        s.image_error_max >= s.image_error,
-        || {
-            format!(
-                "{} is below stop.image_error = {}; allowed: a per-frame bound >= the bound on the mean",
-                s.image_error_max, s.image_error
-            )
-        },
-    )?;
-    check(
-        "stop.rotation_deg_max",
-        s.rotation_deg_max >= s.rotation_deg,
-        || {
-            format!(
-                "{} is below stop.rotation_deg = {}; allowed: a per-frame bound >= the bound on the mean",
-                s.rotation_deg_max, s.rotation_deg
-            )
-        },
+        "stop.confidence",
+        (0.5..=0.9999).contains(&s.confidence),
+        || format!("{} is out of range; allowed: 0.5 ..= 0.9999", s.confidence),
     )?;
     positive("stop.hold_s", s.hold_s)?;
-    let window_frames = s.hold_s * camera_rate_hz;
-    check("stop.hold_s", window_frames <= MAX_WINDOW_FRAMES, || {
+    check("stop.hold_max_s", s.hold_max_s >= s.hold_s, || {
         format!(
-            "{} s at camera.rate_hz = {camera_rate_hz} is {window_frames} frames in the convergence window; allowed: hold_s * camera.rate_hz <= {MAX_WINDOW_FRAMES} (a shorter hold or a slower camera)",
-            s.hold_s
+            "{} is below stop.hold_s = {}; allowed: the longest window >= the shortest",
+            s.hold_max_s, s.hold_s
         )
     })?;
+    let window_frames = s.hold_max_s * camera_rate_hz;
+    check(
+        "stop.hold_max_s",
+        window_frames <= MAX_WINDOW_FRAMES,
+        || {
+            format!(
+            "{} s at camera.rate_hz = {camera_rate_hz} is {window_frames} frames in the convergence window; allowed: hold_max_s * camera.rate_hz <= {MAX_WINDOW_FRAMES} (a shorter hold or a slower camera)",
+            s.hold_max_s
+        )
+        },
+    )?;
     non_negative("stop.sigma_min", s.sigma_min)?;
     positive("stop.singular_for_s", s.singular_for_s)?;
     Ok((
         ConvergenceRule {
-            mean_image_error: s.image_error,
-            mean_rotation_rad: s.rotation_deg.to_radians(),
-            max_image_error: s.image_error_max,
-            max_rotation_rad: s.rotation_deg_max.to_radians(),
+            true_rotation_rad: s.true_rotation_deg.to_radians(),
+            true_translation: s.true_translation,
+            confidence: s.confidence,
             hold_s: s.hold_s,
+            hold_max_s: s.hold_max_s,
+            noise_px: vision.noise_px,
+            quantization_px: vision.quantization_px,
+            teach_frames,
         },
         SingularityRule {
             sigma_min: s.sigma_min,

@@ -3,7 +3,9 @@
 //! DESIGN.md, "The run summary", documents every field.
 //!
 //! Changes from `servo.run/2`: `true_check`, the verdict of the true pose
-//! against `[evaluation]`'s tolerance beside the measured `converged`.
+//! against `[evaluation]`'s tolerance beside the measured `converged`;
+//! `convergence_rule`, the tolerance the measured rule was asked to resolve
+//! and what the stated measurement resolved.
 //!
 //! Changes from `servo.run/1`: `warnings`; `robust_law` (the robust law's
 //! assumption checks, envelope and certificate, or `null` for any other law)
@@ -119,6 +121,24 @@ pub struct TrueCheck {
     /// From when every servo tick's true error stayed within both tolerances
     /// up to the stop, s; `null` when the last tick's was outside.
     pub within_since_s: Option<f64>,
+}
+
+/// The measured convergence rule (`[stop]`; DESIGN.md, "The convergence
+/// rule"): the tolerance it was asked to resolve and the best it resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConvergenceRuleReport {
+    /// `stop.true_rotation_deg`.
+    pub true_rotation_deg: f64,
+    /// `stop.true_translation` (|x_f| / d*).
+    pub true_translation: f64,
+    /// `stop.confidence`.
+    pub confidence: f64,
+    /// The smallest uncertainty of the rotation bound any full window
+    /// reached, deg: with the stated noise and quantization, the rule cannot
+    /// declare a rotation tolerance below it. `null` without a full window.
+    pub resolved_rotation_deg: Option<f64>,
+    /// The same for the translation (|x_h|).
+    pub resolved_translation: Option<f64>,
 }
 
 /// Largest |qdot_i| / qdot_max_i over the run.
@@ -256,6 +276,8 @@ pub struct RunSummary {
     pub final_error_window: WindowError,
     /// The true pose against `[evaluation]`'s tolerance.
     pub true_check: TrueCheck,
+    /// What the measured rule was asked to resolve and resolved.
+    pub convergence_rule: ConvergenceRuleReport,
     /// The fault, when one stopped the run.
     pub fault: Option<Fault>,
     /// How the arm came to rest after the fault.

@@ -56,8 +56,10 @@ impl Simulation {
     /// let mut controller = sim.controller()?;
     /// let summary = sim.run(&mut *controller, &mut [], &StopFlag::new())?;
     /// assert_eq!(summary.stop_reason, StopReason::Converged);
-    /// // The true camera pose error at the stop, against the taught pose.
-    /// assert!(summary.final_error.translation_m < 1e-4);
+    /// // The true camera pose error at the stop, against the taught pose,
+    /// // within `default`'s 1 mm: the truth agrees with the measured verdict.
+    /// assert!(summary.final_error.translation_m < 1e-3);
+    /// assert!(summary.true_check.converged);
     /// assert!(summary.robust_law.is_none(), "a given controller gets no law checks");
     /// # Ok::<(), servo_sim::SimError>(())
     /// ```

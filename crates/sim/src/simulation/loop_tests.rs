@@ -3,7 +3,10 @@
 //! under latency, the pairing of the encoder rotation with its image, and the
 //! convergence rule against a chattering controller.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix6, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use servo_control::{ControlError, Controller, EndEffectorTwist, Measurement, Validation};
 use servo_geometry::rotation_angle_between;
 use servo_scenario::ConvergenceRule;
@@ -14,90 +17,205 @@ use crate::summary::{FaultKind, StopReason};
 
 const PERIOD: f64 = 0.032;
 
-fn rule(hold_s: f64) -> ConvergenceRule {
+/// A rule with 1 px of stated noise and frames whose information is
+/// `I / s^2`, so that each frame's covariance is `s^2 I` (`S` below): the
+/// tests choose the scatter, offsets and tolerances in units of `S`.
+fn rule(hold_s: f64, hold_max_s: f64) -> ConvergenceRule {
     ConvergenceRule {
-        mean_image_error: 1e-3,
-        mean_rotation_rad: 1e-3,
-        max_image_error: 1e-2,
-        max_rotation_rad: 1e-2,
+        true_rotation_rad: 1e-2,
+        true_translation: 1e-2,
+        confidence: 0.95,
         hold_s,
+        hold_max_s,
+        noise_px: 1.0,
+        quantization_px: 0.0,
+        teach_frames: 1000,
+    }
+}
+
+/// A frame's standard deviation per coordinate.
+const S: f64 = 1e-3;
+
+fn push(
+    window: &mut ConvergenceWindow,
+    k: usize,
+    rotation: Vector3<f64>,
+    translation: Vector3<f64>,
+) {
+    let information = Matrix6::identity() / (S * S);
+    window.push(k as f64 * PERIOD, &rotation, &translation, &information);
+}
+
+/// A still camera: the frames scatter as predicted (seeded Gaussian draws of
+/// standard deviation `S`) about `offset` in both blocks.
+fn still(
+    window: &mut ConvergenceWindow,
+    frames: std::ops::Range<usize>,
+    offset: f64,
+    rng: &mut ChaCha8Rng,
+) {
+    let normal = Normal::new(0.0, S).unwrap();
+    let mut draw = || Vector3::from_fn(|_, _| offset + normal.sample(rng));
+    for k in frames {
+        let (r, t) = (draw(), draw());
+        push(window, k, r, t);
     }
 }
 
 #[test]
 fn the_window_is_full_once_its_frames_cover_hold_s_and_judges_only_a_fresh_frame() {
-    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
-    let small = Vector3::new(1e-4, 0.0, 0.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
     // Frames captured in the last hold_s: ages 0 .. 0.992 s, 32 frames; the
     // window covers hold_s once the oldest is hold_s - T old (k = 31).
     for k in 0..31 {
-        window.push(k as f64 * PERIOD, &small, &small);
+        still(&mut window, k..k + 1, 0.0, &mut rng);
         assert!(
             !window.converged(k as f64 * PERIOD),
             "frame {k}: not full yet"
         );
     }
-    window.push(31.0 * PERIOD, &small, &small);
+    still(&mut window, 31..32, 0.0, &mut rng);
     assert!(window.converged(31.0 * PERIOD));
     assert_eq!(window.len(), 32);
     // A verdict is given on the frame just delivered only.
     assert!(!window.converged(32.0 * PERIOD));
     // Old frames leave: the window stays 32 frames long.
-    window.push(32.0 * PERIOD, &small, &small);
+    still(&mut window, 32..33, 0.0, &mut rng);
     assert_eq!(window.len(), 32);
     assert!(window.converged(32.0 * PERIOD));
 }
 
 #[test]
-fn one_frame_above_the_maximum_or_a_mean_above_its_bound_is_not_converged() {
-    let small = Vector3::new(1e-4, 0.0, 0.0);
-    let fill = |window: &mut ConvergenceWindow, from: usize, to: usize, e: &Vector3<f64>| {
-        for k in from..to {
-            window.push(k as f64 * PERIOD, e, &small);
+fn scatter_beyond_the_stated_noise_or_a_drift_is_not_still() {
+    // Chatter of +-6 S about zero: the mean is 0, the scatter 18 times the
+    // variance the rule allows a frame (S^2 of noise plus S^2 of motion, a
+    // tenth of the 1e-2 tolerance).
+    let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
+    for k in 0..32 {
+        let sign = if k % 2 == 0 { 6.0 } else { -6.0 };
+        push(&mut window, k, Vector3::x() * sign * S, Vector3::zeros());
+    }
+    assert!(!window.converged(31.0 * PERIOD), "chatter beyond the noise");
+    // +-0.5 S is within it.
+    let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
+    for k in 0..32 {
+        let sign = if k % 2 == 0 { 0.5 } else { -0.5 };
+        push(&mut window, k, Vector3::x() * sign * S, Vector3::zeros());
+    }
+    assert!(window.converged(31.0 * PERIOD), "chatter within the noise");
+    // A drift of 6 S across the window, well inside the tolerance and
+    // scattering within what the rule allows (a ramp's variance is 3 S^2 a
+    // frame against 2 S^2 allowed, in one of six coordinates): the halves'
+    // means differ by 3 S, 6 standard errors of their difference.
+    let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
+    for k in 0..32 {
+        push(
+            &mut window,
+            k,
+            Vector3::x() * (6.0 * S * k as f64 / 31.0),
+            Vector3::zeros(),
+        );
+    }
+    assert!(!window.converged(31.0 * PERIOD), "a drift");
+}
+
+#[test]
+fn the_mean_must_be_within_the_tolerance_by_its_confidence_bound() {
+    // 32 frames, teach 1000: the bound's uncertainty is
+    // sqrt(chi2_3(0.95) S^2 (1/32 + 1/1000)) = 0.50 S per block, and the mean
+    // plus it must stay under nine tenths of the tolerance (the last tenth is
+    // the motion the stillness tests allow).
+    let uncertainty = (servo_geometry::statistics::chi_square_quantile(3.0, 0.95)
+        * (1.0f64 / 32.0 + 1.0 / 1000.0))
+        .sqrt()
+        * S;
+    let tolerance = 0.9 * 1e-2;
+    let run = |offset: f64| {
+        let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
+        for k in 0..32 {
+            push(&mut window, k, Vector3::x() * offset, Vector3::y() * offset);
         }
+        (
+            window.converged(31.0 * PERIOD),
+            window.resolution().unwrap(),
+        )
     };
-    // Zero-mean chatter of +-5e-3 stays under the 1e-2 maximum and converges;
-    // +-2e-2 has the same zero mean but every frame is above it.
-    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
-    for k in 0..32 {
-        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        window.push(
-            k as f64 * PERIOD,
-            &Vector3::new(5e-3 * sign, 0.0, 0.0),
-            &small,
-        );
-    }
-    assert!(window.converged(31.0 * PERIOD));
-    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
-    for k in 0..32 {
-        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        window.push(
-            k as f64 * PERIOD,
-            &Vector3::new(2e-2 * sign, 0.0, 0.0),
-            &small,
-        );
-    }
+    let (inside, resolution) = run(tolerance - uncertainty - 1e-6);
+    assert!(inside);
     assert!(
-        !window.converged(31.0 * PERIOD),
-        "chatter above the maximum"
+        (resolution.rotation_rad - uncertainty).abs() < 1e-12,
+        "{resolution:?}"
     );
-    // A single bad frame, then it ages out after hold_s.
-    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
-    fill(&mut window, 0, 10, &small);
-    fill(&mut window, 10, 11, &Vector3::new(2e-2, 0.0, 0.0));
-    fill(&mut window, 11, 32, &small);
+    assert!(
+        (resolution.translation - uncertainty).abs() < 1e-12,
+        "{resolution:?}"
+    );
+    let (outside, _) = run(tolerance - uncertainty + 1e-6);
+    assert!(!outside, "mean plus bound above the tolerance");
+}
+
+#[test]
+fn a_longer_window_resolves_what_a_short_one_cannot_and_a_bias_floor_never_averages() {
+    // Frames of standard deviation 20 S: the bound is 10.0 S over a 1 s
+    // window (32 frames), 7.3 S over 2 s (63) and 6.1 S over 3 s (94); nine
+    // tenths of the tolerance, 6.3 S, needs the 3 s window, full at frame 93.
+    let mut rule = rule(1.0, 4.0);
+    rule.true_rotation_rad = 7e-3;
+    rule.true_translation = 7e-3;
+    let information = Matrix6::identity() / (400.0 * S * S);
+    let mut window = ConvergenceWindow::new(rule, PERIOD);
+    let mut first = None;
+    for k in 0..200 {
+        window.push(
+            k as f64 * PERIOD,
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            &information,
+        );
+        if first.is_none() && window.converged(k as f64 * PERIOD) {
+            first = Some(k);
+        }
+    }
+    assert_eq!(first, Some(93), "the 3 s window resolves 7 S");
+    // A rounding step whose bias alone exceeds the tolerance: never, and the
+    // resolution the summary reports says so.
+    let mut rule = rule;
+    rule.quantization_px = 1.0; // s_q^2 = 1/12 px^2 against 1 px of noise
+    let mut window = ConvergenceWindow::new(rule, PERIOD);
+    for k in 0..200 {
+        window.push(
+            k as f64 * PERIOD,
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            &information,
+        );
+        assert!(!window.converged(k as f64 * PERIOD));
+    }
+    let floor = (servo_geometry::statistics::chi_square_quantile(3.0, 0.95)
+        * 400.0
+        * S
+        * S
+        * (1.0 / 125.0 + 1.0 / 1000.0 + 2.0 / 12.0))
+        .sqrt();
+    let resolution = window.resolution().unwrap();
+    assert!(
+        (resolution.rotation_rad - floor).abs() < 1e-9 * floor,
+        "{resolution:?} vs {floor}"
+    );
+    assert!(resolution.rotation_rad > 7e-3);
+    // A frame whose fit determines no pose (singular information) is no
+    // evidence: a window that holds it never converges.
+    let mut window = ConvergenceWindow::new(self::rule(1.0, 1.0), PERIOD);
+    for k in 0..32 {
+        window.push(
+            k as f64 * PERIOD,
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            &Matrix6::zeros(),
+        );
+    }
     assert!(!window.converged(31.0 * PERIOD));
-    fill(&mut window, 32, 42, &small);
-    assert!(
-        !window.converged(41.0 * PERIOD),
-        "frame 10 is 31 periods old"
-    );
-    fill(&mut window, 42, 43, &small);
-    assert!(window.converged(42.0 * PERIOD), "frame 10 has left");
-    // A biased mean under the maximum.
-    let mut window = ConvergenceWindow::new(rule(1.0), PERIOD);
-    fill(&mut window, 0, 32, &Vector3::new(2e-3, 0.0, 0.0));
-    assert!(!window.converged(31.0 * PERIOD), "mean 2e-3 above 1e-3");
 }
 
 /// The paper's setting (ideal flange, no noise) with overrides: fast and exact.
@@ -273,20 +391,19 @@ impl Controller for Chattering {
 }
 
 #[test]
-fn a_controller_that_chatters_with_zero_mean_above_the_maxima_does_not_converge() {
+fn a_controller_that_chatters_beyond_the_tolerated_motion_does_not_converge() {
     // Chatter of 0.04 rad/s held over one period turns the camera by 0.073 deg,
     // one way then back; the law centres it on the goal, so the measured
     // rotation is about 0.037 deg in every frame, alternating in sign: the
-    // window mean is about 0, under a 0.01 deg bound on the mean, and every
-    // frame is above a 0.02 deg per-frame bound.
-    let chatter = |sets: &[&str]| {
-        let mut all = vec![
+    // window mean is about 0. paper-ideal states a noise-free camera, so the
+    // scatter is motion, and the rule tolerates motion up to a tenth of its
+    // tolerance.
+    let chatter = |tolerance_deg: &str| {
+        let sim = kinematic(&[
             "duration_s=60.0",
-            "stop.image_error=5e-3",
-            "stop.rotation_deg=0.01",
-        ];
-        all.extend_from_slice(sets);
-        let sim = kinematic(&all);
+            &format!("stop.true_rotation_deg={tolerance_deg}"),
+            "stop.true_translation=5e-3",
+        ]);
         let mut law = Chattering {
             inner: sim.controller().unwrap(),
             amplitude_rad_s: 0.04,
@@ -294,11 +411,11 @@ fn a_controller_that_chatters_with_zero_mean_above_the_maxima_does_not_converge(
         };
         sim.run(&mut law, &mut [], &StopFlag::new()).unwrap()
     };
-    let strict = chatter(&["stop.image_error_max=5e-3", "stop.rotation_deg_max=0.02"]);
+    // At 0.1 deg the chatter is beyond the tolerated 0.01 deg: never still.
+    let strict = chatter("0.1");
     assert_eq!(strict.stop_reason, StopReason::Timeout, "{strict:?}");
-    // The same run judged on the mean alone (maxima far above the chatter) converges:
-    // the maxima are what refuse it.
-    let lax = chatter(&["stop.image_error_max=1.0", "stop.rotation_deg_max=10.0"]);
+    // At 0.5 deg it is within the tolerated 0.05 deg: the same run converges.
+    let lax = chatter("0.5");
     assert_eq!(lax.stop_reason, StopReason::Converged, "{lax:?}");
 }
 

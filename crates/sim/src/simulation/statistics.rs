@@ -4,16 +4,17 @@ use std::collections::VecDeque;
 
 use servo_control::{Evaluation, Evaluator};
 use servo_kinematics::JointLimits;
-use servo_scenario::TrueTolerance;
+use servo_scenario::{ConvergenceRule, TrueTolerance};
 
-use super::convergence::TIME_SLACK_S;
+use super::convergence::{Resolution, TIME_SLACK_S};
 use super::law_checks::RobustChecks;
 use super::resolved::Simulation;
 use crate::observe::Snapshot;
 use crate::plant::StepWatcher;
 use crate::summary::{
-    AssumptionsHeld, CertificateCoverage, EnvelopeCheck, Fault, PoseError, RobustLawChecks,
-    RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics, WindowError, SCHEMA,
+    AssumptionsHeld, CertificateCoverage, ConvergenceRuleReport, EnvelopeCheck, Fault, PoseError,
+    RobustLawChecks, RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics,
+    WindowError, SCHEMA,
 };
 
 /// Length of the window `final_error_window` averages over, s.
@@ -259,6 +260,13 @@ impl RunStatistics {
             time_to_converge_s: self.converged_at,
             final_error: inputs.final_error,
             true_check: self.true_check(inputs.stop_reason, &final_error_window),
+            convergence_rule: ConvergenceRuleReport {
+                true_rotation_deg: inputs.rule.true_rotation_rad.to_degrees(),
+                true_translation: inputs.rule.true_translation,
+                confidence: inputs.rule.confidence,
+                resolved_rotation_deg: inputs.resolution.map(|r| r.rotation_rad.to_degrees()),
+                resolved_translation: inputs.resolution.map(|r| r.translation),
+            },
             final_error_window,
             fault: inputs.fault,
             safe_stop: inputs.safe_stop,
@@ -308,4 +316,6 @@ pub(crate) struct SummaryInputs<'a> {
     pub evaluator: &'a Evaluator,
     pub checks: Option<RobustChecks>,
     pub drop_probability: f64,
+    pub rule: &'a ConvergenceRule,
+    pub resolution: Option<Resolution>,
 }

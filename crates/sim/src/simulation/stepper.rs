@@ -274,7 +274,12 @@ impl<'o> Stepper<'o> {
         }
         if let Some(perceived) = &measured {
             let capture = perceived.measurement.time_s;
-            self.window.push(capture, &perceived.e_v, &perceived.e_w);
+            self.window.push(
+                capture,
+                &perceived.e_w,
+                &perceived.measurement.motion.x_h,
+                &perceived.pose_information,
+            );
             fresh_capture = Some(capture);
         }
         if fault.is_none() {
@@ -360,6 +365,8 @@ impl<'o> Stepper<'o> {
             evaluator: &self.evaluator,
             checks: self.checks,
             drop_probability: self.run.sim.config().camera.imperfections.drop_probability,
+            rule: &self.run.sim.config().convergence,
+            resolution: self.window.resolution(),
         });
         match self.observers.each(|o| o.on_finish(&summary)) {
             Some(message) => Err(SimError::Observer { message }),
