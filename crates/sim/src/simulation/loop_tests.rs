@@ -180,7 +180,6 @@ fn a_longer_window_resolves_what_a_short_one_cannot_and_a_bias_floor_never_avera
     assert_eq!(first, Some(93), "the 3 s window resolves 7 S");
     // A rounding step whose bias alone exceeds the tolerance: never, and the
     // resolution the summary reports says so.
-    let mut rule = rule;
     rule.quantization_px = 1.0; // s_q^2 = 1/12 px^2 against 1 px of noise
     let mut window = ConvergenceWindow::new(rule, PERIOD);
     for k in 0..200 {
