@@ -1,8 +1,9 @@
 //! `servo sweep`, `servo sweep merge`, `servo report` and `servo run --episode`:
 //! resuming after a kill, shards (explicit, Slurm, Kubernetes) against the
 //! unsharded run, bad --vary, the manifest check, the Parquet file read
-//! back, and the same sweep run through the library (`servo-batch`), stopped
-//! by its flag and resumed.
+//! back (against the all-in-memory table, and each id once), one writer per
+//! directory, and the same sweep run through the library (`servo-batch`),
+//! stopped by its flag and resumed.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -463,4 +464,194 @@ fn the_librarys_stop_flag_leaves_the_rest_pending_for_the_next_run() {
         jsonl_without_wall_clock(&binary)
     );
     let _ = std::fs::remove_dir_all(&base);
+}
+
+/// A Parquet file's columns, read back: name, type and values as JSON.
+fn parquet_columns(path: &Path) -> Vec<(String, arrow::datatypes::DataType, Vec<Value>)> {
+    use arrow::array::{Array, BooleanArray, Float64Array, Int64Array, StringArray, UInt64Array};
+    use serde_json::json;
+    let file = std::fs::File::open(path).expect("episodes.parquet");
+    let builder =
+        parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap();
+    let schema = builder.schema().clone();
+    let batches: Vec<_> = builder.build().unwrap().map(Result::unwrap).collect();
+    let batch = arrow::compute::concat_batches(&schema, &batches).unwrap();
+    schema
+        .fields()
+        .iter()
+        .zip(batch.columns())
+        .map(|(field, array)| {
+            let any = array.as_any();
+            let values = (0..array.len())
+                .map(|row| {
+                    if array.is_null(row) {
+                        Value::Null
+                    } else if let Some(a) = any.downcast_ref::<UInt64Array>() {
+                        json!(a.value(row))
+                    } else if let Some(a) = any.downcast_ref::<Int64Array>() {
+                        json!(a.value(row))
+                    } else if let Some(a) = any.downcast_ref::<Float64Array>() {
+                        json!(a.value(row))
+                    } else if let Some(a) = any.downcast_ref::<BooleanArray>() {
+                        json!(a.value(row))
+                    } else {
+                        json!(any.downcast_ref::<StringArray>().unwrap().value(row))
+                    }
+                })
+                .collect();
+            (field.name().clone(), field.data_type().clone(), values)
+        })
+        .collect()
+}
+
+/// The old all-in-memory writer's table of `records`: every record read at
+/// once and typed together ([`servo_sweep::table::columns`]), as
+/// [`parquet_columns`] gives a file.
+fn in_memory_columns(
+    records: &[servo_sweep::Record],
+) -> Vec<(String, arrow::datatypes::DataType, Vec<Value>)> {
+    use arrow::datatypes::DataType;
+    use servo_sweep::table::Column;
+    let json = |v: Vec<Option<Value>>| v.into_iter().map(Option::unwrap_or_default).collect();
+    servo_sweep::table::columns(records)
+        .into_iter()
+        .map(|(name, column)| {
+            let (data_type, values) = match column {
+                Column::U64(v) => (DataType::UInt64, v.into_iter().map(Value::from).collect()),
+                Column::I64(v) => (
+                    DataType::Int64,
+                    json(v.into_iter().map(|x| x.map(Value::from)).collect()),
+                ),
+                Column::F64(v) => (
+                    DataType::Float64,
+                    json(v.into_iter().map(|x| x.map(Value::from)).collect()),
+                ),
+                Column::Bool(v) => (
+                    DataType::Boolean,
+                    json(v.into_iter().map(|x| x.map(Value::from)).collect()),
+                ),
+                Column::Str(v) => (
+                    DataType::Utf8,
+                    json(v.into_iter().map(|x| x.map(Value::from)).collect()),
+                ),
+            };
+            (name, data_type, values)
+        })
+        .collect()
+}
+
+/// The records of a sweep directory's `episodes.jsonl`, as the library reads them.
+fn library_records(dir: &Path, episodes: u64) -> Vec<servo_sweep::Record> {
+    servo_sweep::record::records(&dir.join("episodes.jsonl"), episodes)
+        .unwrap()
+        .map(Result::unwrap)
+        .collect()
+}
+
+#[test]
+fn the_streaming_parquet_file_holds_the_rows_of_the_all_in_memory_writer() {
+    let out = temp("streaming");
+    run_ok(&sweep_args(&out, "4"), &[]);
+    let columns = parquet_columns(&out.join("episodes.parquet"));
+    assert_eq!(columns[0].2.len(), 8);
+    // Same names, types and values, row for row (in file order, as before).
+    assert_eq!(columns, in_memory_columns(&library_records(&out, 8)));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_jsonl_with_an_id_twice_gives_a_parquet_file_with_it_once() {
+    // Two writers of a servo without the lock, or a copy by hand: episode 1
+    // twice, its second record changed so that the two can be told apart.
+    let out = temp("duplicate-ids");
+    run_ok(&sweep_args(&out, "2"), &[]);
+    let jsonl = out.join("episodes.jsonl");
+    let text = std::fs::read_to_string(&jsonl).unwrap();
+    let first = text
+        .lines()
+        .find(|l| l.starts_with("{\"id\":1,"))
+        .unwrap()
+        .to_owned();
+    let mut second: Value = serde_json::from_str(&first).unwrap();
+    second["summary"]["sim_time_s"] = Value::from(-1.0);
+    std::fs::write(&jsonl, format!("{text}{second}\n")).unwrap();
+    assert_eq!(records(&out).len(), 5);
+    // The rerun finds the sweep finished and writes its Parquet file again.
+    let rerun = run_ok(&sweep_args(&out, "2"), &[]);
+    assert!(String::from_utf8_lossy(&rerun.stdout).contains("4 of 4 episodes"));
+    let columns = parquet_columns(&out.join("episodes.parquet"));
+    let column = |name: &str| &columns.iter().find(|c| c.0 == name).unwrap().2;
+    let mut ids: Vec<u64> = column("id").iter().map(|v| v.as_u64().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, [0, 1, 2, 3]);
+    // The first record of id 1 is its row.
+    let row = column("id").iter().position(|v| v == 1).unwrap();
+    let expected: Value = serde_json::from_str(&first).unwrap();
+    assert_eq!(column("sim_time_s")[row], expected["summary"]["sim_time_s"]);
+    // The rows are those of the file without the second record.
+    let once: Vec<servo_sweep::Record> = library_records(&out, 4).into_iter().take(4).collect();
+    assert_eq!(columns, in_memory_columns(&once));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_second_writer_is_refused_naming_the_first_and_a_killed_ones_lock_is_taken_over() {
+    let out = temp("two-writers");
+    let args = dynamic_args(&out, "8");
+    let mut first = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(&args)
+        .env("RAYON_NUM_THREADS", "1")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("servo starts");
+    let lock = out.join("writer.lock");
+    while !lock.exists() {
+        assert!(
+            first.try_wait().unwrap().is_none(),
+            "the first sweep ended before it took the lock"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let second = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(&args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("servo runs");
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("writer.lock: another process writes this directory (host ")
+            && stderr.contains(&format!(", pid {}, started ", first.id()))
+            && stderr.contains("last heartbeat")
+            && stderr.contains("wait for it to finish or stop it, or write to another directory"),
+        "{stderr}"
+    );
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first sweep ended before the second was refused: the test proved nothing"
+    );
+    // Killed, the first leaves its lock behind; its process is gone from this
+    // host, so the rerun takes the lock over at once, says so, and finishes.
+    first.kill().expect("kill the first sweep");
+    first.wait().unwrap();
+    assert!(lock.exists());
+    let rerun = run_ok(&args, &[]);
+    let stderr = String::from_utf8_lossy(&rerun.stderr);
+    assert!(
+        stderr.contains("took over a stale lock")
+            && stderr.contains(&format!(", pid {}, started ", first.id()))
+            && stderr.contains("that process no longer runs on this host"),
+        "{stderr}"
+    );
+    assert!(String::from_utf8_lossy(&rerun.stdout).contains("16 of 16 episodes"));
+    assert!(
+        !lock.exists(),
+        "the lock is removed when the writer finishes"
+    );
+    assert_eq!(by_id(records(&out)).len(), 16);
+    let columns = parquet_columns(&out.join("episodes.parquet"));
+    assert_eq!(columns[0].2.len(), 16);
+    let _ = std::fs::remove_dir_all(&out);
 }

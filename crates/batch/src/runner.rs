@@ -1,14 +1,18 @@
 //! A sweep directory opened for one shard, and its pending episodes run in
 //! parallel.
+//!
+//! Memory stays flat in the episode count: an episode is derived from the
+//! plan when it runs (not held from the start), the finished ids are a bit
+//! each ([`IdSet`]), and the Parquet file is written in a streaming pass over
+//! `episodes.jsonl`.
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 use servo_sim::StopFlag;
-use servo_sweep::store::{self, Manifest};
-use servo_sweep::{Episode, Record, Shard, Store};
+use servo_sweep::store::Manifest;
+use servo_sweep::{IdSet, Plan, Record, Shard, Store};
 
 use crate::episode::{run_episode, Recording};
 use crate::manifest::plan_of;
@@ -28,15 +32,16 @@ impl<F: Fn(&Record, u64) + Sync> Progress for F {
 }
 
 /// A sweep directory opened for one shard of a sweep: the plan checked, every
-/// episode of the shard derived, the finished ones known.
+/// episode of the shard derivable, the finished ones known, the directory's
+/// lock held (until the run ends or this is dropped).
 pub struct SweepRun<'a> {
     dir: PathBuf,
     scenario: String,
-    /// The episodes of the shard, in id order.
-    mine: Vec<Episode>,
+    plan: Plan,
+    shard: Shard,
     store: Store,
     /// The ids finished before this run.
-    done: BTreeSet<u64>,
+    done: IdSet,
     recording: Option<Recording<'a>>,
 }
 
@@ -69,8 +74,10 @@ impl<'a> SweepRun<'a> {
     /// reads the environment, which is the front end's to do): checks
     /// the plan, derives every episode of the shard, so that a tie that
     /// cannot be resolved is refused before anything runs, checks the ids to
-    /// record, then opens the store (resuming it when its manifest matches).
-    /// Every error is the caller's input: the manifest, the directory.
+    /// record, then opens the store (resuming it when its manifest matches),
+    /// which takes the directory's lock: a directory that another process
+    /// writes is refused, naming it. Every error is the caller's input: the
+    /// manifest, the directory.
     pub fn open(
         dir: &Path,
         manifest: &Manifest,
@@ -81,10 +88,9 @@ impl<'a> SweepRun<'a> {
             None => Shard::ALL,
         };
         let plan = plan_of(manifest)?;
-        let mine = (0..plan.episodes())
-            .filter(|&id| shard.contains(id))
-            .map(|id| plan.episode(id))
-            .collect::<Result<Vec<_>, _>>()?;
+        for id in (0..plan.episodes()).filter(|&id| shard.contains(id)) {
+            plan.episode(id)?;
+        }
         let ids = recording.iter().flat_map(|r| &r.ids);
         if let Some(&id) = ids.into_iter().find(|&&id| id >= plan.episodes()) {
             return Err(servo_sweep::SweepError::NoSuchEpisode {
@@ -97,7 +103,8 @@ impl<'a> SweepRun<'a> {
         Ok(SweepRun {
             dir: dir.to_path_buf(),
             scenario: manifest.scenario.clone(),
-            mine,
+            plan,
+            shard,
             store,
             done,
             recording,
@@ -106,12 +113,12 @@ impl<'a> SweepRun<'a> {
 
     /// The episodes of the shard.
     pub fn episodes(&self) -> u64 {
-        self.mine.len() as u64
+        self.shard.len_of(self.plan.episodes())
     }
 
     /// The episodes finished before this run.
     pub fn finished_before(&self) -> u64 {
-        self.done.len() as u64
+        self.done.len()
     }
 
     /// Runs the pending episodes on rayon's pool (each on one thread: the
@@ -119,21 +126,19 @@ impl<'a> SweepRun<'a> {
     /// `episodes.jsonl` as it finishes and telling `progress`. A raised
     /// `stop` ends the episodes in flight (they stay pending, for the next
     /// run) and starts no more. Then writes `episodes.parquet` from all the
-    /// finished episodes.
+    /// finished episodes (each id once), and releases the directory's lock,
+    /// on an error too.
     pub fn run(self, progress: &dyn Progress, stop: &StopFlag) -> Result<SweepOutcome, BatchError> {
         let (failures, fresh) = (AtomicU64::new(0), AtomicU64::new(0));
-        let pending: Vec<&Episode> = self
-            .mine
-            .iter()
-            .filter(|e| !self.done.contains(&e.id))
-            .collect();
-        pending
-            .par_iter()
-            .try_for_each(|episode| -> Result<(), BatchError> {
+        (0..self.plan.episodes())
+            .into_par_iter()
+            .filter(|&id| self.shard.contains(id) && !self.done.contains(id))
+            .try_for_each(|id| -> Result<(), BatchError> {
                 if stop.is_requested() {
                     return Ok(());
                 }
-                let record = run_episode(&self.scenario, episode, self.recording.as_ref(), stop)?;
+                let episode = self.plan.episode(id)?;
+                let record = run_episode(&self.scenario, &episode, self.recording.as_ref(), stop)?;
                 // An interrupted episode is in flight, not finished: the next run does it again.
                 if record
                     .summary
@@ -150,22 +155,18 @@ impl<'a> SweepRun<'a> {
                 progress.finished(&record, failures);
                 Ok(())
             })?;
-        drop(self.store);
-        let records = store::read_records(&self.dir.join(store::EPISODES))?;
-        let parquet = self.dir.join(servo_sweep::parquet::PARQUET);
-        servo_sweep::parquet::write(&parquet, &records)?;
-        let finished: BTreeSet<u64> = records.iter().map(|r| r.episode.id).collect();
+        let (mut finished, mut failed) = (0, 0);
+        self.store.write_parquet(|record| {
+            finished += u64::from(self.shard.contains(record.episode.id));
+            failed += u64::from(!converged(record));
+        })?;
         Ok(SweepOutcome {
-            episodes: self.mine.len() as u64,
-            finished: self
-                .mine
-                .iter()
-                .filter(|e| finished.contains(&e.id))
-                .count() as u64,
+            episodes: self.episodes(),
+            finished,
             fresh: fresh.into_inner(),
-            earlier: self.done.len() as u64,
-            failed: records.iter().filter(|r| !converged(r)).count() as u64,
-            parquet,
+            earlier: self.done.len(),
+            failed,
+            parquet: self.dir.join(servo_sweep::parquet::PARQUET),
         })
     }
 }

@@ -190,7 +190,6 @@ fn progress_bar(total: u64, done: u64) -> indicatif::ProgressBar {
 fn merge(args: MergeArgs) -> anyhow::Result<Outcome> {
     let (manifest, records) = store::read_sweep(&args.dirs).map_err(BadInput::new)?;
     store::write_merged(&args.out, &manifest, &records).map_err(BadInput::new)?;
-    servo_sweep::parquet::write(&args.out.join(servo_sweep::parquet::PARQUET), &records)?;
     let total = plan_of(&manifest).map_err(BadInput::new)?.episodes();
     print_line(format!(
         "merged {} directories into {}: {} of {total} episodes{}",

@@ -6,30 +6,39 @@
 //! - [`shard`]: `--shard I/N` and `--shard auto` (Slurm arrays, Kubernetes
 //!   Indexed Jobs);
 //! - [`store`]: the sweep directory, `sweep.json` and the resumable
-//!   `episodes.jsonl`;
-//! - [`table`] and [`parquet`]: typed columns, one row an episode;
+//!   `episodes.jsonl`, written by one process at a time ([`lock`]), whose
+//!   lines are [`record`]s;
+//! - [`ids`]: sets of episode ids, one bit an id;
+//! - [`table`] and [`parquet`]: typed columns, one row an episode, the
+//!   Parquet file written from `episodes.jsonl` read line by line;
 //! - [`report`]: Markdown tables with Wilson intervals and PNG plots.
 //!
-//! Pure: it runs nothing; the command line runs the episodes it plans.
+//! Simulator-free: it runs nothing; `servo-batch` runs the episodes it plans.
 
 #![warn(missing_docs)]
 
 pub mod bins;
 pub mod dist;
+pub mod ids;
+pub mod lock;
 pub mod parquet;
 pub mod plan;
 mod plots;
+pub mod record;
 pub mod report;
 pub mod shard;
 pub mod store;
 pub mod table;
 
 pub use dist::{Dist, Expr, Vary};
+pub use ids::IdSet;
+pub use lock::{DirLock, LockTimings};
 pub use plan::{ControllerVariant, Episode, Plan};
+pub use record::Record;
 pub use shard::Shard;
-pub use store::{Manifest, Record, Store};
+pub use store::{Manifest, Store};
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Errors of planning, storing and reporting a sweep. Each names the argument
 /// or the file and what is allowed.
@@ -84,6 +93,26 @@ pub enum SweepError {
         /// What is wrong and what is allowed.
         message: String,
     },
+    /// Another process holds the directory's lock.
+    #[error("{}: another process writes this directory ({holder}, last heartbeat {heartbeat} ago); wait for it to finish or stop it, or write to another directory (a lock whose heartbeat is older than {stale_after} is stale and is taken over)", path.display())]
+    Locked {
+        /// The lock file.
+        path: PathBuf,
+        /// Who holds it: host, pid and start.
+        holder: String,
+        /// How long ago its heartbeat was.
+        heartbeat: String,
+        /// The age past which it would be stale.
+        stale_after: String,
+    },
+    /// Another process took this process's lock over (its heartbeat stalled).
+    #[error("{}: the lock was taken over by {holder} (this process's heartbeat went stale); stopped writing, so that the directory keeps one writer; the episodes not written are pending for the new holder", path.display())]
+    LockLost {
+        /// The lock file.
+        path: PathBuf,
+        /// The new holder.
+        holder: String,
+    },
     /// A file whose content is not what a sweep writes.
     #[error("{}: {message}", path.display())]
     Format {
@@ -92,4 +121,14 @@ pub enum SweepError {
         /// What is wrong.
         message: String,
     },
+}
+
+impl SweepError {
+    /// A read or write of `path` that failed.
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> SweepError {
+        SweepError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::bins::{angle_key, wilson, Bins, MAX_BINS};
-use crate::store::Record;
+use crate::record::Record;
 use crate::table::Outcome;
 use crate::SweepError;
 

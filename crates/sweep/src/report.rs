@@ -9,7 +9,8 @@ use std::path::Path;
 use servo_geometry::statistics::quantile;
 
 use crate::bins::{wilson, Bins, MAX_BINS};
-use crate::store::{Manifest, Record};
+use crate::record::Record;
+use crate::store::Manifest;
 use crate::table::{numeric_params, Outcome};
 use crate::SweepError;
 

@@ -30,6 +30,15 @@ impl Shard {
         id % self.count == self.index
     }
 
+    /// How many of the ids `0..episodes` this shard runs.
+    pub fn len_of(&self, episodes: u64) -> u64 {
+        if self.index < episodes {
+            (episodes - self.index - 1) / self.count + 1
+        } else {
+            0
+        }
+    }
+
     /// Parses `I/N`, or `auto` from the environment through `var` (see [`Shard::auto`]).
     pub fn parse(text: &str, var: impl Fn(&str) -> Option<String>) -> Result<Shard, SweepError> {
         if text.trim() == "auto" {
@@ -122,6 +131,12 @@ mod tests {
         let shards: Vec<Shard> = (0..3).map(|i| Shard { index: i, count: 3 }).collect();
         for id in 0..100 {
             assert_eq!(shards.iter().filter(|s| s.contains(id)).count(), 1);
+        }
+        for episodes in 0..20 {
+            for shard in &shards {
+                let ids = (0..episodes).filter(|&id| shard.contains(id)).count();
+                assert_eq!(shard.len_of(episodes), ids as u64, "{shard} of {episodes}");
+            }
         }
     }
 

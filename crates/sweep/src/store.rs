@@ -1,20 +1,25 @@
 //! A sweep directory: `sweep.json` (the manifest: what decides the episodes,
-//! and the `servo` version) and `episodes.jsonl` (one line per finished
-//! episode, written whole and flushed when the episode finishes).
+//! and the `servo` version), `episodes.jsonl` (one line per finished
+//! episode, written whole and flushed when the episode finishes) and
+//! `episodes.parquet`, written by one process at a time (`writer.lock`, see
+//! [`crate::lock`]).
 //!
 //! A killed sweep loses at most the episodes in flight; a line cut short by
 //! the kill is dropped when the directory is opened again. Opening with a
-//! different manifest is refused, naming each difference.
+//! different manifest is refused, naming each difference. The files are read
+//! line by line and the finished ids kept one bit each, so that memory does
+//! not grow with the episodes.
 
-use std::collections::BTreeSet;
 use std::fs::{File, OpenOptions};
-use std::io::Write;
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::plan::Episode;
+use crate::ids::IdSet;
+use crate::lock::DirLock;
+use crate::record::{records, Record};
 use crate::SweepError;
 
 /// The manifest's schema tag.
@@ -48,6 +53,12 @@ pub struct Manifest {
 }
 
 impl Manifest {
+    /// How many episodes the sweep has: `--runs` times the controllers (the
+    /// scenario's own when none is given), as its plan derives them.
+    pub fn episodes(&self) -> u64 {
+        self.runs * self.controllers.len().max(1) as u64
+    }
+
     /// Each difference from `other` (this one's value first), in words.
     pub fn differences(&self, other: &Manifest, ignore_shard: bool) -> Vec<String> {
         let mut out = Vec::new();
@@ -87,29 +98,24 @@ impl Manifest {
     }
 }
 
-/// One finished episode, one line of `episodes.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Record {
-    /// The episode: id, case, controller, its parameters and overrides.
-    #[serde(flatten)]
-    pub episode: Episode,
-    /// Its `servo run --json` summary (`servo.run/2`); `None` when its scenario was refused.
-    pub summary: Option<serde_json::Value>,
-    /// Why its scenario was refused (a sampled value out of range, gains the check refuses).
-    pub error: Option<String>,
-}
-
-/// An open sweep directory, appending finished episodes.
+/// An open sweep directory, appending finished episodes; it holds the
+/// directory's lock until dropped.
 pub struct Store {
+    dir: PathBuf,
     path: PathBuf,
+    /// Ids of the sweep are below this.
+    episodes: u64,
     file: Mutex<File>,
+    lock: DirLock,
 }
 
 impl Store {
-    /// Opens `dir` for `manifest`: creates it, or resumes it when its manifest
+    /// Opens `dir` for `manifest`: takes its lock (refused while another
+    /// process writes it), creates it, or resumes it when its manifest
     /// matches. Returns the store and the ids already finished.
-    pub fn open(dir: &Path, manifest: &Manifest) -> Result<(Store, BTreeSet<u64>), SweepError> {
-        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    pub fn open(dir: &Path, manifest: &Manifest) -> Result<(Store, IdSet), SweepError> {
+        std::fs::create_dir_all(dir).map_err(|e| SweepError::io(dir, e))?;
+        let lock = DirLock::acquire(dir)?;
         let manifest_path = dir.join(MANIFEST);
         if manifest_path.exists() {
             let found = read_manifest(dir)?;
@@ -122,60 +128,84 @@ impl Store {
             }
         } else {
             let text = serde_json::to_string_pretty(manifest).expect("a manifest serializes");
-            std::fs::write(&manifest_path, text + "\n").map_err(|e| io(&manifest_path, e))?;
+            std::fs::write(&manifest_path, text + "\n")
+                .map_err(|e| SweepError::io(&manifest_path, e))?;
         }
         let path = dir.join(EPISODES);
-        let done = if path.exists() {
+        let episodes = manifest.episodes();
+        let mut done = IdSet::new();
+        if path.exists() {
             drop_torn_line(&path)?;
-            read_records(&path)?
-                .into_iter()
-                .map(|r| r.episode.id)
-                .collect()
-        } else {
-            BTreeSet::new()
-        };
+            for record in records(&path, episodes)? {
+                done.insert(record?.episode.id);
+            }
+        }
         let file = OpenOptions::new()
             .create(true)
             .append(true)
             .open(&path)
-            .map_err(|e| io(&path, e))?;
-        Ok((
-            Store {
-                path,
-                file: Mutex::new(file),
-            },
-            done,
-        ))
+            .map_err(|e| SweepError::io(&path, e))?;
+        let store = Store {
+            dir: dir.to_path_buf(),
+            path,
+            episodes,
+            file: Mutex::new(file),
+            lock,
+        };
+        Ok((store, done))
     }
 
-    /// Appends one finished episode as one line, in one write, and flushes it.
+    /// Appends one finished episode as one line, in one write, and flushes it;
+    /// refused once another process has taken the directory's lock over.
     pub fn append(&self, record: &Record) -> Result<(), SweepError> {
+        self.lock.check()?;
         let mut line = serde_json::to_string(record).expect("a record serializes");
         line.push('\n');
         let mut file = self.file.lock().unwrap_or_else(|e| e.into_inner());
         file.write_all(line.as_bytes())
             .and_then(|()| file.flush())
-            .map_err(|e| io(&self.path, e))
+            .map_err(|e| SweepError::io(&self.path, e))
+    }
+
+    /// Writes `DIR/episodes.parquet` from `episodes.jsonl` (see
+    /// [`crate::parquet::write`]: each id once, the first record of it),
+    /// calling `each` on every row's record, and returns the rows.
+    pub fn write_parquet(&self, each: impl FnMut(&Record)) -> Result<u64, SweepError> {
+        self.lock.check()?;
+        crate::parquet::write(
+            &self.path,
+            self.episodes,
+            &self.dir.join(crate::parquet::PARQUET),
+            each,
+        )
     }
 }
 
-fn io(path: &Path, source: std::io::Error) -> SweepError {
-    SweepError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
-
-/// Cuts a last line that a kill left without its newline.
+/// Cuts a last line that a kill left without its newline, reading the file
+/// backwards from its end a block at a time (not the whole file).
 fn drop_torn_line(path: &Path) -> Result<(), SweepError> {
-    let bytes = std::fs::read(path).map_err(|e| io(path, e))?;
-    if bytes.last().is_some_and(|&b| b != b'\n') {
-        let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        let file = OpenOptions::new()
-            .write(true)
-            .open(path)
-            .map_err(|e| io(path, e))?;
-        file.set_len(keep as u64).map_err(|e| io(path, e))?;
+    let mut file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(|e| SweepError::io(path, e))?;
+    let len = file.metadata().map_err(|e| SweepError::io(path, e))?.len();
+    let mut end = len;
+    let mut block = vec![0u8; 64 * 1024];
+    while end > 0 {
+        let start = end.saturating_sub(block.len() as u64);
+        let chunk = &mut block[..(end - start) as usize];
+        file.seek(SeekFrom::Start(start))
+            .and_then(|_| file.read_exact(chunk))
+            .map_err(|e| SweepError::io(path, e))?;
+        if let Some(i) = chunk.iter().rposition(|&b| b == b'\n') {
+            end = start + i as u64 + 1;
+            break;
+        }
+        end = start;
+    }
+    if end < len {
+        file.set_len(end).map_err(|e| SweepError::io(path, e))?;
     }
     Ok(())
 }
@@ -183,37 +213,17 @@ fn drop_torn_line(path: &Path) -> Result<(), SweepError> {
 /// The manifest of a sweep directory.
 pub fn read_manifest(dir: &Path) -> Result<Manifest, SweepError> {
     let path = dir.join(MANIFEST);
-    let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| SweepError::io(&path, e))?;
     serde_json::from_str(&text).map_err(|e| SweepError::Format {
         path: path.clone(),
         message: e.to_string(),
     })
 }
 
-/// The finished episodes of an `episodes.jsonl`, in file order; a torn last line
-/// (a kill mid-write) is skipped.
-pub fn read_records(path: &Path) -> Result<Vec<Record>, SweepError> {
-    let text = std::fs::read_to_string(path).map_err(|e| io(path, e))?;
-    let complete = match text.rfind('\n') {
-        Some(i) => &text[..=i],
-        None => "",
-    };
-    complete
-        .lines()
-        .enumerate()
-        .filter(|(_, line)| !line.trim().is_empty())
-        .map(|(n, line)| {
-            serde_json::from_str(line).map_err(|e| SweepError::Format {
-                path: path.to_path_buf(),
-                message: format!("line {}: {e}", n + 1),
-            })
-        })
-        .collect()
-}
-
 /// Reads several sweep directories (the shards of one sweep) together: their
 /// manifests must agree apart from the shard. Returns the manifest of the whole
-/// sweep (no shard) and the records sorted by id, each id once.
+/// sweep (no shard) and the records sorted by id, each id once (its first
+/// record: the first directory's that holds it, the first line there).
 pub fn read_sweep(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>), SweepError> {
     let mut manifest: Option<(PathBuf, Manifest)> = None;
     let mut records = std::collections::BTreeMap::new();
@@ -231,14 +241,16 @@ pub fn read_sweep(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>), SweepErro
                     ),
                 });
             }
-        } else {
-            manifest = Some((dir.clone(), found));
         }
         let path = dir.join(EPISODES);
         if path.exists() {
-            for record in read_records(&path)? {
+            for record in self::records(&path, found.episodes())? {
+                let record = record?;
                 records.entry(record.episode.id).or_insert(record);
             }
+        }
+        if manifest.is_none() {
+            manifest = Some((dir.clone(), found));
         }
     }
     let (_, mut manifest) =
@@ -247,29 +259,49 @@ pub fn read_sweep(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>), SweepErro
     Ok((manifest, records.into_values().collect()))
 }
 
-/// Writes `records` (sorted by id) as a whole sweep's directory: `sweep.json`
-/// without a shard, and `episodes.jsonl`. Refuses a directory that holds a sweep.
+/// Writes `records` (sorted by id, each id once: [`read_sweep`]'s) as a whole
+/// sweep's directory under its lock: `sweep.json` without a shard,
+/// `episodes.jsonl` and `episodes.parquet`. Refuses a directory that holds a
+/// sweep, or that another process writes.
 pub fn write_merged(dir: &Path, manifest: &Manifest, records: &[Record]) -> Result<(), SweepError> {
+    let refuse = || SweepError::Mismatch {
+        dir: dir.to_path_buf(),
+        differences: "the directory already holds a sweep; merge into a new directory".into(),
+    };
     if dir.join(MANIFEST).exists() {
-        return Err(SweepError::Mismatch {
-            dir: dir.to_path_buf(),
-            differences: "the directory already holds a sweep; merge into a new directory".into(),
-        });
+        return Err(refuse());
     }
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| SweepError::io(dir, e))?;
+    let _lock = DirLock::acquire(dir)?;
+    // Again under the lock: another merge may have written it since.
+    if dir.join(MANIFEST).exists() {
+        return Err(refuse());
+    }
     let text = serde_json::to_string_pretty(manifest).expect("a manifest serializes");
-    std::fs::write(dir.join(MANIFEST), text + "\n").map_err(|e| io(&dir.join(MANIFEST), e))?;
-    let mut lines = String::new();
+    std::fs::write(dir.join(MANIFEST), text + "\n")
+        .map_err(|e| SweepError::io(&dir.join(MANIFEST), e))?;
+    let path = dir.join(EPISODES);
+    let mut out =
+        std::io::BufWriter::new(File::create(&path).map_err(|e| SweepError::io(&path, e))?);
     for record in records {
-        lines.push_str(&serde_json::to_string(record).expect("a record serializes"));
-        lines.push('\n');
+        serde_json::to_writer(&mut out, record).expect("a record serializes");
+        out.write_all(b"\n").map_err(|e| SweepError::io(&path, e))?;
     }
-    std::fs::write(dir.join(EPISODES), lines).map_err(|e| io(&dir.join(EPISODES), e))
+    out.flush().map_err(|e| SweepError::io(&path, e))?;
+    drop(out);
+    crate::parquet::write(
+        &path,
+        manifest.episodes(),
+        &dir.join(crate::parquet::PARQUET),
+        |_| {},
+    )?;
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::Episode;
 
     fn manifest() -> Manifest {
         Manifest {
@@ -305,6 +337,13 @@ mod tests {
         dir
     }
 
+    fn ids(path: &Path) -> Vec<u64> {
+        records(path, manifest().episodes())
+            .unwrap()
+            .map(|r| r.unwrap().episode.id)
+            .collect()
+    }
+
     #[test]
     fn reopening_resumes_and_drops_a_torn_last_line() {
         let dir = temp("resume");
@@ -313,22 +352,82 @@ mod tests {
         store.append(&record(0)).unwrap();
         store.append(&record(2)).unwrap();
         drop(store);
-        // A kill mid-write leaves half a line.
-        let mut file = OpenOptions::new()
-            .append(true)
-            .open(dir.join(EPISODES))
-            .unwrap();
-        file.write_all(b"{\"id\":3,\"ca").unwrap();
-        drop(file);
-        let (store, done) = Store::open(&dir, &manifest()).unwrap();
-        assert_eq!(done.into_iter().collect::<Vec<_>>(), [0, 2]);
+        // A kill mid-write leaves half a line; a long one spans several of
+        // the blocks the cut reads backwards.
+        for torn in [b"{\"id\":3,\"ca".to_vec(), vec![b'x'; 200_000]] {
+            let mut file = OpenOptions::new()
+                .append(true)
+                .open(dir.join(EPISODES))
+                .unwrap();
+            file.write_all(&torn).unwrap();
+            drop(file);
+            let (_store, done) = Store::open(&dir, &manifest()).unwrap();
+            assert_eq!(
+                (done.len(), done.contains(0), done.contains(2)),
+                (2, true, true)
+            );
+            assert_eq!(ids(&dir.join(EPISODES)), [0, 2]);
+        }
+        let (store, _) = Store::open(&dir, &manifest()).unwrap();
         store.append(&record(3)).unwrap();
-        let ids: Vec<u64> = read_records(&dir.join(EPISODES))
+        assert_eq!(ids(&dir.join(EPISODES)), [0, 2, 3]);
+        drop(store);
+        // Nothing but a torn line: nothing is left.
+        std::fs::write(dir.join(EPISODES), b"{\"id\":1").unwrap();
+        let (_store, done) = Store::open(&dir, &manifest()).unwrap();
+        assert!(done.is_empty());
+        assert_eq!(std::fs::read(dir.join(EPISODES)).unwrap(), b"");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_while_the_first_holds_the_directory() {
+        let dir = temp("two-writers");
+        let (first, _) = Store::open(&dir, &manifest()).unwrap();
+        let error = Store::open(&dir, &manifest()).err().unwrap().to_string();
+        assert!(
+            error.contains("writer.lock: another process writes this directory")
+                && error.contains(&format!("pid {}", std::process::id())),
+            "{error}"
+        );
+        // A merge into a directory another process writes is refused too,
+        // and writes nothing.
+        let merged = dir.join("merged");
+        std::fs::create_dir_all(&merged).unwrap();
+        let held = DirLock::acquire(&merged).unwrap();
+        let error = write_merged(&merged, &manifest(), &[record(0)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("another process writes this directory"),
+            "{error}"
+        );
+        assert!(!merged.join(MANIFEST).exists());
+        drop((first, held));
+        write_merged(&merged, &manifest(), &[record(0)]).unwrap();
+        assert_eq!(ids(&merged.join(EPISODES)), [0]);
+        assert!(!merged.join(crate::lock::LOCK).exists());
+        drop(Store::open(&dir, &manifest()).unwrap());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_id_outside_the_sweep_is_refused_naming_the_line() {
+        let dir = temp("outside");
+        std::fs::create_dir_all(&dir).unwrap();
+        let line = |id| serde_json::to_string(&record(id)).unwrap() + "\n";
+        std::fs::write(dir.join(EPISODES), line(3) + &line(4)).unwrap();
+        let error = records(&dir.join(EPISODES), 4)
             .unwrap()
-            .iter()
-            .map(|r| r.episode.id)
-            .collect();
-        assert_eq!(ids, [0, 2, 3]);
+            .find_map(Result::err)
+            .unwrap()
+            .to_string();
+        assert!(
+            error.contains(
+                "episodes.jsonl: line 2: episode 4 is not in this sweep (its ids are 0 ..= 3)"
+            ),
+            "{error}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 
-use crate::store::Record;
+use crate::record::Record;
 
 /// One column's values, one per row; `None` is a null.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,207 +77,287 @@ impl Outcome {
 }
 
 /// The columns of `records`, in order: ids, the controller, each varied
-/// parameter (arrays split into `KEY.x`, `KEY.y`, `KEY.z`), then the outcome.
+/// parameter (arrays split into `KEY.x`, `KEY.y`, `KEY.z`), then the outcome;
+/// each parameter typed by its values in `records`.
 pub fn columns(records: &[Record]) -> Vec<(String, Column)> {
-    let mut out = vec![
-        (
-            "id".to_owned(),
-            Column::U64(records.iter().map(|r| r.episode.id).collect()),
-        ),
-        (
-            "case".to_owned(),
-            Column::U64(records.iter().map(|r| r.episode.case).collect()),
-        ),
-        (
-            "controller".to_owned(),
-            Column::Str(
-                records
-                    .iter()
-                    .map(|r| Some(r.episode.controller.clone()))
-                    .collect(),
-            ),
-        ),
-        (
-            "law".to_owned(),
-            strings(records, |r| {
-                r.summary
-                    .as_ref()
-                    .and_then(|s| s["controller"].as_str())
-                    .map(str::to_owned)
-            }),
-        ),
-    ];
-    // Keys in the order of their first appearance.
-    let mut keys: Vec<String> = Vec::new();
-    for record in records {
-        for key in record.episode.params.keys() {
-            if !keys.contains(key) {
-                keys.push(key.clone());
+    let mut layout = Layout::default();
+    records.iter().for_each(|r| layout.observe(r));
+    layout.columns(records)
+}
+
+/// The parameters' columns of a set of records, learned one record at a
+/// time: each parameter in the order of its first appearance, typed by all
+/// its values (a null is no value). A parameter's type depends on every
+/// value, so the streaming Parquet writer learns the layout in a pass over
+/// the whole file, then makes each row group's columns by it: the same
+/// columns as [`columns`] of all the records at once.
+#[derive(Debug, Clone, Default)]
+pub struct Layout {
+    params: Vec<(String, Seen)>,
+}
+
+impl Layout {
+    /// Learns from `record`'s parameters.
+    pub fn observe(&mut self, record: &Record) {
+        for (key, value) in &record.episode.params {
+            let at = match self.params.iter().position(|(k, _)| k == key) {
+                Some(at) => at,
+                None => {
+                    self.params.push((key.clone(), Seen::NOTHING));
+                    self.params.len() - 1
+                }
+            };
+            if !value.is_null() {
+                self.params[at].1.observe(value);
             }
         }
     }
-    for key in keys {
-        out.extend(param_columns(&key, records));
-    }
-    let outcomes: Vec<Outcome> = records.iter().map(Outcome::of).collect();
-    let summary = |f: &dyn Fn(&Value) -> Option<f64>| {
-        Column::F64(
-            records
-                .iter()
-                .map(|r| r.summary.as_ref().and_then(f))
-                .collect(),
-        )
-    };
-    out.extend([
-        (
-            "stop_reason".to_owned(),
-            Column::Str(
-                outcomes
-                    .iter()
-                    .map(|o| Some(o.stop_reason.clone()))
-                    .collect(),
+
+    /// The columns of `records` (each one this layout has observed), one
+    /// row a record, in [`columns`]'s order.
+    pub fn columns(&self, records: &[Record]) -> Vec<(String, Column)> {
+        let mut out = vec![
+            (
+                "id".to_owned(),
+                Column::U64(records.iter().map(|r| r.episode.id).collect()),
             ),
-        ),
-        (
-            "converged".to_owned(),
-            Column::Bool(outcomes.iter().map(|o| Some(o.converged)).collect()),
-        ),
-        (
-            "time_to_converge_s".to_owned(),
-            Column::F64(outcomes.iter().map(|o| o.time_to_converge_s).collect()),
-        ),
-        (
-            "sim_time_s".to_owned(),
-            summary(&|s| s["sim_time_s"].as_f64()),
-        ),
-        (
-            "final_error_m".to_owned(),
-            summary(&|s| s["final_error"]["translation_m"].as_f64()),
-        ),
-        (
-            "final_error_deg".to_owned(),
-            summary(&|s| s["final_error"]["rotation_deg"].as_f64()),
-        ),
-        (
-            "final_error_window_m".to_owned(),
-            Column::F64(outcomes.iter().map(|o| o.final_error_m).collect()),
-        ),
-        (
-            "final_error_window_deg".to_owned(),
-            Column::F64(outcomes.iter().map(|o| o.final_error_deg).collect()),
-        ),
-        (
-            "fault_kind".to_owned(),
-            Column::Str(outcomes.iter().map(|o| o.fault_kind.clone()).collect()),
-        ),
-        (
-            "fault_time_s".to_owned(),
-            summary(&|s| s["fault"]["time_s"].as_f64()),
-        ),
-        (
-            "max_joint_speed_commanded".to_owned(),
-            summary(&|s| s["max_joint_speed_ratio"]["commanded"].as_f64()),
-        ),
-        (
-            "min_limit_margin_rad".to_owned(),
-            summary(&|s| s["min_limit_margin_rad"].as_f64()),
-        ),
-        (
-            "robust_assumptions_held".to_owned(),
-            Column::Bool(
+            (
+                "case".to_owned(),
+                Column::U64(records.iter().map(|r| r.episode.case).collect()),
+            ),
+            (
+                "controller".to_owned(),
+                Column::Str(
+                    records
+                        .iter()
+                        .map(|r| Some(r.episode.controller.clone()))
+                        .collect(),
+                ),
+            ),
+            (
+                "law".to_owned(),
+                strings(records, |r| {
+                    r.summary
+                        .as_ref()
+                        .and_then(|s| s["controller"].as_str())
+                        .map(str::to_owned)
+                }),
+            ),
+        ];
+        for (key, seen) in &self.params {
+            out.extend(param_columns(key, seen.kind(), records));
+        }
+        let outcomes: Vec<Outcome> = records.iter().map(Outcome::of).collect();
+        let summary = |f: &dyn Fn(&Value) -> Option<f64>| {
+            Column::F64(
                 records
                     .iter()
-                    .map(|r| {
-                        let a = &r.summary.as_ref()?["robust_law"]["assumptions"];
-                        Some(
-                            a["theta_0_within_bound"].as_bool()?
-                                && a["z_max_bounds_depth"].as_bool()?
-                                && a["t_off_within_t_max"].as_bool()?,
-                        )
-                    })
+                    .map(|r| r.summary.as_ref().and_then(f))
                     .collect(),
+            )
+        };
+        out.extend([
+            (
+                "stop_reason".to_owned(),
+                Column::Str(
+                    outcomes
+                        .iter()
+                        .map(|o| Some(o.stop_reason.clone()))
+                        .collect(),
+                ),
             ),
-        ),
-        (
-            "envelope_worst_ratio".to_owned(),
-            summary(&|s| s["robust_law"]["envelope"]["worst_ratio"].as_f64()),
-        ),
-        (
-            "wall_time_s".to_owned(),
-            summary(&|s| s["wall_time_s"].as_f64()),
-        ),
-        ("error".to_owned(), strings(records, |r| r.error.clone())),
-    ]);
-    out
+            (
+                "converged".to_owned(),
+                Column::Bool(outcomes.iter().map(|o| Some(o.converged)).collect()),
+            ),
+            (
+                "time_to_converge_s".to_owned(),
+                Column::F64(outcomes.iter().map(|o| o.time_to_converge_s).collect()),
+            ),
+            (
+                "sim_time_s".to_owned(),
+                summary(&|s| s["sim_time_s"].as_f64()),
+            ),
+            (
+                "final_error_m".to_owned(),
+                summary(&|s| s["final_error"]["translation_m"].as_f64()),
+            ),
+            (
+                "final_error_deg".to_owned(),
+                summary(&|s| s["final_error"]["rotation_deg"].as_f64()),
+            ),
+            (
+                "final_error_window_m".to_owned(),
+                Column::F64(outcomes.iter().map(|o| o.final_error_m).collect()),
+            ),
+            (
+                "final_error_window_deg".to_owned(),
+                Column::F64(outcomes.iter().map(|o| o.final_error_deg).collect()),
+            ),
+            (
+                "fault_kind".to_owned(),
+                Column::Str(outcomes.iter().map(|o| o.fault_kind.clone()).collect()),
+            ),
+            (
+                "fault_time_s".to_owned(),
+                summary(&|s| s["fault"]["time_s"].as_f64()),
+            ),
+            (
+                "max_joint_speed_commanded".to_owned(),
+                summary(&|s| s["max_joint_speed_ratio"]["commanded"].as_f64()),
+            ),
+            (
+                "min_limit_margin_rad".to_owned(),
+                summary(&|s| s["min_limit_margin_rad"].as_f64()),
+            ),
+            (
+                "robust_assumptions_held".to_owned(),
+                Column::Bool(
+                    records
+                        .iter()
+                        .map(|r| {
+                            let a = &r.summary.as_ref()?["robust_law"]["assumptions"];
+                            Some(
+                                a["theta_0_within_bound"].as_bool()?
+                                    && a["z_max_bounds_depth"].as_bool()?
+                                    && a["t_off_within_t_max"].as_bool()?,
+                            )
+                        })
+                        .collect(),
+                ),
+            ),
+            (
+                "envelope_worst_ratio".to_owned(),
+                summary(&|s| s["robust_law"]["envelope"]["worst_ratio"].as_f64()),
+            ),
+            (
+                "wall_time_s".to_owned(),
+                summary(&|s| s["wall_time_s"].as_f64()),
+            ),
+            ("error".to_owned(), strings(records, |r| r.error.clone())),
+        ]);
+        out
+    }
 }
 
 fn strings(records: &[Record], f: impl Fn(&Record) -> Option<String>) -> Column {
     Column::Str(records.iter().map(f).collect())
 }
 
-/// A parameter's column(s), typed by its values: integers, numbers, booleans,
-/// text; an array of numbers becomes one number column per element.
-fn param_columns(key: &str, records: &[Record]) -> Vec<(String, Column)> {
+/// What a parameter's values have been so far, which decides its column type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Seen {
+    all_integers: bool,
+    all_numbers: bool,
+    all_booleans: bool,
+    /// The lengths of the values as arrays of numbers (0: a value that is not one).
+    lengths: Lengths,
+}
+
+/// The distinct lengths seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lengths {
+    None,
+    One(usize),
+    Many,
+}
+
+/// A parameter's column type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ParamKind {
+    I64,
+    F64,
+    Bool,
+    /// An array of `n` numbers: one number column per element.
+    Split(usize),
+    Str,
+}
+
+impl Seen {
+    /// No value yet (a parameter that is null everywhere is an integer column of nulls).
+    const NOTHING: Seen = Seen {
+        all_integers: true,
+        all_numbers: true,
+        all_booleans: true,
+        lengths: Lengths::None,
+    };
+
+    fn observe(&mut self, value: &Value) {
+        self.all_integers &= value.is_i64() || value.is_u64();
+        self.all_numbers &= value.is_number();
+        self.all_booleans &= value.is_boolean();
+        let length = value
+            .as_array()
+            .filter(|a| a.iter().all(Value::is_number))
+            .map_or(0, Vec::len);
+        self.lengths = match self.lengths {
+            Lengths::None => Lengths::One(length),
+            Lengths::One(n) if n == length => Lengths::One(n),
+            _ => Lengths::Many,
+        };
+    }
+
+    /// Integers, numbers, booleans, arrays of numbers of one length, else text.
+    fn kind(&self) -> ParamKind {
+        match *self {
+            Seen {
+                all_integers: true, ..
+            } => ParamKind::I64,
+            Seen {
+                all_numbers: true, ..
+            } => ParamKind::F64,
+            Seen {
+                all_booleans: true, ..
+            } => ParamKind::Bool,
+            Seen {
+                lengths: Lengths::One(n),
+                ..
+            } if n > 0 => ParamKind::Split(n),
+            _ => ParamKind::Str,
+        }
+    }
+}
+
+/// A parameter's column(s) of type `kind`: integers, numbers, booleans, text;
+/// an array of numbers becomes one number column per element.
+fn param_columns(key: &str, kind: ParamKind, records: &[Record]) -> Vec<(String, Column)> {
     let values: Vec<Option<&Value>> = records
         .iter()
         .map(|r| r.episode.params.get(key).filter(|v| !v.is_null()))
         .collect();
-    let present = || values.iter().flatten();
-    if present().all(|v| v.is_i64() || v.is_u64()) {
-        return vec![(
+    let column = |f: &dyn Fn(&Value) -> Option<f64>| {
+        Column::F64(values.iter().map(|v| v.and_then(f)).collect())
+    };
+    match kind {
+        ParamKind::I64 => vec![(
             key.to_owned(),
             Column::I64(values.iter().map(|v| v.and_then(Value::as_i64)).collect()),
-        )];
-    }
-    if present().all(|v| v.is_number()) {
-        return vec![(
-            key.to_owned(),
-            Column::F64(values.iter().map(|v| v.and_then(Value::as_f64)).collect()),
-        )];
-    }
-    if present().all(|v| v.is_boolean()) {
-        return vec![(
+        )],
+        ParamKind::F64 => vec![(key.to_owned(), column(&Value::as_f64))],
+        ParamKind::Bool => vec![(
             key.to_owned(),
             Column::Bool(values.iter().map(|v| v.and_then(Value::as_bool)).collect()),
-        )];
-    }
-    let lengths: std::collections::BTreeSet<usize> = present()
-        .map(|v| {
-            v.as_array()
-                .filter(|a| a.iter().all(Value::is_number))
-                .map_or(0, Vec::len)
-        })
-        .collect();
-    if lengths.len() == 1 && lengths.iter().all(|&n| n > 0) {
-        let n = *lengths.iter().next().expect("one length");
-        return (0..n)
+        )],
+        ParamKind::Split(n) => (0..n)
             .map(|i| {
                 let suffix = if n == 3 {
                     ["x", "y", "z"][i].to_owned()
                 } else {
                     i.to_string()
                 };
-                (
-                    format!("{key}.{suffix}"),
-                    Column::F64(
-                        values
-                            .iter()
-                            .map(|v| v.and_then(|v| v[i].as_f64()))
-                            .collect(),
-                    ),
-                )
+                (format!("{key}.{suffix}"), column(&|v| v[i].as_f64()))
             })
-            .collect();
+            .collect(),
+        ParamKind::Str => vec![(
+            key.to_owned(),
+            Column::Str(
+                values
+                    .iter()
+                    .map(|v| v.map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned)))
+                    .collect(),
+            ),
+        )],
     }
-    vec![(
-        key.to_owned(),
-        Column::Str(
-            values
-                .iter()
-                .map(|v| v.map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned)))
-                .collect(),
-        ),
-    )]
 }
 
 /// The numeric parameters of `records`, by key: one value per row. A scalar
