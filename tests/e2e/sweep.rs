@@ -597,7 +597,9 @@ fn a_jsonl_with_an_id_twice_gives_a_parquet_file_with_it_once() {
 #[test]
 fn a_second_writer_is_refused_naming_the_first_and_a_killed_ones_lock_is_taken_over() {
     let out = temp("two-writers");
-    let args = dynamic_args(&out, "8");
+    // 48 dynamic episodes on one thread (about 2 s): the first still runs
+    // when the second starts, on a loaded machine too.
+    let args = dynamic_args(&out, "24");
     let mut first = Command::new(env!("CARGO_BIN_EXE_servo"))
         .args(&args)
         .env("RAYON_NUM_THREADS", "1")
