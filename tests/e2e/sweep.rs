@@ -647,13 +647,13 @@ fn a_second_writer_is_refused_naming_the_first_and_a_killed_ones_lock_is_taken_o
             && stderr.contains("that process no longer runs on this host"),
         "{stderr}"
     );
-    assert!(String::from_utf8_lossy(&rerun.stdout).contains("16 of 16 episodes"));
+    assert!(String::from_utf8_lossy(&rerun.stdout).contains("48 of 48 episodes"));
     assert!(
         !lock.exists(),
         "the lock is removed when the writer finishes"
     );
-    assert_eq!(by_id(records(&out)).len(), 16);
+    assert_eq!(by_id(records(&out)).len(), 48);
     let columns = parquet_columns(&out.join("episodes.parquet"));
-    assert_eq!(columns[0].2.len(), 16);
+    assert_eq!(columns[0].2.len(), 48);
     let _ = std::fs::remove_dir_all(&out);
 }

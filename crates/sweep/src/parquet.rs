@@ -45,13 +45,13 @@ pub const BATCH_RECORDS: usize = 256;
 /// or past it is an error naming the line) to `path`, replacing it through a
 /// temporary file so that a reader never sees half a file. One row an id,
 /// its first record in file order, rows in file order. Calls `each` on the
-/// record of every row, and returns the rows.
+/// record of every row (the caller counts what it needs).
 pub fn write(
     jsonl: &Path,
     episodes: u64,
     path: &Path,
     each: impl FnMut(&Record),
-) -> Result<u64, SweepError> {
+) -> Result<(), SweepError> {
     write_in_groups(jsonl, episodes, path, ROW_GROUP_ROWS, BATCH_RECORDS, each)
 }
 
@@ -63,7 +63,7 @@ fn write_in_groups(
     group: usize,
     batch: usize,
     mut each: impl FnMut(&Record),
-) -> Result<u64, SweepError> {
+) -> Result<(), SweepError> {
     let fail = |message: String| SweepError::Format {
         path: path.to_path_buf(),
         message,
@@ -126,8 +126,7 @@ fn write_in_groups(
     std::fs::rename(&temporary, path).map_err(|source| SweepError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
-    Ok(written.len())
+    })
 }
 
 /// A column as Arrow holds it: its type, whether it may hold nulls (ids may
@@ -262,11 +261,11 @@ mod tests {
         ];
         let parquet = dir.join(PARQUET);
         let mut seen = Vec::new();
-        let rows = write(&jsonl(&dir, &input), 3, &parquet, |r| {
+        write(&jsonl(&dir, &input), 3, &parquet, |r| {
             seen.push(r.episode.id)
         })
         .unwrap();
-        assert_eq!((rows, seen), (3, vec![0, 1, 2]));
+        assert_eq!(seen, [0, 1, 2]);
         let (columns, _) = read_back(&parquet);
         let column = |name: &str| &columns.iter().find(|c| c.0 == name).unwrap().2;
         assert_eq!(column("id"), &[json!(0), json!(1), json!(2)]);

@@ -169,8 +169,8 @@ impl Store {
 
     /// Writes `DIR/episodes.parquet` from `episodes.jsonl` (see
     /// [`crate::parquet::write`]: each id once, the first record of it),
-    /// calling `each` on every row's record, and returns the rows.
-    pub fn write_parquet(&self, each: impl FnMut(&Record)) -> Result<u64, SweepError> {
+    /// calling `each` on every row's record.
+    pub fn write_parquet(&self, each: impl FnMut(&Record)) -> Result<(), SweepError> {
         self.lock.check()?;
         crate::parquet::write(
             &self.path,
@@ -294,8 +294,7 @@ pub fn write_merged(dir: &Path, manifest: &Manifest, records: &[Record]) -> Resu
         manifest.episodes(),
         &dir.join(crate::parquet::PARQUET),
         |_| {},
-    )?;
-    Ok(())
+    )
 }
 
 #[cfg(test)]
