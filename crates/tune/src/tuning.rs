@@ -204,7 +204,7 @@ impl Tuning {
             let ids: std::collections::BTreeSet<u64> =
                 alive.iter().flat_map(|&c| wanted(c)).collect();
             self.training
-                .run_chosen(&|e| ids.contains(&e.id), progress, stop)?;
+                .run_chosen(&|id| ids.contains(&id), progress, stop)?;
             let records: BTreeMap<u64, Record> = self
                 .training
                 .records()?
@@ -341,9 +341,11 @@ impl Tuning {
         if !outcome.complete() {
             return Ok(None);
         }
-        let records = servo_sweep::store::read_records(
+        let records: Vec<Record> = servo_sweep::record::records(
             &self.dir.join("holdout").join(servo_sweep::store::EPISODES),
-        )?;
+            manifest.episodes(),
+        )?
+        .collect::<Result<_, _>>()?;
         Ok(Some(Comparison::of(&records, self.duration_s)))
     }
 
