@@ -121,6 +121,10 @@ pub struct TrueCheck {
     /// From when every servo tick's true error stayed within both tolerances
     /// up to the stop, s; `null` when the last tick's was outside.
     pub within_since_s: Option<f64>,
+    /// The angle between the plane normal n* the tracker held at the stop and
+    /// the true one, deg (a wrong normal biases the pose estimate along the
+    /// orbit about the plate); `null` when the tracker held none.
+    pub normal_error_deg: Option<f64>,
 }
 
 /// The measured convergence rule (`[stop]`; DESIGN.md, "The convergence

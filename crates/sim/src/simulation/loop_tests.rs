@@ -587,6 +587,9 @@ fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
     assert_eq!(loose.stop_reason, StopReason::Converged, "{loose:?}");
     let check = loose.true_check;
     assert!(check.converged && !check.declared_but_wrong, "{check:?}");
+    // Noise-free, the tracker's plane normal is the true one (a sign or frame
+    // slip would show 180 deg or the plate's tilt).
+    assert!(check.normal_error_deg.unwrap() < 1e-3, "{check:?}");
     // `within_since_s` is the first tick of the last stretch within tolerance.
     let since = check.within_since_s.expect("within at the stop");
     let servo: Vec<_> = history

@@ -169,7 +169,12 @@ impl RunStatistics {
         translation_m <= self.tolerance.translation_m && rotation_deg <= self.tolerance.rotation_deg
     }
 
-    fn true_check(&self, stop_reason: StopReason, window: &WindowError) -> TrueCheck {
+    fn true_check(
+        &self,
+        stop_reason: StopReason,
+        window: &WindowError,
+        normal_error_deg: Option<f64>,
+    ) -> TrueCheck {
         let converged = stop_reason != StopReason::Fault
             && self.within(window.translation_m, window.rotation_deg);
         TrueCheck {
@@ -178,6 +183,7 @@ impl RunStatistics {
             converged,
             declared_but_wrong: stop_reason == StopReason::Converged && !converged,
             within_since_s: self.within_since,
+            normal_error_deg,
         }
     }
 
@@ -259,7 +265,11 @@ impl RunStatistics {
             converged: inputs.stop_reason == StopReason::Converged,
             time_to_converge_s: self.converged_at,
             final_error: inputs.final_error,
-            true_check: self.true_check(inputs.stop_reason, &final_error_window),
+            true_check: self.true_check(
+                inputs.stop_reason,
+                &final_error_window,
+                inputs.normal_error_deg,
+            ),
             convergence_rule: ConvergenceRuleReport {
                 true_rotation_deg: inputs.rule.true_rotation_rad.to_degrees(),
                 true_translation: inputs.rule.true_translation,
@@ -318,4 +328,6 @@ pub(crate) struct SummaryInputs<'a> {
     pub drop_probability: f64,
     pub rule: &'a ConvergenceRule,
     pub resolution: Option<Resolution>,
+    /// The tracker's normal against the true one, deg.
+    pub normal_error_deg: Option<f64>,
 }

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Vector2};
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use servo_control::{Evaluation, Evaluator, Measurement, Perceived, Perceiver, Truth};
 use servo_vision::{HomographyTracker, RgbImage, TrackerConfig};
 
@@ -230,6 +230,17 @@ impl<'o> Stepper<'o> {
         &self.verdict
     }
 
+    /// The angle between the tracker's plane normal and the true one, in F*
+    /// (evaluation only: the truth scores the tracker after the run).
+    fn normal_error_deg(&self) -> Option<f64> {
+        let estimated = self.perceiver.tracker().normal()?;
+        let plate_z = self.run.sim.config().target.pose.rotation * Vector3::z();
+        // n* points from the taught camera into the plate; the plate's z
+        // points out of it, towards the camera.
+        let truth = -(self.taught.pose.rotation.inverse() * plate_z);
+        Some(servo_geometry::vector_angle(&estimated, &truth).to_degrees())
+    }
+
     /// The desired image p* taught before servoing, by feature ID.
     pub fn desired_pixels(&self) -> &[Vector2<f64>] {
         &self.taught.pixels
@@ -354,6 +365,7 @@ impl<'o> Stepper<'o> {
             self.end(StopReason::Interrupted, None);
         }
         let ended = self.ended.take().expect("a stopped run has ended");
+        let normal_error_deg = self.normal_error_deg();
         let summary = self.stats.summary(SummaryInputs {
             controller: self.controller,
             stop_reason: ended.reason,
@@ -367,6 +379,7 @@ impl<'o> Stepper<'o> {
             drop_probability: self.run.sim.config().camera.imperfections.drop_probability,
             rule: &self.run.sim.config().convergence,
             resolution: self.window.resolution(),
+            normal_error_deg,
         });
         match self.observers.each(|o| o.on_finish(&summary)) {
             Some(message) => Err(SimError::Observer { message }),
