@@ -612,22 +612,25 @@ fn every_law_name_validates_into_the_law_of_that_name() {
 
 #[test]
 fn the_settings_a_law_reads_are_those_its_validation_does_not_call_ignored() {
-    let every: Vec<&str> = {
-        let mut keys: Vec<&str> = LawName::all()
-            .iter()
-            .flat_map(|law| law.numeric_settings().iter().copied())
-            .collect();
-        keys.sort_unstable();
-        keys.dedup();
-        keys
-    };
+    // Every numeric `[controller]` key a scenario can write (`default` writes
+    // the robust law's; the baselines' guess is added), from the schema, so
+    // that a key missing from every law's list is checked too.
+    let written = load("default", &["controller.z_guess_m=0.45".into()]).unwrap();
+    let every: Vec<String> = serde_json::to_value(&written.scenario.controller)
+        .unwrap()
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(_, value)| value.is_f64())
+        .map(|(key, _)| format!("controller.{key}"))
+        .collect();
     for law in LawName::all() {
         // `default` writes every robust key; the baselines' guess is added.
         let name = format!("controller.name=\"{law}\"");
         let loaded = load("default", &[name, "controller.z_guess_m=0.45".into()]).unwrap();
         let warnings = loaded.config.warnings.join("\n");
         for key in &every {
-            let read = law.numeric_settings().contains(key);
+            let read = law.numeric_settings().contains(&key.as_str());
             assert_eq!(
                 !warnings.contains(key),
                 read,

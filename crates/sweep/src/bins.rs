@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 /// z for a 95% two-sided interval.
-const Z95: f64 = 1.959_963_984_540_054;
+pub(crate) const Z95: f64 = 1.959_963_984_540_054;
 
 /// The Wilson score interval for `successes` of `n` at 95%: `(low, high)`.
 /// `n = 0` gives `(0, 1)`: nothing is known.
@@ -16,6 +16,18 @@ pub fn wilson(successes: u64, n: u64) -> (f64, f64) {
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
     ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// `successes` of `n` as a percentage with its Wilson interval, `digits`
+/// decimals each: `67% [21, 94]`, the form every report table uses.
+pub fn rate_with_interval(successes: u64, n: u64, digits: usize) -> String {
+    let (low, high) = wilson(successes, n);
+    format!(
+        "{:.digits$}% [{:.digits$}, {:.digits$}]",
+        100.0 * successes as f64 / n.max(1) as f64,
+        100.0 * low,
+        100.0 * high
+    )
 }
 
 /// Bins of a parameter: its distinct values when there are at most

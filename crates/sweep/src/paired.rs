@@ -4,6 +4,8 @@
 //! the cases' own spread from the comparison, so it resolves differences that
 //! two independent intervals would not.
 
+use crate::bins::Z95;
+
 /// The exact two-sided McNemar test on the discordant pairs: `only_first`
 /// cases where the first succeeded and the second did not, `only_second` the
 /// reverse. Returns the p-value of "both succeed equally often": twice the
@@ -54,7 +56,7 @@ impl PairedDifference {
         let half = if n > 1 {
             let variance =
                 differences.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-            1.959_963_984_540_054 * (variance / n as f64).sqrt()
+            Z95 * (variance / n as f64).sqrt()
         } else {
             f64::INFINITY
         };

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use servo_geometry::statistics::quantile;
 
-use crate::bins::{wilson, Bins, MAX_BINS};
+use crate::bins::{rate_with_interval, Bins, MAX_BINS};
 use crate::record::Record;
 use crate::store::Manifest;
 use crate::table::{numeric_params, Outcome};
@@ -65,15 +65,7 @@ impl Group {
     }
 
     fn row(&self) -> String {
-        let rate = |count: u64| {
-            let (low, high) = wilson(count, self.runs);
-            format!(
-                "{:.0}% [{:.0}, {:.0}]",
-                100.0 * count as f64 / self.runs.max(1) as f64,
-                100.0 * low,
-                100.0 * high
-            )
-        };
+        let rate = |count: u64| rate_with_interval(count, self.runs, 0);
         let p = |values: &[f64], q: f64, scale: f64, digits: usize| {
             quantile(values, q)
                 .map_or_else(|| "-".to_owned(), |v| format!("{:.digits$}", v * scale))

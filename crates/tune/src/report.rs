@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 use servo_geometry::statistics::quantile;
-use servo_sweep::bins::wilson;
+use servo_sweep::bins::rate_with_interval;
 use servo_sweep::paired::{mcnemar_p, PairedDifference};
 use servo_sweep::Record;
 
@@ -243,15 +243,7 @@ pub(crate) fn markdown(inputs: &Inputs) -> String {
         h.tuned.runs, spec.holdout_seed
     );
     for arm in [&h.untuned, &h.tuned] {
-        let rate = |k: u64| {
-            let (low, high) = wilson(k, arm.runs);
-            format!(
-                "{:.1}% [{:.1}, {:.1}]",
-                100.0 * k as f64 / arm.runs.max(1) as f64,
-                100.0 * low,
-                100.0 * high
-            )
-        };
+        let rate = |k: u64| rate_with_interval(k, arm.runs, 1);
         let p = |q: f64| quantile(&arm.times_s, q).map_or("-".to_owned(), |t| format!("{t:.2}"));
         let _ = writeln!(
             md,
