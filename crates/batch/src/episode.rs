@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-use servo_sim::{RunSummary, Simulation, StopFlag, StopReason};
+use servo_sim::{RunSummary, SharedTeach, Simulation, StopFlag, StopReason};
 use servo_sweep::{Episode, Record};
 
 use crate::{one_line, BatchError};
@@ -57,14 +57,17 @@ impl Recording<'_> {
     }
 }
 
-/// Runs one episode of `scenario` on the calling thread. A scenario the bench
-/// refuses (a sampled value out of range, gains the check refuses) is a record
-/// with its error, not an error; a recording that fails is one.
+/// Runs one episode of `scenario` on the calling thread, from `teach`'s taught
+/// state when it taught the episode's scene (the case's other laws). A
+/// scenario the bench refuses (a sampled value out of range, gains the check
+/// refuses) is a record with its error, not an error; a recording that fails
+/// is one.
 pub fn run_episode(
     scenario: &str,
     episode: &Episode,
     recording: Option<&Recording>,
     stop: &StopFlag,
+    teach: &mut SharedTeach,
 ) -> Result<Record, BatchError> {
     let refused = |error: &(dyn Error + 'static)| Record {
         episode: episode.clone(),
@@ -79,7 +82,7 @@ pub fn run_episode(
         Some(recording) if recording.ids.contains(&episode.id) => {
             recording.record(&simulation, episode.id, stop)?
         }
-        _ => match simulation.run_default(&mut [], stop) {
+        _ => match simulation.run_default_sharing(teach, &mut [], stop) {
             Ok(summary) => match recording {
                 Some(recording)
                     if recording.failures

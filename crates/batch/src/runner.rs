@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
-use servo_sim::StopFlag;
+use servo_sim::{SharedTeach, StopFlag};
 use servo_sweep::store::{self, Manifest};
 use servo_sweep::{IdSet, Plan, Record, Shard, Store};
 
@@ -128,8 +128,9 @@ impl<'a> SweepRun<'a> {
         self.earlier
     }
 
-    /// Runs the pending episodes on rayon's pool (each on one thread: the
-    /// caller's `install` chooses the pool), appending each to
+    /// Runs the pending episodes on rayon's pool (a case's episodes on one
+    /// thread, in order, sharing one teach: the caller's `install` chooses
+    /// the pool), appending each to
     /// `episodes.jsonl` as it finishes and telling `progress`. A raised
     /// `stop` ends the episodes in flight (they stay pending, for the next
     /// run) and starts no more. Then writes `episodes.parquet` from all the
@@ -157,29 +158,41 @@ impl<'a> SweepRun<'a> {
     ) -> Result<u64, BatchError> {
         let failures = AtomicU64::new(0);
         let finished = Mutex::new(Vec::new());
-        (0..self.plan.episodes())
+        let per_case = self.plan.per_case();
+        (0..self.plan.cases())
             .into_par_iter()
-            .filter(|&id| self.shard.contains(id) && !self.done.contains(id) && chosen(id))
-            .try_for_each(|id| -> Result<(), BatchError> {
-                if stop.is_requested() {
-                    return Ok(());
+            .try_for_each(|case| -> Result<(), BatchError> {
+                // The laws of a case see one scene: the first to run teaches it.
+                let mut teach = SharedTeach::new();
+                let pending = (case * per_case..(case + 1) * per_case)
+                    .filter(|&id| self.shard.contains(id) && !self.done.contains(id) && chosen(id));
+                for id in pending {
+                    if stop.is_requested() {
+                        return Ok(());
+                    }
+                    let episode = self.plan.episode(id)?;
+                    let record = run_episode(
+                        &self.scenario,
+                        &episode,
+                        self.recording.as_ref(),
+                        stop,
+                        &mut teach,
+                    )?;
+                    // An interrupted episode is in flight, not finished: the next run does it again.
+                    if record
+                        .summary
+                        .as_ref()
+                        .and_then(|s| s["stop_reason"].as_str())
+                        == Some("interrupted")
+                    {
+                        return Ok(());
+                    }
+                    let failed = u64::from(!converged(&record));
+                    let failures = failures.fetch_add(failed, Ordering::Relaxed) + failed;
+                    self.store.append(&record)?;
+                    finished.lock().unwrap_or_else(|e| e.into_inner()).push(id);
+                    progress.finished(&record, failures);
                 }
-                let episode = self.plan.episode(id)?;
-                let record = run_episode(&self.scenario, &episode, self.recording.as_ref(), stop)?;
-                // An interrupted episode is in flight, not finished: the next run does it again.
-                if record
-                    .summary
-                    .as_ref()
-                    .and_then(|s| s["stop_reason"].as_str())
-                    == Some("interrupted")
-                {
-                    return Ok(());
-                }
-                let failed = u64::from(!converged(&record));
-                let failures = failures.fetch_add(failed, Ordering::Relaxed) + failed;
-                self.store.append(&record)?;
-                finished.lock().unwrap_or_else(|e| e.into_inner()).push(id);
-                progress.finished(&record, failures);
                 Ok(())
             })?;
         let finished = finished.into_inner().unwrap_or_else(|e| e.into_inner());

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use servo_batch::{plan_of, run_episode};
 use servo_sim::bench::{self, BenchOptions, BenchReport, Cores, Figure};
-use servo_sim::{Simulation, StopFlag};
+use servo_sim::{SharedTeach, Simulation, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::Episode;
 
@@ -91,9 +91,9 @@ fn round(
     let stop = StopFlag::new();
     let (start, cpu_start) = (Instant::now(), bench::process_cpu_seconds());
     pool.install(|| {
-        episodes
-            .par_iter()
-            .try_for_each(|episode| run_episode(scenario, episode, None, &stop).map(drop))
+        episodes.par_iter().try_for_each(|episode| {
+            run_episode(scenario, episode, None, &stop, &mut SharedTeach::new()).map(drop)
+        })
     })?;
     let n = episodes.len() as f64;
     Ok(Round {

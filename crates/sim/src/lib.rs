@@ -22,5 +22,5 @@ mod test_support;
 pub use servo_scenario as scenario;
 pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
 pub use servo_vision::RgbImage;
-pub use simulation::{SimError, Simulation, StopFlag};
+pub use simulation::{SharedTeach, SimError, Simulation, StopFlag};
 pub use summary::{Fault, FaultKind, RunSummary, StopReason};

@@ -62,8 +62,9 @@ pub trait StepWatcher {
     fn after_step(&mut self, q: &[f64], qdot: &[f64]);
 }
 
-/// The loop's view of the thing it moves.
-pub trait Plant {
+/// The loop's view of the thing it moves. A clone is the same plant in the
+/// same state, stepped on by itself (a teach shared between runs).
+pub trait Plant: dyn_clone::DynClone {
     /// True flange pose in the world.
     fn flange_pose(&self) -> Isometry3<f64>;
 
@@ -106,7 +107,10 @@ pub trait Plant {
     fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)>;
 }
 
+dyn_clone::clone_trait_object!(Plant);
+
 /// The Rapier arm behind its joint servos and the resolved-rate IK.
+#[derive(Clone)]
 pub struct ArmPlant {
     world: Box<ArmWorld>,
     servos: JointServos,
@@ -217,6 +221,7 @@ impl Plant for ArmPlant {
 }
 
 /// The ideal flange of the kinematic mode.
+#[derive(Clone)]
 pub struct FlangePlant {
     chain: SerialChain,
     flange: Isometry3<f64>,

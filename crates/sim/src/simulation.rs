@@ -78,5 +78,6 @@ pub use safe_stop::{REST_SPEED_RAD_S, SAFE_STOP_MAX_S};
 pub use statistics::FINAL_WINDOW_S;
 pub use stepper::{Observation, Stepper, Tick};
 pub use stop_flag::StopFlag;
+pub use teach::SharedTeach;
 pub use tick::{Command, Verdict};
 pub use view::CameraView;

@@ -184,7 +184,18 @@ impl Plan {
 
     /// How many episodes the sweep has: `runs * controllers`.
     pub fn episodes(&self) -> u64 {
-        self.runs * self.controllers.len() as u64
+        self.runs * self.per_case()
+    }
+
+    /// The sampled cases (`--runs`).
+    pub fn cases(&self) -> u64 {
+        self.runs
+    }
+
+    /// The episodes of one case, one per controller variant: case `c` is ids
+    /// `c * per_case .. (c + 1) * per_case`.
+    pub fn per_case(&self) -> u64 {
+        self.controllers.len() as u64
     }
 
     /// Episode `id`'s scenario, from `(seed, id)` alone: the case's draws come from
@@ -196,7 +207,7 @@ impl Plan {
                 count: self.episodes(),
             });
         }
-        let per_case = self.controllers.len() as u64;
+        let per_case = self.per_case();
         let (case, variant) = (id / per_case, &self.controllers[(id % per_case) as usize]);
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(case);

@@ -130,7 +130,8 @@ pub struct BodyLinks {
     pub links: Vec<(usize, Isometry3<f64>)>,
 }
 
-/// The simulated arm and target.
+/// The simulated arm and target. A clone continues exactly as the original
+/// would.
 pub struct ArmWorld {
     /// Rapier's sets and pipeline.
     pub physics: PhysicsWorld,
@@ -146,6 +147,43 @@ pub struct ArmWorld {
     /// Positions before the last step, for the encoder velocity.
     previous_positions: Vec<f64>,
     encoder_velocities: Vec<f64>,
+}
+
+/// Rapier's pipelines are workspace only (their docs, and the sets' snapshot
+/// serialization skips them), so a clone takes fresh ones with the sets, the
+/// island manager and the broad and narrow phases copied: stepping the clone
+/// gives the same numbers, bit for bit, as stepping the original (a test of
+/// the teach shared between runs holds it to that).
+impl Clone for ArmWorld {
+    fn clone(&self) -> Self {
+        let p = &self.physics;
+        let physics = PhysicsWorld {
+            gravity: p.gravity,
+            integration_parameters: p.integration_parameters,
+            islands: p.islands.clone(),
+            broad_phase: p.broad_phase.clone(),
+            narrow_phase: p.narrow_phase.clone(),
+            bodies: p.bodies.clone(),
+            colliders: p.colliders.clone(),
+            impulse_joints: p.impulse_joints.clone(),
+            multibody_joints: p.multibody_joints.clone(),
+            soft_bodies: p.soft_bodies.clone(),
+            ..PhysicsWorld::new()
+        };
+        ArmWorld {
+            physics,
+            multibody_root: self.multibody_root,
+            joints: self.joints.clone(),
+            bodies: self.bodies.clone(),
+            tip_body: self.tip_body,
+            tip_in_body: self.tip_in_body,
+            collision: self.collision.clone(),
+            plate_shape: self.plate_shape.clone(),
+            plate_pose: self.plate_pose,
+            previous_positions: self.previous_positions.clone(),
+            encoder_velocities: self.encoder_velocities.clone(),
+        }
+    }
 }
 
 impl ArmWorld {

@@ -14,10 +14,12 @@ use servo_scenario::CameraConfig;
 use servo_vision::RgbImage;
 
 /// An effect on a rendered image.
-pub trait ImageEffect: Send {
+pub trait ImageEffect: dyn_clone::DynClone + Send {
     /// Changes `image` in place.
     fn apply(&mut self, image: &mut RgbImage);
 }
+
+dyn_clone::clone_trait_object!(ImageEffect);
 
 /// The effects a scenario's `[camera]` table enables, drawing from `stream`.
 pub fn of_camera(camera: &CameraConfig, stream: ChaCha8Rng) -> Vec<Box<dyn ImageEffect>> {
@@ -38,6 +40,7 @@ const NOISE_TABLE: usize = 1 << 16;
 /// a quantile of the standard normal (exact to the table's resolution, tails cut
 /// at 4.3 sigma). A channel holds a whole number, so rounding `c + z` is adding
 /// `round(z)`: the table holds the rounded values.
+#[derive(Clone)]
 pub struct IntensityNoise {
     /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`.
     table: Vec<i16>,

@@ -25,8 +25,9 @@ pub struct Exposure<'a> {
     pub flange_rotation: Rotation3<f64>,
 }
 
-/// A camera of the loop.
-pub trait Sensor: Send {
+/// A camera of the loop. A clone is the same camera in the same state (its
+/// effects' random streams included).
+pub trait Sensor: dyn_clone::DynClone + Send {
     /// One teach frame at the desired pose: every feature's pixel, or why the
     /// image cannot be taught there (every feature must be seen whole).
     fn teach_frame(
@@ -46,6 +47,8 @@ pub trait Sensor: Send {
     /// expected marker areas). Nothing true ever comes this way.
     fn estimated(&mut self, _motion: &PlanarMotion) {}
 }
+
+dyn_clone::clone_trait_object!(Sensor);
 
 /// One captured frame: per feature ID (index), the measured pixel when seen,
 /// stamped with its capture time and the encoder reading of that instant.

@@ -11,12 +11,15 @@ use rand_distr::{Distribution, Normal};
 use servo_scenario::Imperfections;
 
 /// An effect on one measured pixel.
-pub trait PointEffect: Send {
+pub trait PointEffect: dyn_clone::DynClone + Send {
     /// The pixel after the effect.
     fn apply(&mut self, pixel: Vector2<f64>, stream: &mut ChaCha8Rng) -> Vector2<f64>;
 }
 
+dyn_clone::clone_trait_object!(PointEffect);
+
 /// Zero-mean Gaussian noise of a standard deviation, px, per coordinate.
+#[derive(Clone)]
 pub struct PixelNoise(Normal<f64>);
 
 impl PixelNoise {
@@ -34,6 +37,7 @@ impl PointEffect for PixelNoise {
 
 /// With a probability, the pixel is displaced uniformly within a disc (a
 /// mismatched detection).
+#[derive(Clone)]
 pub struct Outliers {
     /// Probability per feature and frame.
     pub probability: f64,
@@ -54,6 +58,7 @@ impl PointEffect for Outliers {
 }
 
 /// Rounding to whole pixels.
+#[derive(Clone)]
 pub struct Quantize;
 
 impl PointEffect for Quantize {

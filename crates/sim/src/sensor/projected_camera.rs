@@ -12,6 +12,7 @@ use super::point_effects::{self, PointEffect};
 use crate::sensor::link_shapes::LinkShapes;
 
 /// Features projected through the true optics.
+#[derive(Clone)]
 pub struct ProjectedCamera {
     optics: Optics,
     features_world: Vec<Vector3<f64>>,
@@ -278,6 +279,7 @@ mod tests {
 
     /// A new point effect is one type: here a constant offset (a calibration
     /// drift), inserted after the noise.
+    #[derive(Clone)]
     struct Drift(Vector2<f64>);
 
     impl PointEffect for Drift {

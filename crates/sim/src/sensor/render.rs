@@ -69,6 +69,7 @@ pub enum RenderError {
 
 /// The camera's renderer: the plate layer and the pixel-centre rays, built once
 /// per run for the true camera model and resolution.
+#[derive(Clone)]
 pub struct CameraRenderer {
     plate_renderer: Renderer,
     plate: Plate,

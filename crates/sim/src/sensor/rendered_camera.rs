@@ -86,6 +86,7 @@ pub fn unseen_of(status: &MarkerStatus) -> Result<Vector2<f64>, Unseen> {
 
 /// The rendered camera of a run: renderer, the links it draws, detector,
 /// image effects, and the areas it expects.
+#[derive(Clone)]
 pub struct RenderedCamera {
     renderer: CameraRenderer,
     links: LinkShapes,

@@ -8,6 +8,7 @@ use super::law_checks::RobustChecks;
 use super::resolved::Simulation;
 use super::stepper::Stepper;
 use super::stop_flag::StopFlag;
+use super::teach::SharedTeach;
 use super::tick::Command;
 use crate::observe::Observer;
 use crate::summary::RunSummary;
@@ -23,7 +24,14 @@ impl Simulation {
         observers: Vec<Box<dyn Observer + 'o>>,
         stop: &StopFlag,
     ) -> Result<Stepper<'o>, SimError> {
-        Stepper::start(self, controller, None, observers, stop)
+        Stepper::start(
+            self,
+            controller,
+            None,
+            observers,
+            stop,
+            &mut SharedTeach::new(),
+        )
     }
 
     /// Runs the scenario's own controller, with the bookkeeping of its law (the
@@ -33,9 +41,28 @@ impl Simulation {
         observers: &mut [&mut dyn Observer],
         stop: &StopFlag,
     ) -> Result<RunSummary, SimError> {
+        self.run_default_sharing(&mut SharedTeach::new(), observers, stop)
+    }
+
+    /// [`Simulation::run_default`], starting from `teach`'s taught state when
+    /// it taught this scene (else teaching, and keeping the teach there): the
+    /// laws of one sweep case teach once.
+    pub fn run_default_sharing(
+        &self,
+        teach: &mut SharedTeach,
+        observers: &mut [&mut dyn Observer],
+        stop: &StopFlag,
+    ) -> Result<RunSummary, SimError> {
         let mut controller = self.controller()?;
         let checks = RobustChecks::of_scenario(self.config());
-        let stepper = Stepper::start(self, controller.name(), checks, boxed(observers), stop)?;
+        let stepper = Stepper::start(
+            self,
+            controller.name(),
+            checks,
+            boxed(observers),
+            stop,
+            teach,
+        )?;
         drive(stepper, &mut *controller)
     }
 

@@ -11,7 +11,8 @@ use super::resolved::Simulation;
 use crate::plant::{ArmPlant, FlangePlant, Plant};
 use crate::sensor::{self, CameraStream, Delivery, Sensor};
 
-/// One run's state.
+/// One run's state. A clone continues exactly as the original would.
+#[derive(Clone)]
 pub(crate) struct Run {
     /// The resolved scenario (a cheap handle: the robot and the scenario are shared).
     pub sim: Simulation,

@@ -19,6 +19,7 @@ use super::resolved::Simulation;
 use super::run::Run;
 use super::statistics::{RunStatistics, SummaryInputs};
 use super::stop_flag::StopFlag;
+use super::teach::SharedTeach;
 use super::tick::{BeforePhysics, Command, Taught, TickRecord, Verdict, Vision};
 use crate::observe::{LyapunovSample, Observer, RunInfo, Snapshot, TickEvent};
 use crate::summary::{PoseError, RunSummary, SafeStop, StopReason};
@@ -127,18 +128,18 @@ pub struct Stepper<'o> {
 }
 
 impl<'o> Stepper<'o> {
-    /// Prepares and teaches a run of `sim` for the controller named
-    /// `controller`, with the robust law's `checks` when the scenario's own
-    /// law runs; the observers get `on_start`.
+    /// Prepares and teaches a run of `sim` (or copies the one `teach` holds)
+    /// for the controller named `controller`, with the robust law's `checks`
+    /// when the scenario's own law runs; the observers get `on_start`.
     pub(crate) fn start(
         sim: &Simulation,
         controller: &str,
         checks: Option<RobustChecks>,
         observers: Vec<Box<dyn Observer + 'o>>,
         stop: &StopFlag,
+        teach: &mut SharedTeach,
     ) -> Result<Self, SimError> {
-        let mut run = Run::prepare(sim)?;
-        let taught = run.teach()?;
+        let (mut run, taught) = teach.run_of(sim)?;
         let config = sim.config();
         let vision = &config.vision;
         let tracker = HomographyTracker::from_config(TrackerConfig {

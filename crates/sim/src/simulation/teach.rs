@@ -7,11 +7,17 @@
 //! feature, the samples farther than [`TEACH_GATE`] robust standard deviations
 //! from their median are left out (the camera's outliers), then the rest are
 //! averaged.
+//!
+//! Teaching reads nothing of the law: the runs of one scene with different
+//! controllers (a sweep case's laws, a tuning's candidates) teach the same p*
+//! and start from the same state, so they may share one teach
+//! ([`SharedTeach`]).
 
 use nalgebra::Vector2;
 use servo_geometry::statistics::{median, rayleigh_scale};
 
 use super::error::SimError;
+use super::resolved::Simulation;
 use super::run::Run;
 use super::tick::Taught;
 use crate::plant::StepWatcher;
@@ -92,5 +98,146 @@ impl Run {
         self.settle()?;
         self.delivery.reset();
         Ok(taught)
+    }
+}
+
+/// One teach kept for the runs of a scene that follow: a run whose scenario
+/// equals the taught one apart from `[controller]` starts from a copy of the
+/// taught state (the arm settled at the initial configuration, the camera and
+/// its random streams where teaching left them, p*), so its numbers are those
+/// of a run that taught by itself. Any other run teaches afresh, and its teach
+/// is kept instead.
+#[derive(Default)]
+pub struct SharedTeach {
+    kept: Option<(Run, Taught)>,
+    teaches: usize,
+}
+
+impl SharedTeach {
+    /// Nothing taught yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A run of `sim`, taught: a copy of the kept one when `sim` is its scene.
+    pub(crate) fn run_of(&mut self, sim: &Simulation) -> Result<(Run, Taught), SimError> {
+        if let Some((run, taught)) = &self.kept {
+            if same_scene(run.sim.config(), sim.config()) {
+                let mut run = run.clone();
+                run.sim = sim.clone();
+                return Ok((run, taught.clone()));
+            }
+        }
+        let mut run = Run::prepare(sim)?;
+        let taught = run.teach()?;
+        self.teaches += 1;
+        self.kept = Some((run.clone(), taught.clone()));
+        Ok((run, taught))
+    }
+
+    /// How many runs taught for themselves (the others started from a copy).
+    pub fn teaches(&self) -> usize {
+        self.teaches
+    }
+}
+
+/// Whether two configurations differ at most in their controller (the law,
+/// its gains, its belief of the depth) and the warnings of its validation:
+/// what teaching never reads.
+fn same_scene(taught: &servo_scenario::Config, next: &servo_scenario::Config) -> bool {
+    let mut next = next.clone();
+    next.controller = taught.controller.clone();
+    next.warnings = taught.warnings.clone();
+    *taught == next
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulation::StopFlag;
+    use crate::summary::RunSummary;
+
+    fn load(scenario: &str, overrides: &[&str]) -> Simulation {
+        let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+        Simulation::load(scenario, &overrides).expect("a shipped scenario loads")
+    }
+
+    /// Everything but the two timing fields, which no two runs share.
+    fn without_timing(summary: &RunSummary) -> serde_json::Value {
+        let mut value = serde_json::to_value(summary).unwrap();
+        let object = value.as_object_mut().unwrap();
+        object.remove("wall_time_s").unwrap();
+        object.remove("real_time_factor").unwrap();
+        value
+    }
+
+    /// Runs `first`, then `second` from the same [`SharedTeach`]; returns the
+    /// second's summary and how many of the two taught.
+    fn second_after_first(first: &Simulation, second: &Simulation) -> (RunSummary, usize) {
+        let (mut teach, stop) = (SharedTeach::new(), StopFlag::new());
+        first
+            .run_default_sharing(&mut teach, &mut [], &stop)
+            .unwrap();
+        let summary = second
+            .run_default_sharing(&mut teach, &mut [], &stop)
+            .unwrap();
+        (summary, teach.teaches())
+    }
+
+    /// The scene's random streams all run: pixel noise, outliers and drops
+    /// during teaching and after it, on the Rapier arm.
+    const NOISY: [&str; 4] = [
+        "duration_s=6.0",
+        "camera.outlier_probability=0.05",
+        "camera.drop_probability=0.1",
+        "camera.latency_frames=1",
+    ];
+
+    fn with_law<'a>(law: &[&'a str]) -> Vec<&'a str> {
+        NOISY.iter().copied().chain(law.iter().copied()).collect()
+    }
+
+    #[test]
+    fn a_law_started_from_another_laws_teach_runs_as_if_it_had_taught() {
+        let classic = load(
+            "default",
+            &with_law(&["controller.name=\"classic\"", "controller.z_guess_m=0.5"]),
+        );
+        let robust = load("default", &with_law(&["controller.k_v=0.5"]));
+        let alone = robust.run_default(&mut [], &StopFlag::new()).unwrap();
+        let (shared, teaches) = second_after_first(&classic, &robust);
+        assert_eq!(
+            teaches, 1,
+            "the robust run starts from the classic run's teach"
+        );
+        assert!(
+            alone.sim_time_s > 1.0,
+            "the run servoes: {:?}",
+            alone.stop_reason
+        );
+        assert_eq!(without_timing(&shared), without_timing(&alone));
+    }
+
+    #[test]
+    fn a_rendered_camera_started_from_a_shared_teach_runs_as_if_it_had_taught() {
+        let first = load("rendered", &["duration_s=1.5", "controller.k_w=0.5"]);
+        let second = load("rendered", &["duration_s=1.5"]);
+        let alone = second.run_default(&mut [], &StopFlag::new()).unwrap();
+        let (shared, teaches) = second_after_first(&first, &second);
+        assert_eq!(teaches, 1);
+        assert_eq!(without_timing(&shared), without_timing(&alone));
+    }
+
+    #[test]
+    fn another_scene_teaches_for_itself() {
+        let first = load("default", &with_law(&[]));
+        let turned = load("default", &with_law(&["mount.angle_deg=30.0"]));
+        let alone = turned.run_default(&mut [], &StopFlag::new()).unwrap();
+        let (shared, teaches) = second_after_first(&first, &turned);
+        assert_eq!(
+            teaches, 2,
+            "a mount the first run did not have is taught again"
+        );
+        assert_eq!(without_timing(&shared), without_timing(&alone));
     }
 }
