@@ -15,8 +15,8 @@
 
 use nalgebra::{Matrix6, Rotation3, Vector2, Vector3};
 use servo_vision::{
-    fixed_normal_information, normal_mismatch, CameraModel, FrameEstimate, HomographyTracker,
-    Intrinsics, LensError, VisionError,
+    fixed_normal_information, CameraModel, FrameEstimate, HomographyTracker, Intrinsics, LensError,
+    VisionError,
 };
 
 use crate::error_system::{rotation_error, translation_error};
@@ -58,14 +58,7 @@ pub struct Perceived {
     /// is about `sigma^2 (J^T J)^-1`. What the convergence rule weighs the
     /// frame by.
     pub pose_information: Matrix6<f64>,
-    /// The desired points of the fit's inliers (image-plane coordinates): the
-    /// points `pose_information` is taken over.
-    pub inlier_desired: Vec<Vector2<f64>>,
 }
-
-/// How many plane normals bound the tracker's knowledge of `n*` in
-/// [`Perceiver::truth_maps`]: eight around the confidence ellipse.
-pub const NORMAL_BOUNDS: usize = 8;
 
 /// Why a frame gave no [`Measurement`], or a taught image no [`Perceiver`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -235,35 +228,6 @@ impl Perceiver {
         &self.tracker
     }
 
-    /// What the estimate of `perceived` (this perceiver's newest frame) may
-    /// hide because the plane normal is known only to the tracker's belief:
-    /// for each of [`NORMAL_BOUNDS`] normals on the boundary of its
-    /// `confidence` region, the map from the estimate's tangent `[w; dx]` to
-    /// the motion that would read as it over that plane, the inverse of
-    /// [`servo_vision::normal_mismatch`]. `None` when a normal of the region
-    /// would let a motion read as none (a singular map: the estimate then
-    /// bounds nothing), or before the first frame.
-    pub fn truth_maps(&self, perceived: &Perceived, confidence: f64) -> Option<Vec<Matrix6<f64>>> {
-        let motion = &perceived.measurement.motion;
-        let metric = self.camera.intrinsics().pixel_metric();
-        self.tracker
-            .normal_bounds(confidence, NORMAL_BOUNDS)?
-            .iter()
-            .map(|truth| {
-                normal_mismatch(
-                    &perceived.inlier_desired,
-                    &motion.normal,
-                    truth,
-                    &motion.rotation,
-                    &motion.x_h,
-                    &metric,
-                )?
-                .try_inverse()
-                .filter(|map| map.iter().all(|x| x.is_finite()))
-            })
-            .collect()
-    }
-
     /// One delivered frame: `pixels[k]` is the pixel of taught feature `k`, `None` when
     /// not seen; `flange_rotation` is `R_0` read at `capture_time_s` (the module's time
     /// rule). Needs at least 4 seen features including the reference; the tracker
@@ -408,7 +372,6 @@ impl Perceiver {
             reference_id,
             ids,
             pose_information,
-            inlier_desired,
             measurement: Measurement {
                 features,
                 motion: estimate.motion.clone(),

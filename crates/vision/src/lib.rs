@@ -65,10 +65,7 @@ pub use detect::{
 };
 pub use distortion::{CameraModel, Distortion, LensError};
 pub use error::{View, VisionError};
-pub use fit::{
-    fit_fixed_normal, fixed_normal_information, normal_mismatch, normal_standard_error,
-    FixedNormalFit,
-};
+pub use fit::{fit_fixed_normal, fixed_normal_information, normal_standard_error, FixedNormalFit};
 pub use homography::{
     estimate_homography, refine, reprojection_errors, transfer, validate_correspondences,
     HomographyEstimate, Method, Refinement, RobustOptions,

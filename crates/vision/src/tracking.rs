@@ -267,9 +267,8 @@ enum Branch {
     Establishing(Option<Hypothesis>),
     /// Two hypotheses, undecided.
     Tentative(Box<Contest>),
-    /// One hypothesis, its normal fixed, with the belief it was confirmed with
-    /// (what the normal is known to, from then on).
-    Confirmed(Box<Contender>),
+    /// One hypothesis, its normal fixed.
+    Confirmed(Hypothesis),
 }
 
 /// Per-frame buffers, kept to avoid allocating in the update.
@@ -365,7 +364,7 @@ impl HomographyTracker {
     pub fn normal(&self) -> Option<Unit<Vector3<f64>>> {
         match &self.branch {
             Branch::Tentative(contest) => Some(contest.leader.hypothesis.normal),
-            Branch::Confirmed(leader) => Some(leader.hypothesis.normal),
+            Branch::Confirmed(leader) => Some(leader.normal),
             Branch::Establishing(_) => None,
         }
     }
@@ -374,30 +373,9 @@ impl HomographyTracker {
     pub fn motion(&self) -> Option<PlanarMotion> {
         match &self.branch {
             Branch::Tentative(contest) => Some(contest.leader.hypothesis.motion()),
-            Branch::Confirmed(leader) => Some(leader.hypothesis.motion()),
+            Branch::Confirmed(leader) => Some(leader.motion()),
             Branch::Establishing(last) => last.as_ref().map(Hypothesis::motion),
         }
-    }
-
-    /// Plane normals that bound what the tracker knows of `n*`, `count` of
-    /// them: on the boundary of the belief's `confidence` ellipse (the running
-    /// belief while tentative, the one confirmed with after), or on the
-    /// prior's cone while the normal is unobservable. `None` before the first
-    /// frame.
-    pub fn normal_bounds(&self, confidence: f64, count: usize) -> Option<Vec<Unit<Vector3<f64>>>> {
-        let belief = match &self.branch {
-            Branch::Tentative(contest) => &contest.leader.belief,
-            Branch::Confirmed(leader) => &leader.belief,
-            Branch::Establishing(None) => return None,
-            Branch::Establishing(Some(_)) => {
-                return Some(cone_normals(
-                    &self.config.normal_prior,
-                    self.config.normal_cone,
-                    count,
-                ))
-            }
-        };
-        Some(belief.ellipse_normals(self.config.noise_px, confidence, count))
     }
 
     /// Forgets the hypotheses and the last motion: the next frame is a first frame again.
@@ -463,13 +441,9 @@ impl HomographyTracker {
                 (branch, status, iterations, false)
             }
             Branch::Confirmed(leader) => {
-                let (hypothesis, iterations) =
-                    self.fit(&leader.hypothesis, scratch, &mut inliers)?;
+                let (leader, iterations) = self.fit(leader, scratch, &mut inliers)?;
                 (
-                    Branch::Confirmed(Box::new(Contender {
-                        hypothesis,
-                        belief: leader.belief.clone(),
-                    })),
+                    Branch::Confirmed(leader),
                     NormalStatus::Confirmed,
                     iterations,
                     false,
@@ -478,7 +452,7 @@ impl HomographyTracker {
         };
         let motion = match &branch {
             Branch::Tentative(contest) => contest.leader.hypothesis.motion(),
-            Branch::Confirmed(leader) => leader.hypothesis.motion(),
+            Branch::Confirmed(leader) => leader.motion(),
             Branch::Establishing(last) => last
                 .as_ref()
                 .expect("an unobservable frame keeps its motion")
@@ -562,7 +536,7 @@ impl HomographyTracker {
                 (Branch::Tentative(Box::new(contest)), status, g.iterations)
             }
             None => (
-                Branch::Confirmed(Box::new(leader)),
+                Branch::Confirmed(leader.hypothesis),
                 NormalStatus::Confirmed,
                 g.iterations,
             ),
@@ -868,7 +842,7 @@ impl HomographyTracker {
         spent: usize,
     ) -> (Branch, usize) {
         let (kept, iterations) = self.refine(contender, fitted, scratch, mask);
-        (Branch::Confirmed(Box::new(kept)), spent + iterations)
+        (Branch::Confirmed(kept.hypothesis), spent + iterations)
     }
 
     /// The evidence with this frame's added: both costs over the common
@@ -1041,23 +1015,6 @@ fn to_image_plane(
         out.push(p);
     }
     Ok(())
-}
-
-/// `count` normals on the cone of half-angle `angle` about `axis`.
-fn cone_normals(axis: &Unit<Vector3<f64>>, angle: f64, count: usize) -> Vec<Unit<Vector3<f64>>> {
-    let helper = if axis.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let tilt = Unit::new_normalize(axis.cross(&helper));
-    let tilted = Rotation3::from_axis_angle(&tilt, angle) * axis.into_inner();
-    (0..count)
-        .map(|k| {
-            let turn = std::f64::consts::TAU * k as f64 / count as f64;
-            Unit::new_normalize(Rotation3::from_axis_angle(axis, turn) * tilted)
-        })
-        .collect()
 }
 
 #[cfg(test)]

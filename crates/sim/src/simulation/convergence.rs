@@ -211,17 +211,8 @@ impl ConvergenceWindow {
     }
 
     /// The rule's verdict on the windows whose newest frame was captured at
-    /// `capture_time_s` (the frame just delivered). `truth_maps` gives, for
-    /// the plane normals that bound the tracker's knowledge of `n*`, the map
-    /// from an estimate to the motion that reads as it over that plane
-    /// (`Perceiver::truth_maps`; `None`: some motion reads as none); it is
-    /// asked once, and only when a window already passes with the tracker's
-    /// own normal.
-    pub fn converged(
-        &mut self,
-        capture_time_s: f64,
-        truth_maps: &mut dyn FnMut() -> Option<Vec<Matrix6<f64>>>,
-    ) -> bool {
+    /// `capture_time_s` (the frame just delivered).
+    pub fn converged(&mut self, capture_time_s: f64) -> bool {
         let Some(newest) = self.frames.back() else {
             return false;
         };
@@ -230,7 +221,6 @@ impl ConvergenceWindow {
         }
         let steps = (self.rule.hold_max_s / self.rule.hold_s + TIME_SLACK_S).floor() as usize;
         let mut converged = false;
-        let mut maps: Option<Option<Vec<Matrix6<f64>>>> = None;
         for step in 1..=steps.max(1) {
             let length = self.rule.hold_s * step as f64;
             // The frames captured less than `length` before the newest.
@@ -241,9 +231,7 @@ impl ConvergenceWindow {
             if capture_time_s - oldest < length - self.period_s - TIME_SLACK_S {
                 break; // not full, nor is any longer window
             }
-            if self.window_holds(from, &mut || {
-                maps.get_or_insert_with(&mut *truth_maps).clone()
-            }) {
+            if self.window_holds(from) {
                 converged = true;
                 break;
             }
@@ -251,14 +239,8 @@ impl ConvergenceWindow {
         converged
     }
 
-    /// Whether the frames from `from` to the newest pass the rule: still, and
-    /// within by the bound read with the tracker's normal and then with each
-    /// normal of `truth_maps`.
-    fn window_holds(
-        &mut self,
-        from: usize,
-        truth_maps: &mut dyn FnMut() -> Option<Vec<Matrix6<f64>>>,
-    ) -> bool {
+    /// Whether the frames from `from` to the newest pass the rule.
+    fn window_holds(&mut self, from: usize) -> bool {
         let all = self.sums_from(from);
         if all.unresolved > 0.0 || all.frames < 2.0 {
             return false;
@@ -266,32 +248,6 @@ impl ConvergenceWindow {
         let n = all.frames;
         let mean = all.p / n;
         let bound = all.covariance / n * (1.0 / n + self.floor);
-        let (resolution, within) = self.judged(&mean, &bound);
-        if !(within && self.scatter_as_predicted(&all, &mean) && self.halves_agree(from, &all)) {
-            self.keep_best(resolution);
-            return false;
-        }
-        // The true motion behind the estimate, over each bounding plane.
-        let Some(maps) = truth_maps() else {
-            return false;
-        };
-        let mut worst = resolution;
-        let mut within_all = true;
-        for map in &maps {
-            let (resolution, within) = self.judged(&(map * mean), &(map * bound * map.transpose()));
-            worst = Resolution {
-                rotation_rad: worst.rotation_rad.max(resolution.rotation_rad),
-                translation: worst.translation.max(resolution.translation),
-            };
-            within_all &= within;
-        }
-        self.keep_best(worst);
-        within_all
-    }
-
-    /// The bound's uncertainty for a mean and its covariance, and whether the
-    /// bound lies within the tolerance the motion leaves.
-    fn judged(&self, mean: &Vector6<f64>, bound: &Matrix6<f64>) -> (Resolution, bool) {
         let resolution = Resolution {
             rotation_rad: (self.bound_sq
                 * largest_eigenvalue(&bound.fixed_view::<3, 3>(0, 0).into_owned()))
@@ -300,14 +256,6 @@ impl ConvergenceWindow {
                 * largest_eigenvalue(&bound.fixed_view::<3, 3>(3, 3).into_owned()))
             .sqrt(),
         };
-        let within = mean.fixed_rows::<3>(0).norm() + resolution.rotation_rad
-            <= (1.0 - MOTION_FRACTION) * self.rule.true_rotation_rad
-            && mean.fixed_rows::<3>(3).norm() + resolution.translation
-                <= (1.0 - MOTION_FRACTION) * self.rule.true_translation;
-        (resolution, within)
-    }
-
-    fn keep_best(&mut self, resolution: Resolution) {
         self.best = Some(match self.best {
             Some(best) => Resolution {
                 rotation_rad: best.rotation_rad.min(resolution.rotation_rad),
@@ -315,6 +263,11 @@ impl ConvergenceWindow {
             },
             None => resolution,
         });
+        let within = mean.fixed_rows::<3>(0).norm() + resolution.rotation_rad
+            <= (1.0 - MOTION_FRACTION) * self.rule.true_rotation_rad
+            && mean.fixed_rows::<3>(3).norm() + resolution.translation
+                <= (1.0 - MOTION_FRACTION) * self.rule.true_translation;
+        within && self.scatter_as_predicted(&all, &mean) && self.halves_agree(from, &all)
     }
 
     /// The frames scatter about their mean as their covariances predict:

@@ -36,11 +36,6 @@ fn rule(hold_s: f64, hold_max_s: f64) -> ConvergenceRule {
 /// A frame's standard deviation per coordinate.
 const S: f64 = 1e-3;
 
-/// The rule's verdict with the plane normal known exactly (no bounding normals).
-fn known_normal(window: &mut ConvergenceWindow, capture_time_s: f64) -> bool {
-    window.converged(capture_time_s, &mut || Some(Vec::new()))
-}
-
 fn push(
     window: &mut ConvergenceWindow,
     k: usize,
@@ -76,19 +71,19 @@ fn the_window_is_full_once_its_frames_cover_hold_s_and_judges_only_a_fresh_frame
     for k in 0..31 {
         still(&mut window, k..k + 1, 0.0, &mut rng);
         assert!(
-            !known_normal(&mut window, k as f64 * PERIOD),
+            !window.converged(k as f64 * PERIOD),
             "frame {k}: not full yet"
         );
     }
     still(&mut window, 31..32, 0.0, &mut rng);
-    assert!(known_normal(&mut window, 31.0 * PERIOD));
+    assert!(window.converged(31.0 * PERIOD));
     assert_eq!(window.len(), 32);
     // A verdict is given on the frame just delivered only.
-    assert!(!known_normal(&mut window, 32.0 * PERIOD));
+    assert!(!window.converged(32.0 * PERIOD));
     // Old frames leave: the window stays 32 frames long.
     still(&mut window, 32..33, 0.0, &mut rng);
     assert_eq!(window.len(), 32);
-    assert!(known_normal(&mut window, 32.0 * PERIOD));
+    assert!(window.converged(32.0 * PERIOD));
 }
 
 #[test]
@@ -101,20 +96,14 @@ fn scatter_beyond_the_stated_noise_or_a_drift_is_not_still() {
         let sign = if k % 2 == 0 { 6.0 } else { -6.0 };
         push(&mut window, k, Vector3::x() * sign * S, Vector3::zeros());
     }
-    assert!(
-        !known_normal(&mut window, 31.0 * PERIOD),
-        "chatter beyond the noise"
-    );
+    assert!(!window.converged(31.0 * PERIOD), "chatter beyond the noise");
     // +-0.5 S is within it.
     let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
     for k in 0..32 {
         let sign = if k % 2 == 0 { 0.5 } else { -0.5 };
         push(&mut window, k, Vector3::x() * sign * S, Vector3::zeros());
     }
-    assert!(
-        known_normal(&mut window, 31.0 * PERIOD),
-        "chatter within the noise"
-    );
+    assert!(window.converged(31.0 * PERIOD), "chatter within the noise");
     // A drift of 6 S across the window, well inside the tolerance and
     // scattering within what the rule allows (a ramp's variance is 3 S^2 a
     // frame against 2 S^2 allowed, in one of six coordinates): the halves'
@@ -128,7 +117,7 @@ fn scatter_beyond_the_stated_noise_or_a_drift_is_not_still() {
             Vector3::zeros(),
         );
     }
-    assert!(!known_normal(&mut window, 31.0 * PERIOD), "a drift");
+    assert!(!window.converged(31.0 * PERIOD), "a drift");
 }
 
 #[test]
@@ -148,7 +137,7 @@ fn the_mean_must_be_within_the_tolerance_by_its_confidence_bound() {
             push(&mut window, k, Vector3::x() * offset, Vector3::y() * offset);
         }
         (
-            known_normal(&mut window, 31.0 * PERIOD),
+            window.converged(31.0 * PERIOD),
             window.resolution().unwrap(),
         )
     };
@@ -164,47 +153,6 @@ fn the_mean_must_be_within_the_tolerance_by_its_confidence_bound() {
     );
     let (outside, _) = run(tolerance - uncertainty + 1e-6);
     assert!(!outside, "mean plus bound above the tolerance");
-}
-
-#[test]
-fn an_estimate_within_is_not_enough_when_a_plane_the_normal_may_be_shows_more() {
-    // 32 still frames at a quarter of the tolerance: within by its bound
-    // (0.50 S of uncertainty, the test above) over the tracker's own plane.
-    let window_at = |offset: f64| {
-        let mut window = ConvergenceWindow::new(rule(1.0, 1.0), PERIOD);
-        for k in 0..32 {
-            push(&mut window, k, Vector3::x() * offset, Vector3::y() * offset);
-        }
-        window
-    };
-    let quarter = 0.25 * 1e-2;
-    let verdict = |maps: Option<Vec<Matrix6<f64>>>| {
-        let mut asked = 0;
-        let converged = window_at(quarter).converged(31.0 * PERIOD, &mut || {
-            asked += 1;
-            maps.clone()
-        });
-        assert_eq!(asked, 1, "asked once, the window passing without them");
-        converged
-    };
-    assert!(verdict(Some(vec![Matrix6::identity()])));
-    // Over a plane whose motion reads at a quarter of itself (a normal 23 deg
-    // off on `default`'s plate), the same estimate is the whole tolerance.
-    assert!(!verdict(Some(vec![
-        Matrix6::identity(),
-        Matrix6::identity() * 4.0
-    ])));
-    // 2.8 times is 0.70 of it plus 1.4 S (0.14) of uncertainty: under 0.9.
-    assert!(verdict(Some(vec![Matrix6::identity() * 2.8])));
-    // A plane over which some motion reads as none bounds nothing.
-    assert!(!verdict(None));
-    // A window that fails with the tracker's own plane never asks.
-    let mut asked = false;
-    let converged = window_at(0.95 * 1e-2).converged(31.0 * PERIOD, &mut || {
-        asked = true;
-        Some(Vec::new())
-    });
-    assert!(!converged && !asked);
 }
 
 #[test]
@@ -225,7 +173,7 @@ fn a_longer_window_resolves_what_a_short_one_cannot_and_a_bias_floor_never_avera
             &Vector3::zeros(),
             &information,
         );
-        if first.is_none() && known_normal(&mut window, k as f64 * PERIOD) {
+        if first.is_none() && window.converged(k as f64 * PERIOD) {
             first = Some(k);
         }
     }
@@ -241,7 +189,7 @@ fn a_longer_window_resolves_what_a_short_one_cannot_and_a_bias_floor_never_avera
             &Vector3::zeros(),
             &information,
         );
-        assert!(!known_normal(&mut window, k as f64 * PERIOD));
+        assert!(!window.converged(k as f64 * PERIOD));
     }
     let floor = (servo_geometry::statistics::chi_square_quantile(3.0, 0.95)
         * 400.0
@@ -266,7 +214,7 @@ fn a_longer_window_resolves_what_a_short_one_cannot_and_a_bias_floor_never_avera
             &Matrix6::zeros(),
         );
     }
-    assert!(!known_normal(&mut window, 31.0 * PERIOD));
+    assert!(!window.converged(31.0 * PERIOD));
 }
 
 /// The paper's setting (ideal flange, no noise) with overrides: fast and exact.

@@ -305,14 +305,8 @@ impl<'o> Stepper<'o> {
                 Err(e) => fault = Some(e),
             }
         }
-        let confidence = self.run.sim.config().convergence.confidence;
-        let converged = fault.is_none()
-            && fresh_capture.is_some_and(|capture| {
-                let (perceiver, perceived) = (&self.perceiver, measured.as_deref());
-                self.window.converged(capture, &mut || {
-                    perceived.and_then(|p| perceiver.truth_maps(p, confidence))
-                })
-            });
+        let converged =
+            fault.is_none() && fresh_capture.is_some_and(|capture| self.window.converged(capture));
         let before = judge::before_physics(BeforePhysics {
             fault,
             converged,

@@ -58,39 +58,6 @@ impl NormalBelief {
         self.chart.normal(&self.mean)
     }
 
-    /// `count` normals on the boundary of the estimate's `confidence` ellipse
-    /// (chi-square on 2 degrees of freedom: radius `sqrt(-2 ln(1 - confidence))`
-    /// standard deviations), for noise `sigma` per coordinate in the units of
-    /// the metric. A belief without information on some axis is a half-sphere
-    /// there: its normals lie 90 deg off.
-    pub fn ellipse_normals(
-        &self,
-        sigma: f64,
-        confidence: f64,
-        count: usize,
-    ) -> Vec<Unit<Vector3<f64>>> {
-        let radius = (-2.0 * (1.0 - confidence).ln()).sqrt();
-        let eigen = self.information.symmetric_eigen();
-        (0..count)
-            .map(|k| {
-                let turn = std::f64::consts::TAU * k as f64 / count as f64;
-                let (c, s) = (turn.cos(), turn.sin());
-                // Along each eigenvector, `radius` standard deviations; the chart
-                // is gnomonic, so an axis without information reaches the horizon.
-                let step = |i: usize, along: f64| {
-                    let lambda = eigen.eigenvalues[i];
-                    let reach = if lambda > 0.0 {
-                        radius * sigma / lambda.sqrt()
-                    } else {
-                        1e12
-                    };
-                    eigen.eigenvectors.column(i) * (along * reach)
-                };
-                self.chart.normal(&(self.mean + step(0, c) + step(1, s)))
-            })
-            .collect()
-    }
-
     /// The standard error of the running estimate (rad, largest axis), for
     /// noise `sigma` per coordinate in the units of the metric.
     pub fn standard_error(&self, sigma: f64) -> f64 {

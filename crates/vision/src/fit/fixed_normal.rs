@@ -81,33 +81,6 @@ pub fn fixed_normal_information(
     information.to_matrix()
 }
 
-/// How the fixed-normal fit at `normal` reads a motion made with the plane
-/// normal `truth` instead: linearized at `(rotation, x_h)`, a small motion `p`
-/// (tangent `[w; dx]`) of the camera over the plane of `truth` is fitted as
-/// about `M p`, `M = (J_n^T J_n)^-1 J_n^T J_truth` (the two Jacobians over the
-/// same desired points). `None` when `J_n^T J_n` is singular. A wrong normal
-/// shrinks the estimate along the orbit about the plate: 23 deg off on
-/// `default`'s plate, `M` has singular values of 0.23 and 0.26, so an estimate
-/// can show a quarter of the true error.
-pub fn normal_mismatch(
-    desired: &[Vector2<f64>],
-    normal: &Unit<Vector3<f64>>,
-    truth: &Unit<Vector3<f64>>,
-    rotation: &Rotation3<f64>,
-    x_h: &Vector3<f64>,
-    metric: &Matrix2<f64>,
-) -> Option<Matrix6<f64>> {
-    let mut information = Upper::<6>::default();
-    let mut cross = Matrix6::zeros();
-    for m in desired {
-        let fitted = Projection::of(m, normal, rotation, x_h, metric).jacobian();
-        let moved = Projection::of(m, truth, rotation, x_h, metric).jacobian();
-        information.add(&fitted);
-        cross += fitted[0] * moved[0].transpose() + fitted[1] * moved[1].transpose();
-    }
-    information.to_matrix().cholesky().map(|c| c.solve(&cross))
-}
-
 /// `sum |L r_i|^2` over the points of `mask` at a motion.
 pub(crate) fn masked_cost(
     desired: &[Vector2<f64>],
@@ -282,90 +255,6 @@ mod tests {
                     "column {k}: {fd} vs {}",
                     jacobian.column(k)
                 );
-            }
-        }
-    }
-
-    /// `default`'s plate seen from its taught pose: 8 points, 0.45 m away.
-    fn default_plate() -> Vec<Vector2<f64>> {
-        [
-            [-0.080, -0.070],
-            [0.070, -0.080],
-            [0.085, 0.060],
-            [-0.060, 0.080],
-            [0.000, -0.030],
-            [0.030, 0.025],
-            [-0.035, 0.010],
-            [0.050, -0.045],
-        ]
-        .iter()
-        .map(|p| Vector2::new((p[0] - 0.015) / 0.45, (p[1] + 0.010) / 0.45))
-        .collect()
-    }
-
-    /// The fit with a wrong normal, run on frames moved by small motions over
-    /// the true plane, reads them as `normal_mismatch` predicts (central
-    /// differences of the whole fit, not of the Jacobians); at 23 deg the
-    /// estimate shows a quarter of the truth along two directions.
-    #[test]
-    fn a_wrong_normal_reads_small_motions_as_normal_mismatch_predicts() {
-        let desired = default_plate();
-        let metric = Matrix2::identity() * 800.0;
-        let truth = Unit::new_normalize(Vector3::new(0.0, 0.0, 1.0));
-        let fitted = |normal: &Unit<Vector3<f64>>, p: &Vector6<f64>| {
-            let h = Rotation3::new(Vector3::new(p[0], p[1], p[2])).into_inner()
-                + Vector3::new(p[3], p[4], p[5]) * truth.transpose();
-            let current: Vec<Vector2<f64>> = desired
-                .iter()
-                .map(|m| {
-                    let q = h * Vector3::new(m.x, m.y, 1.0);
-                    Vector2::new(q.x / q.z, q.y / q.z)
-                })
-                .collect();
-            let fit = fit_fixed_normal(
-                &desired,
-                &current,
-                normal,
-                &Rotation3::identity(),
-                &Vector3::zeros(),
-                &metric,
-            );
-            let w = fit.rotation.scaled_axis();
-            Vector6::new(w.x, w.y, w.z, fit.x_h.x, fit.x_h.y, fit.x_h.z)
-        };
-        let axis = Unit::new_normalize(Vector3::new(1.0, -1.0, 0.0));
-        for tilt_deg in [0.0, 10.0, 23.0] {
-            let normal = Unit::new_normalize(
-                Rotation3::from_axis_angle(&axis, f64::to_radians(tilt_deg)) * truth.into_inner(),
-            );
-            let predicted = normal_mismatch(
-                &desired,
-                &normal,
-                &truth,
-                &Rotation3::identity(),
-                &Vector3::zeros(),
-                &metric,
-            )
-            .unwrap();
-            let step = 1e-4;
-            for k in 0..6 {
-                let delta = Vector6::from_fn(|i, _| if i == k { step } else { 0.0 });
-                let column = (fitted(&normal, &delta) - fitted(&normal, &-delta)) / (2.0 * step);
-                // Central differences: the third-order terms leave ~step^2 = 1e-8;
-                // the fit stops at a step below 1e-10 or so of its state, which
-                // the difference divides by 2 step (measured: at most 5.6e-8).
-                assert!(
-                    (column - predicted.column(k)).norm() < 1e-6,
-                    "{tilt_deg} deg, column {k}: {column} vs {}",
-                    predicted.column(k)
-                );
-            }
-            let singular = predicted.svd(false, false).singular_values;
-            let smallest = singular.min();
-            match tilt_deg {
-                0.0 => assert!((smallest - 1.0).abs() < 1e-9, "{singular}"),
-                23.0 => assert!(smallest > 0.15 && smallest < 0.3, "{singular}"),
-                _ => assert!(smallest > 0.3 && smallest < 0.9, "{singular}"),
             }
         }
     }

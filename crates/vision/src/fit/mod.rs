@@ -21,7 +21,7 @@ mod gate;
 mod projection;
 
 pub use fixed_normal::{
-    fit_fixed_normal, fixed_normal_information, normal_mismatch, FixedNormalFit, MAX_FIT_ITERATIONS,
+    fit_fixed_normal, fixed_normal_information, FixedNormalFit, MAX_FIT_ITERATIONS,
 };
 pub use free_normal::normal_standard_error;
 pub use gate::MIN_INLIERS;
