@@ -46,10 +46,17 @@ for round in $(seq 1 "$rounds"); do
     fi
 done
 median=$(printf '%s\n' "${ratios[@]}" | sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }')
+simulated() {
+    python3 -c 'import json, sys
+print(round(sum((json.loads(l).get("summary") or {}).get("sim_time_s", 0) for l in open(sys.argv[1])), 1))' "$1/episodes.jsonl"
+}
+sim_a=$(simulated "$work/a") sim_b=$(simulated "$work/b")
 echo
 echo "$episodes episodes a sweep; median B/A episodes per CPU-second: $median"
+echo "simulated servo time of a sweep: A $sim_a s, B $sim_b s (the laws' outcomes set the episodes' lengths; per simulated second B/A is the median times $(awk -v x="$sim_a" -v y="$sim_b" 'BEGIN { printf "%.3f", y / x }'))"
 # Where the machine has no instruction counter (a VM without a PMU: perf's
-# "<not supported>"), callgrind counts them, 50-100x slower: on the first case.
+# "<not supported>"), callgrind counts them, 50-100x slower: on the first case
+# (its episodes' lengths differ between binaries whose outcomes differ).
 if [ "$ins_a" = 0 ] && command -v valgrind >/dev/null; then
     counted() {
         rm -rf "$2"

@@ -109,10 +109,11 @@ fn tuned_gains_beat_the_shipped_ones_on_held_out_cases_by_a_paired_interval() {
         rate(successes("tuned")) >= rate(successes("untuned")),
         "{report}"
     );
-    // The layer names the scenario and sets the chosen gains.
+    // The layer names the scenario, the law and the chosen gains.
     let layer = read(&out.join("tuned.toml"));
     assert!(
-        layer.contains("base = \"default\"") && layer.contains("\nk_v = "),
+        layer.contains("base = \"default\"")
+            && layer.contains("\n[controller]\nname = \"robust\"\nk_v = "),
         "{layer}"
     );
     let _ = std::fs::remove_dir_all(&out);
@@ -147,6 +148,22 @@ fn one_and_two_threads_and_a_killed_run_resumed_choose_the_same_gains() {
     ok(&tune(&QUICK, &two, "2"));
     let tuned = read(&one.join("tuned.toml"));
     assert_eq!(read(&two.join("tuned.toml")), tuned);
+    // The spec's law and settings are the layer's: run as a scenario, it is
+    // the tuned ibvs, not `default`'s robust law.
+    assert!(
+        tuned.contains("\n[controller]\nname = \"ibvs\"\nz_guess_m = 0.45\nk_v = "),
+        "{tuned}"
+    );
+    let printed = crate::servo(&[
+        "scenario",
+        "print",
+        one.join("tuned.toml").to_str().unwrap(),
+    ]);
+    let printed = String::from_utf8_lossy(&printed.stdout);
+    assert!(
+        printed.contains("\n[controller]\nname = \"ibvs\""),
+        "{printed}"
+    );
     assert_eq!(
         read(&two.join("candidates.jsonl")),
         read(&one.join("candidates.jsonl"))

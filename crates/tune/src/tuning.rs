@@ -12,7 +12,7 @@ use servo_batch::{plan_of, Progress, SweepRun};
 use servo_scenario::LawName;
 use servo_sim::{SimError, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
-use servo_sweep::{ControllerVariant, Record, Vary};
+use servo_sweep::{ControllerVariant, Expr, Record, Vary};
 
 use crate::objective::episode_score;
 use crate::report::{self, Comparison, RungTrace};
@@ -388,7 +388,7 @@ impl Tuning {
              {} training episodes (seed {}), training score {:.3} s over {} cases.\n\
              # {}\n\
              # The held-out check is in report.md. Name this file as a scenario or as a `base`.\n\
-             base = {}\n\n[controller]\n",
+             base = {}\n",
             spec.servo_version,
             spec.candidates,
             self.schedule.episodes(),
@@ -398,9 +398,39 @@ impl Tuning {
             command_line(spec),
             toml::Value::String(base),
         );
+        // The law as the spec gives it, then the chosen gains: the layer runs
+        // that law, not the scenario's own.
+        let variant = ControllerVariant::parse(&spec.controller)?;
+        let (mut controller, mut elsewhere) = (Vec::new(), Vec::new());
+        if let Some(name) = &variant.name {
+            controller.push(format!("name = {}", toml::Value::String(name.clone())));
+        }
+        for (key, expr) in &variant.settings {
+            let line = match expr {
+                Expr::Literal(value) => format!("{} = {value}", key),
+                // A tie is drawn per case: a layer cannot hold it.
+                Expr::Ref { .. } => format!(
+                    "# {key}: tied per case by the spec (`{}`), not set here",
+                    variant.text
+                ),
+            };
+            match key.strip_prefix("controller.") {
+                Some(own) => controller.push(line.replacen(key.as_str(), own, 1)),
+                None => elsewhere.push(line),
+            }
+        }
         for (key, value) in self.gains_of(winner) {
             let key = key.strip_prefix("controller.").unwrap_or(&key);
-            text.push_str(&format!("{key} = {value:?}\n"));
+            controller.push(format!("{key} = {value:?}"));
+        }
+        for line in elsewhere {
+            text.push_str(&line);
+            text.push('\n');
+        }
+        text.push_str("\n[controller]\n");
+        for line in controller {
+            text.push_str(&line);
+            text.push('\n');
         }
         let path = self.dir.join(TUNED);
         write_atomically(&path, &text)?;
