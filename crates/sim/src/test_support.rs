@@ -2,6 +2,9 @@
 
 use servo_robot::{LoadOptions, MeshLoading, Robot, RobotChain};
 
+use crate::simulation::Simulation;
+use crate::summary::RunSummary;
+
 /// The shipped arm with its meshes, and its chain from `base_link` to `flange`.
 pub(crate) fn shipped_arm() -> (Robot, RobotChain) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
@@ -14,4 +17,19 @@ pub(crate) fn shipped_arm() -> (Robot, RobotChain) {
         .chain(None, Some("flange"))
         .expect("base_link -> flange");
     (robot, chain)
+}
+
+/// A shipped scenario with `--set` overrides.
+pub(crate) fn load(scenario: &str, overrides: &[&str]) -> Simulation {
+    let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+    Simulation::load(scenario, &overrides).expect("a shipped scenario loads")
+}
+
+/// Everything but the two timing fields, which no two runs share.
+pub(crate) fn without_timing(summary: &RunSummary) -> serde_json::Value {
+    let mut value = serde_json::to_value(summary).unwrap();
+    let object = value.as_object_mut().unwrap();
+    object.remove("wall_time_s").unwrap();
+    object.remove("real_time_factor").unwrap();
+    value
 }

@@ -7,20 +7,7 @@ use super::{Command, StepError, Stepper, Verdict};
 use super::{Simulation, StopFlag};
 use crate::observe::{History, Observer, Phase, Snapshot};
 use crate::summary::{FaultKind, RunSummary, StopReason};
-
-fn load(scenario: &str, overrides: &[&str]) -> Simulation {
-    let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
-    Simulation::load(scenario, &overrides).expect("a shipped scenario loads")
-}
-
-/// Everything but the two timing fields, which no two runs share.
-fn without_timing(summary: &RunSummary) -> serde_json::Value {
-    let mut value = serde_json::to_value(summary).unwrap();
-    let object = value.as_object_mut().unwrap();
-    object.remove("wall_time_s").unwrap();
-    object.remove("real_time_factor").unwrap();
-    value
-}
+use crate::test_support::{load, without_timing};
 
 /// Steps `sim` to its stop, the twist of each measured frame computed by
 /// `law` outside the stepper, as a Python or learning caller would.

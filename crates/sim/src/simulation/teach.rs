@@ -155,33 +155,27 @@ fn same_scene(taught: &servo_scenario::Config, next: &servo_scenario::Config) ->
 mod tests {
     use super::*;
     use crate::simulation::StopFlag;
-    use crate::summary::RunSummary;
+    use crate::test_support::{load, without_timing};
 
-    fn load(scenario: &str, overrides: &[&str]) -> Simulation {
-        let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
-        Simulation::load(scenario, &overrides).expect("a shipped scenario loads")
-    }
-
-    /// Everything but the two timing fields, which no two runs share.
-    fn without_timing(summary: &RunSummary) -> serde_json::Value {
-        let mut value = serde_json::to_value(summary).unwrap();
-        let object = value.as_object_mut().unwrap();
-        object.remove("wall_time_s").unwrap();
-        object.remove("real_time_factor").unwrap();
-        value
-    }
-
-    /// Runs `first`, then `second` from the same [`SharedTeach`]; returns the
-    /// second's summary and how many of the two taught.
-    fn second_after_first(first: &Simulation, second: &Simulation) -> (RunSummary, usize) {
+    /// Runs `second` alone, then `first` and `second` from one [`SharedTeach`];
+    /// asserts that the two runs of `second` agree in every number and
+    /// returns how many of the shared runs taught.
+    fn teaches_sharing(first: &Simulation, second: &Simulation) -> usize {
         let (mut teach, stop) = (SharedTeach::new(), StopFlag::new());
+        let alone = second.run_default(&mut [], &stop).unwrap();
+        assert!(
+            alone.sim_time_s > 1.0,
+            "the run servoes: {:?}",
+            alone.stop_reason
+        );
         first
             .run_default_sharing(&mut teach, &mut [], &stop)
             .unwrap();
-        let summary = second
+        let shared = second
             .run_default_sharing(&mut teach, &mut [], &stop)
             .unwrap();
-        (summary, teach.teaches())
+        assert_eq!(without_timing(&shared), without_timing(&alone));
+        teach.teaches()
     }
 
     /// The scene's random streams all run: pixel noise, outliers and drops
@@ -204,40 +198,28 @@ mod tests {
             &with_law(&["controller.name=\"classic\"", "controller.z_guess_m=0.5"]),
         );
         let robust = load("default", &with_law(&["controller.k_v=0.5"]));
-        let alone = robust.run_default(&mut [], &StopFlag::new()).unwrap();
-        let (shared, teaches) = second_after_first(&classic, &robust);
         assert_eq!(
-            teaches, 1,
-            "the robust run starts from the classic run's teach"
+            teaches_sharing(&classic, &robust),
+            1,
+            "robust starts from classic's teach"
         );
-        assert!(
-            alone.sim_time_s > 1.0,
-            "the run servoes: {:?}",
-            alone.stop_reason
-        );
-        assert_eq!(without_timing(&shared), without_timing(&alone));
     }
 
     #[test]
     fn a_rendered_camera_started_from_a_shared_teach_runs_as_if_it_had_taught() {
         let first = load("rendered", &["duration_s=1.5", "controller.k_w=0.5"]);
         let second = load("rendered", &["duration_s=1.5"]);
-        let alone = second.run_default(&mut [], &StopFlag::new()).unwrap();
-        let (shared, teaches) = second_after_first(&first, &second);
-        assert_eq!(teaches, 1);
-        assert_eq!(without_timing(&shared), without_timing(&alone));
+        assert_eq!(teaches_sharing(&first, &second), 1);
     }
 
     #[test]
     fn another_scene_teaches_for_itself() {
         let first = load("default", &with_law(&[]));
         let turned = load("default", &with_law(&["mount.angle_deg=30.0"]));
-        let alone = turned.run_default(&mut [], &StopFlag::new()).unwrap();
-        let (shared, teaches) = second_after_first(&first, &turned);
         assert_eq!(
-            teaches, 2,
+            teaches_sharing(&first, &turned),
+            2,
             "a mount the first run did not have is taught again"
         );
-        assert_eq!(without_timing(&shared), without_timing(&alone));
     }
 }
