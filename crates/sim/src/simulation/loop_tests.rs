@@ -617,4 +617,46 @@ fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
     let check = strict.true_check;
     assert!(!check.converged && check.declared_but_wrong, "{check:?}");
     assert_eq!(check.within_since_s, None);
+
+    // Noisy, with a rotation tolerance the final jitter crosses (the last
+    // tick's error): the stretch within starts again after each tick outside.
+    let noisy = [
+        "camera.noise_px=0.3",
+        "vision.noise_px=0.3",
+        "duration_s=20.0",
+    ];
+    let (_, history) = run(&noisy);
+    let errors: Vec<f64> = history
+        .snapshots
+        .iter()
+        .filter(|s| s.phase == Phase::Servo)
+        .map(|s| s.true_error.rotation_deg)
+        .collect();
+    let tolerance = errors.last().unwrap() * (1.0 + 1e-9);
+    let tolerance_key = format!("evaluation.true_rotation_deg={tolerance}");
+    let (jittery, history) = run(&[
+        noisy[0],
+        noisy[1],
+        noisy[2],
+        "evaluation.true_translation_m=1.0",
+        &tolerance_key,
+    ]);
+    let servo: Vec<&Snapshot> = history
+        .snapshots
+        .iter()
+        .filter(|s| s.phase == Phase::Servo)
+        .collect();
+    let within = |s: &Snapshot| s.true_error.rotation_deg <= tolerance;
+    let last_outside = servo
+        .iter()
+        .rposition(|s| !within(s))
+        .expect("the jitter crosses it");
+    assert!(
+        servo[..last_outside].iter().any(|s| within(s)),
+        "within before the last tick outside, so the stretch restarted"
+    );
+    assert_eq!(
+        jittery.true_check.within_since_s,
+        Some(servo[last_outside + 1].time_s)
+    );
 }
