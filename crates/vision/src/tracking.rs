@@ -32,11 +32,14 @@
 //!    estimate, the 6-parameter update only.
 //!
 //! The branch test is Wald's sequential probability ratio test. Frame `k`'s
-//! profile log-likelihood of a branch, with Gaussian noise of variance
+//! predictive log-likelihood of a branch, with Gaussian noise of variance
 //! `sigma^2` per coordinate and `(R, x_h)` fitted in that frame, is
-//! `-C_k / (2 sigma^2)` with `C_k` the branch's cost (px^2) on the frame's
-//! common inliers at the normal estimated from the frames before (a predictive
-//! cost: the normal is not fitted to the frame it is judged on). The evidence is
+//! `-C_k / (2 sigma^2)` with `C_k` the branch's marginal cost (px^2) on the
+//! frame's common inliers: its normal integrated over the belief from the
+//! frames before (the normal is not fitted to the frame it is judged on, and a
+//! far camera, which magnifies a normal known to a degree into pixels, does
+//! not charge the branch for its belief's own uncertainty; the belief's
+//! log-determinant term pays for that freedom). The evidence is
 //! the accumulated log-likelihood ratio
 //! `Lambda = sum_k (C_k(rival) - C_k(leader)) / (2 sigma^2)`, and the leader is
 //! confirmed once `Lambda >= ln(1 / alpha)`, the rival taken once
@@ -797,7 +800,13 @@ impl HomographyTracker {
         };
         let spent = leader_fit.1 + rival_fit.1;
         let (leader_moved, rival_moved) = (leader_fit.0, rival_fit.0);
-        let evidence = self.weigh(evidence, &leader_moved, &rival_moved, scratch, inliers);
+        let evidence = self.weigh(
+            evidence,
+            (&leader.belief, &leader_moved),
+            (&rival.belief, &rival_moved),
+            scratch,
+            inliers,
+        );
         let ratio = evidence.log_likelihood_ratio(self.config.noise_px.powi(2));
         let threshold = decision_threshold();
         let scratch = &*scratch;
@@ -851,8 +860,8 @@ impl HomographyTracker {
     fn weigh(
         &self,
         evidence: &Evidence,
-        leader: &Hypothesis,
-        rival: &Hypothesis,
+        (leader_belief, leader): (&NormalBelief, &Hypothesis),
+        (rival_belief, rival): (&NormalBelief, &Hypothesis),
         scratch: &mut Scratch,
         inliers: &[bool],
     ) -> Evidence {
@@ -866,17 +875,31 @@ impl HomographyTracker {
         } = &mut *scratch;
         common_inliers.clear();
         common_inliers.extend(inliers.iter().zip(rival_inliers.iter()).map(|(l, r)| l & r));
-        let cost = |h: &Hypothesis| {
-            masked_cost(
-                desired,
-                current,
-                common_inliers,
-                &h.normal,
-                &(h.rotation, h.x_h),
-                &metric,
-            )
+        // Each branch's predictive cost with its normal integrated over its
+        // belief: a far camera magnifies a normal known to a degree into
+        // pixels, which is the belief's uncertainty, not evidence against it.
+        let cost = |belief: &NormalBelief, h: &Hypothesis| {
+            belief
+                .marginal_cost(
+                    desired,
+                    current,
+                    common_inliers,
+                    &(h.rotation, h.x_h),
+                    &metric,
+                    self.config.noise_px,
+                )
+                .unwrap_or_else(|| {
+                    masked_cost(
+                        desired,
+                        current,
+                        common_inliers,
+                        &h.normal,
+                        &(h.rotation, h.x_h),
+                        &metric,
+                    )
+                })
         };
-        let (leader_cost, rival_cost) = (cost(leader), cost(rival));
+        let (leader_cost, rival_cost) = (cost(leader_belief, leader), cost(rival_belief, rival));
         let shared = common_inliers.iter().filter(|&&c| c).count();
         let freedom = (2 * shared).saturating_sub(6);
         // A frame that does not observe the normals (the criterion that forms

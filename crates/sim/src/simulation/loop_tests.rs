@@ -660,3 +660,33 @@ fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
         Some(servo[last_outside + 1].time_s)
     );
 }
+
+/// A sweep case (seed 7, case 98 of `mount=rotation(0,40)`) whose first frames
+/// see the plate from 0.12 m off: the true branch's normal, known to about a
+/// degree after one frame, costs pixels there, and a test that charged it for
+/// them rejected it within six frames and confirmed the false branch (22.9 deg
+/// off). Its normal's uncertainty integrated out, the true branch is kept.
+#[test]
+fn the_true_branch_is_not_rejected_for_the_pixels_its_normal_uncertainty_explains() {
+    let sim = Simulation::load(
+        "default",
+        &[
+            "duration_s=3.0",
+            "seed=4417906534601709",
+            "mount.axis=[-0.7693911670125829, -0.4841866469189914, -0.41665396082163886]",
+            "mount.angle_deg=3.779561480893685",
+            "initial.camera.axis=[0.48775563629418617, -0.11522171002360712, 0.8653429359522671]",
+            "initial.camera.angle_deg=3.1557721489537283",
+        ]
+        .map(str::to_owned),
+    )
+    .unwrap();
+    let summary = sim.run_default(&mut [], &StopFlag::new()).unwrap();
+    assert_eq!(summary.vision.branch_revisions, 0, "{:?}", summary.vision);
+    assert!(summary.vision.branch_confirmed_at_s.is_some());
+    let normal_error = summary.true_check.normal_error_deg.unwrap();
+    assert!(
+        normal_error < 2.0,
+        "the normal held is {normal_error} deg off"
+    );
+}

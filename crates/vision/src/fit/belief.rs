@@ -5,7 +5,8 @@
 use nalgebra::{Matrix2, Rotation3, Unit, Vector2, Vector3};
 
 use super::free_normal::{
-    frame_normal_information, free_normal_information, standard_error, FreeNormal, NormalChart,
+    frame_normal_information, free_normal_information, marginal_cost, standard_error, FreeNormal,
+    NormalChart,
 };
 use crate::linalg::schur_complement;
 use crate::optimize::{levenberg_marquardt, Stopping};
@@ -56,6 +57,31 @@ impl NormalBelief {
     /// The running estimate of `n*`.
     pub fn normal(&self) -> Unit<Vector3<f64>> {
         self.chart.normal(&self.mean)
+    }
+
+    /// One frame's cost for the branch of this belief at its fixed-normal fit
+    /// `state`, the normal integrated over the belief
+    /// ([`super::free_normal::marginal_cost`]); `None` when singular.
+    pub fn marginal_cost(
+        &self,
+        desired: &[Vector2<f64>],
+        current: &[Vector2<f64>],
+        mask: &[bool],
+        state: &(Rotation3<f64>, Vector3<f64>),
+        metric: &Matrix2<f64>,
+        sigma: f64,
+    ) -> Option<f64> {
+        marginal_cost(
+            desired,
+            current,
+            mask,
+            &self.chart,
+            &self.mean,
+            &self.information,
+            state,
+            metric,
+            sigma,
+        )
     }
 
     /// The standard error of the running estimate (rad, largest axis), for

@@ -120,7 +120,10 @@ impl NormalChart {
     }
 
     /// `n(u)` and `d n / d u_j` (`(I - n n^T) b_j / |n_0 + B u|`).
-    fn normal_and_tangents(&self, u: &Vector2<f64>) -> (Vector3<f64>, [Vector3<f64>; 2]) {
+    pub(super) fn normal_and_tangents(
+        &self,
+        u: &Vector2<f64>,
+    ) -> (Vector3<f64>, [Vector3<f64>; 2]) {
         let v = self.reference + self.basis[0] * u.x + self.basis[1] * u.y;
         let length = v.norm();
         let n = v / length;
@@ -171,6 +174,60 @@ fn free_normal_rows(
         })
     };
     [row(j0, &p.metric_d_pi[0]), row(j1, &p.metric_d_pi[1])]
+}
+
+/// One frame's cost for a branch whose normal is known only to a Gaussian
+/// belief (mean `u`, information `prior_information` in `chart`, units of
+/// `J^T J`), at its fixed-normal fit `(rotation, x_h)`: the marginal
+/// likelihood with the motion profiled out and the normal integrated over
+/// the belief, as a cost in the metric's units squared,
+/// `C - g^T (S + Lambda)^-1 g + sigma^2 ln det(I + Lambda^-1 S)`, with `C` the
+/// fixed-normal cost, `S` the frame's information on the normal (the Schur
+/// complement, the motion free), `g` the Schur-reduced gradient of `C / 2` in
+/// `u`. A branch is then not charged for the pixels that its normal's own
+/// uncertainty explains (a far camera magnifies a small normal error into
+/// pixels), and pays for how much that freedom buys (the log-determinant).
+/// `None` when the motion block or the sum is singular.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn marginal_cost(
+    desired: &[Vector2<f64>],
+    current: &[Vector2<f64>],
+    mask: &[bool],
+    chart: &NormalChart,
+    u: &Vector2<f64>,
+    prior_information: &Matrix2<f64>,
+    (rotation, x_h): &(Rotation3<f64>, Vector3<f64>),
+    metric: &Matrix2<f64>,
+    sigma: f64,
+) -> Option<f64> {
+    let (n, tangents) = chart.normal_and_tangents(u);
+    let (mut cost, mut upper, mut jtr) = (0.0, Upper::<8>::default(), SVector::<f64, 8>::zeros());
+    for (k, (s, d)) in desired.iter().zip(current).enumerate() {
+        if mask[k] {
+            let p = Projection::of(s, &n, rotation, x_h, metric);
+            let r = p.predicted - metric * d;
+            cost += r.norm_squared();
+            let rows = free_normal_rows(&p, x_h, &tangents);
+            upper.add(&rows);
+            jtr += rows[0] * r.x + rows[1] * r.y;
+        }
+    }
+    let information = upper.to_matrix();
+    let motion = information
+        .fixed_view::<6, 6>(0, 0)
+        .into_owned()
+        .cholesky()?;
+    let cross = information.fixed_view::<6, 2>(0, 6).into_owned();
+    let reduced = cross.transpose() * motion.solve(&cross);
+    let schur = information.fixed_view::<2, 2>(6, 6).into_owned() - reduced;
+    let gradient = jtr.fixed_rows::<2>(6).into_owned()
+        - cross.transpose() * motion.solve(&jtr.fixed_rows::<6>(0).into_owned());
+    let posterior = schur + prior_information;
+    let explained = gradient.dot(&posterior.cholesky()?.solve(&gradient));
+    let occam = (posterior.determinant() / prior_information.determinant()).ln();
+    occam
+        .is_finite()
+        .then(|| cost - explained + sigma * sigma * occam)
 }
 
 /// The 8-parameter fit of `(w, dx, u)` over the points of `mask`, with a
@@ -255,6 +312,95 @@ mod tests {
     use crate::{image_plane, View};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    /// The marginal cost without its log-determinant (`sigma = 0`) is the
+    /// minimum of the data cost plus the belief's prior over the motion and
+    /// the normal: the 8-parameter fit with the prior, run to round-off, from
+    /// the fixed-normal fit at a normal 5 deg off the scene's. And a belief
+    /// that knows the normal exactly leaves the fixed-normal cost.
+    #[test]
+    fn the_marginal_cost_is_the_fit_with_the_normal_free_under_its_belief() {
+        use crate::fit::fit_fixed_normal;
+        use crate::optimize::{levenberg_marquardt, Stopping};
+        let mut rng = ChaCha8Rng::seed_from_u64(87);
+        let scene = random_scene(&mut rng, &SceneConfig::with_points(8));
+        let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+        let current = image_plane(View::Current, &scene.current_normalized()).unwrap();
+        let metric = scene.intrinsics.pixel_metric();
+        let mask = vec![true; desired.len()];
+        let axis = Unit::new_normalize(scene.normal.cross(&Vector3::x()));
+        let off = Unit::new_normalize(
+            Rotation3::from_axis_angle(&axis, 5f64.to_radians()) * scene.normal.into_inner(),
+        );
+        let fixed = fit_fixed_normal(
+            &desired,
+            &current,
+            &off,
+            &scene.rotation,
+            &scene.x_h(),
+            &metric,
+        );
+        let state = (fixed.rotation, fixed.x_h);
+        assert!(
+            fixed.cost > 0.05,
+            "5 deg off costs pixels here: {}",
+            fixed.cost
+        );
+        let (chart, frame) =
+            frame_normal_information(&desired, None, &off, &state.0, &state.1, &metric);
+        let belief = frame.unwrap();
+        let marginal = |information: &Matrix2<f64>, sigma: f64| {
+            marginal_cost(
+                &desired,
+                &current,
+                &mask,
+                &chart,
+                &Vector2::zeros(),
+                information,
+                &state,
+                &metric,
+                sigma,
+            )
+            .unwrap()
+        };
+        let mut problem = FreeNormal {
+            desired: &desired,
+            current: &current,
+            mask: &mask,
+            metric,
+            chart: &chart,
+            prior_mean: Vector2::zeros(),
+            prior_information: belief,
+        };
+        let fitted = levenberg_marquardt(
+            &mut problem,
+            (state.0, state.1, Vector2::zeros()),
+            Stopping::to_round_off(100),
+        );
+        // The fit sees the curvature the linearization leaves out, of the
+        // order of the angle (0.09 rad) relative: within 1% of the cost.
+        let linearized = marginal(&belief, 0.0);
+        assert!(
+            (linearized - fitted.cost).abs() < 1e-2 * fixed.cost,
+            "{linearized} vs {} (fixed {})",
+            fitted.cost,
+            fixed.cost
+        );
+        // Noise-free, the frame's whole cost is the normal's offset; a belief
+        // as informed as the frame takes half of it (the prior and the data
+        // weigh the same): 0.49998 measured.
+        assert!(
+            (linearized - 0.5 * fixed.cost).abs() < 1e-3 * fixed.cost,
+            "{linearized} vs half of {}",
+            fixed.cost
+        );
+        let certain = marginal(&(Matrix2::identity() * 1e15), 0.3);
+        assert!(
+            (certain - fixed.cost).abs() < 1e-6 * fixed.cost,
+            "{certain} vs {}",
+            fixed.cost
+        );
+    }
 
     #[test]
     fn the_normal_is_unobservable_without_translation_and_sharpens_with_it() {
