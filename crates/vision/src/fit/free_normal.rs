@@ -227,7 +227,7 @@ pub(super) fn marginal_cost(
     let occam = (posterior.determinant() / prior_information.determinant()).ln();
     occam
         .is_finite()
-        .then(|| cost - explained + sigma * sigma * occam)
+        .then_some(cost - explained + sigma * sigma * occam)
 }
 
 /// The 8-parameter fit of `(w, dx, u)` over the points of `mask`, with a
