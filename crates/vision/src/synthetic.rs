@@ -112,6 +112,15 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// The scene's normal `n*` tilted by `degrees` about `n* x X` (a wrong
+    /// belief of it, for tests of the normal's estimation).
+    pub fn tilted_normal(&self, degrees: f64) -> Unit<Vector3<f64>> {
+        let axis = Unit::new_normalize(self.normal.cross(&Vector3::x()));
+        Unit::new_normalize(
+            Rotation3::from_axis_angle(&axis, degrees.to_radians()) * self.normal.into_inner(),
+        )
+    }
+
     /// `x_h = x_f / d*`.
     pub fn x_h(&self) -> Vector3<f64> {
         self.x_f / self.distance

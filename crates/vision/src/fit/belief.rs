@@ -155,10 +155,7 @@ mod tests {
         let metric = scene.intrinsics.pixel_metric();
         let mask = vec![true; desired.len()];
         // A first belief 3 deg off, with the information of the first frame.
-        let axis = Unit::new_normalize(scene.normal.cross(&Vector3::x()));
-        let wrong = Unit::new_normalize(
-            Rotation3::from_axis_angle(&axis, 3f64.to_radians()) * scene.normal.into_inner(),
-        );
+        let wrong = scene.tilted_normal(3.0);
         let mut belief =
             NormalBelief::from_frame(&desired, &wrong, &scene.rotation, &scene.x_h(), &metric);
         let mut state = (scene.rotation, scene.x_h());

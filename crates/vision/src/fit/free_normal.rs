@@ -328,10 +328,7 @@ mod tests {
         let current = image_plane(View::Current, &scene.current_normalized()).unwrap();
         let metric = scene.intrinsics.pixel_metric();
         let mask = vec![true; desired.len()];
-        let axis = Unit::new_normalize(scene.normal.cross(&Vector3::x()));
-        let off = Unit::new_normalize(
-            Rotation3::from_axis_angle(&axis, 5f64.to_radians()) * scene.normal.into_inner(),
-        );
+        let off = scene.tilted_normal(5.0);
         let fixed = fit_fixed_normal(
             &desired,
             &current,
