@@ -17,7 +17,8 @@ mod tune;
 mod urdf;
 mod xacro;
 
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
 
 /// Runs the `servo` binary built for this test run.
 pub fn servo(args: &[&str]) -> Output {
@@ -26,4 +27,39 @@ pub fn servo(args: &[&str]) -> Output {
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("the servo binary runs")
+}
+
+/// The lines of `file` (0 while it does not exist).
+pub fn line_count(file: &Path) -> usize {
+    std::fs::read_to_string(file)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+}
+
+/// Starts `servo args` in the background on one thread, its output discarded.
+pub fn spawn_on_one_thread<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("servo starts")
+}
+
+/// Runs `servo args` on one thread, kills it once `file` holds 3 lines (the
+/// run must still be going then), and returns the lines it holds after the kill.
+pub fn killed_after_three_lines<S: AsRef<std::ffi::OsStr>>(args: &[S], file: &Path) -> usize {
+    let mut child = spawn_on_one_thread(args);
+    while line_count(file) < 3 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before the kill"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().expect("kill the run");
+    child.wait().unwrap();
+    line_count(file)
 }

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use serde_json::Value;
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
@@ -131,29 +131,7 @@ fn a_killed_sweep_rerun_gives_the_uninterrupted_results_each_id_once() {
     let expected = by_id(records(&whole));
     assert_eq!(expected.len(), 16);
 
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(args(&killed))
-        .env("RAYON_NUM_THREADS", "1")
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("servo starts");
-    let lines = |dir: &Path| {
-        std::fs::read_to_string(dir.join("episodes.jsonl"))
-            .map(|t| t.lines().count())
-            .unwrap_or(0)
-    };
-    while lines(&killed) < 3 {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the sweep ended before the kill"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    child.kill().expect("kill the sweep");
-    child.wait().unwrap();
-    let at_kill = lines(&killed);
+    let at_kill = crate::killed_after_three_lines(&args(&killed), &killed.join("episodes.jsonl"));
     assert!(
         at_kill < 16,
         "the kill came after the end ({at_kill} lines)"
@@ -600,14 +578,7 @@ fn a_second_writer_is_refused_naming_the_first_and_a_killed_ones_lock_is_taken_o
     // 48 dynamic episodes on one thread (about 2 s): the first still runs
     // when the second starts, on a loaded machine too.
     let args = dynamic_args(&out, "24");
-    let mut first = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(&args)
-        .env("RAYON_NUM_THREADS", "1")
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("servo starts");
+    let mut first = crate::spawn_on_one_thread(&args);
     let lock = out.join("writer.lock");
     while !lock.exists() {
         assert!(

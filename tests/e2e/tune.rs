@@ -3,7 +3,7 @@
 //! choice, and the refused keys, ranges and settings.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 
 use serde_json::Value;
 
@@ -170,32 +170,11 @@ fn one_and_two_threads_and_a_killed_run_resumed_choose_the_same_gains() {
     );
     let expected = training(&one);
 
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .arg("tune")
-        .args(QUICK)
-        .arg("--out")
-        .arg(&killed)
-        .env("RAYON_NUM_THREADS", "1")
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("servo starts");
-    let lines = || {
-        std::fs::read_to_string(killed.join("training/episodes.jsonl"))
-            .map(|t| t.lines().count())
-            .unwrap_or(0)
-    };
-    while lines() < 3 {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the tune ended before the kill"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
-    child.kill().expect("kill the tune");
-    child.wait().unwrap();
-    assert!(lines() < expected.len(), "the kill came after the search");
+    let mut args: Vec<&std::ffi::OsStr> = vec![std::ffi::OsStr::new("tune")];
+    args.extend(QUICK.iter().map(std::ffi::OsStr::new));
+    args.extend([std::ffi::OsStr::new("--out"), killed.as_os_str()]);
+    let at_kill = crate::killed_after_three_lines(&args, &killed.join("training/episodes.jsonl"));
+    assert!(at_kill < expected.len(), "the kill came after the search");
     assert!(!killed.join("tuned.toml").exists());
     ok(&tune(&QUICK, &killed, "2"));
     assert_eq!(read(&killed.join("tuned.toml")), tuned);

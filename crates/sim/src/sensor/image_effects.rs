@@ -10,6 +10,7 @@
 
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
+use servo_geometry::statistics::normal_quantile;
 use servo_scenario::CameraConfig;
 use servo_vision::RgbImage;
 
@@ -52,7 +53,7 @@ impl IntensityNoise {
     pub fn new(sigma: f64, rng: ChaCha8Rng) -> Self {
         let table = (0..NOISE_TABLE)
             .map(|k| {
-                let z = sigma * inverse_normal_cdf((k as f64 + 0.5) / NOISE_TABLE as f64);
+                let z = sigma * normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64);
                 z.round().clamp(-255.0, 255.0) as i16
             })
             .collect();
@@ -73,53 +74,5 @@ impl ImageEffect for IntensityNoise {
             let bits = self.rng.next_u32() & 0xffff;
             *c = (i16::from(*c) + self.table[bits as usize]).clamp(0, 255) as u8;
         }
-    }
-}
-
-/// `Phi^-1(p)` for `p` in `(0, 1)`: Acklam's rational approximation (relative
-/// error 1.15e-9), far below an 8-bit channel's resolution.
-fn inverse_normal_cdf(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969683028665376e+01,
-        2.209460984245205e+02,
-        -2.759285104469687e+02,
-        1.38357751867269e+02,
-        -3.066479806614716e+01,
-        2.506628277459239e+00,
-    ];
-    const B: [f64; 5] = [
-        -5.447609879822406e+01,
-        1.615858368580409e+02,
-        -1.556989798598866e+02,
-        6.680131188771972e+01,
-        -1.328068155288572e+01,
-    ];
-    const C: [f64; 6] = [
-        -7.784894002430293e-03,
-        -3.223964580411365e-01,
-        -2.400758277161838e+00,
-        -2.549732539343734e+00,
-        4.374664141464968e+00,
-        2.938163982698783e+00,
-    ];
-    const D: [f64; 4] = [
-        7.784695709041462e-03,
-        3.224671290700398e-01,
-        2.445134137142996e+00,
-        3.754408661907416e+00,
-    ];
-    let tail = |q: f64| {
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    };
-    if p < 0.02425 {
-        tail((-2.0 * p.ln()).sqrt())
-    } else if p > 1.0 - 0.02425 {
-        -tail((-2.0 * (1.0 - p).ln()).sqrt())
-    } else {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
     }
 }
