@@ -32,6 +32,18 @@ pub enum StopReason {
     Interrupted,
 }
 
+impl StopReason {
+    /// The reason as the summary's `stop_reason` spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::Converged => "converged",
+            StopReason::Timeout => "timeout",
+            StopReason::Fault => "fault",
+            StopReason::Interrupted => "interrupted",
+        }
+    }
+}
+
 /// The kinds of runtime fault, as the `fault.kind` strings of the summary.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -309,5 +321,23 @@ impl RunSummary {
     /// The summary as one JSON object (the `--json` output and `summary.json`).
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a summary always serializes")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StopReason;
+
+    #[test]
+    fn stop_reason_as_str_is_its_json_spelling() {
+        for reason in [
+            StopReason::Converged,
+            StopReason::Timeout,
+            StopReason::Fault,
+            StopReason::Interrupted,
+        ] {
+            let json = serde_json::to_value(reason).unwrap();
+            assert_eq!(json.as_str(), Some(reason.as_str()));
+        }
     }
 }

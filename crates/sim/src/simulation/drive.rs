@@ -111,16 +111,6 @@ fn boxed<'o>(observers: &'o mut [&mut dyn Observer]) -> Vec<Box<dyn Observer + '
 }
 
 /// Steps a run to its stop with `controller` answering every measured frame.
-fn drive(
-    mut stepper: Stepper<'_>,
-    controller: &mut dyn Controller,
-) -> Result<RunSummary, SimError> {
-    while !stepper.verdict().is_stopped() {
-        let command = match stepper.perceive()?.measurement {
-            Some(measurement) => Command::from(controller.compute(measurement)),
-            None => Command::Hold,
-        };
-        stepper.act(command)?;
-    }
-    stepper.finish()
+fn drive(stepper: Stepper<'_>, controller: &mut dyn Controller) -> Result<RunSummary, SimError> {
+    stepper.drive(|measurement| Command::from(controller.compute(measurement)))
 }

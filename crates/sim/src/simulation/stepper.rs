@@ -358,6 +358,25 @@ impl<'o> Stepper<'o> {
         })
     }
 
+    /// Steps the run to its stop, `answer` giving the command for every
+    /// measured frame (a frame without a measurement holds the twist), and
+    /// returns the summary: the loop of [`Simulation::run`] for any caller
+    /// whose controller is not a [`servo_control::Controller`] (a Python
+    /// callable, say, whose exception is a [`Command::Failed`]).
+    pub fn drive(
+        mut self,
+        mut answer: impl FnMut(&Measurement) -> Command,
+    ) -> Result<RunSummary, SimError> {
+        while !self.verdict.is_stopped() {
+            let command = match self.perceive()?.measurement {
+                Some(measurement) => answer(measurement),
+                None => Command::Hold,
+            };
+            self.act(command)?;
+        }
+        self.finish()
+    }
+
     /// The run's summary; the observers get `on_finish`. A run that has not
     /// stopped stops here as `interrupted`, without further physics.
     pub fn finish(mut self) -> Result<RunSummary, SimError> {
