@@ -59,7 +59,7 @@ impl PythonController {
                 .callable
                 .bind(py)
                 .call1((argument,))
-                .and_then(|value| Ok(twist_of(&value)));
+                .map(|value| twist_of(&value));
             match result {
                 Ok(Ok(twist)) => Command::Twist(twist),
                 Ok(Err(wrong)) => Command::Failed(wrong),

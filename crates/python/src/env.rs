@@ -9,9 +9,9 @@ use servo_sim::simulation::{Command, Observation, Stepper, Verdict};
 use servo_sim::{Simulation, StopFlag};
 
 use crate::arrays::{f64_array, u8_array};
+use crate::convert::{from_json, value_error};
 use crate::measurement::{twist_of, Measurement};
 use crate::scenario::Scenario;
-use crate::{from_json, value_error};
 
 /// The name a stepped run's summary gives its controller.
 const CONTROLLER: &str = "python-env";

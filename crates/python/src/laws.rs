@@ -6,9 +6,9 @@ use std::sync::Mutex;
 use pyo3::prelude::*;
 use servo_control::Controller;
 
+use crate::convert::value_error;
 use crate::measurement::{twist_array, Measurement};
 use crate::scenario::Scenario;
-use crate::value_error;
 
 /// A built-in law, configured as a scenario's `[controller]` configures it
 /// (its gains resolved, `gains = "certified"` included). Calling it on a

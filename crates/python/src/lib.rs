@@ -11,11 +11,11 @@
 
 #![warn(missing_docs)]
 
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 mod arrays;
 mod controller;
+mod convert;
 mod env;
 mod laws;
 mod measurement;
@@ -37,15 +37,4 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     m.add("SUMMARY_SCHEMA", servo_sim::summary::SCHEMA)?;
     Ok(())
-}
-
-/// A refused input as Python sees it: `ValueError` with the command line's
-/// one-line message (the error and its causes).
-fn value_error(error: &(dyn std::error::Error + 'static)) -> PyErr {
-    PyValueError::new_err(servo_batch::one_line(error))
-}
-
-/// A Rust value (a summary, an outcome) as the Python object its JSON gives.
-fn from_json<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
-    py.import("json")?.call_method1("loads", (text,))
 }

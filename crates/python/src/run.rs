@@ -9,9 +9,9 @@ use servo_sim::observe::Observer;
 use servo_sim::{RunSummary, SimError, StopFlag};
 
 use crate::controller::PythonController;
+use crate::convert::{from_json, value_error};
 use crate::scenario::Scenario;
 use crate::signals::Signals;
-use crate::{from_json, value_error};
 
 /// Runs `scenario` with its own law, or with `controller` (a Python
 /// callable), recorded to `rrd` when given; returns the summary as a dict.

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use servo_sim::Simulation;
 
-use crate::value_error;
+use crate::convert::value_error;
 
 /// A shipped scenario or a TOML file, with `--set` overrides, resolved
 /// against its robot and validated.

@@ -14,8 +14,8 @@ use servo_sim::{RunSummary, Simulation, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{Record, Shard};
 
+use crate::convert::{from_json, value_error};
 use crate::signals::Signals;
-use crate::{from_json, value_error};
 
 /// How often the waiting main thread asks Python for a signal.
 const SIGNAL_POLL: Duration = Duration::from_millis(100);

@@ -90,7 +90,7 @@ def sweep(
 def read_sweep(directory: Union[str, "os.PathLike[str]"]) -> Any:
     """The sweep's ``episodes.parquet`` as a ``pyarrow.Table`` (one row an
     episode, each id once; the columns of ``servo sweep``'s file)."""
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
     return pq.read_table(os.path.join(os.fspath(directory), "episodes.parquet"))
 
@@ -103,7 +103,7 @@ def _progress(
     if not progress:
         return None, lambda: None
     try:
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # type: ignore[import-untyped]
     except ImportError:
         return _StderrProgress(), lambda: None
     bar: Any = None

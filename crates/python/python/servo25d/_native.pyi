@@ -6,6 +6,18 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "Scenario",
+    "Measurement",
+    "Law",
+    "Env",
+    "shipped_scenarios",
+    "law_names",
+    "run",
+    "sweep",
+    "SUMMARY_SCHEMA",
+]
+
 SUMMARY_SCHEMA: str
 """The schema of a run's summary, ``servo.run/N`` (as ``servo run --json``)."""
 
@@ -99,10 +111,11 @@ class Measurement:
     def valid(self) -> bool:
         """Whether the measurement passes the check every built-in law makes."""
 
+@final
 class Law:
     """A built-in law configured by a scenario's ``[controller]`` table."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __new__(cls, scenario: Scenario) -> Law:
         """The law of ``scenario``'s ``[controller]`` table."""
     @property
     def name(self) -> str:
@@ -112,10 +125,11 @@ class Law:
     def __call__(self, measurement: Measurement) -> npt.NDArray[np.float64]:
         """The twist ``[v_e, w_e]`` for this frame, shape (6,)."""
 
+@final
 class Env:
     """A scenario's run stepped one camera frame at a time."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __new__(cls, scenario: Scenario) -> Env:
         """An environment over ``scenario``; the caller commands the twist."""
     def reset(self, seed: Optional[int] = None) -> Dict[str, Any]:
         """Teaches and returns the first frame: ``tick``, ``time_s``,

@@ -105,7 +105,7 @@ class ServoEnv(gymnasium.Env):
         bound = np.asarray(max_twist, dtype=np.float64)
         if bound.shape != (6,) or not np.all(np.isfinite(bound)) or np.any(bound <= 0):
             raise ValueError(f"max_twist: 6 finite positive bounds [v, w], got {list(max_twist)}")
-        self.action_space = spaces.Box(-bound, bound, (6,), np.float64)
+        self.action_space: spaces.Box = spaces.Box(-bound, bound, (6,), np.float64)
         self._last_image: Optional[np.ndarray] = None
 
     def reset(

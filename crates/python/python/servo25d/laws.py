@@ -14,11 +14,16 @@ computes, so a Python controller can wrap one or compare with it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ._native import Law, law_names
+
+if TYPE_CHECKING:
+    from ._native import Scenario
 
 __all__ = ["Law", "law_names", "of"]
 
 
-def of(scenario: "Scenario") -> Law:  # noqa: F821 (a string annotation)
+def of(scenario: "Scenario") -> Law:
     """The law of ``scenario``'s ``[controller]`` table."""
     return Law(scenario)
