@@ -2,17 +2,25 @@
 //! and the Rust side asks it, once a tick, whether a signal came.
 
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use pyo3::prelude::*;
 use servo_sim::observe::{Observer, ObserverError, Snapshot};
 use servo_sim::StopFlag;
 
-/// Checks Python's pending signals once a tick and stops the run at the
-/// first error (`KeyboardInterrupt`), keeping it to raise after the run has
-/// written its files.
+/// How often a run asks Python for signals: taking the GIL waits for
+/// another Python thread's switch interval (5 ms), so asking every tick would
+/// let a busy thread slow a run several times (measured: 7.8 s against 0.4 s
+/// for `default` beside a counting loop).
+const SIGNAL_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Checks Python's pending signals every [`SIGNAL_INTERVAL`] at a tick
+/// boundary and stops the run at the first error (`KeyboardInterrupt`),
+/// keeping it to raise after the run has written its files.
 pub(crate) struct Signals {
     stop: StopFlag,
     raised: Mutex<Option<PyErr>>,
+    last_check: Mutex<Instant>,
 }
 
 impl Signals {
@@ -20,6 +28,7 @@ impl Signals {
         Signals {
             stop: stop.clone(),
             raised: Mutex::new(None),
+            last_check: Mutex::new(Instant::now()),
         }
     }
 
@@ -50,7 +59,12 @@ impl Observer for &Signals {
     }
 
     fn on_tick(&mut self, _: &Snapshot) -> Result<(), ObserverError> {
-        self.check();
+        let mut last = self.last_check.lock().unwrap_or_else(|e| e.into_inner());
+        if last.elapsed() >= SIGNAL_INTERVAL {
+            *last = Instant::now();
+            drop(last);
+            self.check();
+        }
         Ok(())
     }
 }

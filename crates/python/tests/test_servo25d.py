@@ -197,7 +197,9 @@ def test_a_controller_that_is_not_callable_is_refused(kinematic: servo25d.Scenar
         servo25d.run(kinematic, 3)  # type: ignore[arg-type]
 
 
-def test_the_gil_is_released_while_rust_runs(kinematic: servo25d.Scenario) -> None:
+def test_the_gil_is_released_while_rust_runs() -> None:
+    scenario = servo25d.Scenario.load("default")  # dynamic: about 0.3 s of Rust
+    alone = servo25d.run(scenario)["wall_time_s"]
     done = threading.Event()
     counted = [0]
 
@@ -207,14 +209,21 @@ def test_the_gil_is_released_while_rust_runs(kinematic: servo25d.Scenario) -> No
 
     counter = threading.Thread(target=count)
     counter.start()
-    started = time.perf_counter()
-    servo25d.run(kinematic)
-    elapsed = time.perf_counter() - started
+    # The counter's own rate while the main thread sleeps (sleep releases the GIL).
+    c0, t0 = counted[0], time.perf_counter()
+    time.sleep(0.2)
+    rate = (counted[0] - c0) / (time.perf_counter() - t0)
+    c1, t1 = counted[0], time.perf_counter()
+    beside = servo25d.run(scenario)["wall_time_s"]
+    during = (counted[0] - c1) / (time.perf_counter() - t1)
     done.set()
     counter.join()
-    # A Python loop counts millions a second; holding the GIL for the whole
-    # run would leave it only the switch intervals Python forces (5 ms each).
-    assert counted[0] > 20_000 * elapsed / 0.1, (counted[0], elapsed)
+    # Held through the run, the GIL would let the counter run only in the
+    # switch intervals around the call (5 ms each, a few % of the run).
+    assert during > 0.3 * rate, (during, rate)
+    # Nor does the run wait for the GIL at every tick (a busy thread holds it
+    # for 5 ms at a time): beside the counter it is not several times slower.
+    assert beside < 2.0 * alone, (beside, alone)
 
 
 def test_laws_are_callable_and_validate() -> None:
