@@ -5,7 +5,9 @@ use std::collections::BTreeSet;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-use servo_sim::{RunSummary, SharedTeach, Simulation, StopFlag, StopReason};
+use servo_sim::simulation::Command;
+use servo_sim::{Measurement, RunSummary, SharedTeach, Simulation, StopFlag, StopReason};
+
 use servo_sweep::{Episode, Record};
 
 use crate::{one_line, BatchError};
@@ -22,6 +24,17 @@ pub trait EpisodeRecorder: Sync {
         path: &Path,
         stop: &StopFlag,
     ) -> Result<RunSummary, Box<dyn Error + Send + Sync>>;
+}
+
+/// Controllers the front end supplies for a sweep's `LABEL:python` variants
+/// (a Python callable each): the runner steps such an episode and asks this
+/// for every measured frame's command.
+pub trait CallerControllers: Sync {
+    /// Whether a controller answers for `label`.
+    fn has(&self, label: &str) -> bool;
+
+    /// The command of the controller named `label` for this frame.
+    fn answer(&self, label: &str, measurement: &Measurement) -> Command;
 }
 
 /// Which episodes are recorded, where, and by what.
@@ -61,11 +74,13 @@ impl Recording<'_> {
 /// state when it taught the episode's scene (the case's other laws). A
 /// scenario the bench refuses (a sampled value out of range, gains the check
 /// refuses) is a record with its error, not an error; a recording that fails
-/// is one.
+/// is one. With `caller`, the episode's controller is the front end's (a
+/// `LABEL:python` variant; such an episode is not recorded).
 pub fn run_episode(
     scenario: &str,
     episode: &Episode,
     recording: Option<&Recording>,
+    caller: Option<&dyn CallerControllers>,
     stop: &StopFlag,
     teach: &mut SharedTeach,
 ) -> Result<Record, BatchError> {
@@ -78,11 +93,21 @@ pub fn run_episode(
         Ok(simulation) => simulation,
         Err(error) => return Ok(refused(&error)),
     };
-    let summary = match recording {
-        Some(recording) if recording.ids.contains(&episode.id) => {
+    let summary = match (caller, recording) {
+        (Some(caller), _) => {
+            let label = &episode.controller;
+            let run = simulation
+                .stepper_sharing(label, Vec::new(), stop, teach)
+                .and_then(|stepper| stepper.drive(|m| caller.answer(label, m)));
+            match run {
+                Ok(summary) => summary,
+                Err(error) => return Ok(refused(&error)),
+            }
+        }
+        (None, Some(recording)) if recording.ids.contains(&episode.id) => {
             recording.record(&simulation, episode.id, stop)?
         }
-        _ => match simulation.run_default_sharing(teach, &mut [], stop) {
+        (None, _) => match simulation.run_default_sharing(teach, &mut [], stop) {
             Ok(summary) => match recording {
                 Some(recording)
                     if recording.failures

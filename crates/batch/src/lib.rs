@@ -23,7 +23,7 @@ mod episode;
 mod manifest;
 mod runner;
 
-pub use episode::{run_episode, EpisodeRecorder, Recording};
+pub use episode::{run_episode, CallerControllers, EpisodeRecorder, Recording};
 pub use manifest::{episode_of, plan_of};
 pub use runner::{Progress, SweepOutcome, SweepRun};
 
@@ -51,6 +51,16 @@ pub enum BatchError {
         path: PathBuf,
         /// Why.
         source: std::io::Error,
+    },
+    /// A `LABEL:python` variant, and no controller of the front end's for it.
+    #[error(
+        "--controller {label}:python names a controller the front end supplies, and none \
+         is given for `{label}`: run this sweep from Python, \
+         servo25d.sweep(..., controllers=[(\"{label}\", your_controller)])"
+    )]
+    NoCallerController {
+        /// The variant's label.
+        label: String,
     },
     /// The caller's recorder failed.
     #[error(transparent)]

@@ -15,7 +15,7 @@ use servo_sim::{SharedTeach, StopFlag};
 use servo_sweep::store::{self, Manifest};
 use servo_sweep::{IdSet, Plan, Record, Shard, Store};
 
-use crate::episode::{run_episode, Recording};
+use crate::episode::{run_episode, CallerControllers, Recording};
 use crate::manifest::plan_of;
 use crate::BatchError;
 
@@ -48,6 +48,8 @@ pub struct SweepRun<'a> {
     /// How many this run finished.
     fresh: u64,
     recording: Option<Recording<'a>>,
+    /// The front end's controllers of the plan's `LABEL:python` variants.
+    caller: Option<&'a dyn CallerControllers>,
 }
 
 /// What a sweep run came to.
@@ -115,7 +117,15 @@ impl<'a> SweepRun<'a> {
             fresh: 0,
             done,
             recording,
+            caller: None,
         })
+    }
+
+    /// Hands the runner the front end's controllers for the plan's
+    /// `LABEL:python` variants (a Python front end's callables).
+    pub fn with_caller_controllers(mut self, caller: &'a dyn CallerControllers) -> Self {
+        self.caller = Some(caller);
+        self
     }
 
     /// The episodes of the shard.
@@ -156,6 +166,13 @@ impl<'a> SweepRun<'a> {
         progress: &dyn Progress,
         stop: &StopFlag,
     ) -> Result<u64, BatchError> {
+        for variant in self.plan.controllers.iter().filter(|v| v.caller) {
+            if !self.caller.is_some_and(|c| c.has(&variant.label)) {
+                return Err(BatchError::NoCallerController {
+                    label: variant.label.clone(),
+                });
+            }
+        }
         let failures = AtomicU64::new(0);
         let finished = Mutex::new(Vec::new());
         let per_case = self.plan.per_case();
@@ -171,10 +188,12 @@ impl<'a> SweepRun<'a> {
                         return Ok(());
                     }
                     let episode = self.plan.episode(id)?;
+                    let variant = &self.plan.controllers[(id % per_case) as usize];
                     let record = run_episode(
                         &self.scenario,
                         &episode,
                         self.recording.as_ref(),
+                        self.caller.filter(|_| variant.caller),
                         stop,
                         &mut teach,
                     )?;

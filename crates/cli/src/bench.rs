@@ -92,7 +92,15 @@ fn round(
     let (start, cpu_start) = (Instant::now(), bench::process_cpu_seconds());
     pool.install(|| {
         episodes.par_iter().try_for_each(|episode| {
-            run_episode(scenario, episode, None, &stop, &mut SharedTeach::new()).map(drop)
+            run_episode(
+                scenario,
+                episode,
+                None,
+                None,
+                &stop,
+                &mut SharedTeach::new(),
+            )
+            .map(drop)
         })
     })?;
     let n = episodes.len() as f64;

@@ -113,7 +113,11 @@ pub fn run(args: SweepArgs) -> anyhow::Result<Outcome> {
     let sweep = SweepRun::open(&out, &manifest, Some(recording)).map_err(BadInput::new)?;
     let stop = crate::interrupt::flag();
     let bar = Bar(progress_bar(sweep.episodes(), sweep.finished_before()));
-    let outcome = sweep.run(&bar, &stop)?;
+    // A `LABEL:python` variant needs the Python front end: the user's input.
+    let outcome = sweep.run(&bar, &stop).map_err(|e| match e {
+        servo_batch::BatchError::NoCallerController { .. } => BadInput::new(e).into(),
+        other => anyhow::Error::from(other),
+    })?;
     bar.0.finish_and_clear();
     print_line(format!(
         "sweep {}: {} of {} episodes of shard {shard} finished ({} now, {} earlier), {} did not converge; wrote {}",

@@ -8,12 +8,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use pyo3::prelude::*;
-use servo_batch::{EpisodeRecorder, Recording, SweepRun};
+use servo_batch::{CallerControllers, EpisodeRecorder, Recording, SweepRun};
 use servo_record::{Destination, RecordOptions, Recorder};
-use servo_sim::{RunSummary, Simulation, StopFlag};
+use servo_sim::simulation::Command;
+use servo_sim::{Measurement, RunSummary, Simulation, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{Record, Shard};
 
+use crate::controller::PythonController;
 use crate::convert::{from_json, value_error};
 use crate::signals::Signals;
 
@@ -24,12 +26,13 @@ const SIGNAL_POLL: Duration = Duration::from_millis(100);
 /// arguments of `servo sweep`; a directory that holds this sweep is
 /// resumed. `progress(done, total, failures)` is called (the GIL taken) as
 /// episodes finish. Returns the outcome: episodes, finished, fresh, earlier,
-/// failed, parquet, complete.
+/// failed, parquet, complete. `callers` maps the labels of `LABEL:python`
+/// controller variants to Python controllers.
 #[pyfunction]
 #[pyo3(signature = (
     scenario, runs, out, *, seed = 1, set = Vec::new(), vary = Vec::new(),
     controllers = Vec::new(), shard = None, record = Vec::new(), record_failures = false,
-    progress = None,
+    progress = None, callers = None,
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn sweep<'py>(
@@ -45,6 +48,7 @@ pub fn sweep<'py>(
     record: Vec<u64>,
     record_failures: bool,
     progress: Option<Py<PyAny>>,
+    callers: Option<std::collections::BTreeMap<String, Py<PyAny>>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let shard_of = match &shard {
         Some(text) => {
@@ -69,9 +73,20 @@ pub fn sweep<'py>(
         failures: record_failures,
         recorder: &RerunFiles,
     };
+    let stop = StopFlag::new();
+    let signals = Signals::new(&stop);
+    let callers = Callers {
+        controllers: callers
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(label, callable)| Ok((label, PythonController::new(py, callable)?)))
+            .collect::<PyResult<_>>()?,
+        signals: &signals,
+    };
     let sweep = py
         .detach(|| SweepRun::open(&out, &manifest, Some(recording)))
-        .map_err(|e| value_error(&e))?;
+        .map_err(|e| value_error(&e))?
+        .with_caller_controllers(&callers);
     let total = sweep.episodes();
     let done = AtomicU64::new(sweep.finished_before());
     let tell = |_: &Record, failures: u64| {
@@ -84,8 +99,6 @@ pub fn sweep<'py>(
             });
         }
     };
-    let stop = StopFlag::new();
-    let signals = Signals::new(&stop);
     let outcome = py.detach(|| {
         std::thread::scope(|scope| {
             let worker = scope.spawn(|| sweep.run(&tell, &stop));
@@ -111,6 +124,26 @@ pub fn sweep<'py>(
         "complete": outcome.complete(),
     });
     from_json(py, &text.to_string())
+}
+
+/// The sweep's Python controllers, by label: each call takes the GIL, so
+/// episodes of these variants run one frame at a time across the pool.
+struct Callers<'a> {
+    controllers: std::collections::BTreeMap<String, PythonController>,
+    signals: &'a Signals,
+}
+
+impl CallerControllers for Callers<'_> {
+    fn has(&self, label: &str) -> bool {
+        self.controllers.contains_key(label)
+    }
+
+    fn answer(&self, label: &str, measurement: &Measurement) -> Command {
+        match self.controllers.get(label) {
+            Some(controller) => controller.answer(measurement, self.signals),
+            None => Command::Failed(format!("no Python controller for `{label}`")),
+        }
+    }
 }
 
 /// Chosen episodes recorded to Rerun files, as `servo sweep --record` does.

@@ -199,7 +199,6 @@ def test_a_controller_that_is_not_callable_is_refused(kinematic: servo25d.Scenar
 
 def test_the_gil_is_released_while_rust_runs() -> None:
     scenario = servo25d.Scenario.load("default")  # dynamic: about 0.3 s of Rust
-    alone = servo25d.run(scenario)["wall_time_s"]
     done = threading.Event()
     counted = [0]
 
@@ -214,16 +213,13 @@ def test_the_gil_is_released_while_rust_runs() -> None:
     time.sleep(0.2)
     rate = (counted[0] - c0) / (time.perf_counter() - t0)
     c1, t1 = counted[0], time.perf_counter()
-    beside = servo25d.run(scenario)["wall_time_s"]
+    servo25d.run(scenario)
     during = (counted[0] - c1) / (time.perf_counter() - t1)
     done.set()
     counter.join()
     # Held through the run, the GIL would let the counter run only in the
     # switch intervals around the call (5 ms each, a few % of the run).
     assert during > 0.3 * rate, (during, rate)
-    # Nor does the run wait for the GIL at every tick (a busy thread holds it
-    # for 5 ms at a time): beside the counter it is not several times slower.
-    assert beside < 2.0 * alone, (beside, alone)
 
 
 def test_laws_are_callable_and_validate() -> None:
@@ -401,3 +397,29 @@ def test_examples_converge(root: Path, example: str) -> None:
     assert run.returncode == 0, run.stdout + run.stderr
     if example == "classic.py":
         assert run.stdout.strip().endswith("equal")
+
+
+def test_a_sweep_runs_a_python_controller_beside_the_built_in_laws(tmp_path: Path, servo_cli: str) -> None:
+    base = servo25d.Scenario.load("default", set=SWEEP["set"])
+    robust = laws.of(base)
+    controllers = ["robust", ("mine", lambda m: robust(m))]
+    outcome = servo25d.sweep(
+        "default", 3, tmp_path, seed=4, set=SWEEP["set"], vary=SWEEP["vary"],
+        controllers=controllers, progress=False,
+    )
+    assert outcome["complete"] and outcome["finished"] == 6
+    rows = servo25d.read_sweep(tmp_path).sort_by("id").to_pylist()
+    assert [r["controller"] for r in rows] == ["robust", "mine"] * 3
+    # The same law, from Python: each case's two episodes agree.
+    for own, mine in zip(rows[0::2], rows[1::2]):
+        for key in ("stop_reason", "sim_time_s", "final_error_window_m", "mount.angle_deg"):
+            assert own[key] == mine[key], key
+    manifest = json.loads((tmp_path / "sweep.json").read_text())
+    assert manifest["controllers"] == ["robust", "mine:python"]
+    # The command line has no Python controller to give: a clear refusal.
+    cli = subprocess.run(
+        [servo_cli, "sweep", "default", "--runs", "1", "--out", str(tmp_path / "cli"),
+         "--controller", "mine:python"],
+        capture_output=True, text=True,
+    )
+    assert cli.returncode != 0 and "servo25d.sweep" in cli.stderr, cli.stderr

@@ -19,6 +19,7 @@ pub mod summary;
 #[cfg(test)]
 mod test_support;
 
+pub use servo_control::Measurement;
 pub use servo_scenario as scenario;
 pub use servo_scenario::{Config, LoadedScenario, Scenario, ScenarioError};
 pub use servo_vision::RgbImage;

@@ -34,7 +34,7 @@ pub mod table;
 pub use dist::{Dist, Expr, Vary};
 pub use ids::IdSet;
 pub use lock::{DirLock, LockTimings};
-pub use plan::{ControllerVariant, Episode, Plan};
+pub use plan::{ControllerVariant, Episode, Plan, CALLER_CONTROLLER};
 pub use record::Record;
 pub use shard::Shard;
 pub use store::{Manifest, Store};

@@ -12,7 +12,9 @@ use crate::SweepError;
 
 /// A law as a sweep runs it: `--controller [LABEL:]NAME[,KEY=VALUE...]`.
 ///
-/// `NAME` is a `controller.name` (`robust`, `classic`, `ibvs`, `pbvs`);
+/// `NAME` is a `controller.name` (`robust`, `classic`, `ibvs`, `pbvs`), or
+/// [`CALLER_CONTROLLER`] for a controller the front end supplies under
+/// `LABEL` (a Python callable given to `servo25d.sweep`);
 /// `LABEL` (default `NAME`) names it in results; each `KEY=VALUE` is a TOML
 /// value or a `ref(...)` tie, set for this variant only.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,11 +23,17 @@ pub struct ControllerVariant {
     pub label: String,
     /// The `controller.name` it sets; `None` keeps the scenario's own.
     pub name: Option<String>,
+    /// Whether the front end supplies this controller (`LABEL:python`): the
+    /// episode's run is answered by the caller's controller named `label`.
+    pub caller: bool,
     /// Its own settings.
     pub settings: Vec<(String, Expr)>,
     /// The argument as given.
     pub text: String,
 }
+
+/// The `NAME` of a controller variant that the front end supplies.
+pub const CALLER_CONTROLLER: &str = "python";
 
 /// The syntax of `--controller`, quoted by its parse errors.
 pub const CONTROLLER_SYNTAX: &str = "expected [LABEL:]NAME[,KEY=VALUE...], e.g. `ibvs` or `certified:robust,controller.gains=\"certified\",controller.theta_0_max_deg=ref(mount.angle_deg)+1`";
@@ -61,9 +69,11 @@ impl ControllerVariant {
                 Ok((key.trim().to_owned(), Expr::parse(value).map_err(fail)?))
             })
             .collect::<Result<_, SweepError>>()?;
+        let caller = name == CALLER_CONTROLLER;
         Ok(ControllerVariant {
             label: label.to_owned(),
-            name: Some(name.to_owned()),
+            name: (!caller).then(|| name.to_owned()),
+            caller,
             settings,
             text: text.to_owned(),
         })
@@ -74,6 +84,7 @@ impl ControllerVariant {
         ControllerVariant {
             label: label.to_owned(),
             name: None,
+            caller: false,
             settings: Vec::new(),
             text: String::new(),
         }
@@ -348,6 +359,24 @@ mod tests {
         let bound = e.params["controller.theta_0_max_deg"].as_f64().unwrap();
         assert!((bound - angle - 1.0).abs() < 1e-12, "{bound} vs {angle}");
         assert_eq!(e.controller, "certified");
+    }
+
+    #[test]
+    fn a_python_variant_is_the_callers_and_sets_no_law() {
+        let variant = ControllerVariant::parse("mine:python,camera.noise_px=0.5").unwrap();
+        assert!(variant.caller);
+        assert_eq!((variant.label.as_str(), variant.name), ("mine", None));
+        let plan = plan(&[], &["robust", "mine:python,camera.noise_px=0.5"]);
+        let episode = plan.episode(1).unwrap();
+        assert_eq!(episode.controller, "mine");
+        assert!(!episode
+            .overrides
+            .iter()
+            .any(|o| o.starts_with("controller.name")));
+        assert!(episode
+            .overrides
+            .contains(&"camera.noise_px=0.5".to_owned()));
+        assert!(!ControllerVariant::parse("ibvs").unwrap().caller);
     }
 
     #[test]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Any, Callable, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 from . import laws
 from ._native import (
@@ -53,7 +53,7 @@ def sweep(
     seed: int = 1,
     set: Sequence[str] = (),
     vary: Sequence[str] = (),
-    controllers: Sequence[str] = (),
+    controllers: Sequence[Union[str, Tuple[str, Callable[[Measurement], Any]]]] = (),
     shard: Optional[str] = None,
     record: Sequence[int] = (),
     record_failures: bool = False,
@@ -63,11 +63,27 @@ def sweep(
     arguments (``set``, ``vary`` and ``controllers`` as the CLI's repeated
     flags), on all cores, resuming a directory that holds this sweep.
 
+    A controller is a ``--controller`` spec (``"ibvs,controller.k_v=0.5"``) or
+    a pair ``(label, controller)`` of a label and a Python controller (a
+    callable ``measurement -> twist``), stored in the manifest as
+    ``LABEL:python``. Its calls take the GIL, so its episodes advance one
+    frame at a time however many cores run them: a Python controller's sweep
+    runs at about one core's speed. Such episodes are not recorded.
+
     ``progress``: ``True`` shows a bar (tqdm's notebook widget in Jupyter,
     its text bar elsewhere, when tqdm is installed; else a line on stderr
     every few seconds), ``False`` nothing, or a callable
     ``progress(done, total, failures)``.
     """
+    specs: List[str] = []
+    callers: Dict[str, Callable[[Measurement], Any]] = {}
+    for controller in controllers:
+        if isinstance(controller, str):
+            specs.append(controller)
+        else:
+            label, function = controller
+            specs.append(f"{label}:python")
+            callers[label] = function
     callback, close = _progress(progress)
     try:
         return _sweep(
@@ -77,11 +93,12 @@ def sweep(
             seed=seed,
             set=list(set),
             vary=list(vary),
-            controllers=list(controllers),
+            controllers=specs,
             shard=shard,
             record=list(record),
             record_failures=record_failures,
             progress=callback,
+            callers=callers,
         )
     finally:
         close()

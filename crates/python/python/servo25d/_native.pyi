@@ -186,5 +186,7 @@ def sweep(
     record: Sequence[int] = ...,
     record_failures: bool = False,
     progress: Optional[Callable[[int, int, int], Any]] = None,
+    callers: Optional[Mapping[str, Callable[[Measurement], Any]]] = None,
 ) -> Dict[str, Any]:
-    """``servo sweep`` over the library's episode runner."""
+    """``servo sweep`` over the library's episode runner; ``callers`` maps
+    the labels of ``LABEL:python`` variants to Python controllers."""

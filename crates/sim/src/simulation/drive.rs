@@ -24,14 +24,20 @@ impl Simulation {
         observers: Vec<Box<dyn Observer + 'o>>,
         stop: &StopFlag,
     ) -> Result<Stepper<'o>, SimError> {
-        Stepper::start(
-            self,
-            controller,
-            None,
-            observers,
-            stop,
-            &mut SharedTeach::new(),
-        )
+        self.stepper_sharing(controller, observers, stop, &mut SharedTeach::new())
+    }
+
+    /// [`Simulation::stepper`], starting from `teach`'s taught state when it
+    /// taught this scene (else teaching, and keeping the teach there), as
+    /// [`Simulation::run_default_sharing`] does for the scenario's own law.
+    pub fn stepper_sharing<'o>(
+        &self,
+        controller: &str,
+        observers: Vec<Box<dyn Observer + 'o>>,
+        stop: &StopFlag,
+        teach: &mut SharedTeach,
+    ) -> Result<Stepper<'o>, SimError> {
+        Stepper::start(self, controller, None, observers, stop, teach)
     }
 
     /// Runs the scenario's own controller, with the bookkeeping of its law (the
