@@ -115,7 +115,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<Outcome> {
     let bar = Bar(progress_bar(sweep.episodes(), sweep.finished_before()));
     // A `LABEL:python` variant needs the Python front end: the user's input.
     let outcome = sweep.run(&bar, &stop).map_err(|e| match e {
-        servo_batch::BatchError::NoCallerController { .. } => BadInput::new(e).into(),
+        servo_batch::BatchError::NoCallerController { .. } => BadInput::new(e),
         other => anyhow::Error::from(other),
     })?;
     bar.0.finish_and_clear();
