@@ -423,3 +423,15 @@ def test_a_sweep_runs_a_python_controller_beside_the_built_in_laws(tmp_path: Pat
         capture_output=True, text=True,
     )
     assert cli.returncode != 0 and "servo25d.sweep" in cli.stderr, cli.stderr
+
+
+def test_gymnasium_resets_draw_run_seeds_from_the_env_seed() -> None:
+    pytest.importorskip("gymnasium")
+    import servo25d.gym
+
+    env = servo25d.gym.ServoEnv("default", set={"mode": "kinematic", "duration_s": 1.0})
+    first = env.reset(seed=11)[0]["feature_error"].copy()
+    second = env.reset()[0]["feature_error"].copy()
+    again = env.reset(seed=11)[0]["feature_error"].copy()
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, second)  # pixel noise of another run seed

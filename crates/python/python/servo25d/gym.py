@@ -111,10 +111,11 @@ class ServoEnv(gymnasium.Env):
     def reset(
         self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None
     ) -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:
-        """Starts a run; ``seed`` sets every random stream of the run (the
-        scenario's own seed when None)."""
+        """Starts a run. ``seed`` seeds the environment's generator, which
+        draws the run's seed (every random stream of the run): the same seed
+        gives the same run, and resets without one continue the sequence."""
         super().reset(seed=seed)
-        frame = self._env.reset(seed=seed)
+        frame = self._env.reset(seed=int(self.np_random.integers(0, 2**53)))
         return self._observe(frame), {"time_s": frame["time_s"]}
 
     def step(
