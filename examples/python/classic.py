@@ -9,13 +9,14 @@ stop time), which checks the Python path end to end.
 from __future__ import annotations
 
 import sys
+from typing import Dict, Union
 
 import numpy as np
 
 import servo25d
 
 K_V, K_W, Z_GUESS_M = 0.3, 0.3, 0.45
-CLASSIC = {
+CLASSIC: Dict[str, Union[str, float]] = {
     "controller.name": "classic",
     "controller.k_v": K_V,
     "controller.k_w": K_W,
