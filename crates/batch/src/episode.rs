@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use servo_sim::simulation::Command;
 use servo_sim::{Measurement, RunSummary, SharedTeach, Simulation, StopFlag, StopReason};
-
 use servo_sweep::{Episode, Record};
 
 use crate::{one_line, BatchError};

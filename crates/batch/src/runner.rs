@@ -188,12 +188,11 @@ impl<'a> SweepRun<'a> {
                         return Ok(());
                     }
                     let episode = self.plan.episode(id)?;
-                    let variant = &self.plan.controllers[(id % per_case) as usize];
                     let record = run_episode(
                         &self.scenario,
                         &episode,
                         self.recording.as_ref(),
-                        self.caller.filter(|_| variant.caller),
+                        self.caller.filter(|_| self.plan.variant_of(id).caller),
                         stop,
                         &mut teach,
                     )?;

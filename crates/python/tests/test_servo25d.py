@@ -69,9 +69,9 @@ def test_bad_key_or_value_is_value_error_with_the_cli_message(
     with pytest.raises(ValueError, match=message) as raised:
         servo25d.Scenario.load("default", set=set_)
     key, value = next(iter(set_.items()))
-    toml = {float("nan"): "nan"}.get(value, value) if isinstance(value, float) and value != value else value
+    # str() of these values is their TOML spelling (nan included).
     cli = subprocess.run(
-        [servo_cli, "scenario", "check", "default", "--set", f"{key}={toml}"],
+        [servo_cli, "scenario", "check", "default", "--set", f"{key}={value}"],
         capture_output=True,
         text=True,
     )

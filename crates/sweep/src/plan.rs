@@ -209,6 +209,11 @@ impl Plan {
         self.controllers.len() as u64
     }
 
+    /// The controller variant episode `id` runs (`id` within the plan).
+    pub fn variant_of(&self, id: u64) -> &ControllerVariant {
+        &self.controllers[(id % self.per_case()) as usize]
+    }
+
     /// Episode `id`'s scenario, from `(seed, id)` alone: the case's draws come from
     /// ChaCha8 seeded with the sweep's seed, on stream `case`.
     pub fn episode(&self, id: u64) -> Result<Episode, SweepError> {
@@ -219,7 +224,7 @@ impl Plan {
             });
         }
         let per_case = self.per_case();
-        let (case, variant) = (id / per_case, &self.controllers[(id % per_case) as usize]);
+        let (case, variant) = (id / per_case, self.variant_of(id));
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(case);
         let mut values: BTreeMap<String, toml::Value> = BTreeMap::new();
