@@ -98,8 +98,10 @@ pub struct CameraConfig {
     pub distortion: Distortion,
     /// Analytic projection or detection on a rendered image.
     pub features: FeatureMode,
-    /// Rendered mode: Gaussian noise per 8-bit channel, standard deviation.
+    /// Rendered mode: read noise, Gaussian per 8-bit channel, standard deviation, DN.
     pub intensity_noise: f64,
+    /// Rendered mode: shot noise, `None` without it.
+    pub shot_noise: Option<ShotNoise>,
     /// Image size, pixels.
     pub width_px: u32,
     /// Image size, pixels.
@@ -115,6 +117,16 @@ impl CameraConfig {
     pub fn model(&self) -> CameraModel {
         CameraModel::new(self.intrinsics, self.distortion)
     }
+}
+
+/// The sensor's photon statistics: a signal of `d` DN is a Poisson count of
+/// `d * gain_e_per_dn` electrons, at most `full_well_e`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShotNoise {
+    /// Full-well capacity, electrons (> 0).
+    pub full_well_e: f64,
+    /// Conversion gain, electrons per DN (> 0).
+    pub gain_e_per_dn: f64,
 }
 
 /// Seeded imperfections of a real camera.

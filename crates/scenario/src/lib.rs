@@ -29,7 +29,8 @@ use std::path::PathBuf;
 
 pub use config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
+    Placement, RobotFiles, ServoConfig, ShotNoise, SingularityRule, TargetConfig, TrueTolerance,
+    VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;

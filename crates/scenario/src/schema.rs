@@ -142,10 +142,20 @@ pub struct CameraSpec {
     /// features (`projected`), or marker detection on a rendered image (`rendered`).
     #[serde(default)]
     pub features: FeatureMode,
-    /// Rendered mode: standard deviation of Gaussian noise added to every 8-bit
-    /// channel of every pixel (0 = none).
+    /// Rendered mode: the sensor's read noise, the standard deviation of
+    /// Gaussian noise added to every 8-bit channel of every pixel, DN (0 = none).
     #[serde(default)]
     pub intensity_noise: f64,
+    /// Rendered mode: the full-well capacity, electrons; with
+    /// `gain_e_per_dn`, every pixel's signal is a Poisson count of electrons
+    /// (shot noise), saturating here (0 = no shot noise).
+    #[serde(default)]
+    pub full_well_e: f64,
+    /// Rendered mode: the conversion gain, electrons per DN (8-bit): a signal
+    /// of `d` DN holds `d * gain_e_per_dn` electrons. Required with
+    /// `full_well_e`, 0 without it.
+    #[serde(default)]
+    pub gain_e_per_dn: f64,
 }
 
 /// Where a frame's feature points come from.

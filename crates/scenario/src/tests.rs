@@ -481,6 +481,42 @@ fn a_lens_that_folds_inside_the_image_and_pixel_keys_in_rendered_mode_are_refuse
         .unwrap_err()
         .to_string();
     assert!(err.contains("camera.intensity_noise"), "{err}");
+    // Shot noise: rendered only, and both keys or neither.
+    let rendered = ["camera.features=\"rendered\"", "camera.noise_px=0.0"];
+    for (extra, key) in [
+        ("camera.full_well_e=10000.0", "camera.gain_e_per_dn"),
+        ("camera.gain_e_per_dn=39.0", "camera.full_well_e"),
+        ("camera.full_well_e=-1.0", "camera.full_well_e"),
+    ] {
+        let err = load_text(&default_text(), &[rendered[0], rendered[1], extra])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(key), "{extra}: {err}");
+    }
+    let err = load_text(
+        &default_text(),
+        &["camera.full_well_e=10000.0", "camera.gain_e_per_dn=39.0"],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("rendered images only"), "{err}");
+    let config = load_text(
+        &default_text(),
+        &[
+            rendered[0],
+            rendered[1],
+            "camera.full_well_e=10000.0",
+            "camera.gain_e_per_dn=39.0",
+        ],
+    )
+    .unwrap();
+    assert_eq!(
+        config.config.camera.shot_noise,
+        Some(crate::ShotNoise {
+            full_well_e: 10000.0,
+            gain_e_per_dn: 39.0
+        })
+    );
     let err = load_text(
         &default_text(),
         &[

@@ -20,7 +20,8 @@ use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
+    Placement, RobotFiles, ServoConfig, ShotNoise, SingularityRule, TargetConfig, TrueTolerance,
+    VisionConfig,
 };
 use crate::schema::{self, FeatureMode, LawName, Scenario};
 use crate::{invalid, ScenarioError};
@@ -259,12 +260,14 @@ fn camera(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<CameraConfi
         c.height_px,
     )?;
     non_negative("camera.intensity_noise", c.intensity_noise)?;
+    let shot_noise = shot_noise(c)?;
     feature_mode_keys(c)?;
     Ok(CameraConfig {
         intrinsics,
         distortion,
         features: c.features,
         intensity_noise: c.intensity_noise,
+        shot_noise,
         width_px: c.width_px,
         height_px: c.height_px,
         steps_per_frame: steps.round() as usize,
@@ -339,12 +342,45 @@ fn steps_per_frame(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<f6
 }
 
 /// The keys that belong to one feature mode are left unset in the other.
+/// `full_well_e` and `gain_e_per_dn`: both positive (shot noise), or both 0.
+fn shot_noise(c: &schema::CameraSpec) -> Result<Option<ShotNoise>, ScenarioError> {
+    non_negative("camera.full_well_e", c.full_well_e)?;
+    non_negative("camera.gain_e_per_dn", c.gain_e_per_dn)?;
+    match (c.full_well_e > 0.0, c.gain_e_per_dn > 0.0) {
+        (false, false) => Ok(None),
+        (true, true) => Ok(Some(ShotNoise {
+            full_well_e: c.full_well_e,
+            gain_e_per_dn: c.gain_e_per_dn,
+        })),
+        (true, false) => Err(invalid(
+            "camera.gain_e_per_dn",
+            format!(
+                "is required with camera.full_well_e = {}: the electrons per DN of the sensor's conversion gain (a typical machine-vision camera: full well / 255)",
+                c.full_well_e
+            ),
+        )),
+        (false, true) => Err(invalid(
+            "camera.full_well_e",
+            format!(
+                "is required with camera.gain_e_per_dn = {}: the sensor's full-well capacity, electrons (or set both to 0 for no shot noise)",
+                c.gain_e_per_dn
+            ),
+        )),
+    }
+}
+
 fn feature_mode_keys(c: &schema::CameraSpec) -> Result<(), ScenarioError> {
     match c.features {
         FeatureMode::Projected => {
-            check("camera.intensity_noise", c.intensity_noise == 0.0, || {
-                format!("{} applies to rendered images only; allowed: 0 with camera.features = \"projected\" (set camera.features = \"rendered\", or camera.noise_px for pixel noise)", c.intensity_noise)
-            })?
+            for (key, value) in [
+                ("camera.intensity_noise", c.intensity_noise),
+                ("camera.full_well_e", c.full_well_e),
+                ("camera.gain_e_per_dn", c.gain_e_per_dn),
+            ] {
+                check(key, value == 0.0, || {
+                    format!("{value} applies to rendered images only; allowed: 0 with camera.features = \"projected\" (set camera.features = \"rendered\", or camera.noise_px for pixel noise)")
+                })?;
+            }
         }
         FeatureMode::Rendered => {
             for (key, unset) in [

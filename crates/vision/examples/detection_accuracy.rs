@@ -14,10 +14,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_geometry::statistics::nearest_rank;
 use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerStatus};
+use servo_vision::image::RgbImage;
 use servo_vision::raster::Renderer;
 
 const CASES: usize = 600;
 const SEED: u64 = 2025;
+/// Read noise levels of section (c), DN: none, a quiet sensor, ordinary and high gain.
+const NOISE_DN: [f64; 4] = [0.0, 2.0, 5.0, 8.0];
 
 /// Percentiles of a list (sorted in place, nearest rank): median, 95th, max.
 fn summary(values: &mut [f64]) -> (f64, f64, f64) {
@@ -71,10 +74,14 @@ fn main() {
     let detector = Detector::new(DetectorConfig::default()).expect("defaults");
     let measured = measure(&renderers, &detector);
     let timing = time_a_frame(&renderers, &detector);
+    let noise = measure_noise(&renderers, &detector);
     let mut doc = String::new();
     write_outcomes(&mut doc, &measured);
     let pass = write_accuracy(&mut doc, &measured.rows);
     write_bias(&mut doc, &measured.rows);
+    // Reported, not asserted: its pass includes a time ratio, which a loaded
+    // machine can move.
+    write_noise(&mut doc, noise);
     write_timing(&mut doc, timing);
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -83,6 +90,142 @@ fn main() {
     std::fs::write(path, &doc).expect("write docs/vision-detection.md");
     print!("{doc}");
     assert!(pass, "accuracy targets missed");
+}
+
+/// One read noise level of section (c): the markers wholly inside, those
+/// detected and their centroid errors, and the detector's time on a noisy frame.
+struct NoiseLevel {
+    sigma: f64,
+    inside: usize,
+    errors: Vec<f64>,
+    detect_ms: Vec<f64>,
+}
+
+/// The same [`CASES`] views at each of [`NOISE_DN`] (the noise from a stream
+/// of its own), and the detector's time on one view with all 8 markers
+/// inside at each level: 200 repetitions, the levels interleaved (A B C D A
+/// B ...) so that the machine's load falls on all of them alike.
+fn measure_noise(renderers: &[Renderer], detector: &Detector) -> Vec<NoiseLevel> {
+    let mut full_view = None;
+    let mut levels: Vec<NoiseLevel> = NOISE_DN
+        .iter()
+        .map(|&sigma| {
+            let (mut views, mut noise) = (
+                ChaCha8Rng::seed_from_u64(SEED),
+                ChaCha8Rng::seed_from_u64(SEED + 1),
+            );
+            let (mut inside, mut errors) = (0, Vec::new());
+            for k in 0..CASES {
+                let case = common::random_case(&mut views, k % renderers.len());
+                let Some(outcomes) =
+                    common::run_noisy(&case, &renderers[case.camera], detector, sigma, &mut noise)
+                else {
+                    continue;
+                };
+                let all_inside = outcomes.iter().all(|o| o.placement == Placement::Inside);
+                for o in outcomes.iter().filter(|o| o.placement == Placement::Inside) {
+                    inside += 1;
+                    if let MarkerStatus::Detected(found) = &o.status {
+                        errors.push((found.centroid_px - o.truth.centroid_px).norm());
+                    }
+                }
+                if all_inside && full_view.is_none() {
+                    full_view = Some(case);
+                }
+            }
+            NoiseLevel {
+                sigma,
+                inside,
+                errors,
+                detect_ms: Vec::new(),
+            }
+        })
+        .collect();
+    let case = full_view.expect("some view has every marker inside");
+    let mut noise = ChaCha8Rng::seed_from_u64(SEED + 2);
+    let images: Vec<RgbImage> = NOISE_DN
+        .iter()
+        .map(|&sigma| {
+            let mut image = renderers[case.camera]
+                .scene(&case.plate, &case.pose)
+                .expect("valid")
+                .render();
+            common::add_read_noise(&mut image, sigma, &mut noise);
+            image
+        })
+        .collect();
+    let expected: Vec<ExpectedMarker> = (0..8)
+        .map(|id| ExpectedMarker { id, area_px: 1.0 })
+        .collect();
+    for _ in 0..200 {
+        for (level, image) in levels.iter_mut().zip(&images) {
+            let start = Instant::now();
+            std::hint::black_box(detector.detect(&image.view(), &expected).expect("valid"));
+            level.detect_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    levels
+}
+
+/// (c): read noise, with whether every level detects every marker wholly
+/// inside and the detector's time at the highest level is within 1.2x of the first.
+fn write_noise(doc: &mut String, mut levels: Vec<NoiseLevel>) {
+    writeln!(
+        doc,
+        "
+## (c) Read noise
+"
+    )
+    .unwrap();
+    writeln!(
+        doc,
+        "The same {CASES} views with zero-mean Gaussian noise of sigma DN added to every 8-bit \
+         channel (rounded, clamped; `common::add_read_noise`). The detector thresholds at 4 \
+         standard deviations of the chroma noise it measures in each frame \
+         (`detect::chroma_noise`), never at the noise it was given. Detection rate over the \
+         markers wholly inside the image (2 px from every border); errors against the exact \
+         image centroid; the detector's time on one noisy frame with all 8 markers inside, one \
+         core, 200 repetitions interleaved across the levels (the render's own time does not \
+         depend on the noise).\n"
+    )
+    .unwrap();
+    writeln!(
+        doc,
+        "| read noise (DN) | detected / inside | median px | 95% px | max px | detect median ms | over 0 DN |
+|---|---|---|---|---|---|---|"
+    )
+    .unwrap();
+    let base = {
+        let mut first = levels[0].detect_ms.clone();
+        summary(&mut first).0
+    };
+    let mut pass = true;
+    for level in &mut levels {
+        let (m, p, x) = summary(&mut level.errors);
+        let (t, _, _) = summary(&mut level.detect_ms);
+        let detected = level.errors.len();
+        pass &= detected == level.inside;
+        writeln!(
+            doc,
+            "| {} | {detected} / {} | {m:.4} | {p:.4} | {x:.4} | {t:.3} | {:.2} |",
+            level.sigma,
+            level.inside,
+            t / base
+        )
+        .unwrap();
+    }
+    let last = levels.last_mut().expect("levels");
+    let (t, _, _) = summary(&mut last.detect_ms);
+    pass &= t <= 1.2 * base;
+    writeln!(
+        doc,
+        "
+Pass/fail: every marker wholly inside detected at every level, and the detector's time \
+         at {} DN within 1.2x of its time at 0 DN: **{}**.",
+        last.sigma,
+        if pass { "PASS" } else { "FAIL" }
+    )
+    .unwrap();
 }
 
 /// The [`CASES`] random views: every detection's errors, the marker

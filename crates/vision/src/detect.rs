@@ -14,9 +14,12 @@
 //!
 //! # Algorithm (ViSP's `vpDot2`, with coverage weights)
 //!
-//! 1. Segment: a pixel is foreground when `|c_perp| >= min_chroma`.
+//! 1. Segment: a pixel is foreground when `|c_perp|` reaches the larger of
+//!    `min_chroma` and `noise_sigmas` times the frame's own chroma noise
+//!    ([`chroma_noise`], measured in every frame from the image alone).
 //! 2. Label 8-connected foreground components (run-based union-find).
-//! 3. Per component, accumulate the moments of `c_perp` weighted by position;
+//! 3. Per component, accumulate the moments of `c_perp` weighted by position
+//!    over its pixels and its ring (the pixels 8-adjacent to it);
 //!    once the component's identity `k` is known they become the coverage-weighted
 //!    moments `m_pq = sum alpha x^p y^q`, `alpha = c_perp . d_k_perp / |d_k_perp|^2`,
 //!    so the partial coverage of anti-aliased edge pixels enters the centroid
@@ -24,6 +27,22 @@
 //! 4. Identity: the palette hue of the component's "core" pixels (coverage
 //!    `>= core_coverage`, hue within `max_hue_error_deg`). Two hues with
 //!    `min_core_pixels` core pixels each: [`MarkerStatus::Merged`].
+//!
+//! # A threshold from the image
+//!
+//! Per-channel sensor noise of standard deviation sigma gives a neutral pixel
+//! a chroma `c_perp` whose two coordinates are independent N(0, sigma^2)
+//! (`e1`, `e2` are orthonormal), so `|c_perp|` is Rayleigh(sigma): a fixed
+//! threshold of a few 8-bit units passes much of a plate once sigma nears it,
+//! and the noise pixels then join the markers' components (merged markers, a
+//! cut by the border, a cost that grows with the noise). The threshold is
+//! `noise_sigmas` sigma instead, sigma measured from the image by
+//! [`chroma_noise`]: a noise pixel passes with probability
+//! `exp(-noise_sigmas^2 / 2)` (3.4e-4 at the default 4), whatever the noise.
+//! The edge pixels of a marker below the threshold (coverage under 29% at
+//! sigma = 8 DN) are taken back as its ring: every pixel 8-adjacent to a
+//! blob with a core enters its moments, noise and all, since the noise's
+//! chroma has zero mean along the marker's hue.
 //!
 //! # Expected areas, not second moments
 //!
@@ -91,8 +110,13 @@ pub enum DetectError {
 /// Detector thresholds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectorConfig {
-    /// Segmentation threshold on `|c_perp|`, 8-bit units (default 3: coverage 2.7%).
+    /// Segmentation threshold on `|c_perp|`, 8-bit units (default 3: coverage
+    /// 2.7%), the floor of the noise-adapted one.
     pub min_chroma: f64,
+    /// Segmentation threshold in standard deviations of the frame's chroma
+    /// noise, as [`chroma_noise`] measures it (default 4); 0 leaves
+    /// `min_chroma` alone.
+    pub noise_sigmas: f64,
     /// A core pixel's coverage is at least this (default 0.5).
     pub core_coverage: f64,
     /// A core pixel's hue is within this of its palette hue, degrees (default 15).
@@ -110,6 +134,7 @@ impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
             min_chroma: 3.0,
+            noise_sigmas: 4.0,
             core_coverage: 0.5,
             max_hue_error_deg: 15.0,
             min_core_pixels: 2,
@@ -197,6 +222,13 @@ struct Blob {
 }
 
 impl Blob {
+    /// Adds a pixel of chroma `c` at `(x, y)` to the moments.
+    fn accumulate(&mut self, c: &Vector2<f64>, x: f64, y: f64) {
+        for (s, weight) in self.s.iter_mut().zip([1.0, x, y, x * x, x * y, y * y]) {
+            *s += c * weight;
+        }
+    }
+
     fn add(&mut self, other: &Blob) {
         for (a, b) in self.s.iter_mut().zip(&other.s) {
             *a += b;
@@ -252,12 +284,18 @@ impl Detector {
     /// assert!((found.centroid_px - truth.centroid_px).norm() < 0.05);
     /// ```
     pub fn new(config: DetectorConfig) -> Result<Self, DetectError> {
-        let checks: [(&'static str, f64, bool, &'static str); 5] = [
+        let checks: [(&'static str, f64, bool, &'static str); 6] = [
             (
                 "min_chroma",
                 config.min_chroma,
-                config.min_chroma > 0.0,
-                "allowed: > 0 (8-bit units)",
+                config.min_chroma > 0.0 && config.min_chroma.is_finite(),
+                "allowed: finite and > 0 (8-bit units)",
+            ),
+            (
+                "noise_sigmas",
+                config.noise_sigmas,
+                config.noise_sigmas >= 0.0 && config.noise_sigmas.is_finite(),
+                "allowed: finite and >= 0 (standard deviations of the image's chroma noise)",
             ),
             (
                 "core_coverage",
@@ -344,7 +382,11 @@ impl Detector {
                 });
             }
         }
-        let blobs = self.label(image);
+        let threshold = self
+            .config
+            .min_chroma
+            .max(self.config.noise_sigmas * chroma_noise(image));
+        let blobs = self.label(image, threshold);
         // (identity, moments, other identities) of each blob large enough to count.
         let found: Vec<(usize, Moments, Vec<u32>)> = blobs
             .iter()
@@ -460,27 +502,31 @@ impl Detector {
         })
     }
 
-    /// Segments and labels 8-connected foreground components; returns their moments.
-    fn label(&self, image: &ImageView<'_>) -> Vec<Blob> {
+    /// Segments (`|c_perp| >= min_chroma`) and labels 8-connected foreground
+    /// components; returns their moments, each marker's ring included
+    /// ([`Detector::add_rings`]).
+    fn label(&self, image: &ImageView<'_>, min_chroma: f64) -> Vec<Blob> {
         let (width, height) = (image.width(), image.height());
         // |3 c_perp|^2 = sum (3 c_i - s)^2 with s = r + g + b: an integer, at most
         // 3 * 510^2, so `>= x` is `>= ceil(x)` in integers.
-        let threshold = (3.0 * self.config.min_chroma).powi(2).ceil().min(1e7) as i32;
+        let threshold = (3.0 * min_chroma).powi(2).ceil().min(1e7) as i32;
         let mut parent: Vec<usize> = Vec::new();
         let mut blobs: Vec<Blob> = Vec::new();
         // Runs `(start, end, label)` (end exclusive) of the previous and current row.
         let mut previous: Vec<(usize, usize, usize)> = Vec::new();
         let mut current: Vec<(usize, usize, usize)> = Vec::new();
-        // The row's foreground mask, one pass over its bytes.
+        // The row's foreground mask, one pass over its bytes; the image's, and
+        // every run `(row, start, end, label)`, for the rings.
         let mut mask: Vec<bool> = Vec::with_capacity(width);
+        let mut foreground_image: Vec<bool> = Vec::with_capacity(width * height);
+        let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
         for (j, row) in image.data().chunks_exact(3 * width).enumerate() {
             mask.clear();
             mask.extend(row.chunks_exact(3).map(|pixel| {
-                let [r, g, b] = [pixel[0], pixel[1], pixel[2]].map(i32::from);
-                let s = r + g + b;
-                let (dr, dg, db) = (3 * r - s, 3 * g - s, 3 * b - s);
+                let [dr, dg, db] = chroma_vector(pixel);
                 dr * dr + dg * dg + db * db >= threshold
             }));
+            foreground_image.extend_from_slice(&mask);
             let foreground = |i: usize| mask[i];
             current.clear();
             let mut i = 0;
@@ -522,15 +568,13 @@ impl Detector {
                 let y = j as f64;
                 for i in start..end {
                     let c = chroma([row[3 * i], row[3 * i + 1], row[3 * i + 2]]);
-                    let x = i as f64;
-                    for (s, weight) in blob.s.iter_mut().zip([1.0, x, y, x * x, x * y, y * y]) {
-                        *s += c * weight;
-                    }
+                    blob.accumulate(&c, i as f64, y);
                     if let Some(k) = self.core_identity(&c) {
                         blob.core[k] += 1;
                     }
                 }
                 current.push((start, end, label));
+                runs.push((j, start, end, label));
             }
             std::mem::swap(&mut previous, &mut current);
         }
@@ -540,8 +584,116 @@ impl Detector {
             let root = find(&mut parent, label);
             merged[root].get_or_insert_with(Blob::default).add(blob);
         }
+        for run in &mut runs {
+            run.3 = find(&mut parent, run.3);
+        }
+        self.add_rings(image, &foreground_image, &runs, &mut merged);
         merged.into_iter().flatten().collect()
     }
+
+    /// Adds to each blob with a core pixel the chroma moments of its ring:
+    /// the pixels 8-adjacent to it that the threshold left out. A marker's
+    /// anti-aliased edge below the threshold is there (29% coverage at 8 DN
+    /// of noise, which cost small tilted discs 5-7% of their area and so
+    /// their detection); the noise the ring's pixels carry adds no bias, its
+    /// chroma having zero mean along any hue. `runs` are labelled by root.
+    fn add_rings(
+        &self,
+        image: &ImageView<'_>,
+        foreground: &[bool],
+        runs: &[(usize, usize, usize, usize)],
+        blobs: &mut [Option<Blob>],
+    ) {
+        let (width, height, data) = (image.width(), image.height(), image.data());
+        let mut by_root: Vec<Vec<(usize, usize, usize)>> = vec![Vec::new(); blobs.len()];
+        for &(j, start, end, root) in runs {
+            if blobs[root]
+                .as_ref()
+                .is_some_and(|b| b.core.iter().any(|&n| n > 0))
+            {
+                by_root[root].push((j, start, end));
+            }
+        }
+        let mut counted: Vec<bool> = Vec::new();
+        for (root, runs) in by_root.iter().enumerate().filter(|(_, r)| !r.is_empty()) {
+            // The blob's box, a pixel wider, within the image (x1, y1 exclusive).
+            let (x0, x1, y0, y1) = runs.iter().fold(
+                (usize::MAX, 0, usize::MAX, 0),
+                |(x0, x1, y0, y1), &(j, start, end)| {
+                    (x0.min(start), x1.max(end), y0.min(j), y1.max(j))
+                },
+            );
+            let (x0, x1) = (x0.saturating_sub(1), (x1 + 1).min(width));
+            let (y0, y1) = (y0.saturating_sub(1), (y1 + 2).min(height));
+            let box_width = x1 - x0;
+            counted.clear();
+            counted.resize(box_width * (y1 - y0), false);
+            let blob = blobs[root].as_mut().expect("a root with runs");
+            for &(j, start, end) in runs {
+                for y in j.saturating_sub(1)..(j + 2).min(height) {
+                    for x in start.saturating_sub(1)..(end + 1).min(width) {
+                        let (at, local) = (y * width + x, (y - y0) * box_width + (x - x0));
+                        if foreground[at] || counted[local] {
+                            continue;
+                        }
+                        counted[local] = true;
+                        let c = chroma([data[3 * at], data[3 * at + 1], data[3 * at + 2]]);
+                        blob.accumulate(&c, x as f64, y as f64);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Rows between the rows [`chroma_noise`] samples.
+const NOISE_ROW_STEP: usize = 8;
+
+/// `|3 c_perp|^2` of a pixel's RGB, an integer (see [`Detector::label`]).
+fn chroma_vector(pixel: &[u8]) -> [i32; 3] {
+    let [r, g, b] = [pixel[0], pixel[1], pixel[2]].map(i32::from);
+    let s = r + g + b;
+    [3 * r - s, 3 * g - s, 3 * b - s]
+}
+
+/// The standard deviation of the image's per-channel noise as its chroma
+/// shows it, 8-bit units, from the image alone: the robust scale of the
+/// chroma differences of horizontally adjacent pixels (every
+/// [`NOISE_ROW_STEP`]th row, disjoint pairs). On a flat patch of any colour
+/// the difference of two pixels is `Delta c_perp`, two coordinates N(0, 2
+/// sigma^2), so `|Delta c_perp|^2` is exponential of mean `4 sigma^2`, and
+/// the mean of its smaller half is `(1 - ln 2) 4 sigma^2` (for an exponential
+/// of mean `mu`, `E[X | X <= median] = mu (1 + (1 - p) ln(1 - p) / p)` at `p
+/// = 1/2`). The lower half leaves out the edges, a small part of the pairs,
+/// and grey texture (black on white) has no chroma to add; unlike the median,
+/// its mean does not step with the whole values of 8-bit differences. 0 on a
+/// noiseless image of flat patches.
+pub fn chroma_noise(image: &ImageView<'_>) -> f64 {
+    let width = image.width();
+    if width < 2 {
+        return 0.0;
+    }
+    let mut squares: Vec<i32> = image
+        .data()
+        .chunks_exact(3 * width)
+        .step_by(NOISE_ROW_STEP)
+        .flat_map(|row| {
+            row.chunks_exact(6).map(|pair| {
+                let (a, b) = (chroma_vector(&pair[..3]), chroma_vector(&pair[3..]));
+                (0..3).map(|c| (a[c] - b[c]).pow(2)).sum::<i32>()
+            })
+        })
+        .collect();
+    if squares.is_empty() {
+        return 0.0;
+    }
+    let half = squares.len().div_ceil(2);
+    let (lower, _, _) = squares.select_nth_unstable(half - 1);
+    let lower_sum: f64 =
+        lower.iter().map(|&s| f64::from(s)).sum::<f64>() + f64::from(squares[half - 1]);
+    // |3 Delta c_perp|^2 = 9 |Delta c_perp|^2.
+    let lower_mean = lower_sum / half as f64 / 9.0;
+    (lower_mean / (4.0 * (1.0 - std::f64::consts::LN_2))).sqrt()
 }
 
 /// Union-find root, with path halving.

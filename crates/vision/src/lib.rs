@@ -61,7 +61,8 @@ pub use decomposition::{
     Candidate, Decomposition, Selection,
 };
 pub use detect::{
-    Detection, Detector, DetectorConfig, ExpectedMarker, MarkerReport, MarkerStatus, PALETTE,
+    chroma_noise, Detection, Detector, DetectorConfig, ExpectedMarker, MarkerReport, MarkerStatus,
+    PALETTE,
 };
 pub use distortion::{CameraModel, Distortion, LensError};
 pub use error::{View, VisionError};

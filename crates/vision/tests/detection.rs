@@ -8,7 +8,9 @@ use common::{Outcome, Placement};
 use nalgebra::{Isometry3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerStatus, PALETTE};
+use servo_vision::detect::{
+    chroma_noise, Detector, DetectorConfig, ExpectedMarker, MarkerStatus, PALETTE,
+};
 use servo_vision::image::{ImageView, RgbImage};
 use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::raster::{Disc, Plate, RenderOptions, Renderer};
@@ -61,6 +63,124 @@ fn detected_centroids_match_the_exact_image_centroid() {
     let median = median(&mut errors);
     assert!(median <= 0.05, "median error {median:.4} px");
     assert!(max <= 0.3, "max error {max:.4} px");
+}
+
+/// The noise `chroma_noise` measures in a rendered frame is the read noise
+/// added to it: within 3% of sigma_eff = sqrt(sigma^2 + 1/12) (rounding to whole
+/// 8-bit values adds 1/12 DN^2 of variance) on random views with 8 markers, 0
+/// on the noiseless frame. 3%: the lower-half mean of ~19 000 pair
+/// differences scatters by about 0.7%, and at 1 DN the rounded noise's shape,
+/// not quite Gaussian, moves it by up to 1.7% (measured over these cases).
+#[test]
+fn the_noise_the_detector_measures_is_the_noise_added() {
+    let renderers = common::renderers();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for case_index in 0..12 {
+        let case = common::random_case(&mut rng, case_index % renderers.len());
+        let clean = renderers[case.camera]
+            .scene(&case.plate, &case.pose)
+            .expect("valid")
+            .render();
+        assert_eq!(chroma_noise(&clean.view()), 0.0, "case {case_index}");
+        for sigma in [1.0, 2.0, 5.0, 8.0] {
+            let mut noisy = clean.clone();
+            common::add_read_noise(&mut noisy, sigma, &mut rng);
+            let expected = (sigma * sigma + 1.0 / 12.0_f64).sqrt();
+            let measured = chroma_noise(&noisy.view());
+            assert!(
+                (measured / expected - 1.0).abs() < 0.03,
+                "case {case_index}, sigma {sigma}: measured {measured:.3}, expected {expected:.3}"
+            );
+        }
+    }
+}
+
+/// Read noise up to 8 DN, a machine-vision camera's worst at ordinary gain:
+/// every marker wholly inside is still detected (none merged or cut by
+/// noise pixels), within the tolerances below of the exact centroid, and
+/// the threshold stays above the noise (the fixed `min_chroma = 3` alone let
+/// the noise through from 2-3 DN on: the failure of issue 23).
+#[test]
+fn markers_are_detected_through_read_noise() {
+    let renderers = common::renderers();
+    let detector = detector();
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for (sigma, median_tolerance, max_tolerance) in
+        [(2.0, 0.05, 0.3), (5.0, 0.08, 0.4), (8.0, 0.12, 0.6)]
+    {
+        let mut errors = Vec::new();
+        for case_index in 0..40 {
+            let case = common::random_case(&mut rng, case_index % renderers.len());
+            let Some(outcomes) =
+                common::run_noisy(&case, &renderers[case.camera], &detector, sigma, &mut rng)
+            else {
+                continue;
+            };
+            for outcome in outcomes {
+                match (outcome.placement, &outcome.status) {
+                    (Placement::Inside | Placement::Border, MarkerStatus::Detected(found)) => {
+                        errors.push((found.centroid_px - outcome.truth.centroid_px).norm());
+                    }
+                    (Placement::Outside, MarkerStatus::Missing)
+                    | (Placement::Border, MarkerStatus::CutByBorder | MarkerStatus::Missing) => {}
+                    other => panic!(
+                        "sigma {sigma}, case {case_index}, marker {}: {other:?}",
+                        outcome.id
+                    ),
+                }
+            }
+        }
+        assert!(
+            errors.len() > 150,
+            "sigma {sigma}: only {} detections",
+            errors.len()
+        );
+        let max = errors.iter().copied().fold(0.0, f64::max);
+        let median = median(&mut errors);
+        assert!(
+            median <= median_tolerance,
+            "sigma {sigma}: median error {median:.4} px"
+        );
+        assert!(max <= max_tolerance, "sigma {sigma}: max error {max:.4} px");
+    }
+}
+
+/// The ring takes back a marker's edge below the threshold. A high floor
+/// (`min_chroma` 60 of the palette's ~110: coverage under 55% is not
+/// foreground) cuts a band of the anti-aliased edge off a small disc, about
+/// 6% of a 5 px disc's area; with its ring the disc is detected whole, its
+/// area and centroid those of the default threshold's to 1% and 0.02 px.
+#[test]
+fn the_ring_takes_back_the_edge_a_high_threshold_cuts() {
+    let pose = facing(0.5);
+    // 5 px radius: 3.125 mm at 0.5 m, f = 800 px.
+    let plate = plate(vec![disc(2, 0.011, -0.007, 0.003125)]);
+    let image = Renderer::new(pinhole(), 640, 480, RenderOptions::default())
+        .expect("valid")
+        .scene(&plate, &pose)
+        .expect("valid")
+        .render();
+    let expected = expected(&plate, &pose, &[2]);
+    let high = Detector::new(DetectorConfig {
+        min_chroma: 60.0,
+        ..DetectorConfig::default()
+    })
+    .expect("valid");
+    let found =
+        |detector: &Detector| match &detector.detect(&image.view(), &expected).expect("valid")[0]
+            .status
+        {
+            MarkerStatus::Detected(found) => *found,
+            other => panic!("{other:?}"),
+        };
+    let (cut, whole) = (found(&high), found(&detector()));
+    assert!(
+        (cut.area_px / whole.area_px - 1.0).abs() < 0.01,
+        "{} against {}",
+        cut.area_px,
+        whole.area_px
+    );
+    assert!((cut.centroid_px - whole.centroid_px).norm() < 0.02);
 }
 
 fn pinhole() -> CameraModel {

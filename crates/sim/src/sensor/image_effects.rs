@@ -3,15 +3,26 @@
 //! stream of its own (never the camera's, so that image noise does not shift
 //! the drops of frames).
 //!
-//! `camera.intensity_noise`: zero-mean Gaussian noise of that standard deviation
-//! added to every 8-bit channel of every pixel, rounded and clamped, seeded from
-//! the run's seed. Not built: motion blur and rolling shutter (the frame is
-//! an instantaneous global-shutter exposure).
+//! `camera.intensity_noise`: the read noise, zero-mean Gaussian noise of that
+//! standard deviation added to every 8-bit channel of every pixel, rounded and
+//! clamped, seeded from the run's seed.
+//!
+//! `camera.full_well_e` and `camera.gain_e_per_dn`: shot noise. The rendered
+//! value `d` (DN) of a channel is the mean signal; the sensor counts
+//! `N ~ Poisson(d g)` electrons (`g` the gain, e-/DN), at most the full well,
+//! and reads `N / g` plus the read noise, rounded. From 30 expected electrons
+//! on, the Poisson count is drawn as its normal approximation (its skewness
+//! `1 / sqrt(30)` = 0.18 and falling), combined with the read noise into one
+//! Gaussian of variance `d / g + sigma_read^2`; below, it is drawn exactly.
+//!
+//! Not built: motion blur and rolling shutter (the frame is an instantaneous
+//! global-shutter exposure).
 
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Poisson};
 use servo_geometry::statistics::normal_quantile;
-use servo_scenario::CameraConfig;
+use servo_scenario::{CameraConfig, ShotNoise};
 use servo_vision::RgbImage;
 
 /// An effect on a rendered image.
@@ -25,11 +36,17 @@ dyn_clone::clone_trait_object!(ImageEffect);
 /// The effects a scenario's `[camera]` table enables, drawing from `stream`.
 pub fn of_camera(camera: &CameraConfig, stream: ChaCha8Rng) -> Vec<Box<dyn ImageEffect>> {
     let mut effects: Vec<Box<dyn ImageEffect>> = Vec::new();
-    if camera.intensity_noise > 0.0 {
-        effects.push(Box::new(IntensityNoise::new(
+    match camera.shot_noise {
+        Some(shot) => effects.push(Box::new(SensorNoise::new(
+            shot,
             camera.intensity_noise,
             stream,
-        )));
+        ))),
+        None if camera.intensity_noise > 0.0 => effects.push(Box::new(IntensityNoise::new(
+            camera.intensity_noise,
+            stream,
+        ))),
+        None => {}
     }
     effects
 }
@@ -40,39 +57,232 @@ const NOISE_TABLE: usize = 1 << 16;
 /// Gaussian noise on 8-bit channels, by table: each 16-bit uniform draw picks
 /// a quantile of the standard normal (exact to the table's resolution, tails cut
 /// at 4.3 sigma). A channel holds a whole number, so rounding `c + z` is adding
-/// `round(z)`: the table holds the rounded values.
+/// `round(z)`: the table holds the rounded values. The draws are made in bulk,
+/// a block of channels at a time (the same stream, the same values).
 #[derive(Clone)]
 pub struct IntensityNoise {
-    /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`.
-    table: Vec<i16>,
+    /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`: indexed by any `u16`.
+    table: Box<[i16; NOISE_TABLE]>,
     rng: ChaCha8Rng,
+    /// The block's draws, two bytes a channel.
+    draws: Box<[u8; 2 * NOISE_BLOCK]>,
 }
+
+/// Channels a block of draws covers.
+const NOISE_BLOCK: usize = 4096;
 
 impl IntensityNoise {
     /// Noise of standard deviation `sigma` (8-bit units), drawn from `rng`.
     pub fn new(sigma: f64, rng: ChaCha8Rng) -> Self {
-        let table = (0..NOISE_TABLE)
-            .map(|k| {
-                let z = sigma * normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64);
-                z.round().clamp(-255.0, 255.0) as i16
-            })
-            .collect();
-        Self { table, rng }
+        let table = Box::new(std::array::from_fn(|k| {
+            let z = sigma * normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64);
+            z.round().clamp(-255.0, 255.0) as i16
+        }));
+        Self {
+            table,
+            rng,
+            draws: Box::new([0; 2 * NOISE_BLOCK]),
+        }
     }
 }
 
 impl ImageEffect for IntensityNoise {
     fn apply(&mut self, image: &mut RgbImage) {
-        let mut chunks = image.data.chunks_exact_mut(2);
-        for pair in &mut chunks {
-            let draw = self.rng.next_u32();
-            for (c, bits) in pair.iter_mut().zip([draw & 0xffff, draw >> 16]) {
-                *c = (i16::from(*c) + self.table[bits as usize]).clamp(0, 255) as u8;
+        for block in image.data.chunks_mut(NOISE_BLOCK) {
+            let draws = &mut self.draws[..2 * block.len()];
+            self.rng.fill_bytes(draws);
+            let table = &*self.table;
+            for (c, draw) in block.iter_mut().zip(draws.chunks_exact(2)) {
+                let k = u16::from_le_bytes([draw[0], draw[1]]);
+                *c = (i16::from(*c) + table[usize::from(k)]).clamp(0, 255) as u8;
             }
         }
-        for c in chunks.into_remainder() {
-            let bits = self.rng.next_u32() & 0xffff;
-            *c = (i16::from(*c) + self.table[bits as usize]).clamp(0, 255) as u8;
+    }
+}
+
+/// Expected electrons from which the Poisson count is drawn as its normal
+/// approximation.
+const NORMAL_FROM_ELECTRONS: f64 = 30.0;
+
+/// Shot noise and read noise (see the module docs): per 8-bit value `d`, the
+/// standard deviation `sqrt(d / g + sigma_read^2)` of its reading, or the
+/// exact Poisson count where `d g` is below [`NORMAL_FROM_ELECTRONS`].
+#[derive(Clone)]
+pub struct SensorNoise {
+    /// Standard normal quantiles at `(k + 0.5) / 2^16`.
+    quantiles: Vec<f32>,
+    /// Per value `d`: the reading's standard deviation, or `None` where the
+    /// count is drawn exactly.
+    sigma: [Option<f32>; 256],
+    gain_e_per_dn: f64,
+    read_sigma: f64,
+    /// The largest reading: the full well over the gain, at most 255.
+    saturation_dn: f64,
+    rng: ChaCha8Rng,
+}
+
+impl SensorNoise {
+    /// The noise of a sensor with `shot` statistics and read noise
+    /// `read_sigma` (DN), drawn from `rng`.
+    pub fn new(shot: ShotNoise, read_sigma: f64, rng: ChaCha8Rng) -> Self {
+        let g = shot.gain_e_per_dn;
+        let sigma = std::array::from_fn(|d| {
+            let d = d as f64;
+            (d * g >= NORMAL_FROM_ELECTRONS)
+                .then(|| (d / g + read_sigma * read_sigma).sqrt() as f32)
+        });
+        Self {
+            quantiles: (0..NOISE_TABLE)
+                .map(|k| normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64) as f32)
+                .collect(),
+            sigma,
+            gain_e_per_dn: g,
+            read_sigma,
+            saturation_dn: (shot.full_well_e / g).min(255.0),
+            rng,
         }
+    }
+
+    /// The reading of one channel of mean value `d`.
+    fn read(&mut self, d: u8) -> u8 {
+        let value = match self.sigma[usize::from(d)] {
+            Some(sigma) => {
+                let z = self.quantiles[(self.rng.next_u32() & 0xffff) as usize];
+                f64::from(f32::from(d) + sigma * z)
+            }
+            None => {
+                let mean_e = f64::from(d) * self.gain_e_per_dn;
+                let electrons = if mean_e > 0.0 {
+                    Poisson::new(mean_e)
+                        .expect("a positive finite mean")
+                        .sample(&mut self.rng)
+                } else {
+                    0.0
+                };
+                let z = self.quantiles[(self.rng.next_u32() & 0xffff) as usize];
+                electrons / self.gain_e_per_dn + self.read_sigma * f64::from(z)
+            }
+        };
+        value.clamp(0.0, self.saturation_dn).round() as u8
+    }
+}
+
+impl ImageEffect for SensorNoise {
+    fn apply(&mut self, image: &mut RgbImage) {
+        for c in &mut image.data {
+            *c = self.read(*c);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    fn flat(width: usize, height: usize, value: u8) -> RgbImage {
+        RgbImage {
+            width,
+            height,
+            data: vec![value; 3 * width * height],
+        }
+    }
+
+    /// Mean and variance of every channel of a flat `value` image after `effect`.
+    fn moments(effect: &mut dyn ImageEffect, value: u8) -> (f64, f64) {
+        let mut image = flat(640, 480, value);
+        effect.apply(&mut image);
+        let n = image.data.len() as f64;
+        let mean = image.data.iter().map(|&c| f64::from(c)).sum::<f64>() / n;
+        let variance = image
+            .data
+            .iter()
+            .map(|&c| (f64::from(c) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        (mean, variance)
+    }
+
+    fn stream(seed: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(seed)
+    }
+
+    /// Asserts `effect` on a flat `value` image keeps the mean (within
+    /// `mean_tolerance`) and gives `variance` (within 2%).
+    fn assert_moments(effect: &mut dyn ImageEffect, value: u8, mean_tolerance: f64, variance: f64) {
+        let (mean, measured) = moments(effect, value);
+        assert!(
+            (mean - f64::from(value)).abs() < mean_tolerance,
+            "{value}: mean {mean}"
+        );
+        assert!(
+            (measured / variance - 1.0).abs() < 0.02,
+            "{value}: variance {measured}, expected {variance}"
+        );
+    }
+
+    // Tolerances: 921 600 samples a flat image, so the mean's standard error
+    // is under 0.01 DN and the variance's relative one sqrt(2 / n) = 0.15%;
+    // 0.03 DN and 2% are about 4 and 13 of them (the variance of a rounded
+    // Gaussian differs from sigma^2 + 1/12 by well under 1% from sigma = 1 on).
+
+    #[test]
+    fn read_noise_has_its_standard_deviation() {
+        assert_moments(
+            &mut IntensityNoise::new(3.0, stream(1)),
+            100,
+            0.03,
+            9.0 + 1.0 / 12.0,
+        );
+    }
+
+    #[test]
+    fn shot_noise_grows_with_the_signal_and_adds_to_the_read_noise() {
+        let shot = ShotNoise {
+            full_well_e: 10_000.0,
+            gain_e_per_dn: 10.0,
+        };
+        for value in [20u8, 100, 200] {
+            let expected = f64::from(value) / 10.0 + 4.0 + 1.0 / 12.0;
+            assert_moments(
+                &mut SensorNoise::new(shot, 2.0, stream(2)),
+                value,
+                0.03,
+                expected,
+            );
+        }
+    }
+
+    #[test]
+    fn few_electrons_are_counted_exactly() {
+        // 0.5 e-/DN: a value of 40 DN holds 20 electrons, drawn as a Poisson
+        // count (below the normal approximation's 30) and read as 2 DN each:
+        // variance 20 / 0.5^2 = 80 DN^2, whole readings (no rounding noise).
+        let shot = ShotNoise {
+            full_well_e: 127.5,
+            gain_e_per_dn: 0.5,
+        };
+        let mut noise = SensorNoise::new(shot, 0.0, stream(3));
+        assert!(noise.sigma[40].is_none() && noise.sigma[60].is_some());
+        assert_moments(&mut noise, 40, 0.05, 80.0);
+    }
+
+    #[test]
+    fn the_full_well_saturates_the_reading() {
+        // 5 000 e- at 40 e-/DN: nothing reads above 125 DN.
+        let shot = ShotNoise {
+            full_well_e: 5_000.0,
+            gain_e_per_dn: 40.0,
+        };
+        let mut image = flat(64, 48, 200);
+        SensorNoise::new(shot, 1.0, stream(4)).apply(&mut image);
+        assert!(image.data.iter().all(|&c| c == 125));
+        let mut dark = flat(64, 48, 0);
+        SensorNoise::new(shot, 0.0, stream(5)).apply(&mut dark);
+        assert!(
+            dark.data.iter().all(|&c| c == 0),
+            "no signal, no read noise: black"
+        );
     }
 }

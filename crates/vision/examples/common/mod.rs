@@ -4,6 +4,7 @@
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::Rng;
 use servo_vision::detect::{Detector, ExpectedMarker, MarkerStatus, PALETTE};
+use servo_vision::image::RgbImage;
 use servo_vision::perspective::{projected_disc, DiscInCamera, ProjectedDisc};
 use servo_vision::raster::{Disc, Plate, RenderOptions, Renderer};
 use servo_vision::{CameraModel, Distortion, Intrinsics};
@@ -136,6 +137,34 @@ pub struct Outcome {
 /// The exact image of every marker, where it lies, and the detector's report.
 /// Returns `None` for a case where some disc is not wholly in front of the camera.
 pub fn run(case: &Case, renderer: &Renderer, detector: &Detector) -> Option<Vec<Outcome>> {
+    // Noiseless: the generator is never drawn from.
+    let mut unused = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    run_noisy(case, renderer, detector, 0.0, &mut unused)
+}
+
+/// Zero-mean Gaussian noise of `sigma` (8-bit units) on every channel, rounded
+/// and clamped: a sensor's read noise (a reference independent of the
+/// simulator's table-driven one).
+pub fn add_read_noise(image: &mut RgbImage, sigma: f64, rng: &mut impl Rng) {
+    if sigma == 0.0 {
+        return;
+    }
+    let normal = rand_distr::Normal::new(0.0, sigma).expect("a finite sigma");
+    for c in &mut image.data {
+        *c = (f64::from(*c) + rng.sample(normal))
+            .round()
+            .clamp(0.0, 255.0) as u8;
+    }
+}
+
+/// [`run`] with read noise of `sigma` added to the rendered image.
+pub fn run_noisy(
+    case: &Case,
+    renderer: &Renderer,
+    detector: &Detector,
+    sigma: f64,
+    rng: &mut impl Rng,
+) -> Option<Vec<Outcome>> {
     let camera = renderer.camera();
     let truths: Vec<ProjectedDisc> = case
         .plate
@@ -148,10 +177,11 @@ pub fn run(case: &Case, renderer: &Renderer, detector: &Detector) -> Option<Vec<
             )
         })
         .collect::<Option<_>>()?;
-    let image = renderer
+    let mut image = renderer
         .scene(&case.plate, &case.pose)
         .expect("valid")
         .render();
+    add_read_noise(&mut image, sigma, rng);
     let expected: Vec<ExpectedMarker> = truths
         .iter()
         .enumerate()
