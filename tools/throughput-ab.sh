@@ -76,14 +76,14 @@ def episodes(path):
         record = json.loads(line)
         summary = record.get("summary")
         if summary:
-            for timing in ("wall_time_s", "real_time_factor"):
+            for timing in ("teach_wall_time_s", "wall_time_s", "real_time_factor"):
                 summary.pop(timing, None)
         out[record["id"]] = (summary, record.get("error"))
     return out
 a, b = episodes(sys.argv[1]), episodes(sys.argv[2])
 differ = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 schemas = {s["schema"] for s, _ in list(a.values()) + list(b.values()) if s}
-print(f"episodes equal apart from wall_time_s and real_time_factor: {len(a) - len(differ)} of {len(a)}"
+print(f"episodes equal apart from the wall-clock fields: {len(a) - len(differ)} of {len(a)}"
       + (f" (summary schemas differ: {', '.join(sorted(schemas))})" if len(schemas) > 1 else "")
       + (f"; differing ids: {differ[:20]}" if differ else ""))
 EOF

@@ -84,13 +84,10 @@ fn an_exported_scenario_runs_as_the_shipped_one() {
             &cache,
             &["run", scenario, "--json", "--set", "duration_s=1.0"],
         );
-        let mut summary: serde_json::Value = serde_json::from_slice(&out.stdout)
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout)
             .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&out.stderr)));
         // Everything but the wall clock is the run's own.
-        for key in ["wall_time_s", "real_time_factor"] {
-            summary.as_object_mut().unwrap().remove(key);
-        }
-        summary
+        crate::without_wall_clock(summary)
     };
     let exported = dir.join("latency-drops.toml");
     assert_eq!(

@@ -29,6 +29,17 @@ pub fn servo(args: &[&str]) -> Output {
         .expect("the servo binary runs")
 }
 
+/// `summary` without its wall-clock fields, which no two runs share (any
+/// value that is no object is left as it is: a refused episode's `null`).
+pub fn without_wall_clock(mut summary: serde_json::Value) -> serde_json::Value {
+    if let Some(object) = summary.as_object_mut() {
+        for field in servo_sim::summary::WALL_CLOCK_FIELDS {
+            object.remove(field);
+        }
+    }
+    summary
+}
+
 /// The lines of `file` (0 while it does not exist).
 pub fn line_count(file: &Path) -> usize {
     std::fs::read_to_string(file)

@@ -172,14 +172,6 @@ fn scenario_print_round_trips_through_check() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
-/// Everything but the wall-clock fields.
-fn without_timing(mut summary: Value) -> Value {
-    let object = summary.as_object_mut().unwrap();
-    object.remove("wall_time_s");
-    object.remove("real_time_factor");
-    summary
-}
-
 #[test]
 fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     // Noise, drops and latency all draw from the seeded stream; 6 s of servoing.
@@ -204,7 +196,10 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     let a: Value = serde_json::from_slice(&first.stdout).unwrap();
     let b: Value = serde_json::from_slice(&second.stdout).unwrap();
     assert_eq!(a["stop_reason"], "timeout");
-    assert_eq!(without_timing(a.clone()), without_timing(b));
+    assert_eq!(
+        crate::without_wall_clock(a.clone()),
+        crate::without_wall_clock(b)
+    );
 
     let written: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
@@ -229,7 +224,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     assert_eq!(csv.lines().count() - 1, 189);
     let _ = std::fs::remove_dir_all(&dir);
 
-    // The schema `servo.run/3`: exactly these keys, in this order on stdout.
+    // The schema `servo.run/4`: exactly these keys, in this order on stdout.
     let expected = [
         "schema",
         "scenario",
@@ -247,6 +242,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         "fault",
         "safe_stop",
         "sim_time_s",
+        "teach_wall_time_s",
         "wall_time_s",
         "real_time_factor",
         "max_joint_speed_ratio",
@@ -272,7 +268,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         positions.windows(2).all(|w| w[0] < w[1]),
         "keys out of order: {text}"
     );
-    assert_eq!(a["schema"], "servo.run/3");
+    assert_eq!(a["schema"], "servo.run/4");
     assert_eq!(a["overrides"]["duration_s"], 6.0);
 }
 

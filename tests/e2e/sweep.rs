@@ -97,17 +97,10 @@ fn records(dir: &Path) -> Vec<(u64, Value)> {
         .lines()
         .map(|line| {
             let mut record: Value = serde_json::from_str(line).expect("a JSON line");
-            strip_wall_clock(&mut record["summary"]);
+            record["summary"] = crate::without_wall_clock(record["summary"].take());
             (record["id"].as_u64().expect("an id"), record)
         })
         .collect()
-}
-
-fn strip_wall_clock(summary: &mut Value) {
-    if let Some(summary) = summary.as_object_mut() {
-        summary.remove("wall_time_s");
-        summary.remove("real_time_factor");
-    }
 }
 
 /// Each id exactly once, then the records in id order.
@@ -234,8 +227,8 @@ fn an_episode_reruns_alone_to_the_same_summary() {
     for id in [0u64, 5] {
         let spec = format!("{}:{id}", out.display());
         let output = servo(&["run", "--episode", &spec, "--json"]);
-        let mut summary: Value = serde_json::from_slice(&output.stdout).expect("a JSON summary");
-        strip_wall_clock(&mut summary);
+        let summary: Value = serde_json::from_slice(&output.stdout).expect("a JSON summary");
+        let summary = crate::without_wall_clock(summary);
         assert_eq!(summary, expected[&id]["summary"], "episode {id}");
     }
     let missing = servo(&["run", "--episode", &format!("{}:6", out.display())]);
@@ -350,15 +343,15 @@ fn the_parquet_file_reads_back_with_typed_columns_one_row_an_episode() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// `episodes.jsonl` of `dir` as written, but for the values of the two
-/// wall-clock fields (`wall_time_s`, `real_time_factor`), which differ from
-/// run to run by nature: each becomes `0`.
+/// `episodes.jsonl` of `dir` as written, but for the values of the
+/// wall-clock fields, which differ from run to run by nature: each becomes `0`.
 fn jsonl_without_wall_clock(dir: &Path) -> String {
     let mut text = std::fs::read_to_string(dir.join("episodes.jsonl")).expect("episodes.jsonl");
-    for key in ["\"wall_time_s\":", "\"real_time_factor\":"] {
+    for field in servo_sim::summary::WALL_CLOCK_FIELDS {
+        let key = format!("\"{field}\":");
         let mut out = String::with_capacity(text.len());
         let mut rest = text.as_str();
-        while let Some(at) = rest.find(key) {
+        while let Some(at) = rest.find(&key) {
             let value = at + key.len();
             let end = value
                 + rest[value..]

@@ -44,10 +44,7 @@ fn training(dir: &Path) -> std::collections::BTreeMap<u64, Value> {
     let mut out = std::collections::BTreeMap::new();
     for line in read(&dir.join("training/episodes.jsonl")).lines() {
         let mut record: Value = serde_json::from_str(line).unwrap();
-        if let Some(s) = record["summary"].as_object_mut() {
-            s.remove("wall_time_s");
-            s.remove("real_time_factor");
-        }
+        record["summary"] = crate::without_wall_clock(record["summary"].take());
         let id = record["id"].as_u64().unwrap();
         assert!(out.insert(id, record).is_none(), "episode {id} twice");
     }

@@ -5,24 +5,33 @@ use std::collections::BTreeSet;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
+use servo_sim::observe::Observer;
 use servo_sim::simulation::Command;
-use servo_sim::{Measurement, RunSummary, SharedTeach, Simulation, StopFlag, StopReason};
+use servo_sim::{Measurement, RunSummary, SharedTeach, SimError, Simulation, StopFlag, StopReason};
 use servo_sweep::{Episode, Record};
 
 use crate::{one_line, BatchError};
 
-/// Runs an episode's simulation once, recorded: the front end's recorder (the
-/// command line's writes a Rerun file). The library decides which episodes
-/// and names the file.
+/// Opens an episode's recording: the front end's (the command line's and
+/// Python's write a Rerun file). The library decides which episodes and
+/// names the file; the episode runs with the recording watching.
 pub trait EpisodeRecorder: Sync {
-    /// Runs `simulation`'s own controller, recorded to `path`, and returns
-    /// the summary (its `recording` saying where the recording went).
-    fn record(
+    /// The recording of `simulation`'s episode, to `path`.
+    fn open(
         &self,
         simulation: &Simulation,
         path: &Path,
-        stop: &StopFlag,
-    ) -> Result<RunSummary, Box<dyn Error + Send + Sync>>;
+    ) -> Result<Box<dyn EpisodeRecording>, Box<dyn Error + Send + Sync>>;
+}
+
+/// One episode's recording: it observes the run, then is finished.
+pub trait EpisodeRecording {
+    /// What watches the run.
+    fn observer(&mut self) -> &mut dyn Observer;
+
+    /// Ends the recording (whatever stopped the run: a valid file) and says
+    /// where it went, for the summary's `recording`.
+    fn finish(self: Box<Self>) -> Result<String, Box<dyn Error + Send + Sync>>;
 }
 
 /// Controllers the front end supplies for a sweep's `LABEL:python` variants
@@ -51,21 +60,29 @@ pub struct Recording<'a> {
 }
 
 impl Recording<'_> {
-    /// Episode `id`'s run of `simulation`, recorded.
+    /// `run` with episode `id`'s recording watching it; the summary says
+    /// where the recording went.
     fn record(
         &self,
         simulation: &Simulation,
         id: u64,
-        stop: &StopFlag,
-    ) -> Result<RunSummary, BatchError> {
+        run: impl FnOnce(&mut [&mut dyn Observer]) -> Result<RunSummary, SimError>,
+    ) -> Result<Result<RunSummary, SimError>, BatchError> {
         std::fs::create_dir_all(&self.dir).map_err(|source| BatchError::CreateDir {
             path: self.dir.clone(),
             source,
         })?;
         let path = self.dir.join(format!("episode-{id}.rrd"));
-        self.recorder
-            .record(simulation, &path, stop)
-            .map_err(BatchError::Record)
+        let mut recording = self
+            .recorder
+            .open(simulation, &path)
+            .map_err(BatchError::Record)?;
+        let summary = run(&mut [recording.observer()]);
+        let place = recording.finish().map_err(BatchError::Record)?;
+        Ok(summary.map(|summary| RunSummary {
+            recording: Some(place),
+            ..summary
+        }))
     }
 }
 
@@ -74,7 +91,7 @@ impl Recording<'_> {
 /// scenario the bench refuses (a sampled value out of range, gains the check
 /// refuses) is a record with its error, not an error; a recording that fails
 /// is one. With `caller`, the episode's controller is the front end's (a
-/// `LABEL:python` variant; such an episode is not recorded).
+/// `LABEL:python` variant), recorded as any other.
 pub fn run_episode(
     scenario: &str,
     episode: &Episode,
@@ -92,33 +109,40 @@ pub fn run_episode(
         Ok(simulation) => simulation,
         Err(error) => return Ok(refused(&error)),
     };
-    let summary = match (caller, recording) {
-        (Some(caller), _) => {
+    let run = |observers: &mut [&mut dyn Observer], teach: &mut SharedTeach| match caller {
+        Some(caller) => {
             let label = &episode.controller;
-            let run = simulation
-                .stepper_sharing(label, Vec::new(), stop, teach)
-                .and_then(|stepper| stepper.drive(|m| caller.answer(label, m)));
-            match run {
-                Ok(summary) => summary,
-                Err(error) => return Ok(refused(&error)),
-            }
+            let observers = observers
+                .iter_mut()
+                .map(|o| Box::new(o) as Box<dyn Observer + '_>)
+                .collect();
+            simulation
+                .stepper_sharing(label, observers, stop, teach)?
+                .drive(|m| caller.answer(label, m))
         }
-        (None, Some(recording)) if recording.ids.contains(&episode.id) => {
-            recording.record(&simulation, episode.id, stop)?
+        None => simulation.run_default_sharing(teach, observers, stop),
+    };
+    let summary = match recording {
+        Some(recording) if recording.ids.contains(&episode.id) => {
+            recording.record(&simulation, episode.id, |o| run(o, teach))?
         }
-        (None, _) => match simulation.run_default_sharing(teach, &mut [], stop) {
-            Ok(summary) => match recording {
-                Some(recording)
-                    if recording.failures
-                        && !summary.converged
-                        && summary.stop_reason != StopReason::Interrupted =>
-                {
-                    recording.record(&simulation, episode.id, stop)?
-                }
-                _ => summary,
-            },
-            Err(error) => return Ok(refused(&error)),
-        },
+        _ => run(&mut [], teach),
+    };
+    let summary = match (summary, recording) {
+        (Ok(summary), Some(recording))
+            if recording.failures
+                && summary.recording.is_none()
+                && !summary.converged
+                && summary.stop_reason != StopReason::Interrupted =>
+        {
+            // Again, from the kept teach: the same run, recorded.
+            recording.record(&simulation, episode.id, |o| run(o, teach))?
+        }
+        (summary, _) => summary,
+    };
+    let summary = match summary {
+        Ok(summary) => summary,
+        Err(error) => return Ok(refused(&error)),
     };
     Ok(Record {
         episode: episode.clone(),

@@ -23,7 +23,7 @@ mod episode;
 mod manifest;
 mod runner;
 
-pub use episode::{run_episode, CallerControllers, EpisodeRecorder, Recording};
+pub use episode::{run_episode, CallerControllers, EpisodeRecorder, EpisodeRecording, Recording};
 pub use manifest::{episode_of, plan_of};
 pub use runner::{Progress, SweepOutcome, SweepRun};
 

@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
-    /// Print the summary as one JSON object (`servo.run/3`) on stdout, and nothing else.
+    /// Print the summary as one JSON object (`servo.run/4`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
@@ -307,8 +307,8 @@ fn human_summary(
         }
     ));
     lines.push(format!(
-        "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time)",
-        s.sim_time_s, s.wall_time_s, s.real_time_factor
+        "  simulated {:.2} s in {:.2} s of wall time ({:.0}x real time), after {:.2} s of teaching",
+        s.sim_time_s, s.wall_time_s, s.real_time_factor, s.teach_wall_time_s
     ));
     lines.push(match (mode, s.max_joint_speed_ratio, s.min_limit_margin_rad) {
         (Mode::Dynamic, Some(speed), Some(margin)) => format!(

@@ -7,12 +7,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use servo_batch::{plan_of, EpisodeRecorder, Progress, Recording, SweepRun};
-use servo_sim::{RunSummary, Simulation, StopFlag};
+use servo_batch::{plan_of, EpisodeRecorder, EpisodeRecording, Progress, Recording, SweepRun};
+use servo_sim::observe::Observer;
+use servo_sim::Simulation;
 use servo_sweep::store::{self, Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{Record, Shard};
 
 use crate::output::print_line;
+use crate::recording::{Destination, RecordOptions, Recorder};
 use crate::{BadInput, Outcome};
 
 /// Run a sweep of randomized episodes, or merge the directories of its shards.
@@ -141,24 +143,39 @@ pub fn run(args: SweepArgs) -> anyhow::Result<Outcome> {
 struct RerunEpisodes;
 
 impl EpisodeRecorder for RerunEpisodes {
-    fn record(
+    fn open(
         &self,
         simulation: &Simulation,
         rrd: &Path,
-        stop: &StopFlag,
-    ) -> Result<RunSummary, Box<dyn std::error::Error + Send + Sync>> {
-        use crate::recording::{Destination, RecordOptions, Recorder};
+    ) -> Result<Box<dyn EpisodeRecording>, Box<dyn std::error::Error + Send + Sync>> {
         let destination = Destination::File(rrd.to_path_buf());
-        let mut recorder = Recorder::new(
+        let recorder = Recorder::new(
             &destination,
             &simulation.config().name,
             RecordOptions::default(),
         )
         .with_context(|| format!("cannot record to {}", rrd.display()))?;
-        let mut summary = simulation.run_default(&mut [&mut recorder], stop)?;
-        recorder.finish().context("the Rerun recording")?;
-        summary.recording = Some(destination.describe());
-        Ok(summary)
+        Ok(Box::new(RerunEpisode {
+            recorder,
+            destination,
+        }))
+    }
+}
+
+/// One episode's Rerun file, being written.
+struct RerunEpisode {
+    recorder: Recorder,
+    destination: Destination,
+}
+
+impl EpisodeRecording for RerunEpisode {
+    fn observer(&mut self) -> &mut dyn Observer {
+        &mut self.recorder
+    }
+
+    fn finish(self: Box<Self>) -> Result<String, Box<dyn std::error::Error + Send + Sync>> {
+        self.recorder.finish().context("the Rerun recording")?;
+        Ok(self.destination.describe())
     }
 }
 

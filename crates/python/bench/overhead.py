@@ -2,10 +2,13 @@
 
     python crates/python/bench/overhead.py [--rounds 5] [--servo PATH] [SCENARIO]
 
-Per round, in turn: `servo run SCENARIO --json` (its summary's wall_time_s);
+Per round, in turn: `servo run SCENARIO --json` (its summary's
+`wall_time_s`, servoing only, and `teach_wall_time_s`, the teach before it);
 `servo25d.run(scenario)` timed around the call; `servo25d.run` with a Python
 controller that calls the built-in law (timed around the call), whose
-callbacks are counted. The import is timed once, apart. Prints each round
+callbacks are counted. The import is timed once, apart. A call timed around
+teaches too, so each is set against both references: `wall_time_s` alone (as
+issue 22 words its target) and the teach plus the servoing. Prints each round
 and the medians, and the microseconds a callback costs over the built-in run.
 """
 
@@ -39,11 +42,12 @@ def main() -> None:
 
     rows = []
     for k in range(args.rounds):
-        cli = json.loads(
+        summary = json.loads(
             subprocess.run(
                 [args.servo, "run", args.scenario, "--json"], capture_output=True, text=True
             ).stdout
-        )["wall_time_s"]
+        )
+        cli, teach = summary["wall_time_s"], summary["teach_wall_time_s"]
         t = time.perf_counter()
         own = servo25d.run(scenario)
         builtin = time.perf_counter() - t
@@ -53,17 +57,28 @@ def main() -> None:
         callback = time.perf_counter() - t
         assert own["final_error"] == python["final_error"]
         per_call_us = (callback - builtin) / calls[0] * 1e6
-        rows.append((cli, builtin, callback, calls[0], per_call_us))
+        rows.append((cli, teach, builtin, callback, calls[0], per_call_us))
         print(
-            f"round {k + 1}: servo run {cli:.3f} s, run() {builtin:.3f} s ({builtin / cli:.3f}x), "
-            f"python controller {callback:.3f} s ({callback / cli:.3f}x, {calls[0]} calls, "
-            f"{per_call_us:.1f} us each)"
+            f"round {k + 1}: servo run {cli:.3f} s + teach {teach:.3f} s, "
+            f"run() {builtin:.3f} s ({builtin / cli:.3f}x, {builtin / (cli + teach):.3f}x), "
+            f"python controller {callback:.3f} s ({callback / cli:.3f}x, "
+            f"{callback / (cli + teach):.3f}x; {calls[0]} calls, {per_call_us:.1f} us each)"
         )
-    med = [statistics.median(r[i] for r in rows) for i in range(5)]
+    cli, teach, builtin, callback, _, per_call_us = (
+        statistics.median(r[i] for r in rows) for i in range(6)
+    )
+    paired = [
+        statistics.median(r[i] / (r[0] + r[1]) for r in rows) for i in (2, 3)
+    ]
     print(
-        f"import {IMPORT_S * 1e3:.0f} ms; medians: servo run {med[0]:.3f} s, run() {med[1]:.3f} s "
-        f"({med[1] / med[0]:.3f}x), python controller {med[2]:.3f} s ({med[2] / med[0]:.3f}x), "
-        f"{med[4]:.1f} us per callback"
+        f"median of the rounds' own ratios to teach + wall: run() {paired[0]:.3f}x, "
+        f"python controller {paired[1]:.3f}x"
+    )
+    print(
+        f"import {IMPORT_S * 1e3:.0f} ms; medians: servo run {cli:.3f} s + teach {teach:.3f} s, "
+        f"run() {builtin:.3f} s ({builtin / cli:.3f}x of wall_time_s, "
+        f"{builtin / (cli + teach):.3f}x of teach + wall), python controller {callback:.3f} s "
+        f"({callback / cli:.3f}x, {callback / (cli + teach):.3f}x), {per_call_us:.1f} us per callback"
     )
 
 

@@ -5,7 +5,7 @@
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use servo_sim::simulation::{Command, Observation, Stepper, Verdict};
+use servo_sim::simulation::{Command, Observation, StepError, Stepper, Verdict};
 use servo_sim::{Simulation, StopFlag};
 
 use crate::arrays::{f64_array, u8_array};
@@ -43,6 +43,7 @@ impl Env {
 
     /// Starts a run (teaching first) and returns its first observation. A
     /// `seed` replaces the scenario's `seed` (every random stream of the run).
+    /// The GIL is released while the run teaches and perceives.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
         self.stepper = None;
@@ -53,10 +54,13 @@ impl Env {
                 .detach(|| Simulation::load(&self.source, &overrides))
                 .map_err(|e| value_error(&e))?;
         }
-        let mut stepper = self
-            .simulation
-            .stepper(CONTROLLER, Vec::new(), &StopFlag::new())
+        let simulation = &self.simulation;
+        let mut stepper = py
+            .detach(|| simulation.stepper(CONTROLLER, Vec::new(), &StopFlag::new()))
             .map_err(|e| value_error(&e))?;
+        py.detach(|| stepper.perceive().map(drop))
+            .map_err(|e| value_error(&e))?;
+        // Perceived above, without the GIL: this shows the same frame.
         let observation = observation(py, &stepper.perceive().map_err(|e| value_error(&e))?)?;
         self.stepper = Some(stepper);
         Ok(observation)
@@ -65,7 +69,11 @@ impl Env {
     /// Commands `twist` (`[v_e, w_e]`, base frame) for one camera period.
     /// Returns the next observation (the last one again once stopped) and
     /// the event: `stopped`, `stop_reason`, `fault`, `true_error`
-    /// (evaluation only), `time_s`, and once stopped the run's `summary`.
+    /// (evaluation only), `time_s`, `frames_left` (the frames the duration
+    /// holds after this one: the steps still to come while running, those a
+    /// stop forfeited, 0 at the timeout), and once stopped the run's `summary`.
+    /// The GIL is released while the period runs and the next frame is
+    /// perceived.
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -78,21 +86,36 @@ impl Env {
         let stepper = self.stepper.as_mut().ok_or_else(|| {
             PyRuntimeError::new_err("Env.step before Env.reset (or after the run stopped)")
         })?;
-        // Perceived by the last call (reset or step): the frame this twist answers.
-        stepper.perceive().map_err(|e| value_error(&e))?;
-        let tick = stepper.act(command).map_err(|e| value_error(&e))?;
+        let (time_s, true_error, verdict, frames_left) = py
+            .detach(|| -> Result<_, StepError> {
+                // Perceived by the last call (reset or step): the frame this twist answers.
+                stepper.perceive()?;
+                let tick = stepper.act(command)?;
+                let (time_s, true_error, verdict, acted) = (
+                    tick.snapshot.time_s,
+                    tick.snapshot.true_error,
+                    tick.verdict.clone(),
+                    tick.snapshot.tick,
+                );
+                if !verdict.is_stopped() {
+                    stepper.perceive()?;
+                }
+                Ok((time_s, true_error, verdict, stepper.frame_budget() - acted))
+            })
+            .map_err(|e| value_error(&e))?;
         let event = PyDict::new(py);
-        event.set_item("time_s", tick.snapshot.time_s)?;
+        event.set_item("time_s", time_s)?;
+        event.set_item("frames_left", frames_left)?;
         let truth = PyDict::new(py);
-        truth.set_item("translation_m", tick.snapshot.true_error.translation_m)?;
-        truth.set_item("rotation_deg", tick.snapshot.true_error.rotation_deg)?;
+        truth.set_item("translation_m", true_error.translation_m)?;
+        truth.set_item("rotation_deg", true_error.rotation_deg)?;
         event.set_item("true_error", truth)?;
-        let verdict = tick.verdict.clone();
         match verdict {
             Verdict::Running => {
                 event.set_item("stopped", false)?;
                 event.set_item("stop_reason", py.None())?;
                 event.set_item("fault", py.None())?;
+                // Perceived above, without the GIL: this shows the same frame.
                 let observation =
                     observation(py, &stepper.perceive().map_err(|e| value_error(&e))?)?;
                 Ok((observation, event))
@@ -110,7 +133,9 @@ impl Env {
                     },
                 )?;
                 let stepper = self.stepper.take().expect("stepped just above");
-                let summary = stepper.finish().map_err(|e| value_error(&e))?;
+                let summary = py
+                    .detach(|| stepper.finish())
+                    .map_err(|e| value_error(&e))?;
                 event.set_item("summary", from_json(py, &summary.to_json())?)?;
                 Ok((stopped_observation(py)?, event))
             }

@@ -8,10 +8,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use pyo3::prelude::*;
-use servo_batch::{CallerControllers, EpisodeRecorder, Recording, SweepRun};
+use servo_batch::{CallerControllers, EpisodeRecorder, EpisodeRecording, Recording, SweepRun};
 use servo_record::{Destination, RecordOptions, Recorder};
+use servo_sim::observe::Observer;
 use servo_sim::simulation::Command;
-use servo_sim::{Measurement, RunSummary, Simulation, StopFlag};
+use servo_sim::{Measurement, Simulation, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{Record, Shard};
 
@@ -150,21 +151,37 @@ impl CallerControllers for Callers<'_> {
 struct RerunFiles;
 
 impl EpisodeRecorder for RerunFiles {
-    fn record(
+    fn open(
         &self,
         simulation: &Simulation,
         rrd: &Path,
-        stop: &StopFlag,
-    ) -> Result<RunSummary, Box<dyn Error + Send + Sync>> {
+    ) -> Result<Box<dyn EpisodeRecording>, Box<dyn Error + Send + Sync>> {
         let destination = Destination::File(rrd.to_path_buf());
-        let mut recorder = Recorder::new(
+        let recorder = Recorder::new(
             &destination,
             &simulation.config().name,
             RecordOptions::default(),
         )?;
-        let mut summary = simulation.run_default(&mut [&mut recorder], stop)?;
-        recorder.finish()?;
-        summary.recording = Some(destination.describe());
-        Ok(summary)
+        Ok(Box::new(RerunFile {
+            recorder,
+            destination,
+        }))
+    }
+}
+
+/// One episode's Rerun file, being written.
+struct RerunFile {
+    recorder: Recorder,
+    destination: Destination,
+}
+
+impl EpisodeRecording for RerunFile {
+    fn observer(&mut self) -> &mut dyn Observer {
+        &mut self.recorder
+    }
+
+    fn finish(self: Box<Self>) -> Result<String, Box<dyn Error + Send + Sync>> {
+        self.recorder.finish()?;
+        Ok(self.destination.describe())
     }
 }

@@ -12,6 +12,7 @@ import textwrap
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from servo25d import laws
 
 KINEMATIC = {"mode": "kinematic"}
 # Fields of a summary that time the run rather than describe it.
-TIMING = ("wall_time_s", "real_time_factor")
+TIMING = ("teach_wall_time_s", "wall_time_s", "real_time_factor")
 
 
 def untimed(summary: dict) -> dict:
@@ -197,29 +198,57 @@ def test_a_controller_that_is_not_callable_is_refused(kinematic: servo25d.Scenar
         servo25d.run(kinematic, 3)  # type: ignore[arg-type]
 
 
-def test_the_gil_is_released_while_rust_runs() -> None:
-    scenario = servo25d.Scenario.load("default")  # dynamic: about 0.3 s of Rust
+def _iterations_beside(call: Callable[[], object]) -> int:
+    """How many times a Python thread ran while `call` ran in this one.
+
+    The switch interval is raised to 100 s, so a thread that waits for the
+    GIL gets it only when its holder lets it go by itself: a call that holds
+    the GIL through its Rust leaves the counter at (nearly) nothing, one that
+    releases it lets the counter run on the other core. The counter lets the
+    GIL go every iteration (`sleep(0)` does), so the call takes it back at once.
+    """
     done = threading.Event()
     counted = [0]
 
     def count() -> None:
         while not done.is_set():
             counted[0] += 1
+            time.sleep(0)
 
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(100.0)
     counter = threading.Thread(target=count)
-    counter.start()
-    # The counter's own rate while the main thread sleeps (sleep releases the GIL).
-    c0, t0 = counted[0], time.perf_counter()
-    time.sleep(0.2)
-    rate = (counted[0] - c0) / (time.perf_counter() - t0)
-    c1, t1 = counted[0], time.perf_counter()
-    servo25d.run(scenario)
-    during = (counted[0] - c1) / (time.perf_counter() - t1)
-    done.set()
-    counter.join()
-    # Held through the run, the GIL would let the counter run only in the
-    # switch intervals around the call (5 ms each, a few % of the run).
-    assert during > 0.3 * rate, (during, rate)
+    try:
+        counter.start()
+        time.sleep(0.05)
+        before = counted[0]
+        call()
+        return counted[0] - before
+    finally:
+        done.set()
+        counter.join()
+        sys.setswitchinterval(interval)
+
+
+def test_the_gil_is_released_while_rust_runs() -> None:
+    scenario = servo25d.Scenario.load("default")  # dynamic: about 0.3 s of Rust
+    # Held through the Rust, the counter measured 0; released, thousands.
+    assert _iterations_beside(lambda: servo25d.run(scenario)) > 10
+
+
+def test_the_gil_is_released_while_an_env_teaches_and_steps() -> None:
+    env = servo25d.Env(servo25d.Scenario.load("default"))
+    # The teach: about 70 ms of Rust in one call (held: 0, released: ~1300).
+    assert _iterations_beside(env.reset) > 10
+    zero = np.zeros(6)
+
+    def steps() -> None:
+        for _ in range(50):
+            env.step(zero)
+
+    # 50 camera periods, each a call that lets go of the GIL for its physics
+    # and the next frame's perception (held: 0, released: ~400).
+    assert _iterations_beside(steps) > 10
 
 
 def test_laws_are_callable_and_validate() -> None:
@@ -345,6 +374,54 @@ def test_the_reward_is_replaceable() -> None:
     assert env.step(np.zeros(6))[1] == 7.0
 
 
+def test_the_default_reward_never_pays_for_a_fault() -> None:
+    pytest.importorskip("gymnasium")
+    from servo25d.gym import feature_error_reward
+
+    def observed(error_px: float) -> dict:
+        return {
+            "measured": np.ones(1),
+            "seen": np.ones(4),
+            "feature_error": np.tile([error_px, 0.0], (4, 1)),
+        }
+
+    running = {"stop_reason": None, "frames_left": 30}
+    assert feature_error_reward(observed(100.0), running) == pytest.approx(-0.5)
+    # Bounded, a far start costing less a frame than a lost one, yet graded.
+    far, farther = feature_error_reward(observed(500.0), running), feature_error_reward(observed(900.0), running)
+    assert -1.0 < farther < far < -0.5
+    lost = {"measured": np.zeros(1), "seen": np.zeros(4), "feature_error": np.zeros((4, 2))}
+    assert feature_error_reward(lost, running) == -1.0
+    for frames_left in (0, 1, 30, 1000):
+        fault = {"stop_reason": "fault", "frames_left": frames_left}
+        # Servoing on costs at most -1 now and -1 for every frame left.
+        assert feature_error_reward(observed(0.0), fault) < -1.0 - frames_left
+
+
+def test_frames_left_counts_down_to_the_duration() -> None:
+    pytest.importorskip("gymnasium")
+    import servo25d.gym
+
+    env = servo25d.gym.ServoEnv("default", set={"mode": "kinematic", "duration_s": 0.5})
+    env.reset(seed=2)
+    left = []
+    while True:
+        _, _, terminated, truncated, info = env.step(np.zeros(6))
+        left.append(info["frames_left"])
+        if terminated or truncated:
+            break
+    assert left == list(range(len(left) - 1, -1, -1))
+    # A fault says what it forfeited, and the default reward charges it.
+    env.reset(seed=2)
+    push = np.asarray(env.action_space.high)
+    while True:
+        _, reward, terminated, truncated, info = env.step(push)
+        if terminated or truncated:
+            break
+    assert info["stop_reason"] == "fault" and info["frames_left"] > 0, info
+    assert reward < -10.0 - info["frames_left"]
+
+
 # --- sweeps --------------------------------------------------------------
 
 SWEEP = dict(
@@ -399,15 +476,26 @@ def test_examples_converge(root: Path, example: str) -> None:
         assert run.stdout.strip().endswith("equal")
 
 
-def test_a_sweep_runs_a_python_controller_beside_the_built_in_laws(tmp_path: Path, servo_cli: str) -> None:
+def test_a_sweep_runs_a_python_controller_beside_the_built_in_laws(
+    tmp_path: Path, servo_cli: str, rerun_cli: str
+) -> None:
     base = servo25d.Scenario.load("default", set=SWEEP["set"])
     robust = laws.of(base)
     controllers = ["robust", ("mine", lambda m: robust(m))]
     outcome = servo25d.sweep(
         "default", 3, tmp_path, seed=4, set=SWEEP["set"], vary=SWEEP["vary"],
-        controllers=controllers, progress=False,
+        controllers=controllers, progress=False, record=[1, 2],
     )
     assert outcome["complete"] and outcome["finished"] == 6
+    # Recorded as any episode: the Python controller's (1) and a built-in law's (2).
+    episodes = {
+        e["id"]: e for e in map(json.loads, (tmp_path / "episodes.jsonl").read_text().splitlines())
+    }
+    for id_ in (1, 2):
+        rrd = tmp_path / "rrd" / f"episode-{id_}.rrd"
+        assert episodes[id_]["summary"]["recording"] == str(rrd)
+        subprocess.run([rerun_cli, "rrd", "verify", str(rrd)], check=True)
+    assert episodes[0]["summary"]["recording"] is None
     rows = servo25d.read_sweep(tmp_path).sort_by("id").to_pylist()
     assert [r["controller"] for r in rows] == ["robust", "mine"] * 3
     # The same law, from Python: each case's two episodes agree.

@@ -168,7 +168,9 @@ pub struct Snapshot {
 }
 
 /// Anything that watches a run. All methods have defaults that accept.
-pub trait Observer {
+/// `Send`, so that a [`Stepper`](crate::simulation::Stepper) may move
+/// between threads (Python steps one with the GIL released).
+pub trait Observer: Send {
     /// A short name for fault details ("recorder", "trajectory.csv").
     fn name(&self) -> &str;
     /// Once, after teaching.
@@ -301,7 +303,7 @@ impl<W: std::io::Write> CsvTrajectory<W> {
     }
 }
 
-impl<W: std::io::Write> Observer for CsvTrajectory<W> {
+impl<W: std::io::Write + Send> Observer for CsvTrajectory<W> {
     fn name(&self) -> &str {
         "trajectory.csv"
     }

@@ -1,6 +1,10 @@
-//! The run summary, `servo.run/2`: what a run ends with, as a user's test or
+//! The run summary, `servo.run/4`: what a run ends with, as a user's test or
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
+//!
+//! Changes from `servo.run/3`: `teach_wall_time_s`, the wall time the run
+//! spent before servoing (preparing, settling, teaching), which
+//! `wall_time_s` leaves out.
 //!
 //! Changes from `servo.run/2`: `true_check`, the verdict of the true pose
 //! against `[evaluation]`'s tolerance beside the measured `converged`;
@@ -16,7 +20,11 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/3";
+pub const SCHEMA: &str = "servo.run/4";
+
+/// The summary's fields that time the run rather than describe it: no two
+/// runs share their values, so comparisons of runs leave them out.
+pub const WALL_CLOCK_FIELDS: [&str; 3] = ["teach_wall_time_s", "wall_time_s", "real_time_factor"];
 
 /// Why a run stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -265,7 +273,7 @@ pub struct VisionStatistics {
     pub branch_revisions: u32,
 }
 
-/// The summary of one run (`servo.run/3`). Field order is the JSON order.
+/// The summary of one run (`servo.run/4`). Field order is the JSON order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
     /// [`SCHEMA`].
@@ -300,6 +308,10 @@ pub struct RunSummary {
     pub safe_stop: Option<SafeStop>,
     /// Servo time at the stop, s.
     pub sim_time_s: f64,
+    /// Wall time before servoing, s: preparing the run, settling and
+    /// teaching (`teach_frames` frames), or copying the teach of an earlier
+    /// run of the same scene (sweeps and tuning share one).
+    pub teach_wall_time_s: f64,
     /// Wall time of servoing, s.
     pub wall_time_s: f64,
     /// `sim_time_s / wall_time_s`.

@@ -25,11 +25,12 @@ pub(crate) fn load(scenario: &str, overrides: &[&str]) -> Simulation {
     Simulation::load(scenario, &overrides).expect("a shipped scenario loads")
 }
 
-/// Everything but the two timing fields, which no two runs share.
+/// Everything but the wall-clock fields, which no two runs share.
 pub(crate) fn without_timing(summary: &RunSummary) -> serde_json::Value {
     let mut value = serde_json::to_value(summary).unwrap();
     let object = value.as_object_mut().unwrap();
-    object.remove("wall_time_s").unwrap();
-    object.remove("real_time_factor").unwrap();
+    for field in crate::summary::WALL_CLOCK_FIELDS {
+        object.remove(field).unwrap();
+    }
     value
 }

@@ -68,7 +68,7 @@ def sweep(
     callable ``measurement -> twist``), stored in the manifest as
     ``LABEL:python``. Its calls take the GIL, so its episodes advance one
     frame at a time however many cores run them: a Python controller's sweep
-    runs at about one core's speed. Such episodes are not recorded.
+    runs at about one core's speed. ``record`` records them as any other.
 
     ``progress``: ``True`` shows a bar (tqdm's notebook widget in Jupyter,
     its text bar elsewhere, when tqdm is installed; else a line on stderr

@@ -139,7 +139,7 @@ class Env:
     ) -> Tuple[Dict[str, Any], Dict[str, Any]]:
         """Commands ``twist`` for one camera period: the next frame and the
         event (``stopped``, ``stop_reason``, ``fault``, ``true_error``,
-        ``time_s``, and ``summary`` once stopped)."""
+        ``time_s``, ``frames_left``, and ``summary`` once stopped)."""
     @property
     def desired_pixels(self) -> npt.NDArray[np.float64]:
         """The taught image points, pixels, shape (N, 2)."""

@@ -21,10 +21,13 @@ Action: the twist ``[v_e, w_e]`` (base frame, m/s and rad/s), clipped to
 ``max_twist``.
 
 Reward: ``reward(observation, event)``, replaceable; the default
-:func:`feature_error_reward` is minus the mean feature error over the seen
-features in units of 100 px, -1 on a frame without a measurement, and -10
-more when the run stops by a fault. It reads only what the controller
-measures.
+:func:`feature_error_reward` is ``-e / (e + 100 px)``, ``e`` the mean pixel
+error over the seen features (within (-1, 0], -0.5 at 100 px, and it still
+falls with the error far from the goal), -1 on a frame without a
+measurement; a stop by a fault costs 10 more plus 1 for each frame
+the run had left (``event["frames_left"]``), so that no fault pays better than
+servoing on to the end. It reads only what the controller measures (the
+images, the time).
 
 ``terminated`` is the bench's verdict (converged, or stopped by a fault),
 ``truncated`` the duration spent; ``info`` holds the true pose error
@@ -51,16 +54,18 @@ DEFAULT_MAX_TWIST = (0.2, 0.2, 0.2, 1.0, 1.0, 1.0)
 
 
 def feature_error_reward(observation: Dict[str, np.ndarray], event: Dict[str, Any]) -> float:
-    """Minus the mean pixel error of the seen features / 100 px; -1 on a frame
-    without a measurement; -10 more when the run stops by a fault."""
+    """``-e / (e + 100)``, ``e`` the mean pixel error of the seen features; -1
+    on a frame without a measurement; a fault costs 10 more plus 1 a frame
+    left, more than any way of servoing on could."""
     if observation["measured"][0] > 0:
         seen = observation["seen"] > 0
         errors = np.linalg.norm(observation["feature_error"][seen], axis=1)
-        reward = -float(errors.mean()) / 100.0 if errors.size else -1.0
+        mean = float(errors.mean()) if errors.size else None
+        reward = -mean / (mean + 100.0) if mean is not None else -1.0
     else:
         reward = -1.0
     if event.get("stop_reason") == "fault":
-        reward -= 10.0
+        reward -= 10.0 + float(event.get("frames_left", 0))
     return reward
 
 

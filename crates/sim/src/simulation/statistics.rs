@@ -281,6 +281,7 @@ impl RunStatistics {
             fault: inputs.fault,
             safe_stop: inputs.safe_stop,
             sim_time_s: inputs.sim_time_s,
+            teach_wall_time_s: inputs.teach_wall_time_s,
             wall_time_s: wall,
             real_time_factor: if wall > 0.0 {
                 inputs.sim_time_s / wall
@@ -322,6 +323,7 @@ pub(crate) struct SummaryInputs<'a> {
     pub final_error: PoseError,
     pub safe_stop: Option<SafeStop>,
     pub sim_time_s: f64,
+    pub teach_wall_time_s: f64,
     pub wall_time_s: f64,
     pub evaluator: &'a Evaluator,
     pub checks: Option<RobustChecks>,

@@ -117,6 +117,8 @@ pub struct Stepper<'o> {
     window: ConvergenceWindow,
     stats: RunStatistics,
     stop: StopFlag,
+    /// Wall time of the teach (or of copying a shared one), s.
+    teach_wall_time_s: f64,
     wall: Instant,
     frames_total: u64,
     tick: u64,
@@ -139,7 +141,9 @@ impl<'o> Stepper<'o> {
         stop: &StopFlag,
         teach: &mut SharedTeach,
     ) -> Result<Self, SimError> {
+        let teaching = Instant::now();
         let (mut run, taught) = teach.run_of(sim)?;
+        let teach_wall_time_s = teaching.elapsed().as_secs_f64();
         let config = sim.config();
         let vision = &config.vision;
         let tracker = HomographyTracker::from_config(TrackerConfig {
@@ -210,6 +214,7 @@ impl<'o> Stepper<'o> {
             window,
             stats,
             stop: stop.clone(),
+            teach_wall_time_s,
             wall: Instant::now(),
             frames_total,
             tick: 0,
@@ -240,6 +245,12 @@ impl<'o> Stepper<'o> {
         // points out of it, towards the camera.
         let truth = -(self.taught.pose.rotation.inverse() * plate_z);
         Some(servo_geometry::vector_angle(&estimated, &truth).to_degrees())
+    }
+
+    /// The tick at which the duration stops the run (`ceil(duration_s /
+    /// camera period)`): a run not stopped before acts on ticks 0 ..= this.
+    pub fn frame_budget(&self) -> u64 {
+        self.frames_total
     }
 
     /// The desired image p* taught before servoing, by feature ID.
@@ -393,6 +404,7 @@ impl<'o> Stepper<'o> {
             final_error: ended.final_error,
             safe_stop: ended.safe_stop,
             sim_time_s: self.time,
+            teach_wall_time_s: self.teach_wall_time_s,
             wall_time_s: ended.wall_time_s,
             evaluator: &self.evaluator,
             checks: self.checks,
