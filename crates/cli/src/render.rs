@@ -1,6 +1,12 @@
-//! `servo render [SCENARIO] [--set key=value ...] [--at desired|initial|SECONDS] --png FILE`:
+//! `servo render [SCENARIO] [--set key=value ...] [--at desired|initial|SECONDS] [--ideal] --png FILE`:
 //! a snapshot of the camera's view, rendered from the true camera pose through
-//! the true camera model (plate, marker discs, the arm's links; no sensor noise).
+//! the true camera model (plate, marker discs, the arm's links, the
+//! lighting), then formed as the scenario's camera reads it out: defocus,
+//! vignetting, shot and read noise (the run's first noise draws). A still
+//! view has no motion blur; a run's recording shows it. `--ideal` writes the
+//! renderer's image alone. `--markers-json FILE` writes each marker's colour
+//! and exact image centroid (the truth), which `tools/opencv-check.py`
+//! compares with OpenCV's moments of the PNG.
 //!
 //! `desired` and `initial` place the arm kinematically at those configurations
 //! (at rest, no gravity sag); `SECONDS` runs the scenario's own controller up to
@@ -35,6 +41,14 @@ pub struct Args {
     /// The PNG file to write.
     #[arg(long, value_name = "FILE")]
     pub png: PathBuf,
+    /// The renderer's image alone: no defocus, vignetting or sensor noise.
+    #[arg(long)]
+    pub ideal: bool,
+    /// Also write, as JSON, each marker's colour, exact image centroid and
+    /// area through the true lens (the truth, unoccluded), for checking a
+    /// detector.
+    #[arg(long, value_name = "FILE")]
+    pub markers_json: Option<PathBuf>,
 }
 
 /// When to take the view.
@@ -116,12 +130,44 @@ pub fn run(args: Args) -> anyhow::Result<Outcome> {
             )
         }
     };
-    let image = view.render(&camera, &links);
+    let image = if args.ideal {
+        view.render(&camera, &links)
+    } else {
+        view.sensor_image(&camera, &links)
+    };
     let buffer = image::RgbImage::from_raw(image.width as u32, image.height as u32, image.data)
         .context("the rendered image has the size it says")?;
     buffer
         .save_with_format(&args.png, image::ImageFormat::Png)
         .with_context(|| format!("{}: cannot write the PNG", args.png.display()))?;
+    if let Some(path) = &args.markers_json {
+        let renderer = view.renderer();
+        let in_plate = renderer.plate_pose().inverse() * camera;
+        let markers: Vec<serde_json::Value> = renderer
+            .plate()
+            .discs
+            .iter()
+            .zip(renderer.true_centroids_px(&in_plate))
+            .zip(renderer.true_areas_px(&in_plate))
+            .enumerate()
+            .map(|(id, ((disc, centroid), area))| {
+                serde_json::json!({
+                    "id": id,
+                    "colour": disc.colour,
+                    "centroid_px": centroid.map(|c| [c.x, c.y]),
+                    "area_px": area,
+                })
+            })
+            .collect();
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "scenario": simulation.config().name,
+            "png": args.png,
+            "ideal": args.ideal,
+            "markers": markers,
+        }))?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("{}: cannot write the markers' JSON", path.display()))?;
+    }
     print_line(format!(
         "wrote {} ({} x {}): the camera of `{}` {when}",
         args.png.display(),

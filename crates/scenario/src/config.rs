@@ -58,6 +58,8 @@ pub struct Config {
     /// The judge's tolerance on the true pose: evaluation only, never read by
     /// the loop.
     pub evaluation: TrueTolerance,
+    /// How the plate is lit (rendered mode); `None`: evenly, at its own colour.
+    pub lighting: Option<Lighting>,
     /// Doubts that do not forbid running (e.g. a gain near its minimum).
     pub warnings: Vec<String>,
 }
@@ -102,6 +104,8 @@ pub struct CameraConfig {
     pub intensity_noise: f64,
     /// Rendered mode: shot noise, `None` without it.
     pub shot_noise: Option<ShotNoise>,
+    /// Rendered mode: the lens and the exposure beyond the pinhole.
+    pub formation: ImageFormation,
     /// Image size, pixels.
     pub width_px: u32,
     /// Image size, pixels.
@@ -127,6 +131,52 @@ pub struct ShotNoise {
     pub full_well_e: f64,
     /// Conversion gain, electrons per DN (> 0).
     pub gain_e_per_dn: f64,
+}
+
+/// Rendered mode: how the image forms beyond the pinhole: the exposure's
+/// motion blur, the lens's defocus and vignetting.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageFormation {
+    /// The exposure time, s, ending at the capture (0: an instant).
+    pub exposure_s: f64,
+    /// Defocus; `None` for a pinhole.
+    pub defocus: Option<Defocus>,
+    /// Relative illumination in the farthest image corner, in (0, 1].
+    pub corner_illumination: f64,
+}
+
+impl ImageFormation {
+    /// A pinhole's instantaneous exposure: none of the effects.
+    pub const IDEAL: Self = Self {
+        exposure_s: 0.0,
+        defocus: None,
+        corner_illumination: 1.0,
+    };
+}
+
+/// A thin lens focused at one depth: a point at depth `z` blurs into a disc
+/// of diameter `fx * aperture_m * |1/z - 1/focus_distance_m|` pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Defocus {
+    /// The aperture (entrance pupil) diameter, m (> 0).
+    pub aperture_m: f64,
+    /// The depth in focus, m (> 0).
+    pub focus_distance_m: f64,
+}
+
+/// How the plate is lit: a plate facing a light of strength `s` shows `s`
+/// times its colour; the lights add (`[lighting]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lighting {
+    /// The same on every point of the plate.
+    pub ambient: f64,
+    /// A distant light's strength, times the cosine of its incidence.
+    pub directional: f64,
+    /// The direction the distant light travels, world frame.
+    pub directional_direction: Unit<Vector3<f64>>,
+    /// A light at the camera centre: its strength 1 m away, times the cosine
+    /// of the incidence over the squared distance.
+    pub camera_light: f64,
 }
 
 /// Seeded imperfections of a real camera.

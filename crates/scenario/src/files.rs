@@ -31,7 +31,7 @@ macro_rules! embed {
 const SCENARIO_DIR: &str = "assets/scenarios";
 
 /// The shipped scenarios, sorted by name (a test checks this list against `assets/scenarios`).
-const SCENARIOS: [Embedded; 10] = [
+const SCENARIOS: [Embedded; 11] = [
     embed!("assets/scenarios/calibration-error.toml"),
     embed!("assets/scenarios/default.toml"),
     embed!("assets/scenarios/large-rotation.toml"),
@@ -39,6 +39,7 @@ const SCENARIOS: [Embedded; 10] = [
     embed!("assets/scenarios/mount-80.toml"),
     embed!("assets/scenarios/near-singularity.toml"),
     embed!("assets/scenarios/paper-ideal.toml"),
+    embed!("assets/scenarios/rendered-realistic.toml"),
     embed!("assets/scenarios/rendered.toml"),
     embed!("assets/scenarios/soft-servos.toml"),
     embed!("assets/scenarios/target-lost.toml"),

@@ -28,9 +28,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 pub use config::{
-    CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, ShotNoise, SingularityRule, TargetConfig, TrueTolerance,
-    VisionConfig,
+    CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
+    Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
+    SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;

@@ -72,6 +72,9 @@ pub struct Scenario {
     /// the fact; the loop never reads it.
     #[serde(default)]
     pub evaluation: EvaluationSpec,
+    /// `[lighting]`: how the plate is lit (rendered mode); evenly without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lighting: Option<LightingSpec>,
 }
 
 fn default_teach_frames() -> usize {
@@ -156,6 +159,59 @@ pub struct CameraSpec {
     /// `full_well_e`, 0 without it.
     #[serde(default)]
     pub gain_e_per_dn: f64,
+    /// Rendered mode: the exposure time, s (0 = an instant, no motion blur):
+    /// the image integrates the scene over the exposure that ends at the
+    /// capture, so whatever moves meanwhile blurs. At most the camera period.
+    #[serde(default)]
+    pub exposure_s: f64,
+    /// Rendered mode: the lens's aperture (entrance pupil) diameter, mm
+    /// (0 = a pinhole: everything sharp). With `focus_distance_m`, a point
+    /// at depth `z` blurs into a disc of diameter `fx_px * aperture *
+    /// |1/z - 1/focus_distance|` pixels (defocus).
+    #[serde(default)]
+    pub aperture_mm: f64,
+    /// Rendered mode: the depth the lens is focused at, m. Required with
+    /// `aperture_mm`, 0 without it.
+    #[serde(default)]
+    pub focus_distance_m: f64,
+    /// Rendered mode: the lens's relative illumination in the image corners
+    /// (vignetting), in (0, 1]: the image darkens with the square of the
+    /// distance from the principal point to this factor in the farthest
+    /// corner. 1 = none.
+    #[serde(default = "full_illumination")]
+    pub corner_illumination: f64,
+}
+
+fn full_illumination() -> f64 {
+    1.0
+}
+
+/// `[lighting]`: how the plate is lit (rendered mode). A plate facing a
+/// light of strength `s` shows `s` times its own colour (saturating at 255);
+/// the lights add. Without the table the plate shows its own colour
+/// everywhere (even, unshaded light). The links keep their own shading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightingSpec {
+    /// Light from every direction: the same everywhere on the plate.
+    #[serde(default)]
+    pub ambient: f64,
+    /// A distant light (a ceiling panel, a window): its strength on a plate
+    /// facing it; `cos` of the incidence on a tilted one, nothing from behind.
+    #[serde(default)]
+    pub directional: f64,
+    /// The direction the distant light travels, world frame (any length but 0).
+    #[serde(default = "downwards")]
+    pub directional_direction: [f64; 3],
+    /// A light at the camera centre (a ring light): its strength on a plate
+    /// facing it 1 m away, falling with the square of the distance and with
+    /// the cosine of the incidence, so the plate's grey varies across the image.
+    #[serde(default)]
+    pub camera_light: f64,
+}
+
+fn downwards() -> [f64; 3] {
+    [0.0, 0.0, -1.0]
 }
 
 /// Where a frame's feature points come from.

@@ -534,6 +534,89 @@ fn a_lens_that_folds_inside_the_image_and_pixel_keys_in_rendered_mode_are_refuse
 }
 
 #[test]
+fn exposure_defocus_vignetting_and_lighting_are_checked_and_reach_the_config() {
+    let rendered = ["camera.features=\"rendered\"", "camera.noise_px=0.0"];
+    let with = |extra: &[&str]| {
+        let overrides: Vec<&str> = rendered.iter().chain(extra).copied().collect();
+        load_text(&default_text(), &overrides)
+    };
+    // The default camera: 30 Hz, so an exposure of at most 1/30 s.
+    for (extra, key) in [
+        ("camera.exposure_s=0.04", "camera.exposure_s"),
+        ("camera.exposure_s=-0.001", "camera.exposure_s"),
+        ("camera.aperture_mm=4.0", "camera.focus_distance_m"),
+        ("camera.focus_distance_m=0.5", "camera.aperture_mm"),
+        (
+            "camera.corner_illumination=0.0",
+            "camera.corner_illumination",
+        ),
+        (
+            "camera.corner_illumination=1.5",
+            "camera.corner_illumination",
+        ),
+        ("lighting.ambient=-0.1", "lighting.ambient"),
+        (
+            "lighting.directional_direction=[0.0, 0.0, 0.0]",
+            "lighting.directional_direction",
+        ),
+    ] {
+        let err = with(&[extra]).unwrap_err().to_string();
+        assert!(err.contains(key), "{extra}: {err}");
+    }
+    let err = with(&["lighting.ambient=0.0"]).unwrap_err().to_string();
+    assert!(err.contains("no light"), "{err}");
+    let err = with(&["lighting.colour=1.0"]).unwrap_err().to_string();
+    assert!(err.contains("colour"), "an unknown key is named: {err}");
+    for extra in [
+        "camera.exposure_s=0.01",
+        "camera.aperture_mm=4.0",
+        "camera.corner_illumination=0.8",
+        "lighting.ambient=0.5",
+    ] {
+        let err = load_text(&default_text(), &[extra])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rendered images only"), "{extra}: {err}");
+    }
+    let config = with(&[
+        "camera.exposure_s=0.008",
+        "camera.aperture_mm=4.0",
+        "camera.focus_distance_m=0.5",
+        "camera.corner_illumination=0.7",
+        "lighting.ambient=0.3",
+        "lighting.camera_light=0.2",
+        "lighting.directional=0.5",
+        "lighting.directional_direction=[0.0, 0.0, -2.0]",
+    ])
+    .unwrap()
+    .config;
+    assert_eq!(
+        config.camera.formation,
+        crate::ImageFormation {
+            exposure_s: 0.008,
+            defocus: Some(crate::Defocus {
+                aperture_m: 0.004,
+                focus_distance_m: 0.5
+            }),
+            corner_illumination: 0.7,
+        }
+    );
+    let lighting = config.lighting.expect("a [lighting] table");
+    assert_eq!(
+        (
+            lighting.ambient,
+            lighting.directional,
+            lighting.camera_light
+        ),
+        (0.3, 0.5, 0.2)
+    );
+    assert!((lighting.directional_direction.z + 1.0).abs() < 1e-15);
+    let plain = with(&[]).unwrap().config;
+    assert_eq!(plain.camera.formation, crate::ImageFormation::IDEAL);
+    assert_eq!(plain.lighting, None);
+}
+
+#[test]
 fn xacro_arguments_reach_the_config_by_name_and_only_for_a_xacro_file() {
     let text = default_text();
     let xacro = [

@@ -19,9 +19,9 @@ use servo_kinematics::Damping;
 use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
-    CameraConfig, Config, ControllerConfig, ConvergenceRule, Imperfections, Law, PhysicsConfig,
-    Placement, RobotFiles, ServoConfig, ShotNoise, SingularityRule, TargetConfig, TrueTolerance,
-    VisionConfig,
+    CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
+    Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
+    SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
 };
 use crate::schema::{self, FeatureMode, LawName, Scenario};
 use crate::{invalid, ScenarioError};
@@ -78,6 +78,14 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     if camera.features == FeatureMode::Rendered {
         rendered_target(&s.target)?;
     }
+    let lighting = s.lighting.as_ref().map(lighting).transpose()?;
+    check(
+        "lighting",
+        lighting.is_none() || camera.features == FeatureMode::Rendered,
+        || {
+            "applies to rendered images only; remove the [lighting] table, or set camera.features = \"rendered\"".into()
+        },
+    )?;
     let desired = placement("desired", &s.desired)?;
     let initial = placement("initial", &s.initial)?;
     let mut warnings = Vec::new();
@@ -121,6 +129,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         convergence,
         singularity,
         evaluation: evaluation(&s.evaluation)?,
+        lighting,
         warnings: warnings
             .into_iter()
             .chain(
@@ -260,14 +269,16 @@ fn camera(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<CameraConfi
         c.height_px,
     )?;
     non_negative("camera.intensity_noise", c.intensity_noise)?;
-    let shot_noise = shot_noise(c)?;
     feature_mode_keys(c)?;
+    let shot_noise = shot_noise(c)?;
+    let formation = formation(c, steps / p.rate_hz)?;
     Ok(CameraConfig {
         intrinsics,
         distortion,
         features: c.features,
         intensity_noise: c.intensity_noise,
         shot_noise,
+        formation,
         width_px: c.width_px,
         height_px: c.height_px,
         steps_per_frame: steps.round() as usize,
@@ -341,7 +352,6 @@ fn steps_per_frame(c: &schema::CameraSpec, p: &schema::PhysicsSpec) -> Result<f6
     Ok(steps)
 }
 
-/// The keys that belong to one feature mode are left unset in the other.
 /// `full_well_e` and `gain_e_per_dn`: both positive (shot noise), or both 0.
 fn shot_noise(c: &schema::CameraSpec) -> Result<Option<ShotNoise>, ScenarioError> {
     non_negative("camera.full_well_e", c.full_well_e)?;
@@ -369,16 +379,100 @@ fn shot_noise(c: &schema::CameraSpec) -> Result<Option<ShotNoise>, ScenarioError
     }
 }
 
+/// The exposure, the defocus (`aperture_mm` and `focus_distance_m`, both
+/// positive or both 0) and the vignetting, for a camera of `period_s`.
+fn formation(c: &schema::CameraSpec, period_s: f64) -> Result<ImageFormation, ScenarioError> {
+    check(
+        "camera.exposure_s",
+        c.exposure_s.is_finite() && (0.0..=period_s + 1e-12).contains(&c.exposure_s),
+        || {
+            format!(
+                "{} is out of range; allowed: 0 ..= {period_s} s (the camera period: an exposure ends before the next one starts)",
+                c.exposure_s
+            )
+        },
+    )?;
+    non_negative("camera.aperture_mm", c.aperture_mm)?;
+    non_negative("camera.focus_distance_m", c.focus_distance_m)?;
+    let defocus = match (c.aperture_mm > 0.0, c.focus_distance_m > 0.0) {
+        (false, false) => None,
+        (true, true) => Some(Defocus {
+            aperture_m: c.aperture_mm * 1e-3,
+            focus_distance_m: c.focus_distance_m,
+        }),
+        (true, false) => {
+            return Err(invalid(
+                "camera.focus_distance_m",
+                format!(
+                    "is required with camera.aperture_mm = {}: the depth the lens is focused at, m (the taught distance, say)",
+                    c.aperture_mm
+                ),
+            ))
+        }
+        (false, true) => {
+            return Err(invalid(
+                "camera.aperture_mm",
+                format!(
+                    "is required with camera.focus_distance_m = {}: the aperture diameter, mm (focal length over f-number; or set both to 0 for a pinhole)",
+                    c.focus_distance_m
+                ),
+            ))
+        }
+    };
+    check(
+        "camera.corner_illumination",
+        c.corner_illumination > 0.0 && c.corner_illumination <= 1.0,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 < corner_illumination <= 1 (1 = no vignetting)",
+                c.corner_illumination
+            )
+        },
+    )?;
+    Ok(ImageFormation {
+        exposure_s: c.exposure_s,
+        defocus,
+        corner_illumination: c.corner_illumination,
+    })
+}
+
+/// `[lighting]`: strengths finite and >= 0, some light, a direction.
+fn lighting(l: &schema::LightingSpec) -> Result<Lighting, ScenarioError> {
+    non_negative("lighting.ambient", l.ambient)?;
+    non_negative("lighting.directional", l.directional)?;
+    non_negative("lighting.camera_light", l.camera_light)?;
+    let directional_direction =
+        unit_axis("lighting.directional_direction", &l.directional_direction)?;
+    check(
+        "lighting",
+        l.ambient + l.directional + l.camera_light > 0.0,
+        || {
+            "has no light (ambient, directional and camera_light all 0): the plate would be black; give one of them a strength, or remove the table for even light".into()
+        },
+    )?;
+    Ok(Lighting {
+        ambient: l.ambient,
+        directional: l.directional,
+        directional_direction,
+        camera_light: l.camera_light,
+    })
+}
+
+/// The keys that belong to one feature mode are left unset in the other.
 fn feature_mode_keys(c: &schema::CameraSpec) -> Result<(), ScenarioError> {
     match c.features {
         FeatureMode::Projected => {
-            for (key, value) in [
-                ("camera.intensity_noise", c.intensity_noise),
-                ("camera.full_well_e", c.full_well_e),
-                ("camera.gain_e_per_dn", c.gain_e_per_dn),
+            for (key, unset) in [
+                ("camera.intensity_noise", c.intensity_noise == 0.0),
+                ("camera.full_well_e", c.full_well_e == 0.0),
+                ("camera.gain_e_per_dn", c.gain_e_per_dn == 0.0),
+                ("camera.exposure_s", c.exposure_s == 0.0),
+                ("camera.aperture_mm", c.aperture_mm == 0.0),
+                ("camera.focus_distance_m", c.focus_distance_m == 0.0),
+                ("camera.corner_illumination", c.corner_illumination == 1.0),
             ] {
-                check(key, value == 0.0, || {
-                    format!("{value} applies to rendered images only; allowed: 0 with camera.features = \"projected\" (set camera.features = \"rendered\", or camera.noise_px for pixel noise)")
+                check(key, unset, || {
+                    "applies to rendered images only; allowed: its default (0; 1 for corner_illumination) with camera.features = \"projected\" (set camera.features = \"rendered\", or camera.noise_px for pixel noise)".into()
                 })?;
             }
         }

@@ -6,9 +6,11 @@
 //!   camera model, with visibility (image bounds, facing, occlusion by the
 //!   links) and the [`point_effects`] of a real detector's output (noise,
 //!   outliers, quantization);
-//! - [`RenderedCamera`]: the view rendered (plate, markers, links), the
-//!   [`image_effects`] applied to the image (intensity noise), and the
-//!   markers detected in it.
+//! - [`RenderedCamera`]: the view rendered (plate, markers, links, under the
+//!   scenario's lighting), formed over the exposure through the lens
+//!   ([`formation`]: motion blur, defocus, vignetting), the sensor's
+//!   [`image_effects`] applied (shot and read noise), and the markers
+//!   detected in it.
 //!
 //! Latency and drops are one [`Delivery`] stage that both share. The camera's
 //! random stream ([`CameraStream`], seeded from the scenario's seed) is shared
@@ -19,6 +21,7 @@
 //! top-left pixel, so the image covers `[-0.5, width - 0.5) x [-0.5, height - 0.5)`.
 
 mod delivery;
+pub mod formation;
 pub mod image_effects;
 mod interface;
 pub mod link_shapes;
@@ -30,7 +33,7 @@ pub mod render;
 mod rendered_camera;
 
 pub use delivery::Delivery;
-pub use interface::{CameraStream, Exposure, Frame, Sensor, Unseen};
+pub use interface::{CameraStream, ExposedInstant, Exposure, Frame, Sensor, Unseen};
 pub use of_scenario::{for_scenario, stream_of};
 pub use optics::Optics;
 pub use projected_camera::ProjectedCamera;

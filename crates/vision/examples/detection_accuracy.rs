@@ -9,7 +9,7 @@ mod common;
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use common::{Outcome, Placement};
+use common::{Blur, BlurredView, Outcome, Placement};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_geometry::statistics::nearest_rank;
@@ -21,6 +21,14 @@ const CASES: usize = 600;
 const SEED: u64 = 2025;
 /// Read noise levels of section (c), DN: none, a quiet sensor, ordinary and high gain.
 const NOISE_DN: [f64; 4] = [0.0, 2.0, 5.0, 8.0];
+/// Blurs of section (d): a lens out of focus (discs of 3 and 6 px), a camera
+/// moving 4 and 8 px during the exposure.
+const BLURS: [Blur; 4] = [
+    Blur::Defocus { diameter_px: 3.0 },
+    Blur::Defocus { diameter_px: 6.0 },
+    Blur::Motion { length_px: 4.0 },
+    Blur::Motion { length_px: 8.0 },
+];
 
 /// Percentiles of a list (sorted in place, nearest rank): median, 95th, max.
 fn summary(values: &mut [f64]) -> (f64, f64, f64) {
@@ -75,6 +83,7 @@ fn main() {
     let measured = measure(&renderers, &detector);
     let timing = time_a_frame(&renderers, &detector);
     let noise = measure_noise(&renderers, &detector);
+    let blurred = measure_blur(&renderers, &detector);
     let mut doc = String::new();
     write_outcomes(&mut doc, &measured);
     let pass = write_accuracy(&mut doc, &measured.rows);
@@ -82,6 +91,7 @@ fn main() {
     // Reported, not asserted: its pass includes a time ratio, which a loaded
     // machine can move.
     write_noise(&mut doc, noise);
+    write_blur(&mut doc, blurred);
     write_timing(&mut doc, timing);
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -226,6 +236,92 @@ Pass/fail: every marker wholly inside detected at every level, and the detector'
         if pass { "PASS" } else { "FAIL" }
     )
     .unwrap();
+}
+
+/// One blur at one read noise level of section (d): the markers wholly
+/// inside (by the blur's reach too), those detected and their errors.
+struct BlurLevel {
+    blur: Blur,
+    sigma: f64,
+    inside: usize,
+    errors: Vec<f64>,
+}
+
+/// The same [`CASES`] views under each of [`BLURS`] at each of
+/// [`NOISE_DN`], each pair's noise from a stream of its own.
+fn measure_blur(renderers: &[Renderer], detector: &Detector) -> Vec<BlurLevel> {
+    let mut levels: Vec<BlurLevel> = BLURS
+        .iter()
+        .flat_map(|&blur| {
+            NOISE_DN.iter().map(move |&sigma| BlurLevel {
+                blur,
+                sigma,
+                inside: 0,
+                errors: Vec::new(),
+            })
+        })
+        .collect();
+    let mut streams: Vec<ChaCha8Rng> = (0..levels.len())
+        .map(|k| ChaCha8Rng::seed_from_u64(SEED + 3 + k as u64))
+        .collect();
+    let mut views = ChaCha8Rng::seed_from_u64(SEED);
+    for k in 0..CASES {
+        let case = common::random_case(&mut views, k % renderers.len());
+        for (b, &blur) in BLURS.iter().enumerate() {
+            let Some(view) = BlurredView::new(&case, &renderers[case.camera], blur) else {
+                continue;
+            };
+            for s in 0..NOISE_DN.len() {
+                let at = b * NOISE_DN.len() + s;
+                let level = &mut levels[at];
+                let outcomes = view.detect(detector, level.sigma, &mut streams[at]);
+                for o in outcomes.iter().filter(|o| o.placement == Placement::Inside) {
+                    level.inside += 1;
+                    if let MarkerStatus::Detected(found) = &o.status {
+                        level
+                            .errors
+                            .push((found.centroid_px - o.truth.centroid_px).norm());
+                    }
+                }
+            }
+        }
+    }
+    levels
+}
+
+/// (d): blur and read noise together.
+fn write_blur(doc: &mut String, mut levels: Vec<BlurLevel>) {
+    writeln!(
+        doc,
+        "
+## (d) Blur with read noise
+
+The same {CASES} views blurred, then noised as in (c). Defocus: every pixel the mean of a          uniform disc of the given diameter (`servo_vision::blur::blur_by_discs`, as the          simulator's thin lens draws it); its reference is the exact centroid (a symmetric blur          keeps it). Motion: the camera moving along its x axis during the exposure by about the          given length at the aim point, the mean of {} renders at the exposure's slice midpoints;          its reference is the exposure's mean image of the disc (the sub-frames' exact centroids          weighted by their areas). Markers wholly inside: 2 px from every border plus the blur's          reach (half the disc; the motion's both ends).
+",
+        common::MOTION_SUBFRAMES
+    )
+    .unwrap();
+    writeln!(
+        doc,
+        "| blur | read noise (DN) | detected / inside | median px | 95% px | max px |
+|---|---|---|---|---|---|"
+    )
+    .unwrap();
+    for level in &mut levels {
+        let blur = match level.blur {
+            Blur::None => "none".to_owned(),
+            Blur::Defocus { diameter_px } => format!("defocus, {diameter_px} px disc"),
+            Blur::Motion { length_px } => format!("motion, {length_px} px"),
+        };
+        let detected = level.errors.len();
+        let (m, p, x) = summary(&mut level.errors);
+        writeln!(
+            doc,
+            "| {blur} | {} | {detected} / {} | {m:.4} | {p:.4} | {x:.4} |",
+            level.sigma, level.inside
+        )
+        .unwrap();
+    }
 }
 
 /// The [`CASES`] random views: every detection's errors, the marker

@@ -29,7 +29,8 @@
 //!   [`RgbImage`] owned and [`ImageView`] borrowed), [`detect`] (marker centroids
 //!   from an RGB8 image, or why not), [`perspective`] (a disc's image centroid is
 //!   not its centre's projection: the bias in closed form, and exact moments
-//!   through the lens), [`raster`] (coverage-weighted plate renderer).
+//!   through the lens), [`raster`] (coverage-weighted plate renderer),
+//!   [`blur`] (a disc blur of per-pixel size: defocus).
 //! - [`synthetic`]: random planar scenes with ground truth (tests, benches, tables).
 //! - [`VisionError`]: every failure, typed, with a conditioning figure where the
 //!   geometry is degenerate.
@@ -40,6 +41,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
 
+pub mod blur;
 pub mod camera;
 pub mod decomposition;
 pub mod detect;

@@ -15,14 +15,15 @@
 //! `1 / sqrt(30)` = 0.18 and falling), combined with the read noise into one
 //! Gaussian of variance `d / g + sigma_read^2`; below, it is drawn exactly.
 //!
-//! Not built: motion blur and rolling shutter (the frame is an instantaneous
-//! global-shutter exposure).
+//! The lens and the exposure (motion blur, defocus, vignetting) come before
+//! these, in [`super::formation`]. Not built: a rolling shutter (every row is
+//! exposed over the same window, a global shutter).
 
-use rand::RngCore;
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Poisson};
 use servo_geometry::statistics::normal_quantile;
-use servo_scenario::{CameraConfig, ShotNoise};
+use servo_scenario::{CameraConfig, Config, ShotNoise};
 use servo_vision::RgbImage;
 
 /// An effect on a rendered image.
@@ -49,6 +50,12 @@ pub fn of_camera(camera: &CameraConfig, stream: ChaCha8Rng) -> Vec<Box<dyn Image
         None => {}
     }
     effects
+}
+
+/// The image effects' random stream of a scenario: its own, so that the
+/// noise of the image does not shift the camera's drops.
+pub fn stream_of(config: &Config) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765)
 }
 
 /// Entries of the noise table: the inverse normal CDF at `(k + 0.5) / 2^16`.
@@ -177,8 +184,6 @@ impl ImageEffect for SensorNoise {
 
 #[cfg(test)]
 mod tests {
-    use rand::SeedableRng;
-
     use super::*;
 
     fn flat(width: usize, height: usize, value: u8) -> RgbImage {

@@ -23,6 +23,21 @@ pub struct Exposure<'a> {
     pub capture_time_s: f64,
     /// R_0 from the encoders at the capture (the frame's stamp).
     pub flange_rotation: Rotation3<f64>,
+    /// The physics states within the exposure before the capture, oldest
+    /// first, the first at or before the exposure's start: empty for an
+    /// instantaneous exposure, and for a camera that has not moved.
+    pub during: &'a [ExposedInstant],
+}
+
+/// The truth of one instant within an exposure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExposedInstant {
+    /// Servo time, s.
+    pub time_s: f64,
+    /// The true camera pose, world.
+    pub camera_pose: Isometry3<f64>,
+    /// True poses of the simulated links, as in [`Exposure::link_poses`].
+    pub link_poses: Vec<(usize, Isometry3<f64>)>,
 }
 
 /// A camera of the loop. A clone is the same camera in the same state (its

@@ -5,13 +5,13 @@ use rand_chacha::ChaCha8Rng;
 use servo_robot::Robot;
 use servo_scenario::{Config, FeatureMode};
 
-use super::image_effects;
+use super::formation::Imager;
 use super::interface::{CameraStream, Sensor};
 use super::optics::Optics;
 use super::projected_camera::ProjectedCamera;
 use super::rendered_camera::RenderedCamera;
 use crate::sensor::link_shapes::LinkShapes;
-use crate::sensor::render::{CameraRenderer, RenderError};
+use crate::sensor::render::RenderError;
 
 /// The scenario's camera (the one place that matches on the feature mode),
 /// the links it sees being those of `robot` with the camera on link `tip`.
@@ -31,18 +31,10 @@ pub fn for_scenario(
             config,
             LinkShapes::seen_by_camera(robot, tip)?,
         )),
-        FeatureMode::Rendered => {
-            let renderer = CameraRenderer::for_scenario(config)?;
-            // Its own stream, so that the noise of the image does not shift the
-            // camera's drops.
-            let image_stream = ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765);
-            Box::new(RenderedCamera::new(
-                renderer,
-                LinkShapes::seen_by_camera(robot, tip)?,
-                config,
-                image_effects::of_camera(c, image_stream),
-            ))
-        }
+        FeatureMode::Rendered => Box::new(RenderedCamera::new(
+            Imager::for_scenario(config, LinkShapes::seen_by_camera(robot, tip)?)?,
+            config,
+        )),
     })
 }
 

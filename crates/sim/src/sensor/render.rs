@@ -18,7 +18,11 @@
 //!    with the link's URDF colour under simple shading (ambient plus Lambert
 //!    towards the camera); link edges get one sample per pixel (no
 //!    anti-aliasing: a marker a link cuts is partly hidden anyway).
-//! 3. The shapes are [`LinkShapes::seen_by_camera`]: the links' visual
+//! 3. Under a `[lighting]` table the plate's pixels are multiplied by the
+//!    light at the point their ray meets ([`CameraRenderer::lit_by`]):
+//!    ambient, a distant light and a light at the camera, whose `cos / r^2`
+//!    varies the plate's grey across the image. The links keep their shading.
+//! 4. The shapes are [`LinkShapes::seen_by_camera`]: the links' visual
 //!    geometry where it is loaded, else their collision shapes, in the visual's
 //!    material colour (grey without one), without the camera's own body.
 //!
@@ -28,6 +32,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use parry3d_f64::query::Ray;
+use servo_scenario::Lighting;
 use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
 use servo_vision::{CameraModel, RgbImage, PALETTE};
@@ -81,6 +86,8 @@ pub struct CameraRenderer {
     /// Per row: the range of its rays' `y`, and whether its rays' `x` increase
     /// along the row (then a column range is found by bisection).
     rows: Vec<RowRays>,
+    /// How the plate is lit; evenly, at its own colour, without.
+    lighting: Option<Lighting>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -103,7 +110,7 @@ impl CameraRenderer {
     pub fn for_scenario(config: &servo_scenario::Config) -> Result<Self, RenderError> {
         let (c, t) = (&config.camera, &config.target);
         let markers: Vec<Vector2<f64>> = t.features.iter().map(|f| f.xy()).collect();
-        Self::new(
+        Ok(Self::new(
             c.model(),
             c.width_px as usize,
             c.height_px as usize,
@@ -111,7 +118,13 @@ impl CameraRenderer {
             t.size_m,
             &markers,
             t.marker_radius_m,
-        )
+        )?
+        .lit_by(config.lighting))
+    }
+
+    /// The same renderer with the plate under `lighting` (`None`: evenly lit).
+    pub fn lit_by(self, lighting: Option<Lighting>) -> Self {
+        Self { lighting, ..self }
     }
 
     /// A renderer of `width x height` images through the true `camera`, of a
@@ -176,6 +189,7 @@ impl CameraRenderer {
             plate_pose,
             rays,
             rows,
+            lighting: None,
         })
     }
 
@@ -220,6 +234,21 @@ impl CameraRenderer {
             .collect()
     }
 
+    /// Each marker's exact image centroid, px, with the camera at
+    /// `camera_in_plate`, through the true lens, as if no link hid it; `None`
+    /// for a disc that does not project. The truth, for checking detectors.
+    pub fn true_centroids_px(&self, camera_in_plate: &Isometry3<f64>) -> Vec<Option<Vector2<f64>>> {
+        let camera = self.camera();
+        self.plate
+            .discs
+            .iter()
+            .map(|disc| {
+                let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
+                projected_disc(camera, &seen).map(|p| p.centroid_px)
+            })
+            .collect()
+    }
+
     /// The RGB image seen from `camera_pose` (world) with `links` in the scene.
     pub fn render(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> RgbImage {
         let in_plate = self.plate_pose.inverse() * camera_pose;
@@ -228,6 +257,9 @@ impl CameraRenderer {
             .scene(&self.plate, &in_plate)
             .expect("plate validated at construction, poses from the world are finite")
             .render();
+        if let Some(lighting) = &self.lighting {
+            self.light_plate(&mut image, &in_plate, lighting);
+        }
         self.link_pixels(camera_pose, links, |pixel, hit| {
             let k = 3 * pixel;
             let shade = AMBIENT + DIFFUSE * hit.facing;
@@ -236,6 +268,39 @@ impl CameraRenderer {
             }
         });
         image
+    }
+
+    /// Multiplies every pixel whose ray meets the plate by the light at that
+    /// point: `ambient + directional max(0, -n . l) + camera_light cos(i) / r^2`
+    /// (`l` the distant light's direction, `r` the distance to the camera,
+    /// `i` the incidence there), saturating at 255. With the camera at
+    /// `in_plate` (target frame, the plate's normal `z`), `cos(i) / r^2` is
+    /// `z_c / r^3`.
+    fn light_plate(&self, image: &mut RgbImage, in_plate: &Isometry3<f64>, lighting: &Lighting) {
+        let origin = in_plate.translation.vector;
+        if origin.z <= 0.0 {
+            return; // the marker face is not seen
+        }
+        let rotation = in_plate.rotation.to_rotation_matrix();
+        let travel = self.plate_pose.rotation.inverse() * lighting.directional_direction.as_ref();
+        let even = lighting.ambient + lighting.directional * (-travel.z).max(0.0);
+        let half = self.plate.size / 2.0;
+        for (pixel, m) in image.data.chunks_exact_mut(3).zip(&self.rays) {
+            let direction = rotation * m.push(1.0);
+            if !(direction.z < 0.0) {
+                continue; // away from the plate, or a ray the lens does not image
+            }
+            let depth = -origin.z / direction.z;
+            let point = origin.xy() + direction.xy() * depth;
+            if point.x.abs() > half.x || point.y.abs() > half.y {
+                continue;
+            }
+            let distance = depth * (m.norm_squared() + 1.0).sqrt();
+            let factor = even + lighting.camera_light * origin.z / distance.powi(3);
+            for c in pixel {
+                *c = (f64::from(*c) * factor).round().min(255.0) as u8;
+            }
+        }
     }
 
     /// Depth (camera z, m) at every pixel centre, row-major: the nearer of the

@@ -1,5 +1,5 @@
-//! The rendered camera: the camera's view is rendered ([`crate::sensor::render`]),
-//! the image effects applied, and the markers are detected in it
+//! The rendered camera: the camera's view is rendered ([`crate::sensor::render`])
+//! and formed into the sensor's image ([`crate::sensor::formation`]), and the markers are detected in it
 //! ([`servo_vision::detect`]); a marker the detector does not report whole is
 //! not used, and the frame says why ([`Unseen`]).
 //!
@@ -43,8 +43,8 @@
 //! ([`CameraRenderer::true_areas_px`] at the true pose): teaching is the simulator's setup, like its check that every
 //! feature is seen where the image is taught; what is taught is the measured area.
 //!
-//! The image effects ([`super::image_effects`]) are applied to every rendered
-//! frame, teach frames included, before the detector sees it.
+//! The imaging chain ([`Imager`]: exposure, lens, the sensor's noise) forms
+//! every frame, teach frames included, before the detector sees it.
 
 use std::sync::Arc;
 
@@ -54,9 +54,8 @@ use servo_vision::detect::MarkerReport;
 use servo_vision::detect::{Detector, DetectorConfig, ExpectedMarker, MarkerStatus};
 use servo_vision::{estimate_homography, CameraModel, Method, PlanarMotion, RgbImage};
 
-use super::image_effects::ImageEffect;
+use super::formation::Imager;
 use super::interface::{CameraStream, Exposure, Frame, Sensor, Unseen};
-use crate::sensor::link_shapes::LinkShapes;
 use crate::sensor::render::CameraRenderer;
 
 /// One rendered and detected frame.
@@ -84,14 +83,12 @@ pub fn unseen_of(status: &MarkerStatus) -> Result<Vector2<f64>, Unseen> {
     }
 }
 
-/// The rendered camera of a run: renderer, the links it draws, detector,
-/// image effects, and the areas it expects.
+/// The rendered camera of a run: its imaging chain, detector, and the areas
+/// it expects.
 #[derive(Clone)]
 pub struct RenderedCamera {
-    renderer: CameraRenderer,
-    links: LinkShapes,
+    imager: Imager,
     detector: Detector,
-    effects: Vec<Box<dyn ImageEffect>>,
     /// What vision believes the camera is (for the expected areas).
     believed: CameraModel,
     /// The target frame in the world (the true camera pose in it sets the
@@ -108,19 +105,11 @@ pub struct RenderedCamera {
 
 impl RenderedCamera {
     /// The rendered camera of `config` (its believed model, target and teach
-    /// frames), drawing `links`, with the detector's default thresholds and
-    /// the image `effects`, in order.
-    pub fn new(
-        renderer: CameraRenderer,
-        links: LinkShapes,
-        config: &Config,
-        effects: Vec<Box<dyn ImageEffect>>,
-    ) -> Self {
+    /// frames), imaging through `imager`, with the detector's default thresholds.
+    pub fn new(imager: Imager, config: &Config) -> Self {
         Self {
-            renderer,
-            links,
+            imager,
             detector: Detector::new(DetectorConfig::default()).expect("default thresholds"),
-            effects,
             believed: config.vision.believed,
             plate_pose: config.target.pose,
             teach_frames: config.teach_frames,
@@ -132,23 +121,7 @@ impl RenderedCamera {
 
     /// The renderer.
     pub fn renderer(&self) -> &CameraRenderer {
-        &self.renderer
-    }
-
-    /// Renders the view from `camera_pose` (world) with the links at
-    /// `link_poses`, and applies the image effects.
-    fn expose(
-        &mut self,
-        camera_pose: &Isometry3<f64>,
-        link_poses: &[(usize, Isometry3<f64>)],
-    ) -> RgbImage {
-        let mut image = self
-            .renderer
-            .render(camera_pose, &self.links.at(link_poses));
-        for effect in &mut self.effects {
-            effect.apply(&mut image);
-        }
-        image
+        self.imager.renderer()
     }
 
     /// Detects the markers in `image` expecting `expected_px` (area per marker, px^2).
@@ -183,26 +156,18 @@ impl RenderedCamera {
 
     /// A teach frame: the expected areas are the truth's at the true pose
     /// (module docs).
-    pub fn teach_detection(
-        &mut self,
-        camera_pose: &Isometry3<f64>,
-        link_poses: &[(usize, Isometry3<f64>)],
-    ) -> Detected {
-        let camera_in_plate = self.plate_pose.inverse() * camera_pose;
-        let expected = self.renderer.true_areas_px(&camera_in_plate);
-        let image = self.expose(camera_pose, link_poses);
+    pub fn teach_detection(&mut self, exposure: &Exposure<'_>) -> Detected {
+        let camera_in_plate = self.plate_pose.inverse() * exposure.camera_pose;
+        let expected = self.renderer().true_areas_px(&camera_in_plate);
+        let image = self.imager.image(exposure);
         let reports = self.detect(&image, &expected);
         Self::detected(image, &reports)
     }
 
     /// A servo frame: the expected areas are the taught ones mapped by the last
     /// estimate, or bootstrapped from the image itself before one (module docs).
-    pub fn detection(
-        &mut self,
-        camera_pose: &Isometry3<f64>,
-        link_poses: &[(usize, Isometry3<f64>)],
-    ) -> Detected {
-        let image = self.expose(camera_pose, link_poses);
+    pub fn detection(&mut self, exposure: &Exposure<'_>) -> Detected {
+        let image = self.imager.image(exposure);
         let reports = match &self.last_motion {
             Some(motion) => {
                 let h = motion.homography();
@@ -290,7 +255,7 @@ impl Sensor for RenderedCamera {
         exposure: &Exposure<'_>,
         _stream: &mut CameraStream,
     ) -> Result<Vec<Vector2<f64>>, String> {
-        let detected = self.teach_detection(&exposure.camera_pose, exposure.link_poses);
+        let detected = self.teach_detection(exposure);
         let frames = self.teach_frames as f64;
         for (area, detected_area) in self.teach_areas.iter_mut().zip(&detected.areas_px) {
             *area += detected_area.unwrap_or(0.0) / frames;
@@ -316,7 +281,7 @@ impl Sensor for RenderedCamera {
     }
 
     fn capture(&mut self, exposure: &Exposure<'_>, _stream: &mut CameraStream) -> Frame {
-        let detected = self.detection(&exposure.camera_pose, exposure.link_poses);
+        let detected = self.detection(exposure);
         Frame {
             pixels: detected.pixels.iter().map(|p| p.ok()).collect(),
             unseen: detected.pixels.iter().map(|p| p.err()).collect(),

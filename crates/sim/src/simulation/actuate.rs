@@ -5,7 +5,8 @@
 //! touching the plate at the end of the period is a `collision` fault.
 
 use super::run::Run;
-use crate::plant::StepWatcher;
+use crate::plant::{StepFault, StepWatcher};
+use crate::sensor::ExposedInstant;
 use crate::summary::{Fault, FaultKind};
 
 impl Run {
@@ -18,7 +19,7 @@ impl Run {
         t_frame: f64,
         watcher: &mut dyn StepWatcher,
     ) -> Result<f64, Fault> {
-        let result = self.plant.advance(self.steps_per_frame, self.dt, watcher);
+        let result = self.advance_exposing(t_frame, watcher);
         let steps = match &result {
             Ok(()) => self.steps_per_frame,
             Err(fault) => fault.steps_done,
@@ -47,5 +48,98 @@ impl Run {
                 self.sim.config().servo.following_error_rad
             ),
         })
+    }
+
+    /// The period's physics steps, keeping in `exposure_path` the states of
+    /// the next frame's exposure, which ends with the period: from the last
+    /// state at or before its start to the one before the capture. The steps
+    /// are the same with and without an exposure (the plant steps one at a
+    /// time either way).
+    fn advance_exposing(
+        &mut self,
+        t_frame: f64,
+        watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFault> {
+        self.exposure_path.clear();
+        let steps = self.steps_per_frame;
+        if self.exposure_steps == 0 {
+            return self.plant.advance(steps, self.dt, watcher);
+        }
+        let first = steps - self.exposure_steps;
+        let mut done = 0;
+        while done < steps {
+            let n = if done < first { first - done } else { 1 };
+            if done >= first {
+                self.exposure_path.push(ExposedInstant {
+                    time_s: t_frame + done as f64 * self.dt,
+                    camera_pose: self.camera_pose(),
+                    link_poses: self.plant.link_poses(),
+                });
+            }
+            self.plant
+                .advance(n, self.dt, watcher)
+                .map_err(|mut fault| {
+                    fault.steps_done += done;
+                    fault
+                })?;
+            done += n;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+    use servo_control::EndEffectorTwist;
+
+    use super::super::teach::Unwatched;
+    use super::*;
+
+    #[test]
+    fn an_exposure_keeps_its_window_s_states_and_leaves_the_steps_unchanged() {
+        let sim = crate::test_support::load("rendered", &["camera.exposure_s=0.008"]);
+        let mut exposing = Run::prepare(&sim).unwrap();
+        assert_eq!(exposing.exposure_steps, 4, "8 ms of 2 ms steps");
+        let mut instant = exposing.clone();
+        instant.exposure_steps = 0;
+        let mut stepped = exposing.clone();
+        let twist = EndEffectorTwist {
+            linear: Vector3::new(0.02, -0.01, 0.01),
+            angular: Vector3::new(0.0, 0.05, 0.02),
+        };
+        for run in [&mut exposing, &mut instant, &mut stepped] {
+            run.plant.start_servoing();
+            run.plant.resolve_rates(&twist).unwrap();
+        }
+        exposing.actuate(0.0, &mut Unwatched).unwrap();
+        instant.actuate(0.0, &mut Unwatched).unwrap();
+        assert_eq!(
+            exposing.camera_pose(),
+            instant.camera_pose(),
+            "the same steps"
+        );
+        assert!(instant.exposure_path.is_empty());
+        // 16 steps: the exposure ends at 32 ms; its states from 24 ms (the
+        // window's start) to 30 ms, the capture's being the run's own.
+        let times: Vec<f64> = exposing.exposure_path.iter().map(|s| s.time_s).collect();
+        assert_eq!(times.len(), 4);
+        for (t, expected) in times.iter().zip([0.024, 0.026, 0.028, 0.030]) {
+            assert!((t - expected).abs() < 1e-12, "{times:?}");
+        }
+        stepped
+            .plant
+            .advance(12, stepped.dt, &mut Unwatched)
+            .unwrap();
+        assert_eq!(exposing.exposure_path[0].camera_pose, stepped.camera_pose());
+        assert_eq!(
+            exposing.exposure_path[0].link_poses,
+            stepped.plant.link_poses()
+        );
+        assert_ne!(
+            exposing.exposure_path[0].camera_pose,
+            exposing.camera_pose(),
+            "the camera moved meanwhile"
+        );
     }
 }

@@ -23,6 +23,7 @@ impl Run {
             link_poses: &link_poses,
             capture_time_s: t,
             flange_rotation: self.plant.measured_flange_rotation(),
+            during: &self.exposure_path,
         };
         image(&mut *self.sensor, &exposure, &mut self.camera_stream)
     }

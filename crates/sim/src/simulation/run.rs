@@ -9,7 +9,7 @@ use servo_scenario::Mode;
 use super::error::SimError;
 use super::resolved::Simulation;
 use crate::plant::{ArmPlant, FlangePlant, Plant};
-use crate::sensor::{self, CameraStream, Delivery, Sensor};
+use crate::sensor::{self, CameraStream, Delivery, ExposedInstant, Sensor};
 
 /// One run's state. A clone continues exactly as the original would.
 #[derive(Clone)]
@@ -32,6 +32,10 @@ pub(crate) struct Run {
     pub singular_since: Option<f64>,
     /// Consecutive frames the tracker rejected.
     pub rejected_in_a_row: usize,
+    /// Physics steps an exposure spans (`camera.exposure_s`, rounded up).
+    pub exposure_steps: usize,
+    /// The states of the next frame's exposure so far (`Exposure::during`).
+    pub exposure_path: Vec<ExposedInstant>,
 }
 
 impl Run {
@@ -65,6 +69,12 @@ impl Run {
             twist: EndEffectorTwist::default(),
             singular_since: None,
             rejected_in_a_row: 0,
+            // Less a nanosecond's share: 8 ms of 2 ms steps are 4 steps, not 5.
+            exposure_steps: ((config.camera.formation.exposure_s / dt - 1e-9)
+                .ceil()
+                .max(0.0) as usize)
+                .min(steps_per_frame),
+            exposure_path: Vec::new(),
         })
     }
 

@@ -48,7 +48,7 @@ fn robust_mean(samples: &[Vector2<f64>]) -> Vector2<f64> {
 }
 
 /// Watches nothing: teaching and settling are not part of the run's statistics.
-struct Unwatched;
+pub(crate) struct Unwatched;
 
 impl StepWatcher for Unwatched {
     fn after_step(&mut self, _q: &[f64], _qdot: &[f64]) {}

@@ -8,35 +8,48 @@ use servo_vision::RgbImage;
 
 use super::error::SimError;
 use super::resolved::Simulation;
+use crate::sensor::formation::Imager;
 use crate::sensor::link_shapes::LinkShapes;
 use crate::sensor::render::{CameraRenderer, RenderError};
 
 /// A scenario's camera with the scene it looks at.
 pub struct CameraView {
-    renderer: CameraRenderer,
-    links: LinkShapes,
+    imager: Imager,
 }
 
 impl CameraView {
-    /// The renderer (true camera model, plate, markers).
+    /// The renderer (true camera model, plate, markers, lighting).
     pub fn renderer(&self) -> &CameraRenderer {
-        &self.renderer
+        self.imager.renderer()
     }
 
     /// The links' shapes.
     pub fn links(&self) -> &LinkShapes {
-        &self.links
+        self.imager.links()
     }
 
-    /// The image from `camera_pose` (world) with the links at `link_poses`
-    /// (`(robot link index, world pose)`, as in a snapshot).
+    /// The renderer's image from `camera_pose` (world) with the links at
+    /// `link_poses` (`(robot link index, world pose)`, as in a snapshot):
+    /// the scene under its lighting, before the lens and the sensor.
     pub fn render(
         &self,
         camera_pose: &Isometry3<f64>,
         link_poses: &[(usize, Isometry3<f64>)],
     ) -> RgbImage {
-        self.renderer
-            .render(camera_pose, &self.links.at(link_poses))
+        self.renderer()
+            .render(camera_pose, &self.links().at(link_poses))
+    }
+
+    /// The image the scenario's camera reads out from the same still view:
+    /// the lens (defocus, vignetting) and the sensor's noise, from the
+    /// run's image stream (so the first frame of a run at this pose has the
+    /// same noise), without motion blur.
+    pub fn sensor_image(
+        &self,
+        camera_pose: &Isometry3<f64>,
+        link_poses: &[(usize, Isometry3<f64>)],
+    ) -> RgbImage {
+        self.imager.clone().still(camera_pose, link_poses)
     }
 
     /// The depth image (camera z, m; infinite where nothing is seen) of the same view.
@@ -45,16 +58,17 @@ impl CameraView {
         camera_pose: &Isometry3<f64>,
         link_poses: &[(usize, Isometry3<f64>)],
     ) -> Vec<f32> {
-        self.renderer.depth(camera_pose, &self.links.at(link_poses))
+        self.renderer()
+            .depth(camera_pose, &self.links().at(link_poses))
     }
 }
 
 impl Simulation {
     /// The scenario's camera and scene, for still views.
     pub fn camera_view(&self) -> Result<CameraView, SimError> {
+        let links = LinkShapes::seen_by_camera(&self.robot, self.tip).map_err(RenderError::from)?;
         Ok(CameraView {
-            renderer: CameraRenderer::for_scenario(self.config())?,
-            links: LinkShapes::seen_by_camera(&self.robot, self.tip).map_err(RenderError::from)?,
+            imager: Imager::for_scenario(self.config(), links)?,
         })
     }
 

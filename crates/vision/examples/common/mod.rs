@@ -165,59 +165,175 @@ pub fn run_noisy(
     sigma: f64,
     rng: &mut impl Rng,
 ) -> Option<Vec<Outcome>> {
-    let camera = renderer.camera();
-    let truths: Vec<ProjectedDisc> = case
-        .plate
-        .discs
-        .iter()
-        .map(|d| {
-            projected_disc(
-                camera,
-                &DiscInCamera::seen_from(&case.pose, &d.centre, d.radius),
-            )
-        })
-        .collect::<Option<_>>()?;
-    let mut image = renderer
-        .scene(&case.plate, &case.pose)
-        .expect("valid")
-        .render();
-    add_read_noise(&mut image, sigma, rng);
-    let expected: Vec<ExpectedMarker> = truths
-        .iter()
-        .enumerate()
-        .map(|(id, t)| ExpectedMarker {
-            id: id as u32,
-            area_px: t.area_px,
-        })
-        .collect();
-    let reports = detector.detect(&image.view(), &expected).expect("valid");
-    Some(
-        reports
-            .into_iter()
-            .zip(&truths)
-            .zip(&case.plate.discs)
-            .map(|((report, truth), disc)| Outcome {
-                id: report.id,
-                truth: *truth,
-                placement: placement(case, camera, disc),
-                status: report.status,
-            })
-            .collect(),
-    )
+    let view = BlurredView::new(case, renderer, Blur::None)?;
+    Some(view.detect(detector, sigma, rng))
 }
 
-/// Inside / outside / border from 256 boundary points of the exact image.
-fn placement(case: &Case, camera: &CameraModel, disc: &Disc) -> Placement {
+/// Blur of a view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Blur {
+    None,
+    /// A thin lens's defocus: a uniform disc of this diameter everywhere
+    /// (`servo_vision::blur`).
+    Defocus {
+        diameter_px: f64,
+    },
+    /// The camera moving along its x axis during the exposure, by about this
+    /// many pixels at the aim point: the mean of [`MOTION_SUBFRAMES`] renders
+    /// at the exposure's slice midpoints.
+    Motion {
+        length_px: f64,
+    },
+}
+
+/// Sub-frames a motion blur integrates (1/32 of an 8 px motion apart, finer
+/// than the simulator's 0.5 px).
+pub const MOTION_SUBFRAMES: usize = 16;
+
+/// A case's image under a blur, before noise, with each marker's exact
+/// reference: for a motion, the exposure's mean image of the marker (its
+/// centroid the area-weighted mean of the sub-frames' centroids, its area
+/// their mean; the rest of the reference from the middle pose).
+pub struct BlurredView {
+    image: RgbImage,
+    truths: Vec<ProjectedDisc>,
+    placements: Vec<Placement>,
+}
+
+impl BlurredView {
+    /// `None` for a case where some disc is not wholly in front of the camera.
+    pub fn new(case: &Case, renderer: &Renderer, blur: Blur) -> Option<Self> {
+        let camera = renderer.camera();
+        let exact = |pose: &Isometry3<f64>| -> Option<Vec<ProjectedDisc>> {
+            case.plate
+                .discs
+                .iter()
+                .map(|d| {
+                    projected_disc(camera, &DiscInCamera::seen_from(pose, &d.centre, d.radius))
+                })
+                .collect()
+        };
+        let render =
+            |pose: &Isometry3<f64>| renderer.scene(&case.plate, pose).expect("valid").render();
+        let inside_by = |margin: f64, poses: &[Isometry3<f64>]| -> Vec<Placement> {
+            case.plate
+                .discs
+                .iter()
+                .map(|disc| {
+                    let each: Vec<Placement> = poses
+                        .iter()
+                        .map(|p| placement(p, camera, disc, margin))
+                        .collect();
+                    if each.iter().all(|p| *p == Placement::Inside) {
+                        Placement::Inside
+                    } else if each.iter().all(|p| *p == Placement::Outside) {
+                        Placement::Outside
+                    } else {
+                        Placement::Border
+                    }
+                })
+                .collect()
+        };
+        Some(match blur {
+            Blur::None => Self {
+                image: render(&case.pose),
+                truths: exact(&case.pose)?,
+                placements: inside_by(2.0, &[case.pose]),
+            },
+            Blur::Defocus { diameter_px } => {
+                let image = render(&case.pose);
+                let diameters = vec![diameter_px as f32; image.width * image.height];
+                Self {
+                    image: servo_vision::blur::blur_by_discs(&image, &diameters),
+                    truths: exact(&case.pose)?,
+                    placements: inside_by(2.0 + diameter_px / 2.0, &[case.pose]),
+                }
+            }
+            Blur::Motion { length_px } => {
+                // Metres a pixel at the aim point: r / radius_px.
+                let travel = length_px * case.plate.discs[0].radius / case.radius_px;
+                let poses: Vec<Isometry3<f64>> = (0..MOTION_SUBFRAMES)
+                    .map(|k| {
+                        let s = (k as f64 + 0.5) / MOTION_SUBFRAMES as f64 - 0.5;
+                        case.pose * Translation3::new(s * travel, 0.0, 0.0)
+                    })
+                    .collect();
+                let mut sum = vec![0u16; 3 * WIDTH * HEIGHT];
+                for pose in &poses {
+                    for (total, c) in sum.iter_mut().zip(render(pose).data) {
+                        *total += u16::from(c);
+                    }
+                }
+                let n = MOTION_SUBFRAMES as u16;
+                let image = RgbImage {
+                    width: WIDTH,
+                    height: HEIGHT,
+                    data: sum.iter().map(|&s| ((s + n / 2) / n) as u8).collect(),
+                };
+                let slices: Vec<Vec<ProjectedDisc>> =
+                    poses.iter().map(exact).collect::<Option<_>>()?;
+                let middle = exact(&case.pose)?;
+                let truths = middle
+                    .iter()
+                    .enumerate()
+                    .map(|(id, mid)| {
+                        let area: f64 = slices.iter().map(|s| s[id].area_px).sum();
+                        let weighted = slices.iter().fold(Vector2::zeros(), |acc, s| {
+                            acc + s[id].centroid_px * s[id].area_px
+                        });
+                        ProjectedDisc {
+                            area_px: area / MOTION_SUBFRAMES as f64,
+                            centroid_px: weighted / area,
+                            ..*mid
+                        }
+                    })
+                    .collect();
+                Self {
+                    image,
+                    truths,
+                    placements: inside_by(2.0, &[poses[0], poses[MOTION_SUBFRAMES - 1]]),
+                }
+            }
+        })
+    }
+
+    /// The detector's report on the view with read noise of `sigma`.
+    pub fn detect(&self, detector: &Detector, sigma: f64, rng: &mut impl Rng) -> Vec<Outcome> {
+        let mut image = self.image.clone();
+        add_read_noise(&mut image, sigma, rng);
+        let expected: Vec<ExpectedMarker> = self
+            .truths
+            .iter()
+            .enumerate()
+            .map(|(id, t)| ExpectedMarker {
+                id: id as u32,
+                area_px: t.area_px,
+            })
+            .collect();
+        let reports = detector.detect(&image.view(), &expected).expect("valid");
+        reports
+            .into_iter()
+            .zip(&self.truths)
+            .zip(&self.placements)
+            .map(|((report, truth), placement)| Outcome {
+                id: report.id,
+                truth: *truth,
+                placement: *placement,
+                status: report.status,
+            })
+            .collect()
+    }
+}
+
+/// Inside / outside / border, `margin` px from the frame, from 256 boundary
+/// points of the exact image seen from `pose`.
+fn placement(pose: &Isometry3<f64>, camera: &CameraModel, disc: &Disc, margin: f64) -> Placement {
     let (mut inside, mut outside) = (true, true);
     for k in 0..256 {
         let t = std::f64::consts::TAU * k as f64 / 256.0;
         let p = disc.centre + disc.radius * Vector2::new(t.cos(), t.sin());
-        let local = case
-            .pose
-            .inverse_transform_point(&p.push(0.0).into())
-            .coords;
+        let local = pose.inverse_transform_point(&p.push(0.0).into()).coords;
         let pixel = camera.project(&local).expect("in front");
-        let margin = 2.0;
         let (lo, hi) = (
             Vector2::repeat(-0.5 + margin),
             Vector2::new(WIDTH as f64, HEIGHT as f64) - Vector2::repeat(0.5 + margin),

@@ -165,3 +165,40 @@ fn occlusion_segments_use_the_same_shapes() {
     assert!(posed.segment_blocked(&camera, &Vector3::zeros()));
     assert!(!posed.segment_blocked(&camera, &Vector3::new(0.1, 0.0, 0.0)));
 }
+
+#[test]
+fn lighting_shades_the_plate_by_ambient_distant_and_camera_light() {
+    use servo_scenario::Lighting;
+    let (renderer, pose) = scene();
+    let lighting = Lighting {
+        ambient: 0.1,
+        directional: 0.3,
+        // Travelling down at 60 deg from the plate's normal: cos = 0.5.
+        directional_direction: nalgebra::Unit::new_normalize(Vector3::new(
+            3.0_f64.sqrt(),
+            0.0,
+            -1.0,
+        )),
+        camera_light: 0.05,
+    };
+    let lit = renderer
+        .clone()
+        .lit_by(Some(lighting))
+        .render(&pose, &LinkShapes::none().at(&[]));
+    let bare = renderer.render(&pose, &LinkShapes::none().at(&[]));
+    let value = |image: &servo_vision::RgbImage, i: usize, j: usize| image.data[3 * (j * 640 + i)];
+    // Plate pixels away from the markers: the camera 0.5 m above, a ray at
+    // normalized m has cos(i) / r^2 = 0.5 / (0.5 sqrt(1 + |m|^2))^3.
+    for (i, j) in [(320, 120), (100, 400), (500, 100)] {
+        assert_eq!(value(&bare, i, j), PLATE_COLOUR[0]);
+        let m = camera()
+            .pixel_to_normalized(&Vector2::new(i as f64, j as f64))
+            .unwrap();
+        let camera_term = 0.05 * 0.5 / (0.5 * (1.0 + m.norm_squared()).sqrt()).powi(3);
+        let factor = 0.1 + 0.3 * 0.5 + camera_term;
+        let expected = (f64::from(PLATE_COLOUR[0]) * factor).round().min(255.0) as u8;
+        assert_eq!(value(&lit, i, j), expected, "pixel ({i}, {j})");
+    }
+    // Beyond the plate, the background is not lit.
+    assert_eq!(value(&lit, 0, 0), value(&bare, 0, 0));
+}

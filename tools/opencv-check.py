@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""An external check of servo's rendered images: OpenCV finds the markers in
+`servo render` PNGs where the truth says they are.
+
+For each view (a scenario at a pose), `servo render --ideal --png P
+--markers-json J` writes the renderer's image and each marker's colour, exact
+image centroid and area through the true lens. Here OpenCV alone locates each
+marker: a pixel's coverage by the marker is its colour unmixed between the
+plate's and the marker's (rejected where that mix does not explain the pixel,
+as on a link or the background), `cv2.connectedComponentsWithStats` finds the
+marker's blob, and `cv2.moments` of the coverage around it gives the centroid.
+A marker whose blob touches the border, or whose coverage area is more than 2%
+off the true area (a link hides part of it), is left out and counted.
+
+    tools/opencv-check.py SERVO [--max-median-px 0.1] [--out DIR]
+
+Prints the median, 95th percentile and maximum distance between OpenCV's
+centroid and the truth, and exits 1 when the median exceeds the bound.
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+PLATE = np.array([225.0, 225.0, 225.0])
+# (scenario, --at): the taught view, the start, and views along the run.
+VIEWS = [
+    ("rendered", "desired"),
+    ("rendered", "initial"),
+    ("rendered", "2.0"),
+    ("rendered", "6.0"),
+    ("rendered", "12.0"),
+    ("calibration-error", "desired"),
+    ("calibration-error", "initial"),
+    ("calibration-error", "4.0"),
+]
+
+
+def render(servo: str, scenario: str, at: str, out: Path) -> tuple[np.ndarray, dict]:
+    stem = out / f"{scenario}-{at}"
+    png, markers = stem.with_suffix(".png"), stem.with_suffix(".json")
+    subprocess.run(
+        [servo, "render", scenario, "--at", at, "--ideal", "--png", str(png), "--markers-json", str(markers)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    image = cv2.imread(str(png), cv2.IMREAD_COLOR)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float64), json.loads(markers.read_text())
+
+
+def coverage(image: np.ndarray, colour: np.ndarray) -> np.ndarray:
+    """Per pixel, the share `a` of `colour` in `PLATE + a (colour - PLATE)`, 0 where
+    that mix is more than 12 DN from the pixel."""
+    towards = colour - PLATE
+    a = np.clip(((image - PLATE) @ towards) / (towards @ towards), 0.0, 1.0)
+    residual = np.linalg.norm(image - (PLATE + a[..., None] * towards), axis=-1)
+    a[residual > 12.0] = 0.0
+    return a.astype(np.float32)
+
+
+def locate(image: np.ndarray, marker: dict) -> tuple[np.ndarray | None, str]:
+    a = coverage(image, np.array(marker["colour"], dtype=np.float64))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((a > 0.5).astype(np.uint8), connectivity=8)
+    if count < 2:
+        return None, "missing"
+    blob = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x, y, w, h = (int(v) for v in stats[blob, :4])
+    height, width = a.shape
+    if x == 0 or y == 0 or x + w == width or y + h == height:
+        return None, "at the border"
+    x0, y0 = max(x - 2, 0), max(y - 2, 0)
+    window = a[y0 : y + h + 2, x0 : x + w + 2]
+    moments = cv2.moments(window)
+    if abs(moments["m00"] / marker["area_px"] - 1.0) > 0.02:
+        return None, "partly hidden"
+    return np.array([x0 + moments["m10"] / moments["m00"], y0 + moments["m01"] / moments["m00"]]), ""
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("servo")
+    parser.add_argument("--max-median-px", type=float, default=0.1)
+    parser.add_argument("--out", type=Path, help="keep the PNGs here (default: a temporary directory)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        out = args.out or Path(scratch)
+        out.mkdir(parents=True, exist_ok=True)
+        errors, left_out = [], []
+        for scenario, at in VIEWS:
+            image, truth = render(args.servo, scenario, at, out)
+            for marker in truth["markers"]:
+                if marker["centroid_px"] is None:
+                    continue
+                found, why = locate(image, marker)
+                if found is None:
+                    left_out.append(f"{scenario} at {at}, marker {marker['id']}: {why}")
+                    continue
+                errors.append(float(np.linalg.norm(found - np.array(marker["centroid_px"]))))
+    if not errors:
+        print("no marker was compared", file=sys.stderr)
+        return 1
+    e = np.array(errors)
+    median, p95, worst = np.median(e), np.percentile(e, 95), e.max()
+    print(
+        f"OpenCV {cv2.__version__} moments against the exact centroids: {len(e)} markers in {len(VIEWS)} views, "
+        f"median {median:.4f} px, 95th percentile {p95:.4f} px, max {worst:.4f} px"
+    )
+    for line in left_out:
+        print(f"  left out: {line}")
+    if median > args.max_median_px:
+        print(f"the median {median:.4f} px exceeds {args.max_median_px} px", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
