@@ -8,7 +8,7 @@
 //! so a pixel costs the same whatever its blur; boxes shrink at the image
 //! border (the mean of what is inside).
 
-use crate::RgbImage;
+use crate::image::{channel, RgbImage};
 
 /// `image` with pixel `k` blurred as by a uniform disc of diameter
 /// `diameter_px[k]` pixels (row-major; 0 leaves it as it is).
@@ -30,17 +30,20 @@ pub fn blur_by_discs(image: &RgbImage, diameter_px: &[f32]) -> RgbImage {
             }
         }
     }
-    let box_mean = |i: usize, j: usize, k: usize| -> [f64; 3] {
+    // The sums of a box of half-width `k` about `(i, j)`, and its pixels.
+    let box_sum = |i: usize, j: usize, k: usize| -> ([u32; 3], usize) {
         let (x0, x1) = (i.saturating_sub(k), (i + k).min(w - 1) + 1);
         let (y0, y1) = (j.saturating_sub(k), (j + k).min(h - 1) + 1);
-        let count = ((x1 - x0) * (y1 - y0)) as f64;
         let (a, b, c, d) = (
             table[y1 * stride + x1],
             table[y0 * stride + x1],
             table[y1 * stride + x0],
             table[y0 * stride + x0],
         );
-        std::array::from_fn(|ch| f64::from(a[ch] + d[ch] - b[ch] - c[ch]) / count)
+        (
+            std::array::from_fn(|ch| a[ch] + d[ch] - b[ch] - c[ch]),
+            (x1 - x0) * (y1 - y0),
+        )
     };
     let mut out = image.clone();
     for j in 0..h {
@@ -50,10 +53,11 @@ pub fn blur_by_discs(image: &RgbImage, diameter_px: &[f32]) -> RgbImage {
             if k == 0 && t < 1e-3 {
                 continue;
             }
-            let (narrow, wide) = (box_mean(i, j, k), box_mean(i, j, k + 1));
+            let ((narrow, n_narrow), (wide, n_wide)) = (box_sum(i, j, k), box_sum(i, j, k + 1));
+            let (a, b) = ((1.0 - t) / n_narrow as f64, t / n_wide as f64);
             for c in 0..3 {
-                let value = (1.0 - t) * narrow[c] + t * wide[c];
-                out.data[3 * (j * w + i) + c] = value.round().clamp(0.0, 255.0) as u8;
+                let value = a * f64::from(narrow[c]) + b * f64::from(wide[c]);
+                out.data[3 * (j * w + i) + c] = channel(value);
             }
         }
     }

@@ -44,6 +44,19 @@
 //! blob with a core enters its moments, noise and all, since the noise's
 //! chroma has zero mean along the marker's hue.
 //!
+//! # Illumination
+//!
+//! Light scales a pixel, `s (alpha d + (1 - alpha) g)`, and its chroma with
+//! it: the coverage read against the palette colour is `s alpha`. The
+//! centroid, a ratio of moments, does not change; the area `m00` would, by
+//! `s`. So each blob's brightness `s` is measured from its own pixels, the
+//! median coverage of the core pixels whose 8 neighbours are core pixels too
+//! (wholly covered: `alpha = 1`, and the noise symmetric about `s`), and the
+//! area divided by it. A blob with fewer than 5 such pixels keeps `s = 1`.
+//! Under a shading plate, a ring light or vignetting the areas then stay
+//! comparable with those expected, and a marker lit at half its colour is
+//! still found (its core pixels need `s >= core_coverage`).
+//!
 //! # Expected areas, not second moments
 //!
 //! Partial hiding is judged against the caller's expected image area per marker
@@ -160,7 +173,7 @@ pub struct Detection {
     /// Coverage-weighted centroid `(m10 / m00, m01 / m00)`, px. The centroid of the
     /// disc's IMAGE, not the projection of its centre (see [`crate::perspective`]).
     pub centroid_px: Vector2<f64>,
-    /// Coverage-weighted area `m00`, px^2.
+    /// Coverage-weighted area `m00` over the blob's brightness, px^2 (module docs, "Illumination").
     pub area_px: f64,
     /// Coverage-weighted second central moments, px^2.
     pub covariance_px: Matrix2<f64>,
@@ -219,6 +232,9 @@ struct Blob {
     s: [Vector2<f64>; 6],
     core: [usize; PALETTE.len()],
     touches_border: bool,
+    /// The light on the marker relative to its palette colour (module docs,
+    /// "Illumination"); `None` where too few pixels lie deep inside it.
+    brightness: Option<f64>,
 }
 
 impl Blob {
@@ -478,6 +494,8 @@ impl Detector {
     fn moments(&self, blob: &Blob, k: usize) -> Moments {
         let w = self.weights[k];
         let [m00, m10, m01, m20, m11, m02] = blob.s.map(|s| s.dot(&w));
+        // A uniform light scales every m_pq alike: the centroid and the
+        // covariance are ratios and keep, the area is divided by it.
         let centroid = Vector2::new(m10 / m00, m01 / m00);
         let covariance = Matrix2::new(
             m20 / m00 - centroid.x * centroid.x,
@@ -486,7 +504,7 @@ impl Detector {
             m02 / m00 - centroid.y * centroid.y,
         );
         Moments {
-            area: m00,
+            area: m00 / blob.brightness.unwrap_or(1.0),
             centroid,
             covariance,
         }
@@ -519,6 +537,9 @@ impl Detector {
         // every run `(row, start, end, label)`, for the rings.
         let mut mask: Vec<bool> = Vec::with_capacity(width);
         let mut foreground_image: Vec<bool> = Vec::with_capacity(width * height);
+        // Core pixels, for each marker's brightness.
+        let mut core_row: Vec<bool> = vec![false; width];
+        let mut core_image: Vec<bool> = Vec::with_capacity(width * height);
         let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
         for (j, row) in image.data().chunks_exact(3 * width).enumerate() {
             mask.clear();
@@ -571,11 +592,14 @@ impl Detector {
                     blob.accumulate(&c, i as f64, y);
                     if let Some(k) = self.core_identity(&c) {
                         blob.core[k] += 1;
+                        core_row[i] = true;
                     }
                 }
                 current.push((start, end, label));
                 runs.push((j, start, end, label));
             }
+            core_image.extend_from_slice(&core_row);
+            core_row.fill(false);
             std::mem::swap(&mut previous, &mut current);
         }
         // Sum every component into its root.
@@ -588,7 +612,53 @@ impl Detector {
             run.3 = find(&mut parent, run.3);
         }
         self.add_rings(image, &foreground_image, &runs, &mut merged);
+        self.measure_brightness(image, &core_image, &runs, &mut merged);
         merged.into_iter().flatten().collect()
+    }
+
+    /// Each blob's brightness (module docs, "Illumination"): the median
+    /// coverage, for its main identity, of its core pixels whose 8
+    /// neighbours are core pixels too, when there are [`MIN_DEEP_PIXELS`].
+    /// `runs` are labelled by root.
+    fn measure_brightness(
+        &self,
+        image: &ImageView<'_>,
+        core: &[bool],
+        runs: &[(usize, usize, usize, usize)],
+        blobs: &mut [Option<Blob>],
+    ) {
+        let (width, height, data) = (image.width(), image.height(), image.data());
+        let deep = |x: usize, y: usize| {
+            x > 0
+                && y > 0
+                && x + 1 < width
+                && y + 1 < height
+                && (y - 1..=y + 1).all(|v| (x - 1..=x + 1).all(|u| core[v * width + u]))
+        };
+        let mut coverages: Vec<Vec<f64>> = vec![Vec::new(); blobs.len()];
+        for &(j, start, end, root) in runs {
+            let Some(blob) = &blobs[root] else { continue };
+            let Some(k) = (0..PALETTE.len())
+                .filter(|&k| blob.core[k] > 0)
+                .max_by_key(|&k| blob.core[k])
+            else {
+                continue;
+            };
+            for i in (start..end).filter(|&i| deep(i, j)) {
+                let at = 3 * (j * width + i);
+                let c = chroma([data[at], data[at + 1], data[at + 2]]);
+                coverages[root].push(c.dot(&self.weights[k]));
+            }
+        }
+        for (blob, values) in blobs.iter_mut().zip(&mut coverages) {
+            if let Some(blob) = blob {
+                if values.len() >= MIN_DEEP_PIXELS {
+                    let middle = values.len() / 2;
+                    let (_, median, _) = values.select_nth_unstable_by(middle, f64::total_cmp);
+                    blob.brightness = Some(*median);
+                }
+            }
+        }
     }
 
     /// Adds to each blob with a core pixel the chroma moments of its ring:
@@ -645,6 +715,9 @@ impl Detector {
         }
     }
 }
+
+/// Deep pixels a blob's brightness needs (fewer: taken as 1).
+const MIN_DEEP_PIXELS: usize = 5;
 
 /// Rows between the rows [`chroma_noise`] samples.
 const NOISE_ROW_STEP: usize = 8;

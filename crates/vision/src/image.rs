@@ -87,3 +87,12 @@ impl RgbImage {
         ImageView::new(self.width, self.height, &self.data).expect("sized at construction")
     }
 }
+
+/// An 8-bit channel from a real value: clamped to `[0, 255]` and rounded to
+/// the nearest, halves up. By a truncating cast, since `f64::round` is a
+/// libm call on the baseline x86-64 target and the image stages make one
+/// for every channel of every frame.
+#[inline]
+pub fn channel(value: f64) -> u8 {
+    (value.clamp(0.0, 255.0) + 0.5) as u8
+}

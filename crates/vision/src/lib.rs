@@ -73,7 +73,7 @@ pub use homography::{
     estimate_homography, refine, reprojection_errors, transfer, validate_correspondences,
     HomographyEstimate, Method, Refinement, RobustOptions,
 };
-pub use image::{ImageError, ImageView, RgbImage};
+pub use image::{channel, ImageError, ImageView, RgbImage};
 pub use perspective::{centre_from_centroid, projected_disc, DiscInCamera, ProjectedDisc};
 pub use raster::{Disc, Plate, PlateScene, RenderOptions, Renderer};
 pub use tracking::{

@@ -183,6 +183,69 @@ fn the_ring_takes_back_the_edge_a_high_threshold_cuts() {
     assert!((cut.centroid_px - whole.centroid_px).norm() < 0.02);
 }
 
+/// Light at 55-85% of the palette colour, varying across the image (as a
+/// ring light and vignetting make it), and 2 DN of read noise: each marker's
+/// area is its exact area within 3%, as in even light, and its centroid the
+/// exact one; read against the palette colour alone the areas would be the
+/// light's 55-85%.
+#[test]
+fn the_area_is_read_against_each_marker_s_own_light() {
+    let pose = facing(0.5);
+    let ids: Vec<u32> = (0..4).collect();
+    // 8 and 12 px radii, across the image.
+    let plate = plate(vec![
+        disc(0, -0.12, -0.08, 0.005),
+        disc(1, 0.12, -0.08, 0.0075),
+        disc(2, -0.12, 0.08, 0.0075),
+        disc(3, 0.0, 0.0, 0.005),
+    ]);
+    let mut image = Renderer::new(pinhole(), 640, 480, RenderOptions::default())
+        .expect("valid")
+        .scene(&plate, &pose)
+        .expect("valid")
+        .render();
+    let width = image.width;
+    for (k, pixel) in image.data.chunks_exact_mut(3).enumerate() {
+        let (x, y) = ((k % width) as f64 / 639.0, (k / width) as f64 / 479.0);
+        let light = 0.85 - 0.2 * x - 0.1 * y;
+        for c in pixel {
+            *c = (f64::from(*c) * light).round() as u8;
+        }
+    }
+    common::add_read_noise(&mut image, 2.0, &mut ChaCha8Rng::seed_from_u64(21));
+    let expected = expected(&plate, &pose, &ids);
+    for ((status, want), d) in statuses(&image, &expected)
+        .iter()
+        .zip(&expected)
+        .zip(&plate.discs)
+    {
+        let MarkerStatus::Detected(found) = status else {
+            panic!("marker {}: {status:?}", want.id);
+        };
+        // The light's gradient over a disc (under 2%) moves the centroid by
+        // about a hundredth of a pixel; the noise by as much again.
+        let exact = projected_disc(
+            &pinhole(),
+            &DiscInCamera::seen_from(&pose, &d.centre, d.radius),
+        )
+        .expect("in front")
+        .centroid_px;
+        assert!(
+            (found.centroid_px - exact).norm() < 0.05,
+            "marker {}: {} against {exact}",
+            want.id,
+            found.centroid_px
+        );
+        assert!(
+            (found.area_px / want.area_px - 1.0).abs() < 0.03,
+            "marker {}: area {} against {}",
+            want.id,
+            found.area_px,
+            want.area_px
+        );
+    }
+}
+
 fn pinhole() -> CameraModel {
     CameraModel::pinhole(Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).expect("valid"))
 }

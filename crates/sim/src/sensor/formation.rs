@@ -25,7 +25,7 @@
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector2};
 use servo_scenario::{Config, Defocus};
 use servo_vision::blur::blur_by_discs;
-use servo_vision::RgbImage;
+use servo_vision::{channel, RgbImage};
 
 use super::image_effects::{self, ImageEffect};
 use super::interface::{ExposedInstant, Exposure};
@@ -119,7 +119,7 @@ impl Imager {
         if !self.vignetting.is_empty() {
             for (pixel, gain) in image.data.chunks_exact_mut(3).zip(&self.vignetting) {
                 for c in pixel {
-                    *c = (f32::from(*c) * gain).round() as u8;
+                    *c = channel(f64::from(*c) * f64::from(*gain));
                 }
             }
         }

@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Poisson};
 use servo_geometry::statistics::normal_quantile;
 use servo_scenario::{CameraConfig, Config, ShotNoise};
-use servo_vision::RgbImage;
+use servo_vision::{channel, RgbImage};
 
 /// An effect on a rendered image.
 pub trait ImageEffect: dyn_clone::DynClone + Send {
@@ -111,13 +111,24 @@ impl ImageEffect for IntensityNoise {
 /// approximation.
 const NORMAL_FROM_ELECTRONS: f64 = 30.0;
 
-/// Shot noise and read noise (see the module docs): per 8-bit value `d`, the
-/// standard deviation `sqrt(d / g + sigma_read^2)` of its reading, or the
-/// exact Poisson count where `d g` is below [`NORMAL_FROM_ELECTRONS`].
+/// Shot noise and read noise (see the module docs), drawn in blocks as
+/// [`IntensityNoise`] draws; a channel counted exactly draws its Poisson
+/// count from the stream between two blocks' draws.
 #[derive(Clone)]
 pub struct SensorNoise {
     /// Standard normal quantiles at `(k + 0.5) / 2^16`.
     quantiles: Vec<f32>,
+    reading: Reading,
+    rng: ChaCha8Rng,
+    /// The block's quantile draws, two bytes a channel.
+    draws: Box<[u8; 2 * NOISE_BLOCK]>,
+}
+
+/// How a channel is read: per 8-bit value `d`, the standard deviation
+/// `sqrt(d / g + sigma_read^2)` of its reading, or the exact Poisson count
+/// where `d g` is below [`NORMAL_FROM_ELECTRONS`].
+#[derive(Clone)]
+struct Reading {
     /// Per value `d`: the reading's standard deviation, or `None` where the
     /// count is drawn exactly.
     sigma: [Option<f32>; 256],
@@ -125,7 +136,28 @@ pub struct SensorNoise {
     read_sigma: f64,
     /// The largest reading: the full well over the gain, at most 255.
     saturation_dn: f64,
-    rng: ChaCha8Rng,
+}
+
+impl Reading {
+    /// The reading of one channel of mean value `d`, `z` its standard
+    /// normal draw (the whole reading's, or the read noise's).
+    fn read(&self, d: u8, z: f32, rng: &mut ChaCha8Rng) -> u8 {
+        let value = match self.sigma[usize::from(d)] {
+            Some(sigma) => f64::from(f32::from(d) + sigma * z),
+            None => {
+                let mean_e = f64::from(d) * self.gain_e_per_dn;
+                let electrons = if mean_e > 0.0 {
+                    Poisson::new(mean_e)
+                        .expect("a positive finite mean")
+                        .sample(rng)
+                } else {
+                    0.0
+                };
+                electrons / self.gain_e_per_dn + self.read_sigma * f64::from(z)
+            }
+        };
+        channel(value.min(self.saturation_dn))
+    }
 }
 
 impl SensorNoise {
@@ -142,42 +174,27 @@ impl SensorNoise {
             quantiles: (0..NOISE_TABLE)
                 .map(|k| normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64) as f32)
                 .collect(),
-            sigma,
-            gain_e_per_dn: g,
-            read_sigma,
-            saturation_dn: (shot.full_well_e / g).min(255.0),
+            reading: Reading {
+                sigma,
+                gain_e_per_dn: g,
+                read_sigma,
+                saturation_dn: (shot.full_well_e / g).min(255.0),
+            },
             rng,
+            draws: Box::new([0; 2 * NOISE_BLOCK]),
         }
-    }
-
-    /// The reading of one channel of mean value `d`.
-    fn read(&mut self, d: u8) -> u8 {
-        let value = match self.sigma[usize::from(d)] {
-            Some(sigma) => {
-                let z = self.quantiles[(self.rng.next_u32() & 0xffff) as usize];
-                f64::from(f32::from(d) + sigma * z)
-            }
-            None => {
-                let mean_e = f64::from(d) * self.gain_e_per_dn;
-                let electrons = if mean_e > 0.0 {
-                    Poisson::new(mean_e)
-                        .expect("a positive finite mean")
-                        .sample(&mut self.rng)
-                } else {
-                    0.0
-                };
-                let z = self.quantiles[(self.rng.next_u32() & 0xffff) as usize];
-                electrons / self.gain_e_per_dn + self.read_sigma * f64::from(z)
-            }
-        };
-        value.clamp(0.0, self.saturation_dn).round() as u8
     }
 }
 
 impl ImageEffect for SensorNoise {
     fn apply(&mut self, image: &mut RgbImage) {
-        for c in &mut image.data {
-            *c = self.read(*c);
+        for block in image.data.chunks_mut(NOISE_BLOCK) {
+            let draws = &mut self.draws[..2 * block.len()];
+            self.rng.fill_bytes(draws);
+            for (c, draw) in block.iter_mut().zip(draws.chunks_exact(2)) {
+                let z = self.quantiles[usize::from(u16::from_le_bytes([draw[0], draw[1]]))];
+                *c = self.reading.read(*c, z, &mut self.rng);
+            }
         }
     }
 }
@@ -269,7 +286,7 @@ mod tests {
             gain_e_per_dn: 0.5,
         };
         let mut noise = SensorNoise::new(shot, 0.0, stream(3));
-        assert!(noise.sigma[40].is_none() && noise.sigma[60].is_some());
+        assert!(noise.reading.sigma[40].is_none() && noise.reading.sigma[60].is_some());
         assert_moments(&mut noise, 40, 0.05, 80.0);
     }
 

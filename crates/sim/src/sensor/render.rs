@@ -35,7 +35,7 @@ use parry3d_f64::query::Ray;
 use servo_scenario::Lighting;
 use servo_vision::perspective::{projected_disc, DiscInCamera};
 use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
-use servo_vision::{CameraModel, RgbImage, PALETTE};
+use servo_vision::{channel, CameraModel, RgbImage, PALETTE};
 
 use crate::convert;
 #[cfg(doc)]
@@ -264,7 +264,7 @@ impl CameraRenderer {
             let k = 3 * pixel;
             let shade = AMBIENT + DIFFUSE * hit.facing;
             for (c, value) in image.data[k..k + 3].iter_mut().zip(hit.colour) {
-                *c = (255.0 * value * shade).round().clamp(0.0, 255.0) as u8;
+                *c = channel(255.0 * value * shade);
             }
         });
         image
@@ -298,7 +298,7 @@ impl CameraRenderer {
             let distance = depth * (m.norm_squared() + 1.0).sqrt();
             let factor = even + lighting.camera_light * origin.z / distance.powi(3);
             for c in pixel {
-                *c = (f64::from(*c) * factor).round().min(255.0) as u8;
+                *c = channel(f64::from(*c) * factor);
             }
         }
     }
@@ -306,11 +306,12 @@ impl CameraRenderer {
     /// Depth (camera z, m) at every pixel centre, row-major: the nearer of the
     /// plate and the links; `f32::INFINITY` where neither is seen.
     pub fn depth(&self, camera_pose: &Isometry3<f64>, links: &PosedLinks<'_>) -> Vec<f32> {
+        let in_plate = self.plate_pose.inverse() * camera_pose;
         let mut depth: Vec<f32> = self
             .rays
             .iter()
             .map(|m| {
-                self.plate_depth(camera_pose, m)
+                self.plate_depth(&in_plate, m)
                     .map_or(f32::INFINITY, |z| z as f32)
             })
             .collect();
@@ -320,11 +321,11 @@ impl CameraRenderer {
         depth
     }
 
-    /// Depth of the plate's marker face along the pixel ray `m`, when it is seen there.
-    fn plate_depth(&self, camera_pose: &Isometry3<f64>, m: &Vector2<f64>) -> Option<f64> {
-        let to_plate = self.plate_pose.inverse() * camera_pose;
-        let origin = to_plate.translation.vector;
-        let direction = to_plate.rotation * m.push(1.0);
+    /// Depth of the plate's marker face along the pixel ray `m`, when it is
+    /// seen there, the camera at `in_plate` (its pose in the target frame).
+    fn plate_depth(&self, in_plate: &Isometry3<f64>, m: &Vector2<f64>) -> Option<f64> {
+        let origin = in_plate.translation.vector;
+        let direction = in_plate.rotation * m.push(1.0);
         if !(origin.z > 0.0 && direction.z < 0.0) {
             return None;
         }
@@ -349,6 +350,7 @@ impl CameraRenderer {
         let width = self.width();
         let origin = convert::vector(&camera_pose.translation.vector);
         let rotation = camera_pose.rotation;
+        let in_plate = self.plate_pose.inverse() * camera_pose;
         let mut active: Vec<&Footprint> = Vec::with_capacity(footprints.len());
         for (j, row) in self.rows.iter().enumerate() {
             active.clear();
@@ -395,7 +397,7 @@ impl CameraRenderer {
                 }
                 if let Some(hit) = nearest {
                     let behind_plate = self
-                        .plate_depth(camera_pose, &m)
+                        .plate_depth(&in_plate, &m)
                         .is_some_and(|z| z <= hit.depth);
                     if !behind_plate {
                         paint(j * width + i, hit);
