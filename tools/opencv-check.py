@@ -12,10 +12,12 @@ marker's blob, and `cv2.moments` of the coverage around it gives the centroid.
 A marker whose blob touches the border, or whose coverage area is more than 2%
 off the true area (a link hides part of it), is left out and counted.
 
-    tools/opencv-check.py SERVO [--max-median-px 0.1] [--out DIR]
+    tools/opencv-check.py SERVO [--max-median-px 0.1] [--min-markers 40] [--out DIR]
 
 Prints the median, 95th percentile and maximum distance between OpenCV's
-centroid and the truth, and exits 1 when the median exceeds the bound.
+centroid and the truth, and exits 1 when the median exceeds the bound or
+fewer markers than asked were compared (a marker whose exact centroid lies
+outside the image is not in that view).
 """
 
 import argparse
@@ -86,6 +88,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("servo")
     parser.add_argument("--max-median-px", type=float, default=0.1)
+    parser.add_argument("--min-markers", type=int, default=40, help="fail when fewer markers are compared")
     parser.add_argument("--out", type=Path, help="keep the PNGs here (default: a temporary directory)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
@@ -95,15 +98,17 @@ def main() -> int:
         for scenario, at in VIEWS:
             image, truth = render(args.servo, scenario, at, out)
             for marker in truth["markers"]:
-                if marker["centroid_px"] is None:
-                    continue
+                height, width = image.shape[:2]
+                centroid = marker["centroid_px"]
+                if centroid is None or not (0 <= centroid[0] < width and 0 <= centroid[1] < height):
+                    continue  # not in this view
                 found, why = locate(image, marker)
                 if found is None:
                     left_out.append(f"{scenario} at {at}, marker {marker['id']}: {why}")
                     continue
                 errors.append(float(np.linalg.norm(found - np.array(marker["centroid_px"]))))
-    if not errors:
-        print("no marker was compared", file=sys.stderr)
+    if len(errors) < args.min_markers:
+        print(f"{len(errors)} markers compared, fewer than {args.min_markers}: {left_out}", file=sys.stderr)
         return 1
     e = np.array(errors)
     median, p95, worst = np.median(e), np.percentile(e, 95), e.max()

@@ -1,5 +1,5 @@
-//! Pixels in the loop, as a user runs them: the `rendered` and
-//! `calibration-error` scenarios reach the outcomes the README prints,
+//! Pixels in the loop, as a user runs them: the `rendered`,
+//! `rendered-realistic` and `calibration-error` scenarios reach the outcomes the README prints,
 //! `servo render` writes a PNG of the camera view, a rendered recording stays
 //! small, and a rendered plate with more markers than colours is refused.
 
@@ -31,15 +31,21 @@ fn number(v: &Value, path: &[&str]) -> f64 {
 }
 
 #[test]
-fn rendered_and_calibration_error_converge_as_the_readme_states() {
+fn rendered_realistic_and_calibration_error_converge_as_the_readme_states() {
     let rendered = thread::spawn(|| summary(&["run", "rendered", "--json"]));
+    let realistic = thread::spawn(|| summary(&["run", "rendered-realistic", "--json"]));
     let calibration = thread::spawn(|| summary(&["run", "calibration-error", "--json"]));
     for (name, (exit, s), time_s) in [
         ("rendered", rendered.join().unwrap(), 25.47),
+        ("rendered-realistic", realistic.join().unwrap(), 25.31),
         ("calibration-error", calibration.join().unwrap(), 39.68),
     ] {
         assert_eq!(s["stop_reason"], "converged", "{name}: {s:#}");
         assert_eq!(exit, Some(0), "{name}");
+        assert_eq!(
+            s["true_check"]["converged"], true,
+            "{name}: the truth agrees"
+        );
         // The bound: at most 1 mm and 0.1 deg, at the stop and over the last second.
         for key in ["final_error", "final_error_window"] {
             let t = number(&s, &[key, "translation_m"]);
@@ -87,6 +93,48 @@ fn servo_render_writes_a_png_of_the_camera_view() {
     ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--at soon"));
+    // The camera's still image carries the lens and the sensor; --ideal is
+    // the renderer's alone, and --markers-json the truth beside it.
+    let (sensor, ideal, truth) = (
+        dir.join("sensor.png"),
+        dir.join("ideal.png"),
+        dir.join("truth.json"),
+    );
+    for (png, extra) in [(&sensor, None), (&ideal, Some("--ideal"))] {
+        let mut args = vec![
+            "render",
+            "rendered-realistic",
+            "--png",
+            png.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        args.extend(["--markers-json", truth.to_str().unwrap()]);
+        let output = servo(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    assert_ne!(
+        std::fs::read(&sensor).unwrap(),
+        std::fs::read(&ideal).unwrap()
+    );
+    let markers: Value = serde_json::from_str(&std::fs::read_to_string(&truth).unwrap()).unwrap();
+    assert_eq!(markers["ideal"], true);
+    let markers = markers["markers"].as_array().expect("a list of markers");
+    assert_eq!(markers.len(), 8);
+    for m in markers {
+        let centroid = m["centroid_px"]
+            .as_array()
+            .expect("every marker projects at the desired pose");
+        let (x, y) = (centroid[0].as_f64().unwrap(), centroid[1].as_f64().unwrap());
+        assert!(
+            (0.0..640.0).contains(&x) && (0.0..480.0).contains(&y),
+            "{m}"
+        );
+        assert!(m["area_px"].as_f64().unwrap() > 100.0, "{m}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
