@@ -245,6 +245,8 @@ struct BlurLevel {
     sigma: f64,
     inside: usize,
     errors: Vec<f64>,
+    /// The markers inside not detected, by status.
+    missed: std::collections::BTreeMap<&'static str, usize>,
 }
 
 /// The same [`CASES`] views under each of [`BLURS`] at each of
@@ -258,6 +260,7 @@ fn measure_blur(renderers: &[Renderer], detector: &Detector) -> Vec<BlurLevel> {
                 sigma,
                 inside: 0,
                 errors: Vec::new(),
+                missed: Default::default(),
             })
         })
         .collect();
@@ -277,11 +280,20 @@ fn measure_blur(renderers: &[Renderer], detector: &Detector) -> Vec<BlurLevel> {
                 let outcomes = view.detect(detector, level.sigma, &mut streams[at]);
                 for o in outcomes.iter().filter(|o| o.placement == Placement::Inside) {
                     level.inside += 1;
-                    if let MarkerStatus::Detected(found) = &o.status {
-                        level
-                            .errors
-                            .push((found.centroid_px - o.truth.centroid_px).norm());
-                    }
+                    let missed = match &o.status {
+                        MarkerStatus::Detected(found) => {
+                            level
+                                .errors
+                                .push((found.centroid_px - o.truth.centroid_px).norm());
+                            continue;
+                        }
+                        MarkerStatus::Missing => "missing",
+                        MarkerStatus::CutByBorder => "cut by border",
+                        MarkerStatus::Merged { .. } => "merged",
+                        MarkerStatus::PartlyHidden { .. } => "partly hidden",
+                        MarkerStatus::Fragmented { .. } => "fragmented",
+                    };
+                    *level.missed.entry(missed).or_default() += 1;
                 }
             }
         }
@@ -296,15 +308,22 @@ fn write_blur(doc: &mut String, mut levels: Vec<BlurLevel>) {
         "
 ## (d) Blur with read noise
 
-The same {CASES} views blurred, then noised as in (c). Defocus: every pixel the mean of a          uniform disc of the given diameter (`servo_vision::blur::blur_by_discs`, as the          simulator's thin lens draws it); its reference is the exact centroid (a symmetric blur          keeps it). Motion: the camera moving along its x axis during the exposure by about the          given length at the aim point, the mean of {} renders at the exposure's slice midpoints;          its reference is the exposure's mean image of the disc (the sub-frames' exact centroids          weighted by their areas). Markers wholly inside: 2 px from every border plus the blur's          reach (half the disc; the motion's both ends).
+The same {CASES} views blurred, then noised as in (c). Defocus: every pixel the mean of a \
+         uniform disc of the given diameter (`servo_vision::blur::blur_by_discs`, as the \
+         simulator's thin lens draws it); its reference is the exact centroid (a symmetric blur \
+         keeps it). Motion: the camera moving along its x axis during the exposure by about the \
+         given length at the aim point, the mean of {} renders at the exposure's slice midpoints; \
+         its reference is the exposure's mean image of the disc (the sub-frames' exact centroids \
+         weighted by their areas). Markers wholly inside: 2 px from every border plus the blur's \
+         reach (half the disc; the motion's both ends).
 ",
         common::MOTION_SUBFRAMES
     )
     .unwrap();
     writeln!(
         doc,
-        "| blur | read noise (DN) | detected / inside | median px | 95% px | max px |
-|---|---|---|---|---|---|"
+        "| blur | read noise (DN) | detected / inside | median px | 95% px | max px | not detected |
+|---|---|---|---|---|---|---|"
     )
     .unwrap();
     for level in &mut levels {
@@ -315,13 +334,35 @@ The same {CASES} views blurred, then noised as in (c). Defocus: every pixel the 
         };
         let detected = level.errors.len();
         let (m, p, x) = summary(&mut level.errors);
+        let missed: Vec<String> = level
+            .missed
+            .iter()
+            .map(|(why, n)| format!("{n} {why}"))
+            .collect();
         writeln!(
             doc,
-            "| {blur} | {} | {detected} / {} | {m:.4} | {p:.4} | {x:.4} |",
-            level.sigma, level.inside
+            "| {blur} | {} | {detected} / {} | {m:.4} | {p:.4} | {x:.4} | {} |",
+            level.sigma,
+            level.inside,
+            if missed.is_empty() {
+                "-".to_owned()
+            } else {
+                missed.join(", ")
+            }
         )
         .unwrap();
     }
+    writeln!(
+        doc,
+        "
+A marker is judged against its exact area (5% either way), its measured area read against \
+         its own light (the median coverage of the pixels deep inside it, `detect` module docs, \
+         \"Illumination\"). A blur spreads a small disc's edge inwards: under an 8 px motion a \
+         small disc keeps few wholly covered pixels, its light reads low and its area high \
+         (\"merged\", the likely cause; not broken down by radius here); at 8 DN the noise puts faint blurred edges under the threshold \
+         (\"partly hidden\")."
+    )
+    .unwrap();
 }
 
 /// The [`CASES`] random views: every detection's errors, the marker

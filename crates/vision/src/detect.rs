@@ -50,9 +50,10 @@
 //! it: the coverage read against the palette colour is `s alpha`. The
 //! centroid, a ratio of moments, does not change; the area `m00` would, by
 //! `s`. So each blob's brightness `s` is measured from its own pixels, the
-//! median coverage of the core pixels whose 8 neighbours are core pixels too
-//! (wholly covered: `alpha = 1`, and the noise symmetric about `s`), and the
-//! area divided by it. A blob with fewer than 5 such pixels keeps `s = 1`.
+//! median coverage of the core pixels whose 5 x 5 neighbourhood is core too
+//! (wholly covered, `alpha = 1`, even under a few pixels of blur; the noise
+//! symmetric about `s`), and the area divided by it. A blob with fewer than 5
+//! such pixels (a disc under about 4 px of radius) keeps `s = 1`.
 //! Under a shading plate, a ring light or vignetting the areas then stay
 //! comparable with those expected, and a marker lit at half its colour is
 //! still found (its core pixels need `s >= core_coverage`).
@@ -617,8 +618,8 @@ impl Detector {
     }
 
     /// Each blob's brightness (module docs, "Illumination"): the median
-    /// coverage, for its main identity, of its core pixels whose 8
-    /// neighbours are core pixels too, when there are [`MIN_DEEP_PIXELS`].
+    /// coverage, for its main identity, of its core pixels whose 5 x 5
+    /// neighbourhood is core too, when there are [`MIN_DEEP_PIXELS`].
     /// `runs` are labelled by root.
     fn measure_brightness(
         &self,
@@ -629,11 +630,11 @@ impl Detector {
     ) {
         let (width, height, data) = (image.width(), image.height(), image.data());
         let deep = |x: usize, y: usize| {
-            x > 0
-                && y > 0
-                && x + 1 < width
-                && y + 1 < height
-                && (y - 1..=y + 1).all(|v| (x - 1..=x + 1).all(|u| core[v * width + u]))
+            x >= DEEP
+                && y >= DEEP
+                && x + DEEP < width
+                && y + DEEP < height
+                && (y - DEEP..=y + DEEP).all(|v| (x - DEEP..=x + DEEP).all(|u| core[v * width + u]))
         };
         let mut coverages: Vec<Vec<f64>> = vec![Vec::new(); blobs.len()];
         for &(j, start, end, root) in runs {
@@ -718,6 +719,10 @@ impl Detector {
 
 /// Deep pixels a blob's brightness needs (fewer: taken as 1).
 const MIN_DEEP_PIXELS: usize = 5;
+/// A deep pixel's core neighbourhood reaches this far (a 5 x 5 square): a
+/// blurred disc's edge, whose coverage is below the light's, stays out of
+/// the median.
+const DEEP: usize = 2;
 
 /// Rows between the rows [`chroma_noise`] samples.
 const NOISE_ROW_STEP: usize = 8;
