@@ -48,8 +48,8 @@ pub struct Imager {
     links: LinkShapes,
     exposure_s: f64,
     defocus: Option<Defocus>,
-    /// Per pixel, row-major; empty without vignetting.
-    vignetting: Vec<f32>,
+    /// Per pixel, row-major, in units of 2^-16; empty without vignetting.
+    vignetting: Vec<u32>,
     effects: Vec<Box<dyn ImageEffect>>,
 }
 
@@ -117,9 +117,10 @@ impl Imager {
             image = defocused(&image, &depth, defocus, fx);
         }
         if !self.vignetting.is_empty() {
+            // In fixed point: the gain within 2^-16, the product rounded half up.
             for (pixel, gain) in image.data.chunks_exact_mut(3).zip(&self.vignetting) {
                 for c in pixel {
-                    *c = channel(f64::from(*c) * f64::from(*gain));
+                    *c = ((u32::from(*c) * gain + (1 << 15)) >> 16) as u8;
                 }
             }
         }
@@ -218,8 +219,9 @@ fn interpolated(during: &[ExposedInstant], end: &ExposedInstant, time_s: f64) ->
     }
 }
 
-/// Per pixel, the vignetting gain (module docs, 3); empty for `corner = 1`.
-fn vignetting_gains(renderer: &CameraRenderer, corner: f64) -> Vec<f32> {
+/// Per pixel, the vignetting gain (module docs, 3) in units of 2^-16, at
+/// most 2^16; empty for `corner = 1`.
+fn vignetting_gains(renderer: &CameraRenderer, corner: f64) -> Vec<u32> {
     if corner >= 1.0 {
         return Vec::new();
     }
@@ -233,7 +235,10 @@ fn vignetting_gains(renderer: &CameraRenderer, corner: f64) -> Vec<f32> {
         .fold(0.0, f64::max);
     (0..h)
         .flat_map(|j| (0..w).map(move |i| (i, j)))
-        .map(|(i, j)| (1.0 - (1.0 - corner) * squared(i, j) / farthest) as f32)
+        .map(|(i, j)| {
+            let gain = 1.0 - (1.0 - corner) * squared(i, j) / farthest;
+            (gain * 65536.0).round() as u32
+        })
         .collect()
 }
 

@@ -92,20 +92,34 @@ fn defocus_blurs_by_the_thin_lens_disc_of_each_pixel_s_depth() {
 fn vignetting_falls_to_the_corner_value_with_the_squared_radius() {
     let renderer = renderer();
     let gains = vignetting_gains(&renderer, 0.6);
-    let at = |i: usize, j: usize| f64::from(gains[j * 640 + i]);
+    let at = |i: usize, j: usize| f64::from(gains[j * 640 + i]) / 65536.0;
     // The principal point (319.5, 239.5) lies between pixel centres: the
     // four around it are 0.5 px off in each axis.
     let farthest = 319.5_f64.powi(2) + 239.5_f64.powi(2);
-    assert!((at(319, 239) - (1.0 - 0.4 * 0.5 / farthest)).abs() < 1e-6);
+    assert!((at(319, 239) - (1.0 - 0.4 * 0.5 / farthest)).abs() < 1.0 / 65536.0);
     for (i, j) in [(0, 0), (639, 0), (0, 479), (639, 479)] {
         assert!(
-            (at(i, j) - 0.6).abs() < 1e-6,
+            (at(i, j) - 0.6).abs() < 1.0 / 65536.0,
             "corner ({i}, {j}): {}",
             at(i, j)
         );
     }
-    assert!((at(0, 239) - (1.0 - 0.4 * 319.5_f64.powi(2) / farthest)).abs() < 1e-6);
+    assert!((at(0, 239) - (1.0 - 0.4 * 319.5_f64.powi(2) / farthest)).abs() < 1.0 / 65536.0);
     assert!(vignetting_gains(&renderer, 1.0).is_empty());
+    // Applied to the image: the plate's 225 and the background's 40, scaled.
+    let mut vignetted = imager(0.0);
+    vignetted.vignetting = gains.clone();
+    let image = vignetted.still(&looking_down_from(0.0), &[]);
+    let value = |i: usize, j: usize| f64::from(image.data[3 * (j * 640 + i)]);
+    assert_eq!(value(0, 0), (40.0 * 0.6_f64).round());
+    // Along a row of bare plate the products take every fraction: each rounded.
+    for i in 100..540 {
+        assert_eq!(
+            value(i, 100),
+            (225.0 * at(i, 100)).round(),
+            "pixel ({i}, 100)"
+        );
+    }
 }
 
 #[test]
