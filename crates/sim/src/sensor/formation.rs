@@ -25,7 +25,7 @@
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector2};
 use servo_scenario::{Config, Defocus};
 use servo_vision::blur::blur_by_discs;
-use servo_vision::{channel, RgbImage};
+use servo_vision::RgbImage;
 
 use super::image_effects::{self, ImageEffect};
 use super::interface::{ExposedInstant, Exposure};

@@ -287,7 +287,7 @@ impl CameraRenderer {
         let half = self.plate.size / 2.0;
         for (pixel, m) in image.data.chunks_exact_mut(3).zip(&self.rays) {
             let direction = rotation * m.push(1.0);
-            if !(direction.z < 0.0) {
+            if direction.z.is_nan() || direction.z >= 0.0 {
                 continue; // away from the plate, or a ray the lens does not image
             }
             let depth = -origin.z / direction.z;
