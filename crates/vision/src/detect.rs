@@ -290,7 +290,7 @@ impl Detector {
     /// let camera = CameraModel::pinhole(Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).unwrap());
     /// let renderer = Renderer::new(camera, 640, 480, RenderOptions::default()).unwrap();
     /// let disc = Disc { centre: Vector2::new(0.02, -0.01), radius: 0.008, colour: PALETTE[3] };
-    /// let plate = Plate { size: Vector2::new(0.3, 0.3), colour: [230, 230, 230], discs: vec![disc] };
+    /// let plate = Plate { size: Vector2::new(0.3, 0.3), colour: [230, 230, 230], discs: vec![disc], tags: Vec::new() };
     /// let pose = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::new(std::f64::consts::PI, 0.0, 0.0));
     /// let image = renderer.scene(&plate, &pose).unwrap().render();
     ///

@@ -75,7 +75,7 @@ pub use homography::{
 };
 pub use image::{channel, ImageError, ImageView, RgbImage};
 pub use perspective::{centre_from_centroid, projected_disc, DiscInCamera, ProjectedDisc};
-pub use raster::{Disc, Plate, PlateScene, RenderOptions, Renderer};
+pub use raster::{Disc, Plate, PlateScene, RenderOptions, Renderer, Tag, TagCells};
 pub use tracking::{
     FrameEstimate, HomographyTracker, NormalStatus, TrackerConfig, DEFAULT_NOISE_PX,
     DEFAULT_NORMAL_CONE_DEG, DEFAULT_OUTLIER_GATE,

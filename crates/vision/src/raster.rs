@@ -1,5 +1,6 @@
 //! A deterministic, coverage-weighted renderer of the marker plate: an 8-bit RGB
-//! image of a planar plate carrying coloured discs, seen by a [`CameraModel`]
+//! image of a planar plate carrying coloured discs and square tags of
+//! black and white cells (fiducials such as AprilTags), seen by a [`CameraModel`]
 //! (pinhole and lens), for tests, tables and the simulator's plate layer (which
 //! draws the links occluding the plate on top).
 //!
@@ -21,7 +22,7 @@
 //!    from that patch (zero for the pinhole), which widens the bounds. Every
 //!    other pixel is classified by its own corners:
 //!    a pixel whose corner quadrilateral lies wholly inside one region (a disc,
-//!    the bare plate, or off the plate) takes that colour. A pixel straddling an
+//!    one cell of a tag, the bare plate, or off the plate) takes that colour. A pixel straddling an
 //!    edge is supersampled on an `N x N` grid: the sample's homogeneous plate
 //!    point is the bilinear interpolation of the 4 corners' (exact for the pinhole,
 //!    within `1e-4 px` for realistic lenses), and the pixel is the mean colour of its
@@ -29,7 +30,7 @@
 //!
 //! Colours mix linearly in the stored values (no gamma), which is what the
 //! detector's coverage estimate assumes. Discs are painted in their order (a later
-//! disc covers an earlier one); the plate's back side (camera at `z < 0` of the
+//! disc covers an earlier one), then the tags; the plate's back side (camera at `z < 0` of the
 //! plate) shows the plate colour without discs. Rows are independent:
 //! [`PlateScene::render_rows`] renders any band of rows, so callers may split a
 //! frame across threads; the output does not depend on the split.
@@ -80,6 +81,75 @@ pub struct Disc {
     pub colour: [u8; 3],
 }
 
+/// A square fiducial (an AprilTag) on the plate's marker face: `width x width`
+/// square cells, each white or black, its sides along plate `x` and `y`. Row 0
+/// is the row at the largest plate `y` (the top of the image of a camera that
+/// faces the plate upright, camera `y` along `-y`), column 0 at the smallest `x`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tag {
+    /// Centre `(x, y)` on the plate, m.
+    pub centre: Vector2<f64>,
+    /// Side of one cell, m.
+    pub cell: f64,
+    /// The cells, row-major from row 0: `true` white.
+    pub cells: TagCells,
+    /// The colour of a white cell, RGB8.
+    pub white: [u8; 3],
+    /// The colour of a black cell, RGB8.
+    pub black: [u8; 3],
+}
+
+/// A tag's cells: `width x width`, row-major, `true` white.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TagCells {
+    /// Cells a side.
+    pub width: usize,
+    /// `width^2` cells, row 0 first.
+    pub white: Vec<bool>,
+}
+
+impl Tag {
+    /// Half the tag's side, m.
+    fn half_side(&self) -> f64 {
+        self.cell * self.cells.width as f64 / 2.0
+    }
+
+    /// The cell `(column, row)` (fractional) at plate point `p`.
+    fn cell_coordinates(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        let half = self.cells.width as f64 / 2.0;
+        Vector2::new(
+            (p.x - self.centre.x) / self.cell + half,
+            half - (p.y - self.centre.y) / self.cell,
+        )
+    }
+
+    /// The colour at cell coordinates `uv`, `None` off the tag.
+    fn colour_at_cell(&self, uv: &Vector2<f64>) -> Option<[u8; 3]> {
+        let width = self.cells.width as f64;
+        if !(uv.x >= 0.0 && uv.x < width && uv.y >= 0.0 && uv.y < width) {
+            return None;
+        }
+        let (u, v) = (uv.x as usize, uv.y as usize);
+        Some(if self.cells.white[v * self.cells.width + u] {
+            self.white
+        } else {
+            self.black
+        })
+    }
+
+    /// The colour at plate point `p`, `None` off the tag.
+    pub fn colour_at(&self, p: &Vector2<f64>) -> Option<[u8; 3]> {
+        self.colour_at_cell(&self.cell_coordinates(p))
+    }
+
+    /// The four corners of the tag's outer square, plate frame.
+    fn corners(&self) -> [Vector2<f64>; 4] {
+        let h = self.half_side();
+        [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)]
+            .map(|(sx, sy)| self.centre + Vector2::new(sx * h, sy * h))
+    }
+}
+
 /// The plate: a rectangle centred on the plate frame's origin in its `z = 0` plane
 /// (the target frame of DESIGN.md: `z` along the normal of the marker face).
 #[derive(Debug, Clone, PartialEq)]
@@ -90,6 +160,8 @@ pub struct Plate {
     pub colour: [u8; 3],
     /// The discs, painted in this order.
     pub discs: Vec<Disc>,
+    /// The tags, painted in this order after the discs.
+    pub tags: Vec<Tag>,
 }
 
 impl Plate {
@@ -109,6 +181,20 @@ impl Plate {
                 return Err(RasterError::Plate(format!(
                     "disc {k}: centre ({}, {}) m, radius {} m; allowed: finite centre, finite radius > 0",
                     disc.centre.x, disc.centre.y, disc.radius
+                )));
+            }
+        }
+        for (k, tag) in self.tags.iter().enumerate() {
+            let cells = &tag.cells;
+            if !(tag.cell > 0.0
+                && tag.cell.is_finite()
+                && tag.centre.iter().all(|c| c.is_finite())
+                && cells.width > 0
+                && cells.white.len() == cells.width * cells.width)
+            {
+                return Err(RasterError::Plate(format!(
+                    "tag {k}: centre ({}, {}) m, cell {} m, {} cells for a width of {}; allowed: finite centre, finite cell > 0, width^2 cells",
+                    tag.centre.x, tag.centre.y, tag.cell, cells.white.len(), cells.width
                 )));
             }
         }
@@ -194,6 +280,7 @@ impl Renderer {
     ///     size: Vector2::new(0.3, 0.3),
     ///     colour: [230, 230, 230],
     ///     discs: vec![Disc { centre: Vector2::zeros(), radius: 0.01, colour: [200, 40, 40] }],
+    ///     tags: Vec::new(),
     /// };
     /// // Facing the marker face from 0.5 m: camera z along -plate z, camera y along -plate y.
     /// let pose = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::new(std::f64::consts::PI, 0.0, 0.0));
@@ -314,12 +401,28 @@ impl Renderer {
         };
         let to_plate = Matrix3::from_rows(&[r3 * o.x - r1 * o.z, r3 * o.y - r2 * o.z, r3]) * sign;
         let front = o.z > 0.0;
-        let discs = if front {
-            plate
-                .discs
-                .iter()
-                .map(|disc| self.disc_bounds(camera_pose, disc))
-                .collect()
+        let marks: Vec<MarkBounds> = if front {
+            let discs = plate.discs.iter().map(|disc| {
+                self.bounds(
+                    camera_pose,
+                    (0..BOUND_SAMPLES).map(|k| {
+                        let theta = std::f64::consts::TAU * k as f64 / BOUND_SAMPLES as f64;
+                        disc.centre + disc.radius * Vector2::new(theta.cos(), theta.sin())
+                    }),
+                )
+            });
+            let tags = plate.tags.iter().map(|tag| {
+                let corners = tag.corners();
+                let per_side = BOUND_SAMPLES / 4;
+                self.bounds(
+                    camera_pose,
+                    (0..BOUND_SAMPLES).map(|k| {
+                        let (side, t) = (k / per_side, (k % per_side) as f64 / per_side as f64);
+                        corners[side] * (1.0 - t) + corners[(side + 1) % 4] * t
+                    }),
+                )
+            });
+            discs.chain(tags).collect()
         } else {
             Vec::new()
         };
@@ -332,7 +435,7 @@ impl Renderer {
                 let (a, b) = (k % self.blocks_across, k / self.blocks_across);
                 let columns = (a * BLOCK, ((a + 1) * BLOCK).min(self.width) - 1);
                 let rows = (b * BLOCK, ((b + 1) * BLOCK).min(self.height) - 1);
-                let near_disc = discs.iter().any(|d: &DiscBounds| {
+                let near_disc = marks.iter().any(|d: &MarkBounds| {
                     d.rows.0 <= rows.1
                         && rows.0 <= d.rows.1
                         && d.columns.0 <= columns.1
@@ -350,16 +453,21 @@ impl Renderer {
             to_plate,
             camera_height: o.z.abs(),
             half_size,
-            discs,
+            marks,
             block_covers,
         })
     }
 
-    /// Pixel rows and columns a disc may touch: the bounding box of its projected
-    /// boundary plus [`BOUND_MARGIN_PX`]; the whole image when part of the boundary
-    /// is behind the camera or outside the lens's invertible region.
-    fn disc_bounds(&self, camera_pose: &Isometry3<f64>, disc: &Disc) -> DiscBounds {
-        let whole = DiscBounds {
+    /// Pixel rows and columns a mark may touch: the bounding box of its
+    /// projected `boundary` (plate points) plus [`BOUND_MARGIN_PX`]; the whole
+    /// image when part of the boundary is behind the camera or outside the
+    /// lens's invertible region.
+    fn bounds(
+        &self,
+        camera_pose: &Isometry3<f64>,
+        boundary: impl Iterator<Item = Vector2<f64>>,
+    ) -> MarkBounds {
+        let whole = MarkBounds {
             rows: (0, self.height - 1),
             columns: (0, self.width - 1),
         };
@@ -367,9 +475,7 @@ impl Renderer {
             Vector2::repeat(f64::INFINITY),
             Vector2::repeat(-f64::INFINITY),
         );
-        for k in 0..BOUND_SAMPLES {
-            let theta = std::f64::consts::TAU * k as f64 / BOUND_SAMPLES as f64;
-            let on_plate = disc.centre + disc.radius * Vector2::new(theta.cos(), theta.sin());
+        for on_plate in boundary {
             let point = camera_pose
                 .inverse_transform_point(&on_plate.push(0.0).into())
                 .coords;
@@ -394,7 +500,7 @@ impl Renderer {
                 (first as usize, last as usize)
             }
         };
-        DiscBounds {
+        MarkBounds {
             rows: span(low.y, high.y, self.height),
             columns: span(low.x, high.x, self.width),
         }
@@ -438,14 +544,15 @@ impl BlockRays {
     }
 }
 
-/// Inclusive pixel ranges a disc may touch (`first > last` when none).
+/// Inclusive pixel ranges a mark (disc or tag) may touch (`first > last`
+/// when none).
 #[derive(Debug, Clone, Copy)]
-struct DiscBounds {
+struct MarkBounds {
     rows: (usize, usize),
     columns: (usize, usize),
 }
 
-impl DiscBounds {
+impl MarkBounds {
     fn has_row(&self, j: usize) -> bool {
         self.rows.0 <= j && j <= self.rows.1
     }
@@ -500,11 +607,18 @@ impl Corner {
     }
 }
 
+/// A disc or a tag of the plate.
+enum Mark<'a> {
+    Disc(&'a Disc),
+    Tag(&'a Tag),
+}
+
 /// What covers a whole pixel, or that it needs samples.
 enum Cover {
     Background,
     Plate,
-    Disc(usize),
+    /// Wholly inside a disc, or inside one cell of a tag: its colour.
+    Mark([u8; 3]),
     Mixed,
 }
 
@@ -518,8 +632,8 @@ pub struct PlateScene<'a> {
     /// `|o_z|`, the camera's distance from the plate plane; depth is `|o_z| / w`.
     camera_height: f64,
     half_size: Vector2<f64>,
-    /// Empty when the camera sees the plate's back.
-    discs: Vec<DiscBounds>,
+    /// The discs' then the tags' bounds; empty when the camera sees the plate's back.
+    marks: Vec<MarkBounds>,
     /// Per tile (row-major), what covers it.
     block_covers: Vec<BlockCover>,
 }
@@ -557,14 +671,14 @@ impl PlateScene<'_> {
             "rows past the image"
         );
         let (mut top, mut bottom) = (CornerRow::new(width), CornerRow::new(width));
-        let mut candidates = Vec::with_capacity(self.discs.len());
-        let mut near = Vec::with_capacity(self.discs.len());
+        let mut candidates = Vec::with_capacity(self.marks.len());
+        let mut near = Vec::with_capacity(self.marks.len());
         let across = self.renderer.blocks_across;
         for (row, pixels) in out.chunks_exact_mut(stride).enumerate() {
             let j = first_row + row;
             let covers = &self.block_covers[(j / BLOCK) * across..(j / BLOCK + 1) * across];
             candidates.clear();
-            candidates.extend((0..self.discs.len()).filter(|&k| self.discs[k].has_row(j)));
+            candidates.extend((0..self.marks.len()).filter(|&k| self.marks[k].has_row(j)));
             for (a, cover) in covers.iter().enumerate() {
                 let columns = a * BLOCK..((a + 1) * BLOCK).min(width);
                 let span = &mut pixels[3 * columns.start..3 * columns.end];
@@ -588,12 +702,12 @@ impl PlateScene<'_> {
                                 candidates
                                     .iter()
                                     .copied()
-                                    .filter(|&k| self.discs[k].has_column(i)),
+                                    .filter(|&k| self.marks[k].has_column(i)),
                             );
                             let colour = match self.cover(&quad, any, &near) {
                                 Cover::Background => self.renderer.options.background,
                                 Cover::Plate => self.plate.colour,
-                                Cover::Disc(k) => self.plate.discs[k].colour,
+                                Cover::Mark(colour) => colour,
                                 Cover::Mixed => self.supersample(&quad, any, &near),
                             };
                             pixel.copy_from_slice(&colour);
@@ -729,15 +843,60 @@ impl PlateScene<'_> {
         let reach = p.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
         let mut cover = Cover::Plate;
         for &k in near {
-            let disc = &self.plate.discs[k];
-            let distance = (centre - disc.centre).norm();
-            if distance + reach <= disc.radius {
-                cover = Cover::Disc(k);
-            } else if distance - reach < disc.radius {
-                return Cover::Mixed;
+            match self.mark(k) {
+                Mark::Disc(disc) => {
+                    let distance = (centre - disc.centre).norm();
+                    if distance + reach <= disc.radius {
+                        cover = Cover::Mark(disc.colour);
+                    } else if distance - reach < disc.radius {
+                        return Cover::Mixed;
+                    }
+                }
+                Mark::Tag(tag) => {
+                    // The footprint's square of half side `reach`, in cells.
+                    let (low, high) = (
+                        tag.cell_coordinates(&(centre + Vector2::new(-reach, reach))),
+                        tag.cell_coordinates(&(centre + Vector2::new(reach, -reach))),
+                    );
+                    let width = tag.cells.width as f64;
+                    if high.x < 0.0 || high.y < 0.0 || low.x >= width || low.y >= width {
+                        continue;
+                    }
+                    if low.x.floor() != high.x.floor() || low.y.floor() != high.y.floor() {
+                        return Cover::Mixed;
+                    }
+                    match tag.colour_at_cell(&low) {
+                        Some(colour) => cover = Cover::Mark(colour),
+                        None => return Cover::Mixed,
+                    }
+                }
             }
         }
         cover
+    }
+
+    /// Mark `k`: the discs, then the tags.
+    fn mark(&self, k: usize) -> Mark<'_> {
+        let discs = &self.plate.discs;
+        match discs.get(k) {
+            Some(disc) => Mark::Disc(disc),
+            None => Mark::Tag(&self.plate.tags[k - discs.len()]),
+        }
+    }
+
+    /// The colour of the plate point `h` (homogeneous, in front and on the
+    /// plate): that of the last of the `near` marks holding it, else the plate's.
+    fn colour_at(&self, h: &Vector3<f64>, near: &[usize]) -> [u8; 3] {
+        near.iter()
+            .rev()
+            .find_map(|&k| match self.mark(k) {
+                // |p - c|^2 <= r^2 with p = (X, Y) = h_xy / w, times w^2 > 0.
+                Mark::Disc(disc) => ((h.xy() - disc.centre * h.z).norm_squared()
+                    <= disc.radius * disc.radius * h.z * h.z)
+                    .then_some(disc.colour),
+                Mark::Tag(tag) => tag.colour_at(&Vector2::new(h.x / h.z, h.y / h.z)),
+            })
+            .unwrap_or(self.plate.colour)
     }
 
     /// The mean colour of an `N x N` grid of samples in the pixel, rounded; `any`
@@ -767,17 +926,7 @@ impl PlateScene<'_> {
             }
             for &s in &offsets[on_plate] {
                 let h = left * (1.0 - s) + right * s;
-                // |p - c|^2 <= r^2 with p = (X, Y) = h_xy / w, times w^2 > 0.
-                let colour = near
-                    .iter()
-                    .rev()
-                    .map(|&k| &self.plate.discs[k])
-                    .find(|disc| {
-                        (h.xy() - disc.centre * h.z).norm_squared()
-                            <= disc.radius * disc.radius * h.z * h.z
-                    })
-                    .map_or(self.plate.colour, |disc| disc.colour);
-                add(colour, 1);
+                add(self.colour_at(&h, near), 1);
             }
         }
         let count = (n * n) as u32;
@@ -824,18 +973,22 @@ mod tests {
                         let on_plate = h.z > 0.0
                             && p.x.abs() <= scene.half_size.x
                             && p.y.abs() <= scene.half_size.y;
+                        let plate = scene.plate;
+                        let in_disc = |d: &&Disc| (p - d.centre).norm() <= d.radius;
                         let colour = if !on_plate {
                             renderer.options.background
-                        } else if scene.discs.is_empty() {
-                            scene.plate.colour
+                        } else if scene.marks.is_empty() {
+                            plate.colour
                         } else {
-                            scene
-                                .plate
-                                .discs
+                            plate
+                                .tags
                                 .iter()
                                 .rev()
-                                .find(|d| (p - d.centre).norm() <= d.radius)
-                                .map_or(scene.plate.colour, |d| d.colour)
+                                .find_map(|t| t.colour_at(&p))
+                                .or_else(|| {
+                                    plate.discs.iter().rev().find(in_disc).map(|d| d.colour)
+                                })
+                                .unwrap_or(plate.colour)
                         };
                         for (total, c) in sum.iter_mut().zip(colour) {
                             *total += u32::from(c);
@@ -847,6 +1000,58 @@ mod tests {
             }
         }
         data
+    }
+
+    /// Seen upright (camera `y` along plate `-y`), a tag's row 0 is at the
+    /// top of the image and its column 0 at the left: one white cell at row 1,
+    /// column 3 of a 5 x 5 tag is drawn there, not mirrored.
+    #[test]
+    fn a_tag_reads_upright_row_0_at_the_top_column_0_at_the_left() {
+        let camera =
+            CameraModel::pinhole(Intrinsics::new(800.0, 800.0, 319.5, 239.5, 0.0).unwrap());
+        let renderer = Renderer::new(camera, 640, 480, RenderOptions::default()).unwrap();
+        let mut white = vec![false; 25];
+        white[5 + 3] = true;
+        let plate = Plate {
+            size: Vector2::new(0.3, 0.3),
+            colour: [128, 128, 128],
+            discs: Vec::new(),
+            tags: vec![Tag {
+                centre: Vector2::zeros(),
+                cell: 0.02,
+                cells: TagCells { width: 5, white },
+                white: [250, 250, 250],
+                black: [10, 10, 10],
+            }],
+        };
+        // 0.5 m away: a 2 cm cell is 32 px; the tag spans pixels 239.5 +- 80.
+        let pose = Isometry3::new(
+            Vector3::new(0.0, 0.0, 0.5),
+            Vector3::new(std::f64::consts::PI, 0.0, 0.0),
+        );
+        let image = renderer.scene(&plate, &pose).unwrap().render();
+        // The centre of cell (column c, row r): pixel 319.5 + 32 (c - 2), 239.5 + 32 (r - 2).
+        let at = |c: f64, r: f64| {
+            let (i, j) = (
+                (319.5 + 32.0 * (c - 2.0)) as usize,
+                (239.5 + 32.0 * (r - 2.0)) as usize,
+            );
+            image.data[3 * (j * 640 + i)]
+        };
+        assert_eq!(at(3.0, 1.0), 250, "the white cell");
+        assert_eq!(at(1.0, 1.0), 10, "mirrored left-right");
+        assert_eq!(at(3.0, 3.0), 10, "mirrored top-bottom");
+        assert_eq!(at(2.0, -1.0), 128, "the plate beyond");
+    }
+
+    /// Cells white where `(row + column) % 3 == 0` or on the diagonal.
+    fn checker(width: usize) -> TagCells {
+        TagCells {
+            width,
+            white: (0..width * width)
+                .map(|k| (k / width + k % width) % 3 == 0 || k / width == k % width)
+                .collect(),
+        }
     }
 
     #[test]
@@ -876,6 +1081,24 @@ mod tests {
                     centre: Vector2::new(-0.1, -0.05),
                     radius: 0.015,
                     colour: [30, 165, 165],
+                },
+            ],
+            // A tag over the first disc's edge (painted over it), and one
+            // across the plate's edge.
+            tags: vec![
+                Tag {
+                    centre: Vector2::new(0.005, 0.0),
+                    cell: 0.004,
+                    cells: checker(10),
+                    white: [240, 240, 240],
+                    black: [20, 20, 20],
+                },
+                Tag {
+                    centre: Vector2::new(0.09, -0.06),
+                    cell: 0.003,
+                    cells: checker(8),
+                    white: [250, 250, 250],
+                    black: [0, 0, 0],
                 },
             ],
         };

@@ -271,6 +271,7 @@ fn plate(discs: Vec<Disc>) -> Plate {
         size: Vector2::new(0.6, 0.5),
         colour: [230, 230, 230],
         discs,
+        tags: Vec::new(),
     }
 }
 

@@ -163,6 +163,7 @@ impl CameraRenderer {
                     colour,
                 })
                 .collect(),
+            tags: Vec::new(),
         };
         let mut rays = Vec::with_capacity(width * height);
         let mut rows = Vec::with_capacity(height);

@@ -104,6 +104,7 @@ pub fn random_case(rng: &mut impl Rng, camera: usize) -> Case {
                 colour,
             })
             .collect(),
+        tags: Vec::new(),
     };
     Case {
         camera,
