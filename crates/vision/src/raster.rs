@@ -1049,7 +1049,7 @@ mod tests {
         TagCells {
             width,
             white: (0..width * width)
-                .map(|k| (k / width + k % width) % 3 == 0 || k / width == k % width)
+                .map(|k| (k / width + k % width).is_multiple_of(3) || k / width == k % width)
                 .collect(),
         }
     }
