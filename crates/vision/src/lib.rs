@@ -30,7 +30,8 @@
 //!   from an RGB8 image, or why not), [`perspective`] (a disc's image centroid is
 //!   not its centre's projection: the bias in closed form, and exact moments
 //!   through the lens), [`raster`] (coverage-weighted plate renderer),
-//!   [`blur`] (a disc blur of per-pixel size: defocus).
+//!   [`blur`] (a disc blur of per-pixel size: defocus), [`apriltag`]
+//!   (tag36h11 cells to draw, and a detector of tags' corners).
 //! - [`synthetic`]: random planar scenes with ground truth (tests, benches, tables).
 //! - [`VisionError`]: every failure, typed, with a conditioning figure where the
 //!   geometry is degenerate.
@@ -41,6 +42,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector2, Vector3};
 
+pub mod apriltag;
 pub mod blur;
 pub mod camera;
 pub mod decomposition;
