@@ -10,22 +10,23 @@
 //!
 //! A tag36h11 tag is 10 x 10 cells: a white ring one cell wide around a black
 //! square of 8 x 8 cells whose inner 6 x 6 cells carry the tag's 36-bit code
-//! (bit `i`, from the most significant, whitens the cell at column `bit_x[i]
-//! + 1`, row `bit_y[i] + 1`). Its features are the black square's outer
-//! corners, numbered as the tag reads upright (row 0 at the top): 0 top-left,
-//! 1 top-right, 2 bottom-right, 3 bottom-left. On the plate a tag's rows run
-//! along `-y` and its columns along `x` (the raster's convention), so with the
-//! black square's side `s` and its centre `c` the corners are `c + (s/2)
-//! (-1, 1), (1, 1), (1, -1), (-1, -1)` ([`tag_corners`]).
+//! (bit `i`, from the most significant, whitens the cell at column
+//! `bit_x[i] + 1`, row `bit_y[i] + 1`). Its features are the black square's
+//! outer corners, numbered as the tag reads upright (row 0 at the top): 0
+//! top-left, 1 top-right, 2 bottom-right, 3 bottom-left. On the plate a
+//! tag's rows run along `-y` and its columns along `x` (the raster's
+//! convention), so with the black square's side `s` and its centre `c` the
+//! corners are `c + (s/2) (-1, 1)`, `(1, 1)`, `(1, -1)` and `(-1, -1)`
+//! ([`tag_corners`]).
 //!
 //! # Detection
 //!
 //! The library returns a tag's corners counter-clockwise from its own
 //! bottom-left, following the tag whatever its rotation in the image; they
-//! are renumbered as above. It puts pixel `(i, j)`'s centre at `(i + 0.5, j +
-//! 0.5)`; the corners are moved into this crate's convention (the top-left
-//! pixel's centre at `(0, 0)`). The image is read as its luma, `(77 r + 150 g
-//! + 29 b) / 256`.
+//! are renumbered as above. It puts pixel `(i, j)`'s centre at
+//! `(i + 0.5, j + 0.5)`; the corners are moved into this crate's convention
+//! (the top-left pixel's centre at `(0, 0)`). The image is read as its luma,
+//! `(77 r + 150 g + 29 b) / 256`.
 
 use apriltag::families::ApriltagFamily;
 use apriltag::{Detector, DetectorBuilder, Family, Image};
