@@ -1,5 +1,6 @@
 //! Pixels in the loop, as a user runs them: the `rendered`,
-//! `rendered-realistic` and `calibration-error` scenarios reach the outcomes the README prints,
+//! `rendered-realistic`, `apriltag` (recorded, its camera view holding the
+//! frames) and `calibration-error` scenarios reach the outcomes the README prints,
 //! `servo render` writes a PNG of the camera view, a rendered recording stays
 //! small, and a rendered plate with more markers than colours is refused.
 
@@ -31,14 +32,27 @@ fn number(v: &Value, path: &[&str]) -> f64 {
 }
 
 #[test]
-fn rendered_realistic_and_calibration_error_converge_as_the_readme_states() {
+fn rendered_realistic_apriltag_and_calibration_error_converge_as_the_readme_states() {
     let rendered = thread::spawn(|| summary(&["run", "rendered", "--json"]));
     let realistic = thread::spawn(|| summary(&["run", "rendered-realistic", "--json"]));
     let calibration = thread::spawn(|| summary(&["run", "calibration-error", "--json"]));
+    // The AprilTag run is recorded: its camera view must hold the frames.
+    let rrd = std::env::temp_dir().join(format!("servo-e2e-apriltag-{}.rrd", std::process::id()));
+    let recorded = rrd.clone();
+    let apriltag = thread::spawn(move || {
+        summary(&[
+            "run",
+            "apriltag",
+            "--json",
+            "--rrd",
+            recorded.to_str().unwrap(),
+        ])
+    });
     for (name, (exit, s), time_s) in [
         ("rendered", rendered.join().unwrap(), 25.47),
         ("rendered-realistic", realistic.join().unwrap(), 25.31),
         ("calibration-error", calibration.join().unwrap(), 39.68),
+        ("apriltag", apriltag.join().unwrap(), 25.95),
     ] {
         assert_eq!(s["stop_reason"], "converged", "{name}: {s:#}");
         assert_eq!(exit, Some(0), "{name}");
@@ -58,6 +72,11 @@ fn rendered_realistic_and_calibration_error_converge_as_the_readme_states() {
             "{name}: converged at {converged} s, the README prints {time_s} s (10% allowed)"
         );
     }
+    let contents = RecordingContents::read(&rrd).expect("the AprilTag recording decodes");
+    let frames = contents
+        .encoded_image_media_types(&format!("/{}", paths::CAMERA_IMAGE), paths::TIMELINE_TICK);
+    assert!(frames.len() >= 100, "{} camera images", frames.len());
+    let _ = std::fs::remove_file(&rrd);
 }
 
 #[test]

@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use nalgebra::{Isometry3, Unit, Vector3};
+use nalgebra::{Isometry3, Unit, Vector2, Vector3};
 use servo_control::{Classic25D, Controller, Ibvs, Pbvs, ReferenceFeature, Robust25D};
 use servo_kinematics::Damping;
 use servo_vision::{CameraModel, Distortion, Intrinsics};
@@ -221,6 +221,18 @@ pub struct TargetConfig {
     pub features: Vec<Vector3<f64>>,
     /// Radius of the marker disc at each feature (rendered mode), m.
     pub marker_radius_m: f64,
+    /// AprilTags instead of discs: `features` are their corners.
+    pub tags: Option<TagLayout>,
+}
+
+/// A target's AprilTags (`target.markers = "apriltag"`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TagLayout {
+    /// The side of each tag's black square, m.
+    pub side_m: f64,
+    /// `(tag36h11 ID, centre on the marker face)`, in feature order: tag `k`'s
+    /// corners are features `4k..4k + 4`.
+    pub tags: Vec<(u16, Vector2<f64>)>,
 }
 
 /// A configuration of the arm.

@@ -31,7 +31,8 @@ macro_rules! embed {
 const SCENARIO_DIR: &str = "assets/scenarios";
 
 /// The shipped scenarios, sorted by name (a test checks this list against `assets/scenarios`).
-const SCENARIOS: [Embedded; 11] = [
+const SCENARIOS: [Embedded; 12] = [
+    embed!("assets/scenarios/apriltag.toml"),
     embed!("assets/scenarios/calibration-error.toml"),
     embed!("assets/scenarios/default.toml"),
     embed!("assets/scenarios/large-rotation.toml"),

@@ -30,7 +30,7 @@ use std::path::PathBuf;
 pub use config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
     Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
-    SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
+    SingularityRule, TagLayout, TargetConfig, TrueTolerance, VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;

@@ -261,10 +261,40 @@ pub struct TargetSpec {
     /// Radius of the marker disc drawn at each feature (rendered mode), m.
     #[serde(default = "default_marker_radius_m")]
     pub marker_radius_m: f64,
+    /// What marks the features: a coloured disc at each (`discs`), or a
+    /// tag36h11 AprilTag centred at each entry of `features_m` whose four
+    /// corners are the features (`apriltag`: tag `k`'s corners are features
+    /// `4k` to `4k + 3`, top-left, top-right, bottom-right, bottom-left as
+    /// the tag reads, its rows along the target's `-y`).
+    #[serde(default)]
+    pub markers: MarkerKind,
+    /// `apriltag`: the side of each tag's black square, m (the tag with its
+    /// white ring is 10/8 of it).
+    #[serde(default = "default_tag_side_m")]
+    pub tag_side_m: f64,
+    /// `apriltag`: each tag's tag36h11 ID, in the order of `features_m`
+    /// (default 0, 1, 2, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tag_ids: Vec<u16>,
 }
 
 fn default_marker_radius_m() -> f64 {
     0.008
+}
+
+fn default_tag_side_m() -> f64 {
+    0.04
+}
+
+/// What marks a target's features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MarkerKind {
+    /// A disc of `marker_radius_m` at each feature, in the palette's colours.
+    #[default]
+    Discs,
+    /// A tag36h11 AprilTag centred at each entry of `features_m`.
+    Apriltag,
 }
 
 /// A configuration given either as joint values or as a camera pose relative

@@ -617,6 +617,68 @@ fn exposure_defocus_vignetting_and_lighting_are_checked_and_reach_the_config() {
 }
 
 #[test]
+fn apriltag_targets_give_four_corner_features_a_tag_and_refuse_bad_layouts() {
+    let tags = [
+        "camera.features=\"rendered\"",
+        "camera.noise_px=0.0",
+        "target.markers=\"apriltag\"",
+        "target.tag_side_m=0.04",
+        "target.features_m=[[-0.05, 0.05], [0.05, 0.05]]",
+    ];
+    let with = |extra: &[&str]| {
+        let overrides: Vec<&str> = tags.iter().chain(extra).copied().collect();
+        load_text(&default_text(), &overrides)
+    };
+    let target = with(&["target.tag_ids=[7, 586]"]).unwrap().config.target;
+    let layout = target.tags.expect("a tag layout");
+    assert_eq!(layout.side_m, 0.04);
+    assert_eq!(
+        layout.tags.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
+        [7, 586]
+    );
+    // Tag 0 at (-0.05, 0.05): corners top-left, top-right, bottom-right,
+    // bottom-left, 2 cm from its centre; tag 1's follow.
+    assert_eq!(target.features.len(), 8);
+    let expected = [(-0.07, 0.07), (-0.03, 0.07), (-0.03, 0.03), (-0.07, 0.03)];
+    for (feature, (x, y)) in target.features.iter().zip(expected) {
+        assert!((feature.x - x).abs() < 1e-12 && (feature.y - y).abs() < 1e-12 && feature.z == 0.0);
+    }
+    assert!((target.features[4].x - 0.03).abs() < 1e-12);
+    let defaults = with(&[]).unwrap().config.target.tags.unwrap();
+    assert_eq!(defaults.tags[1].0, 1, "IDs 0, 1, ... by default");
+    for (extra, key, words) in [
+        ("target.tag_ids=[3]", "target.tag_ids", "1 IDs for 2 tags"),
+        ("target.tag_ids=[3, 3]", "target.tag_ids", "appears twice"),
+        ("target.tag_ids=[3, 587]", "target.tag_ids", "0 to 586"),
+        (
+            "target.tag_side_m=0.09",
+            "target.tag_side_m",
+            "overhangs the plate",
+        ),
+        ("target.tag_side_m=-0.01", "target.tag_side_m", "allowed"),
+        (
+            "target.features_m=[[-0.02, 0.0], [0.02, 0.0]]",
+            "target.tag_side_m",
+            "overlap",
+        ),
+    ] {
+        let err = with(&[extra]).unwrap_err().to_string();
+        assert!(err.contains(key) && err.contains(words), "{extra}: {err}");
+    }
+    let err = load_text(&default_text(), &["target.tag_ids=[1]"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("target.tag_ids") && err.contains("apriltag"),
+        "{err}"
+    );
+    let err = load_text(&default_text(), &["target.markers=\"qr\""])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("markers") && err.contains("apriltag"), "{err}");
+}
+
+#[test]
 fn xacro_arguments_reach_the_config_by_name_and_only_for_a_xacro_file() {
     let text = default_text();
     let xacro = [

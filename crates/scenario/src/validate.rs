@@ -10,20 +10,21 @@
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
 use servo_control::{
     Classic25D, Ibvs, InteractionAt, Pbvs, ReferenceFeature, Robust25D, RobustBounds, RobustConfig,
     RobustGains, SampledLoop,
 };
 use servo_kinematics::Damping;
+use servo_vision::apriltag::{tag_corners, TAG36H11_COUNT};
 use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
     CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
     Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
-    SingularityRule, TargetConfig, TrueTolerance, VisionConfig,
+    SingularityRule, TagLayout, TargetConfig, TrueTolerance, VisionConfig,
 };
-use crate::schema::{self, FeatureMode, LawName, Scenario};
+use crate::schema::{self, FeatureMode, LawName, MarkerKind, Scenario};
 use crate::{invalid, ScenarioError};
 
 /// Longest servo time budget, `duration_s`: one day of simulated time. Memory
@@ -506,12 +507,17 @@ fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
     finite_all("target.rpy_deg", &t.rpy_deg)?;
     positive("target.size_m", t.size_m)?;
     positive("target.thickness_m", t.thickness_m)?;
+    // A tag brings four features, its corners: one tag is enough.
+    let least = match t.markers {
+        MarkerKind::Discs => 4,
+        MarkerKind::Apriltag => 1,
+    };
     check(
         "target.features_m",
-        (4..=MAX_FEATURES).contains(&t.features_m.len()),
+        (least..=MAX_FEATURES).contains(&t.features_m.len()),
         || {
             format!(
-                "has {} features; allowed: >= 4 and <= {MAX_FEATURES} coplanar features",
+                "has {} features; allowed: >= {least} and <= {MAX_FEATURES} coplanar features (tag centres with target.markers = \"apriltag\")",
                 t.features_m.len()
             )
         },
@@ -531,11 +537,38 @@ fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
             )?;
         }
     }
-    check("target.features_m", !collinear(&t.features_m), || {
-        "all features lie on one line; allowed: features spanning the plate, not all on one line"
-            .into()
-    })?;
+    // Tags' corners span their squares wherever their centres lie.
+    check(
+        "target.features_m",
+        t.markers == MarkerKind::Apriltag || !collinear(&t.features_m),
+        || {
+            "all features lie on one line; allowed: features spanning the plate, not all on one line"
+                .into()
+        },
+    )?;
     let [r, p, y] = t.rpy_deg.map(f64::to_radians);
+    let tags = match t.markers {
+        MarkerKind::Discs => {
+            check("target.tag_ids", t.tag_ids.is_empty(), || {
+                "applies to target.markers = \"apriltag\" only; remove it, or set target.markers = \"apriltag\"".into()
+            })?;
+            None
+        }
+        MarkerKind::Apriltag => Some(tag_layout(t)?),
+    };
+    let features = match &tags {
+        None => t
+            .features_m
+            .iter()
+            .map(|f| Vector3::new(f[0], f[1], 0.0))
+            .collect(),
+        Some(layout) => layout
+            .tags
+            .iter()
+            .flat_map(|(_, centre)| tag_corners(centre, layout.side_m))
+            .map(|c| c.push(0.0))
+            .collect(),
+    };
     Ok(TargetConfig {
         pose: Isometry3::from_parts(
             Translation3::from(Vector3::from(t.position_m)),
@@ -543,18 +576,89 @@ fn target(t: &schema::TargetSpec) -> Result<TargetConfig, ScenarioError> {
         ),
         size_m: t.size_m,
         thickness_m: t.thickness_m,
-        features: t
-            .features_m
-            .iter()
-            .map(|f| Vector3::new(f[0], f[1], 0.0))
-            .collect(),
+        features,
         marker_radius_m: t.marker_radius_m,
+        tags,
+    })
+}
+
+/// `target.markers = "apriltag"`: a tag36h11 tag centred at each entry of
+/// `features_m`, its black square of `tag_side_m`, its IDs `tag_ids` (0, 1,
+/// ... by default), each tag with its white ring wholly on the plate and
+/// apart from the others.
+fn tag_layout(t: &schema::TargetSpec) -> Result<TagLayout, ScenarioError> {
+    positive("target.tag_side_m", t.tag_side_m)?;
+    let ids: Vec<u16> = if t.tag_ids.is_empty() {
+        (0..t.features_m.len() as u16).collect()
+    } else {
+        t.tag_ids.clone()
+    };
+    check("target.tag_ids", ids.len() == t.features_m.len(), || {
+        format!(
+            "has {} IDs for {} tags (features_m); allowed: one ID per tag, or none for 0, 1, 2, ...",
+            ids.len(),
+            t.features_m.len()
+        )
+    })?;
+    for (i, &id) in ids.iter().enumerate() {
+        check("target.tag_ids", usize::from(id) < TAG36H11_COUNT, || {
+            format!(
+                "{id} is not a tag36h11 ID; allowed: 0 to {}",
+                TAG36H11_COUNT - 1
+            )
+        })?;
+        check("target.tag_ids", !ids[..i].contains(&id), || {
+            format!(
+                "{id} appears twice; allowed: distinct IDs (the detector tells tags apart by them)"
+            )
+        })?;
+    }
+    // With its white ring a tag is 10/8 of its black square.
+    let (whole, half) = (t.tag_side_m * 1.25, t.size_m / 2.0);
+    for (i, f) in t.features_m.iter().enumerate() {
+        check(
+            "target.tag_side_m",
+            f[0].abs() + whole / 2.0 <= half && f[1].abs() + whole / 2.0 <= half,
+            || {
+                format!("{}: the tag at features_m[{i}] = {f:?} overhangs the plate; allowed: tags with their white ring wholly on the plate (|x|, |y| + 0.625 tag_side_m <= size_m / 2 = {half})", t.tag_side_m)
+            },
+        )?;
+        for (j, g) in t.features_m[..i].iter().enumerate() {
+            check(
+                "target.tag_side_m",
+                (f[0] - g[0]).abs() >= whole || (f[1] - g[1]).abs() >= whole,
+                || {
+                    format!("{}: the tags at features_m[{j}] and features_m[{i}] overlap (white rings included); allowed: tags 1.25 tag_side_m apart in x or y", t.tag_side_m)
+                },
+            )?;
+        }
+    }
+    check(
+        "target.features_m",
+        4 * t.features_m.len() <= MAX_FEATURES,
+        || {
+            format!(
+                "has {} tags, {} corners; allowed: at most {MAX_FEATURES} features",
+                t.features_m.len(),
+                4 * t.features_m.len()
+            )
+        },
+    )?;
+    Ok(TagLayout {
+        side_m: t.tag_side_m,
+        tags: ids
+            .into_iter()
+            .zip(t.features_m.iter().map(|f| Vector2::new(f[0], f[1])))
+            .collect(),
     })
 }
 
 /// A rendered target: at most one marker per palette colour, discs of
 /// `marker_radius_m` wholly on the plate and apart from each other.
 fn rendered_target(t: &schema::TargetSpec) -> Result<(), ScenarioError> {
+    if t.markers == MarkerKind::Apriltag {
+        return Ok(()); // the tags' layout is checked with the target
+    }
     check(
         "target.features_m",
         t.features_m.len() <= PALETTE.len(),

@@ -10,7 +10,8 @@
 //!   scenario's lighting), formed over the exposure through the lens
 //!   ([`formation`]: motion blur, defocus, vignetting), the sensor's
 //!   [`image_effects`] applied (shot and read noise), and the markers
-//!   detected in it.
+//!   detected in it; [`TagCamera`] the same chain with AprilTags on the plate
+//!   and their corners detected.
 //!
 //! Latency and drops are one [`Delivery`] stage that both share. The camera's
 //! random stream ([`CameraStream`], seeded from the scenario's seed) is shared
@@ -31,6 +32,7 @@ pub mod point_effects;
 mod projected_camera;
 pub mod render;
 mod rendered_camera;
+mod tag_camera;
 
 pub use delivery::Delivery;
 pub use interface::{CameraStream, ExposedInstant, Exposure, Frame, Sensor, Unseen};
@@ -39,3 +41,4 @@ pub use optics::Optics;
 pub use projected_camera::ProjectedCamera;
 pub use rendered_camera::{area_scale, unseen_of, Detected, RenderedCamera};
 pub use servo_scenario::Imperfections;
+pub use tag_camera::TagCamera;

@@ -133,6 +133,13 @@ pub struct TagDetector {
 // at once (its worker pool is off: one thread).
 unsafe impl Send for TagDetector {}
 
+/// A new detector: it holds no state between frames.
+impl Clone for TagDetector {
+    fn clone(&self) -> Self {
+        Self::new().expect("the same setup built the original")
+    }
+}
+
 impl std::fmt::Debug for TagDetector {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("TagDetector(tag36h11)")

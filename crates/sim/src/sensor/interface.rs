@@ -105,7 +105,8 @@ pub enum Unseen {
     BackFacing,
     /// Projected mode: a link blocks the ray.
     Occluded,
-    /// Rendered mode: the detector found no blob of the marker's colour.
+    /// Rendered mode: the detector found no blob of the marker's colour (or
+    /// not the tag whose corner the feature is).
     Missing,
     /// Rendered mode: the marker's blob touches the image border.
     CutByBorder,

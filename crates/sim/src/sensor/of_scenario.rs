@@ -10,6 +10,7 @@ use super::interface::{CameraStream, Sensor};
 use super::optics::Optics;
 use super::projected_camera::ProjectedCamera;
 use super::rendered_camera::RenderedCamera;
+use super::tag_camera::TagCamera;
 use crate::sensor::link_shapes::LinkShapes;
 use crate::sensor::render::RenderError;
 
@@ -31,10 +32,16 @@ pub fn for_scenario(
             config,
             LinkShapes::seen_by_camera(robot, tip)?,
         )),
-        FeatureMode::Rendered => Box::new(RenderedCamera::new(
-            Imager::for_scenario(config, LinkShapes::seen_by_camera(robot, tip)?)?,
-            config,
-        )),
+        FeatureMode::Rendered => {
+            let imager = Imager::for_scenario(config, LinkShapes::seen_by_camera(robot, tip)?)?;
+            match &config.target.tags {
+                None => Box::new(RenderedCamera::new(imager, config)),
+                Some(layout) => Box::new(TagCamera::new(
+                    imager,
+                    layout.tags.iter().map(|(id, _)| *id).collect(),
+                )?),
+            }
+        }
     })
 }
 

@@ -33,8 +33,9 @@
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use parry3d_f64::query::Ray;
 use servo_scenario::Lighting;
+use servo_vision::apriltag::{tag36h11_cells, AprilTagError, TAG36H11_BLACK_WIDTH};
 use servo_vision::perspective::{projected_disc, DiscInCamera};
-use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer};
+use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer, Tag};
 use servo_vision::{channel, CameraModel, RgbImage, PALETTE};
 
 use crate::convert;
@@ -52,6 +53,9 @@ const NEAR_M: f64 = 1e-3;
 pub const PLATE_COLOUR: [u8; 3] = [225, 225, 225];
 /// Where neither plate nor link is seen (neutral).
 pub const BACKGROUND: [u8; 3] = [40, 40, 40];
+/// A tag's black cells (printed black reflects a little); its white cells are
+/// the plate's.
+pub const TAG_BLACK: [u8; 3] = [25, 25, 25];
 
 /// Why a renderer could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -62,6 +66,9 @@ pub enum RenderError {
     /// A link's geometry cannot be drawn.
     #[error(transparent)]
     Shape(#[from] ShapeError),
+    /// A tag the family does not have.
+    #[error("target tags: {0}")]
+    Tag(#[from] AprilTagError),
     /// More markers than palette colours.
     #[error("{count} markers; the palette identifies at most {max}")]
     TooManyMarkers {
@@ -106,20 +113,40 @@ struct Footprint {
 
 impl CameraRenderer {
     /// The renderer of a scenario's camera: the true model and resolution, the
-    /// target plate with a disc of `target.marker_radius_m` at each feature.
+    /// target plate with a disc of `target.marker_radius_m` at each feature,
+    /// or its tags (`target.markers = "apriltag"`), under its lighting.
     pub fn for_scenario(config: &servo_scenario::Config) -> Result<Self, RenderError> {
         let (c, t) = (&config.camera, &config.target);
-        let markers: Vec<Vector2<f64>> = t.features.iter().map(|f| f.xy()).collect();
-        Ok(Self::new(
+        let discs: Vec<Vector2<f64>> = match &t.tags {
+            None => t.features.iter().map(|f| f.xy()).collect(),
+            Some(_) => Vec::new(),
+        };
+        let mut renderer = Self::new(
             c.model(),
             c.width_px as usize,
             c.height_px as usize,
             t.pose,
             t.size_m,
-            &markers,
+            &discs,
             t.marker_radius_m,
         )?
-        .lit_by(config.lighting))
+        .lit_by(config.lighting);
+        if let Some(layout) = &t.tags {
+            renderer.plate.tags = layout
+                .tags
+                .iter()
+                .map(|&(id, centre)| {
+                    Ok(Tag {
+                        centre,
+                        cell: layout.side_m / TAG36H11_BLACK_WIDTH as f64,
+                        cells: tag36h11_cells(id)?,
+                        white: PLATE_COLOUR,
+                        black: TAG_BLACK,
+                    })
+                })
+                .collect::<Result<_, AprilTagError>>()?;
+        }
+        Ok(renderer)
     }
 
     /// The same renderer with the plate under `lighting` (`None`: evenly lit).
