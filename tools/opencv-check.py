@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""An external check of servo's rendered images: OpenCV finds the markers in
-`servo render` PNGs where the truth says they are.
+"""An external check of servo's rendered images: OpenCV finds the markers and
+the AprilTags in `servo render` PNGs where the truth says they are.
 
 For each view (a scenario at a pose), `servo render --ideal --png P
 --markers-json J` writes the renderer's image and each marker's colour, exact
@@ -12,7 +12,16 @@ marker's blob, and `cv2.moments` of the coverage around it gives the centroid.
 A marker whose blob touches the border, or whose coverage area is more than 2%
 off the true area (a link hides part of it), is left out and counted.
 
-    tools/opencv-check.py SERVO [--max-median-px 0.1] [--min-markers 40] [--out DIR]
+Tags (the `apriltag` scenario's views): OpenCV's ArUco detector with its
+tag36h11 dictionary and AprilTag corner refinement finds them; each true
+corner is matched to the nearest corner OpenCV gives its ID (OpenCV draws
+tag36h11 turned by 180 degrees against the reference library, so its corner
+numbering differs), OpenCV's pixel centres moved from (i + 0.5, j + 0.5) to
+servo's (i, j). Tags are reported apart, with their own bound (0.2 px):
+OpenCV's refinement itself scatters about 0.13 px on exact synthetic tags
+(docs/research/apriltag-detectors.md), more than the 0.1 px the discs meet.
+
+    tools/opencv-check.py SERVO [--max-median-px 0.1] [--min-markers 40] [--max-tag-median-px 0.2] [--out DIR]
 
 Prints the median, 95th percentile and maximum distance between OpenCV's
 centroid and the truth, and exits 1 when the median exceeds the bound or
@@ -42,6 +51,7 @@ VIEWS = [
     ("calibration-error", "initial"),
     ("calibration-error", "4.0"),
 ]
+TAG_VIEWS = [("apriltag", "desired"), ("apriltag", "initial"), ("apriltag", "2.0"), ("apriltag", "6.0")]
 
 
 def render(servo: str, scenario: str, at: str, out: Path) -> tuple[np.ndarray, dict]:
@@ -84,11 +94,35 @@ def locate(image: np.ndarray, marker: dict) -> tuple[np.ndarray | None, str]:
     return np.array([x0 + moments["m10"] / moments["m00"], y0 + moments["m01"] / moments["m00"]]), ""
 
 
+def tag_errors(image: np.ndarray, truth: dict) -> tuple[list[float], list[str]]:
+    """OpenCV's tag corners against the true ones (module docs)."""
+    gray = cv2.cvtColor(image.astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    parameters = cv2.aruco.DetectorParameters()
+    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), parameters)
+    corners, ids, _ = detector.detectMarkers(gray)
+    found = {int(i): c.reshape(4, 2) - 0.5 for i, c in zip([] if ids is None else ids.flatten(), corners)}
+    errors, missing = [], []
+    height, width = gray.shape
+    for tag in truth["tags"]:
+        points = tag["corners_px"]
+        if any(p is None or not (3 <= p[0] < width - 3 and 3 <= p[1] < height - 3) for p in points):
+            continue  # not wholly in this view
+        if tag["id"] not in found:
+            missing.append(f"tag {tag['id']}")
+            continue
+        theirs = found[tag["id"]]
+        for p in points:
+            errors.append(float(np.min(np.linalg.norm(theirs - np.array(p), axis=1))))
+    return errors, missing
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("servo")
     parser.add_argument("--max-median-px", type=float, default=0.1)
     parser.add_argument("--min-markers", type=int, default=40, help="fail when fewer markers are compared")
+    parser.add_argument("--max-tag-median-px", type=float, default=0.2)
     parser.add_argument("--out", type=Path, help="keep the PNGs here (default: a temporary directory)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
@@ -107,6 +141,12 @@ def main() -> int:
                     left_out.append(f"{scenario} at {at}, marker {marker['id']}: {why}")
                     continue
                 errors.append(float(np.linalg.norm(found - np.array(marker["centroid_px"]))))
+        tag_corner_errors, tags_missing = [], []
+        for scenario, at in TAG_VIEWS:
+            image, truth = render(args.servo, scenario, at, out)
+            more, missing = tag_errors(image, truth)
+            tag_corner_errors += more
+            tags_missing += [f"{scenario} at {at}, {m}" for m in missing]
     if len(errors) < args.min_markers:
         print(f"{len(errors)} markers compared, fewer than {args.min_markers}: {left_out}", file=sys.stderr)
         return 1
@@ -120,6 +160,19 @@ def main() -> int:
         print(f"  left out: {line}")
     if median > args.max_median_px:
         print(f"the median {median:.4f} px exceeds {args.max_median_px} px", file=sys.stderr)
+        return 1
+    t = np.array(tag_corner_errors)
+    if len(t) < 16 or tags_missing:
+        print(f"tags: {len(t)} corners compared, not found by OpenCV: {tags_missing}", file=sys.stderr)
+        return 1
+    tag_median = np.median(t)
+    print(
+        f"OpenCV ArUco (tag36h11, AprilTag refinement) against the exact tag corners: {len(t)} corners in "
+        f"{len(TAG_VIEWS)} views, median {tag_median:.4f} px, 95th percentile {np.percentile(t, 95):.4f} px, "
+        f"max {t.max():.4f} px"
+    )
+    if tag_median > args.max_tag_median_px:
+        print(f"the tags' median {tag_median:.4f} px exceeds {args.max_tag_median_px} px", file=sys.stderr)
         return 1
     return 0
 

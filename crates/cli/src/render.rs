@@ -45,8 +45,8 @@ pub struct Args {
     #[arg(long)]
     pub ideal: bool,
     /// Also write, as JSON, each marker's colour, exact image centroid and
-    /// area through the true lens (the truth, unoccluded), for checking a
-    /// detector.
+    /// area through the true lens, or each tag's exact corners (the truth,
+    /// unoccluded), for checking a detector.
     #[arg(long, value_name = "FILE")]
     pub markers_json: Option<PathBuf>,
 }
@@ -159,11 +159,27 @@ pub fn run(args: Args) -> anyhow::Result<Outcome> {
                 })
             })
             .collect();
+        // A tag target's features are its tags' corners, four a tag.
+        let target = &simulation.config().target;
+        let tags: Vec<serde_json::Value> = target
+            .tags
+            .iter()
+            .flat_map(|layout| layout.tags.iter().map(|(id, _)| *id))
+            .zip(target.features.chunks_exact(4))
+            .map(|(id, corners)| {
+                let corners: Vec<Option<[f64; 2]>> = corners
+                    .iter()
+                    .map(|c| renderer.true_pixel(&in_plate, c).map(|p| [p.x, p.y]))
+                    .collect();
+                serde_json::json!({ "id": id, "corners_px": corners })
+            })
+            .collect();
         let text = serde_json::to_string_pretty(&serde_json::json!({
             "scenario": simulation.config().name,
             "png": args.png,
             "ideal": args.ideal,
             "markers": markers,
+            "tags": tags,
         }))?;
         std::fs::write(path, text + "\n")
             .with_context(|| format!("{}: cannot write the markers' JSON", path.display()))?;

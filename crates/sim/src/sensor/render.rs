@@ -262,6 +262,22 @@ impl CameraRenderer {
             .collect()
     }
 
+    /// The exact pixel of plate point `p` (target frame) with the camera at
+    /// `camera_in_plate`, through the true lens; `None` behind the camera or
+    /// beyond the lens's invertible region. The truth, for checking detectors.
+    pub fn true_pixel(
+        &self,
+        camera_in_plate: &Isometry3<f64>,
+        p: &Vector3<f64>,
+    ) -> Option<Vector2<f64>> {
+        let point = camera_in_plate
+            .inverse_transform_point(&Point3::from(*p))
+            .coords;
+        let m = point.xy() / point.z;
+        (point.z > 0.0 && self.camera().distortion().is_invertible_at(&m))
+            .then(|| self.camera().normalized_to_pixel(&m))
+    }
+
     /// Each marker's exact image centroid, px, with the camera at
     /// `camera_in_plate`, through the true lens, as if no link hid it; `None`
     /// for a disc that does not project. The truth, for checking detectors.
