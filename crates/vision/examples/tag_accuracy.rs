@@ -11,7 +11,7 @@ mod common;
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use servo_geometry::statistics::nearest_rank;
@@ -33,7 +33,7 @@ const LAYOUT: [(u16, [f64; 2], f64); 4] = [
     (586, [-0.05, -0.05], 0.045),
 ];
 
-/// A camera looking at `aim` from `distance`, tilted, rolled.
+/// A random view of the plate: 0.3-0.8 m, tilted up to 60 degrees, any roll.
 fn view(rng: &mut impl Rng) -> Isometry3<f64> {
     let aim = Vector3::new(
         rng.random_range(-0.02..0.02),
@@ -44,16 +44,7 @@ fn view(rng: &mut impl Rng) -> Isometry3<f64> {
     let tilt = rng.random_range(0.0f64..60.0).to_radians();
     let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
     let roll = rng.random_range(0.0..std::f64::consts::TAU);
-    let axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
-    let position = aim + Rotation3::from_scaled_axis(axis * tilt) * Vector3::z() * distance;
-    let z = (aim - position).normalize();
-    let hint = Vector3::new(roll.cos(), roll.sin(), 0.0);
-    let x = (hint - z * z.dot(&hint)).normalize();
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
-    Isometry3::from_parts(
-        Translation3::from(position),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    )
+    common::look_at(&aim, distance, tilt, azimuth, roll)
 }
 
 /// One (blur, noise) level: tags wholly inside, found, corner errors, times.

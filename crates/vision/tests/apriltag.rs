@@ -1,7 +1,11 @@
 //! AprilTags: the tag36h11 cells as the reference library draws them, and the
 //! renderer's tags found by the detector where their exact corners project.
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+#[path = "../examples/common/mod.rs"]
+#[allow(dead_code)]
+mod common;
+
+use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use servo_vision::apriltag::{
@@ -60,28 +64,6 @@ fn tag(id: u16, centre: Vector2<f64>, side: f64) -> Tag {
     }
 }
 
-/// A camera looking at `aim` from `distance`, its axis `tilt_deg` off the
-/// plate's normal towards `azimuth`, rolled by `roll`.
-fn view(
-    aim: Vector3<f64>,
-    distance: f64,
-    tilt_deg: f64,
-    azimuth: f64,
-    roll: f64,
-) -> Isometry3<f64> {
-    let axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
-    let position =
-        aim + Rotation3::from_scaled_axis(axis * tilt_deg.to_radians()) * Vector3::z() * distance;
-    let z = (aim - position).normalize();
-    let hint = Vector3::new(roll.cos(), roll.sin(), 0.0);
-    let x = (hint - z * z.dot(&hint)).normalize();
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
-    Isometry3::from_parts(
-        Translation3::from(position),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    )
-}
-
 /// 60 random views (0.3-0.7 m, tilted up to 50 degrees, any roll) of four
 /// tags of 4-6 cm, through a pinhole and a barrel lens: every tag wholly in
 /// the image is found with its ID, no other ID is reported, and its corners,
@@ -117,14 +99,14 @@ fn rendered_tags_are_found_at_their_exact_corners() {
     for k in 0..60 {
         let camera = cameras[k % cameras.len()];
         let renderer = Renderer::new(camera, 640, 480, RenderOptions::default()).unwrap();
-        let pose = view(
-            Vector3::new(
+        let pose = common::look_at(
+            &Vector3::new(
                 rng.random_range(-0.02..0.02),
                 rng.random_range(-0.02..0.02),
                 0.0,
             ),
             rng.random_range(0.3..0.7),
-            rng.random_range(0.0..50.0),
+            rng.random_range(0.0f64..50.0).to_radians(),
             rng.random_range(0.0..std::f64::consts::TAU),
             rng.random_range(0.0..std::f64::consts::TAU),
         );

@@ -34,7 +34,7 @@ use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use parry3d_f64::query::Ray;
 use servo_scenario::Lighting;
 use servo_vision::apriltag::{tag36h11_cells, AprilTagError, TAG36H11_BLACK_WIDTH};
-use servo_vision::perspective::{projected_disc, DiscInCamera};
+use servo_vision::perspective::{projected_disc, DiscInCamera, ProjectedDisc};
 use servo_vision::raster::{Disc, Plate, RasterError, RenderOptions, Renderer, Tag};
 use servo_vision::{channel, CameraModel, RgbImage, PALETTE};
 
@@ -251,15 +251,21 @@ impl CameraRenderer {
     /// positive area for a disc that does not project. The truth: for teaching
     /// and for benchmarks, never for the loop (`sensor::rendered_camera`, "Expected areas").
     pub fn true_areas_px(&self, camera_in_plate: &Isometry3<f64>) -> Vec<f64> {
-        let camera = self.camera();
-        self.plate
-            .discs
-            .iter()
-            .map(|disc| {
-                let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
-                projected_disc(camera, &seen).map_or(f64::MIN_POSITIVE, |p| p.area_px)
-            })
+        self.projected_discs(camera_in_plate)
+            .map(|p| p.map_or(f64::MIN_POSITIVE, |p| p.area_px))
             .collect()
+    }
+
+    /// Each disc's exact image through the true lens (`None`: it does not
+    /// project), the camera at `camera_in_plate`.
+    fn projected_discs<'a>(
+        &'a self,
+        camera_in_plate: &'a Isometry3<f64>,
+    ) -> impl Iterator<Item = Option<ProjectedDisc>> + 'a {
+        self.plate.discs.iter().map(move |disc| {
+            let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
+            projected_disc(self.camera(), &seen)
+        })
     }
 
     /// The exact pixel of plate point `p` (target frame) with the camera at
@@ -282,14 +288,8 @@ impl CameraRenderer {
     /// `camera_in_plate`, through the true lens, as if no link hid it; `None`
     /// for a disc that does not project. The truth, for checking detectors.
     pub fn true_centroids_px(&self, camera_in_plate: &Isometry3<f64>) -> Vec<Option<Vector2<f64>>> {
-        let camera = self.camera();
-        self.plate
-            .discs
-            .iter()
-            .map(|disc| {
-                let seen = DiscInCamera::seen_from(camera_in_plate, &disc.centre, disc.radius);
-                projected_disc(camera, &seen).map(|p| p.centroid_px)
-            })
+        self.projected_discs(camera_in_plate)
+            .map(|p| p.map(|p| p.centroid_px))
             .collect()
     }
 

@@ -78,19 +78,9 @@ pub fn random_case(rng: &mut impl Rng, camera: usize) -> Case {
         rng.random_range(-0.03..0.03),
         0.0,
     );
-    let axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
-    let position = aim + Rotation3::from_scaled_axis(axis * tilt) * Vector3::z() * distance;
-    // Look at the aim point; camera x from a random direction in the plate plane.
-    let z = (aim - position).normalize();
+    // Camera x from a random direction in the plate plane.
     let roll = rng.random_range(0.0..std::f64::consts::TAU);
-    let x = (Vector3::new(roll.cos(), roll.sin(), 0.0)
-        - z * z.dot(&Vector3::new(roll.cos(), roll.sin(), 0.0)))
-    .normalize();
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
-    let pose = Isometry3::from_parts(
-        Translation3::from(position),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    );
+    let pose = look_at(&aim, distance, tilt, azimuth, roll);
     let radius = radius_px * distance / f;
     let plate = Plate {
         size: Vector2::new(0.36, 0.36),
@@ -113,6 +103,28 @@ pub fn random_case(rng: &mut impl Rng, camera: usize) -> Case {
         radius_px,
         tilt_deg: tilt.to_degrees(),
     }
+}
+
+/// A camera looking at `aim` (plate frame) from `distance`, its axis `tilt`
+/// (rad) off the plate's normal towards `azimuth`, its x axis along the plate
+/// direction `roll` (projected off the axis).
+pub fn look_at(
+    aim: &Vector3<f64>,
+    distance: f64,
+    tilt: f64,
+    azimuth: f64,
+    roll: f64,
+) -> Isometry3<f64> {
+    let axis = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0);
+    let position = aim + Rotation3::from_scaled_axis(axis * tilt) * Vector3::z() * distance;
+    let z = (aim - position).normalize();
+    let hint = Vector3::new(roll.cos(), roll.sin(), 0.0);
+    let x = (hint - z * z.dot(&hint)).normalize();
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
+    Isometry3::from_parts(
+        Translation3::from(position),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
 }
 
 /// Where a marker's exact image lies relative to the image frame.
