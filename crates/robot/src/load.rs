@@ -61,6 +61,14 @@ impl Robot {
     ) -> Result<Robot, RobotError> {
         let file = source.into();
         let fail = |kind| RobotError::new(file.clone(), kind);
+        if text.contains("xmlns:xmlns") {
+            // urdf-rs writes the document back before parsing it, and its XML
+            // writer panics on a binding of the reserved prefix `xmlns` (found
+            // by the fuzz target `urdf`).
+            return Err(fail(RobotErrorKind::Parse(
+                "it binds the reserved prefix `xmlns` (xmlns:xmlns=\"...\"), which XML namespaces forbid; remove that attribute".into(),
+            )));
+        }
         let urdf = urdf_rs::read_from_string(text)
             .map_err(|e| fail(RobotErrorKind::Parse(e.to_string())))?;
         let mut builder = Builder {

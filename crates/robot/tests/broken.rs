@@ -336,3 +336,24 @@ fn a_mesh_file_over_the_size_limit_is_refused_naming_the_mesh_and_the_limit() {
         assert!(message.contains(part), "no `{part}` in: {message}");
     }
 }
+
+/// A binding of the reserved prefix `xmlns` made urdf-rs's XML writer panic
+/// (the fuzz target `urdf` found it); it is a parse error naming the file.
+#[test]
+fn a_reserved_namespace_binding_is_a_parse_error_not_a_panic() {
+    let text =
+        r#"<robot name="r" xmlns:xmlns="http://www.ros.org/wiki/xacro"><link name="a"/></robot>"#;
+    let err = Robot::from_urdf_str(
+        text,
+        "reserved.urdf",
+        Path::new("."),
+        &LoadOptions::default().with_meshes(MeshLoading::Skip),
+    )
+    .expect_err("refused");
+    assert!(matches!(*err.kind, RobotErrorKind::Parse(_)), "{err}");
+    let message = err.to_string();
+    assert!(
+        message.contains("reserved.urdf") && message.contains("xmlns:xmlns"),
+        "{message}"
+    );
+}
