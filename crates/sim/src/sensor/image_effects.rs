@@ -70,13 +70,42 @@ const NOISE_TABLE: usize = 1 << 16;
 pub struct IntensityNoise {
     /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`: indexed by any `u16`.
     table: Box<[i16; NOISE_TABLE]>,
-    rng: ChaCha8Rng,
-    /// The block's draws, two bytes a channel.
-    draws: Box<[u8; 2 * NOISE_BLOCK]>,
+    draws: BlockDraws,
 }
 
 /// Channels a block of draws covers.
 const NOISE_BLOCK: usize = 4096;
+
+/// A 16-bit uniform draw a channel, made in bulk from one stream, a block of
+/// channels at a time.
+#[derive(Clone)]
+struct BlockDraws {
+    rng: ChaCha8Rng,
+    /// The block's draws, two bytes a channel.
+    bytes: Box<[u8; 2 * NOISE_BLOCK]>,
+}
+
+impl BlockDraws {
+    fn new(rng: ChaCha8Rng) -> Self {
+        Self {
+            rng,
+            bytes: Box::new([0; 2 * NOISE_BLOCK]),
+        }
+    }
+
+    /// Calls `read(channel, draw, stream)` for every channel of `data`, in
+    /// order; `stream` is the same generator, for a channel that needs more
+    /// than its draw (it then draws between two blocks' draws).
+    fn each(&mut self, data: &mut [u8], mut read: impl FnMut(&mut u8, u16, &mut ChaCha8Rng)) {
+        for block in data.chunks_mut(NOISE_BLOCK) {
+            let bytes = &mut self.bytes[..2 * block.len()];
+            self.rng.fill_bytes(bytes);
+            for (c, draw) in block.iter_mut().zip(bytes.chunks_exact(2)) {
+                read(c, u16::from_le_bytes([draw[0], draw[1]]), &mut self.rng);
+            }
+        }
+    }
+}
 
 impl IntensityNoise {
     /// Noise of standard deviation `sigma` (8-bit units), drawn from `rng`.
@@ -87,23 +116,17 @@ impl IntensityNoise {
         }));
         Self {
             table,
-            rng,
-            draws: Box::new([0; 2 * NOISE_BLOCK]),
+            draws: BlockDraws::new(rng),
         }
     }
 }
 
 impl ImageEffect for IntensityNoise {
     fn apply(&mut self, image: &mut RgbImage) {
-        for block in image.data.chunks_mut(NOISE_BLOCK) {
-            let draws = &mut self.draws[..2 * block.len()];
-            self.rng.fill_bytes(draws);
-            let table = &*self.table;
-            for (c, draw) in block.iter_mut().zip(draws.chunks_exact(2)) {
-                let k = u16::from_le_bytes([draw[0], draw[1]]);
-                *c = (i16::from(*c) + table[usize::from(k)]).clamp(0, 255) as u8;
-            }
-        }
+        let table = &*self.table;
+        self.draws.each(&mut image.data, |c, k, _| {
+            *c = (i16::from(*c) + table[usize::from(k)]).clamp(0, 255) as u8;
+        });
     }
 }
 
@@ -119,9 +142,7 @@ pub struct SensorNoise {
     /// Standard normal quantiles at `(k + 0.5) / 2^16`.
     quantiles: Vec<f32>,
     reading: Reading,
-    rng: ChaCha8Rng,
-    /// The block's quantile draws, two bytes a channel.
-    draws: Box<[u8; 2 * NOISE_BLOCK]>,
+    draws: BlockDraws,
 }
 
 /// How a channel is read: per 8-bit value `d`, the standard deviation
@@ -180,22 +201,17 @@ impl SensorNoise {
                 read_sigma,
                 saturation_dn: (shot.full_well_e / g).min(255.0),
             },
-            rng,
-            draws: Box::new([0; 2 * NOISE_BLOCK]),
+            draws: BlockDraws::new(rng),
         }
     }
 }
 
 impl ImageEffect for SensorNoise {
     fn apply(&mut self, image: &mut RgbImage) {
-        for block in image.data.chunks_mut(NOISE_BLOCK) {
-            let draws = &mut self.draws[..2 * block.len()];
-            self.rng.fill_bytes(draws);
-            for (c, draw) in block.iter_mut().zip(draws.chunks_exact(2)) {
-                let z = self.quantiles[usize::from(u16::from_le_bytes([draw[0], draw[1]]))];
-                *c = self.reading.read(*c, z, &mut self.rng);
-            }
-        }
+        let (quantiles, reading) = (&self.quantiles, &self.reading);
+        self.draws.each(&mut image.data, |c, k, rng| {
+            *c = reading.read(*c, quantiles[usize::from(k)], rng);
+        });
     }
 }
 
