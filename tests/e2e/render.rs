@@ -49,10 +49,10 @@ fn rendered_realistic_apriltag_and_calibration_error_converge_as_the_readme_stat
         ])
     });
     for (name, (exit, s), time_s) in [
-        ("rendered", rendered.join().unwrap(), 25.47),
-        ("rendered-realistic", realistic.join().unwrap(), 25.31),
+        ("rendered", rendered.join().unwrap(), 25.50),
+        ("rendered-realistic", realistic.join().unwrap(), 25.47),
         ("calibration-error", calibration.join().unwrap(), 39.68),
-        ("apriltag", apriltag.join().unwrap(), 25.95),
+        ("apriltag", apriltag.join().unwrap(), 26.62),
     ] {
         assert_eq!(s["stop_reason"], "converged", "{name}: {s:#}");
         assert_eq!(exit, Some(0), "{name}");

@@ -1,7 +1,10 @@
 //! Effects on the rendered image: what a real sensor adds to the ideal
 //! picture. Each effect changes the image in place, drawing from a random
 //! stream of its own (never the camera's, so that image noise does not shift
-//! the drops of frames).
+//! the drops of frames). That stream is a xoshiro256++ generator rather than
+//! the ChaCha8 of the other streams: noise needs a 16-bit draw for each of the
+//! 921 600 channels of a 640 x 480 frame, and ChaCha8 made that 0.65-1.1 ms of
+//! a 3 ms frame against xoshiro256++'s 0.26 ms (docs/measurements/rendered-noise.md).
 //!
 //! `camera.intensity_noise`: the read noise, zero-mean Gaussian noise of that
 //! standard deviation added to every 8-bit channel of every pixel, rounded and
@@ -20,11 +23,14 @@
 //! exposed over the same window, a global shutter).
 
 use rand::{RngCore, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Poisson};
 use servo_geometry::statistics::normal_quantile;
 use servo_scenario::{CameraConfig, Config, ShotNoise};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use servo_vision::{channel, RgbImage};
+
+/// The generator of the image effects' noise.
+pub type NoiseRng = Xoshiro256PlusPlus;
 
 /// An effect on a rendered image.
 pub trait ImageEffect: dyn_clone::DynClone + Send {
@@ -35,7 +41,7 @@ pub trait ImageEffect: dyn_clone::DynClone + Send {
 dyn_clone::clone_trait_object!(ImageEffect);
 
 /// The effects a scenario's `[camera]` table enables, drawing from `stream`.
-pub fn of_camera(camera: &CameraConfig, stream: ChaCha8Rng) -> Vec<Box<dyn ImageEffect>> {
+pub fn of_camera(camera: &CameraConfig, stream: NoiseRng) -> Vec<Box<dyn ImageEffect>> {
     let mut effects: Vec<Box<dyn ImageEffect>> = Vec::new();
     match camera.shot_noise {
         Some(shot) => effects.push(Box::new(SensorNoise::new(
@@ -54,8 +60,8 @@ pub fn of_camera(camera: &CameraConfig, stream: ChaCha8Rng) -> Vec<Box<dyn Image
 
 /// The image effects' random stream of a scenario: its own, so that the
 /// noise of the image does not shift the camera's drops.
-pub fn stream_of(config: &Config) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(config.seed ^ 0x0069_6d61_6765)
+pub fn stream_of(config: &Config) -> NoiseRng {
+    NoiseRng::seed_from_u64(config.seed ^ 0x0069_6d61_6765)
 }
 
 /// Entries of the noise table: the inverse normal CDF at `(k + 0.5) / 2^16`.
@@ -64,44 +70,42 @@ const NOISE_TABLE: usize = 1 << 16;
 /// Gaussian noise on 8-bit channels, by table: each 16-bit uniform draw picks
 /// a quantile of the standard normal (exact to the table's resolution, tails cut
 /// at 4.3 sigma). A channel holds a whole number, so rounding `c + z` is adding
-/// `round(z)`: the table holds the rounded values. The draws are made in bulk,
-/// a block of channels at a time (the same stream, the same values).
+/// `round(z)`: the table holds the rounded values.
 #[derive(Clone)]
 pub struct IntensityNoise {
     /// `round(sigma * Phi^-1((k + 0.5) / 2^16))`: indexed by any `u16`.
     table: Box<[i16; NOISE_TABLE]>,
-    draws: BlockDraws,
+    draws: ChannelDraws,
 }
 
-/// Channels a block of draws covers.
-const NOISE_BLOCK: usize = 4096;
-
-/// A 16-bit uniform draw a channel, made in bulk from one stream, a block of
-/// channels at a time.
+/// A 16-bit uniform draw a channel: each 64-bit output of one stream gives
+/// four consecutive channels theirs, low bits first.
 #[derive(Clone)]
-struct BlockDraws {
-    rng: ChaCha8Rng,
-    /// The block's draws, two bytes a channel.
-    bytes: Box<[u8; 2 * NOISE_BLOCK]>,
+struct ChannelDraws {
+    rng: NoiseRng,
 }
 
-impl BlockDraws {
-    fn new(rng: ChaCha8Rng) -> Self {
-        Self {
-            rng,
-            bytes: Box::new([0; 2 * NOISE_BLOCK]),
-        }
+impl ChannelDraws {
+    fn new(rng: NoiseRng) -> Self {
+        Self { rng }
     }
 
     /// Calls `read(channel, draw, stream)` for every channel of `data`, in
     /// order; `stream` is the same generator, for a channel that needs more
-    /// than its draw (it then draws between two blocks' draws).
-    fn each(&mut self, data: &mut [u8], mut read: impl FnMut(&mut u8, u16, &mut ChaCha8Rng)) {
-        for block in data.chunks_mut(NOISE_BLOCK) {
-            let bytes = &mut self.bytes[..2 * block.len()];
-            self.rng.fill_bytes(bytes);
-            for (c, draw) in block.iter_mut().zip(bytes.chunks_exact(2)) {
-                read(c, u16::from_le_bytes([draw[0], draw[1]]), &mut self.rng);
+    /// than its draw (it then draws between two groups' outputs).
+    fn each(&mut self, data: &mut [u8], mut read: impl FnMut(&mut u8, u16, &mut NoiseRng)) {
+        let mut groups = data.chunks_exact_mut(4);
+        for group in &mut groups {
+            let bits = self.rng.next_u64();
+            for (i, c) in group.iter_mut().enumerate() {
+                read(c, (bits >> (16 * i)) as u16, &mut self.rng);
+            }
+        }
+        let rest = groups.into_remainder();
+        if !rest.is_empty() {
+            let bits = self.rng.next_u64();
+            for (i, c) in rest.iter_mut().enumerate() {
+                read(c, (bits >> (16 * i)) as u16, &mut self.rng);
             }
         }
     }
@@ -109,14 +113,14 @@ impl BlockDraws {
 
 impl IntensityNoise {
     /// Noise of standard deviation `sigma` (8-bit units), drawn from `rng`.
-    pub fn new(sigma: f64, rng: ChaCha8Rng) -> Self {
+    pub fn new(sigma: f64, rng: NoiseRng) -> Self {
         let table = Box::new(std::array::from_fn(|k| {
             let z = sigma * normal_quantile((k as f64 + 0.5) / NOISE_TABLE as f64);
             z.round().clamp(-255.0, 255.0) as i16
         }));
         Self {
             table,
-            draws: BlockDraws::new(rng),
+            draws: ChannelDraws::new(rng),
         }
     }
 }
@@ -134,15 +138,15 @@ impl ImageEffect for IntensityNoise {
 /// approximation.
 const NORMAL_FROM_ELECTRONS: f64 = 30.0;
 
-/// Shot noise and read noise (see the module docs), drawn in blocks as
+/// Shot noise and read noise (see the module docs), drawn as
 /// [`IntensityNoise`] draws; a channel counted exactly draws its Poisson
-/// count from the stream between two blocks' draws.
+/// count from the stream between two groups' draws.
 #[derive(Clone)]
 pub struct SensorNoise {
     /// Standard normal quantiles at `(k + 0.5) / 2^16`.
     quantiles: Vec<f32>,
     reading: Reading,
-    draws: BlockDraws,
+    draws: ChannelDraws,
 }
 
 /// How a channel is read: per 8-bit value `d`, the standard deviation
@@ -162,7 +166,7 @@ struct Reading {
 impl Reading {
     /// The reading of one channel of mean value `d`, `z` its standard
     /// normal draw (the whole reading's, or the read noise's).
-    fn read(&self, d: u8, z: f32, rng: &mut ChaCha8Rng) -> u8 {
+    fn read(&self, d: u8, z: f32, rng: &mut NoiseRng) -> u8 {
         let value = match self.sigma[usize::from(d)] {
             Some(sigma) => f64::from(f32::from(d) + sigma * z),
             None => {
@@ -184,7 +188,7 @@ impl Reading {
 impl SensorNoise {
     /// The noise of a sensor with `shot` statistics and read noise
     /// `read_sigma` (DN), drawn from `rng`.
-    pub fn new(shot: ShotNoise, read_sigma: f64, rng: ChaCha8Rng) -> Self {
+    pub fn new(shot: ShotNoise, read_sigma: f64, rng: NoiseRng) -> Self {
         let g = shot.gain_e_per_dn;
         let sigma = std::array::from_fn(|d| {
             let d = d as f64;
@@ -201,7 +205,7 @@ impl SensorNoise {
                 read_sigma,
                 saturation_dn: (shot.full_well_e / g).min(255.0),
             },
-            draws: BlockDraws::new(rng),
+            draws: ChannelDraws::new(rng),
         }
     }
 }
@@ -242,8 +246,8 @@ mod tests {
         (mean, variance)
     }
 
-    fn stream(seed: u64) -> ChaCha8Rng {
-        ChaCha8Rng::seed_from_u64(seed)
+    fn stream(seed: u64) -> NoiseRng {
+        NoiseRng::seed_from_u64(seed)
     }
 
     /// Asserts `effect` on a flat `value` image keeps the mean (within
@@ -273,6 +277,24 @@ mod tests {
             0.03,
             9.0 + 1.0 / 12.0,
         );
+    }
+
+    #[test]
+    fn neighbouring_channels_draw_independent_noise() {
+        // Four channels share one 64-bit output: a draw reused among them would
+        // correlate neighbours. The correlation's standard error at 921 599
+        // pairs is 1 / sqrt(n) = 0.001, so 0.01 is 10 of them.
+        let mut image = flat(640, 480, 100);
+        IntensityNoise::new(3.0, stream(6)).apply(&mut image);
+        let noise: Vec<f64> = image.data.iter().map(|&c| f64::from(c) - 100.0).collect();
+        let variance = noise.iter().map(|z| z * z).sum::<f64>() / noise.len() as f64;
+        for lag in 1..=4 {
+            let pairs = noise.len() - lag;
+            let covariance: f64 =
+                (0..pairs).map(|i| noise[i] * noise[i + lag]).sum::<f64>() / pairs as f64;
+            let correlation = covariance / variance;
+            assert!(correlation.abs() < 0.01, "lag {lag}: correlation {correlation}");
+        }
     }
 
     #[test]
