@@ -17,11 +17,20 @@ tag36h11 dictionary and AprilTag corner refinement finds them; each true
 corner is matched to the nearest corner OpenCV gives its ID (OpenCV draws
 tag36h11 turned by 180 degrees against the reference library, so its corner
 numbering differs), OpenCV's pixel centres moved from (i + 0.5, j + 0.5) to
-servo's (i, j). Tags are reported apart, with their own bound (0.2 px):
-OpenCV's refinement itself scatters about 0.13 px on exact synthetic tags
-(docs/research/apriltag-detectors.md), more than the 0.1 px the discs meet.
+servo's (i, j). The detector runs with `aprilTagQuadSigma = 0.8`, the blur the
+AprilTag library's own documentation suggests for its quad search ("very
+noisy images benefit from non-zero values (e.g. 0.8)"): with OpenCV's default
+(no blur) the median over the same views is 0.116 px, with 0.8 0.078 px. Both
+leave the taught view at about 0.32 px: its tags' edges lie along the pixel
+rows and columns, and OpenCV's edge refinement then errs with the edge's
+sub-pixel phase (0.01 px for the tags whose edges fall on a pixel boundary,
+0.22-0.36 px for those 0.28 px off it, on one image and one renderer), where
+oblique edges average the phase out. It does so on a tag drawn without servo
+too (`tools/opencv-tag-phase.py`: 0.10-0.65 px with the phase,
+docs/research/apriltag-detectors.md). The reference library reads servo's
+images to 0.05-0.07 px (docs/vision-apriltag.md).
 
-    tools/opencv-check.py SERVO [--max-median-px 0.1] [--min-markers 40] [--max-tag-median-px 0.2] [--out DIR]
+    tools/opencv-check.py SERVO [--max-median-px 0.1] [--min-markers 40] [--max-tag-median-px 0.1] [--out DIR]
 
 Prints the median, 95th percentile and maximum distance between OpenCV's
 centroid and the truth, and exits 1 when the median exceeds the bound or
@@ -51,7 +60,9 @@ VIEWS = [
     ("calibration-error", "initial"),
     ("calibration-error", "4.0"),
 ]
-TAG_VIEWS = [("apriltag", "desired"), ("apriltag", "initial"), ("apriltag", "2.0"), ("apriltag", "6.0")]
+TAG_VIEWS = [("apriltag", at) for at in ["desired", "initial", "1.0", "2.0", "4.0", "6.0", "10.0"]]
+# The AprilTag library's suggested quad blur for noisy images (module docs).
+QUAD_SIGMA = 0.8
 
 
 def render(servo: str, scenario: str, at: str, out: Path) -> tuple[np.ndarray, dict]:
@@ -99,6 +110,7 @@ def tag_errors(image: np.ndarray, truth: dict) -> tuple[list[float], list[str]]:
     gray = cv2.cvtColor(image.astype(np.uint8), cv2.COLOR_RGB2GRAY)
     parameters = cv2.aruco.DetectorParameters()
     parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+    parameters.aprilTagQuadSigma = QUAD_SIGMA
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), parameters)
     corners, ids, _ = detector.detectMarkers(gray)
     found = {int(i): c.reshape(4, 2) - 0.5 for i, c in zip([] if ids is None else ids.flatten(), corners)}
@@ -122,7 +134,7 @@ def main() -> int:
     parser.add_argument("servo")
     parser.add_argument("--max-median-px", type=float, default=0.1)
     parser.add_argument("--min-markers", type=int, default=40, help="fail when fewer markers are compared")
-    parser.add_argument("--max-tag-median-px", type=float, default=0.2)
+    parser.add_argument("--max-tag-median-px", type=float, default=0.1)
     parser.add_argument("--out", type=Path, help="keep the PNGs here (default: a temporary directory)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
@@ -141,11 +153,13 @@ def main() -> int:
                     left_out.append(f"{scenario} at {at}, marker {marker['id']}: {why}")
                     continue
                 errors.append(float(np.linalg.norm(found - np.array(marker["centroid_px"]))))
-        tag_corner_errors, tags_missing = [], []
+        tag_corner_errors, tags_missing, tag_view_medians = [], [], []
         for scenario, at in TAG_VIEWS:
             image, truth = render(args.servo, scenario, at, out)
             more, missing = tag_errors(image, truth)
             tag_corner_errors += more
+            if more:
+                tag_view_medians.append(f"{at} {np.median(more):.3f}")
             tags_missing += [f"{scenario} at {at}, {m}" for m in missing]
     if len(errors) < args.min_markers:
         print(f"{len(errors)} markers compared, fewer than {args.min_markers}: {left_out}", file=sys.stderr)
@@ -169,7 +183,7 @@ def main() -> int:
     print(
         f"OpenCV ArUco (tag36h11, AprilTag refinement) against the exact tag corners: {len(t)} corners in "
         f"{len(TAG_VIEWS)} views, median {tag_median:.4f} px, 95th percentile {np.percentile(t, 95):.4f} px, "
-        f"max {t.max():.4f} px"
+        f"max {t.max():.4f} px (quad sigma {QUAD_SIGMA}; per view: {', '.join(tag_view_medians)})"
     )
     if tag_median > args.max_tag_median_px:
         print(f"the tags' median {tag_median:.4f} px exceeds {args.max_tag_median_px} px", file=sys.stderr)
