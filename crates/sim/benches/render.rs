@@ -7,9 +7,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::SeedableRng;
-use servo_sim::sensor::image_effects::{ImageEffect, IntensityNoise, NoiseRng};
 use servo_sim::bench::RenderedFrame;
 use servo_sim::observe::Observer;
+use servo_sim::sensor::image_effects::{ImageEffect, IntensityNoise, NoiseRng};
 use servo_sim::{Simulation, StopFlag};
 
 fn frame(c: &mut Criterion) {

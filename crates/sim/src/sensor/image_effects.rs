@@ -24,9 +24,9 @@
 
 use rand::{RngCore, SeedableRng};
 use rand_distr::{Distribution, Poisson};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use servo_geometry::statistics::normal_quantile;
 use servo_scenario::{CameraConfig, Config, ShotNoise};
-use rand_xoshiro::Xoshiro256PlusPlus;
 use servo_vision::{channel, RgbImage};
 
 /// The generator of the image effects' noise.
@@ -293,7 +293,10 @@ mod tests {
             let covariance: f64 =
                 (0..pairs).map(|i| noise[i] * noise[i + lag]).sum::<f64>() / pairs as f64;
             let correlation = covariance / variance;
-            assert!(correlation.abs() < 0.01, "lag {lag}: correlation {correlation}");
+            assert!(
+                correlation.abs() < 0.01,
+                "lag {lag}: correlation {correlation}"
+            );
         }
     }
 
