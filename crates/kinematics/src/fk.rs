@@ -4,7 +4,7 @@
 //! allocate nothing when the caller's buffers already have the chain's size.
 
 use crate::error::KinematicsError;
-use crate::{JointKind, SerialChain};
+use crate::{Joint, JointKind, SerialChain};
 use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 
 impl SerialChain {
@@ -107,19 +107,27 @@ impl SerialChain {
         self.check_positions(q)?;
         let mut frame = Isometry3::identity();
         for (i, (joint, &qi)) in self.joints().iter().zip(q).enumerate() {
-            let motion = match joint.kind {
-                JointKind::Revolute => Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&joint.axis, qi),
-                ),
-                JointKind::Prismatic => Isometry3::from_parts(
-                    Translation3::from(joint.axis.into_inner() * qi),
-                    UnitQuaternion::identity(),
-                ),
-            };
-            frame = frame * joint.origin * motion;
+            frame *= joint.frame_in_parent(qi);
             visit(i, &frame);
         }
         Ok(frame * self.tip())
+    }
+}
+
+impl Joint {
+    /// The joint's moving frame at `q` in the previous joint's moving frame (or
+    /// the base, for the first joint): `origin * motion(q)`.
+    pub fn frame_in_parent(&self, q: f64) -> Isometry3<f64> {
+        let motion = match self.kind {
+            JointKind::Revolute => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&self.axis, q),
+            ),
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(self.axis.into_inner() * q),
+                UnitQuaternion::identity(),
+            ),
+        };
+        self.origin * motion
     }
 }

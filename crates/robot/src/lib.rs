@@ -12,7 +12,10 @@
 //! what the simulator builds the physics from and what the recorder draws.
 //!
 //! [`Robot::chain`] extracts the serial chain between two links as a
-//! [`servo_kinematics::SerialChain`], folding fixed joints.
+//! [`servo_kinematics::SerialChain`], folding fixed joints;
+//! [`Robot::link_groups`] groups the links into the rigid bodies the chain
+//! moves, and [`RobotChain::dynamics`] builds the chain's
+//! [`servo_dynamics::ChainDynamics`] from their inertials.
 //! [`Robot::joint_transforms`] and [`Robot::link_poses`] give the tree's
 //! transforms for a configuration (mimic joints driven by the joints they
 //! mimic), and [`Link::appearance`] says what a viewer draws of a link.
@@ -38,6 +41,7 @@
 #![warn(missing_docs)]
 
 mod appearance;
+mod bodies;
 mod chain;
 mod error;
 mod load;
@@ -48,6 +52,7 @@ mod resolve;
 mod xacro;
 
 pub use appearance::{Appearance, DrawnFrom, DrawnShape, DEFAULT_LINK_RGBA};
+pub use bodies::LinkGroups;
 pub use chain::RobotChain;
 pub use error::{RobotError, RobotErrorKind};
 pub use load::RobotFormat;

@@ -20,7 +20,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
-use servo_robot::{JointType, Robot};
+use servo_robot::{JointType, LinkGroups, Robot};
 use servo_scenario::{PhysicsConfig, TargetConfig};
 
 use crate::convert;
@@ -209,7 +209,7 @@ impl ArmWorld {
         physics.integration_parameters.dt = settings.dt_s;
         physics.integration_parameters.num_solver_iterations = settings.solver_iterations;
 
-        let groups = LinkGroups::of(robot, base, chain);
+        let groups = robot.link_groups(base, chain);
         let bodies = insert_bodies(&mut physics, robot, &groups, base, chain, q0)?;
         let joints = insert_chain_joints(&mut physics, robot, chain, &groups, &bodies)?;
 
@@ -413,51 +413,6 @@ fn mat3(m: &nalgebra::Matrix3<f64>) -> rapier3d_f64::math::Matrix {
         Vector::new(m[(0, 1)], m[(1, 1)], m[(2, 1)]),
         Vector::new(m[(0, 2)], m[(1, 2)], m[(2, 2)]),
     )
-}
-
-/// The robot's links grouped into rigid bodies: a new body below every chain
-/// joint; fixed joints, and movable ones off the chain (held at zero), join
-/// their parent's body.
-struct LinkGroups {
-    /// Per robot link: its body and its pose in the body's root link.
-    body_of_link: Vec<Option<(usize, Isometry3<f64>)>>,
-    /// Per body: its links with their poses in the body's root link, root first.
-    groups: Vec<Vec<(usize, Isometry3<f64>)>>,
-    /// Per body: the chain joint above it (`None` for the base body).
-    group_joint: Vec<Option<usize>>,
-}
-
-impl LinkGroups {
-    fn of(robot: &Robot, base: usize, chain: &[usize]) -> Self {
-        let mut body_of_link: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; robot.links.len()];
-        let mut groups: Vec<Vec<(usize, Isometry3<f64>)>> =
-            vec![vec![(base, Isometry3::identity())]];
-        body_of_link[base] = Some((0, Isometry3::identity()));
-        let mut stack = vec![base];
-        let mut group_joint: Vec<Option<usize>> = vec![None];
-        while let Some(link) = stack.pop() {
-            let (group, offset) = body_of_link[link].expect("visited links are grouped");
-            for &j in &robot.links[link].child_joints {
-                let joint = &robot.joints[j];
-                if chain.contains(&j) {
-                    groups.push(vec![(joint.child, Isometry3::identity())]);
-                    group_joint.push(Some(j));
-                    body_of_link[joint.child] = Some((groups.len() - 1, Isometry3::identity()));
-                } else {
-                    // Fixed, or movable off the chain: held at zero.
-                    let child_offset = offset * joint.origin.isometry();
-                    groups[group].push((joint.child, child_offset));
-                    body_of_link[joint.child] = Some((group, child_offset));
-                }
-                stack.push(joint.child);
-            }
-        }
-        Self {
-            body_of_link,
-            groups,
-            group_joint,
-        }
-    }
 }
 
 /// One rigid body per link group, with the group's inertials, placed at the
@@ -812,5 +767,188 @@ mod tests {
             .iter()
             .fold(0.0_f64, |m, v| m.max(v.abs()));
         assert!(speed < 1e-9, "still moving at {speed} rad/s");
+    }
+
+    /// Rapier's joint-space mass matrix at the configuration of its last step,
+    /// in chain order: the inverse of its augmented mass (an LU, the only
+    /// public form) less the damping and armature it adds on the diagonal.
+    fn rapier_mass_matrix(world: &ArmWorld) -> nalgebra::DMatrix<f64> {
+        let multibody = world.multibody();
+        let augmented = multibody
+            .inv_augmented_mass()
+            .try_inverse()
+            .and_then(|inverse| inverse.try_inverse())
+            .expect("a positive definite mass");
+        let dt = world.physics.integration_parameters.dt;
+        let n = world.dof();
+        nalgebra::DMatrix::from_fn(n, n, |i, j| {
+            let (a, b) = (world.joints[i].dof, world.joints[j].dof);
+            let diagonal = if a == b {
+                multibody.damping()[a] * dt + multibody.armature()[a]
+            } else {
+                0.0
+            };
+            augmented[(a, b)] - diagonal
+        })
+    }
+
+    /// A 1.5 kg tool fixed below the flange, its inertial frame turned: it
+    /// joins the last joint's body, through two offsets.
+    const TOOL: &str = r#"
+  <link name="tool">
+    <inertial>
+      <origin xyz="0.02 -0.01 0.06" rpy="0.3 -0.5 0.8"/>
+      <mass value="1.5"/>
+      <inertia ixx="0.004" ixy="0.0005" ixz="-0.0003" iyy="0.006" iyz="0.0004" izz="0.003"/>
+    </inertial>
+  </link>
+  <joint name="tool_joint" type="fixed">
+    <parent link="flange"/>
+    <child link="tool"/>
+    <origin xyz="0.01 0 0.03" rpy="0 0.4 0"/>
+  </joint>
+"#;
+
+    /// The shipped arm, and the shipped arm carrying [`TOOL`], each with its
+    /// believed model (the tool's from the URDF's inertials).
+    fn arms() -> Vec<(Robot, servo_robot::RobotChain)> {
+        let (robot, chain) = arm();
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
+        let text = std::fs::read_to_string(path)
+            .unwrap()
+            .replace("</robot>", &format!("{TOOL}</robot>"));
+        let tooled = Robot::from_urdf_str(
+            &text,
+            "servo_arm_with_tool.urdf",
+            std::path::Path::new(path).parent().unwrap(),
+            &servo_robot::LoadOptions::default(),
+        )
+        .unwrap();
+        let tooled_chain = tooled.chain(None, Some("flange")).unwrap();
+        vec![(robot, chain), (tooled, tooled_chain)]
+    }
+
+    fn gravity() -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -settings().gravity_m_s2)
+    }
+
+    /// `robot` at `q`, still, with its joints free: motors (no force), damping
+    /// and friction off, so that one step from rest is a free fall.
+    fn free_arm_at(
+        (robot, chain): &(Robot, servo_robot::RobotChain),
+        q: &[f64],
+    ) -> (ArmWorld, servo_dynamics::ChainDynamics) {
+        let mut world = world_at(robot, chain, q);
+        let joints = world.joints.clone();
+        let (multibody, _) = world.multibody_mut();
+        for joint in &joints {
+            multibody.damping_mut()[joint.dof] = 0.0;
+            multibody.frictions_mut()[joint.dof] = 0.0;
+            let link = multibody.link_mut(joint.link_id).expect("link");
+            link.joint.data.set_motor_max_force(joint.axis, 0.0);
+        }
+        let model = chain
+            .dynamics(robot, gravity())
+            .expect("the arm's inertials are physical");
+        (world, model)
+    }
+
+    /// Configurations of the shipped arm away from its limits.
+    const POSES: [[f64; 6]; 3] = [
+        BENT,
+        [0.0, -0.6, 0.9, -0.4, 1.2, 0.0],
+        [-1.1, -2.0, 2.2, 0.7, -0.5, 2.5],
+    ];
+
+    #[test]
+    fn the_believed_mass_matrix_is_rapiers() {
+        // The same inertials summed twice (servo_dynamics' Inertia, Rapier's
+        // MassProperties) and the mass matrix formed twice (the composite
+        // rigid-body algorithm, Rapier's sum of J^T M J over its bodies): they
+        // agree to round-off, 1e-9 of the largest entry (about 3 kg m^2).
+        for (arm, q) in arms().iter().flat_map(|arm| POSES.map(|q| (arm, q))) {
+            let (mut world, model) = free_arm_at(arm, &q);
+            world.step();
+            let rapier = rapier_mass_matrix(&world);
+            let ours = model.mass_matrix(&q).unwrap();
+            let scale = ours.amax();
+            assert!(
+                (&rapier - &ours).amax() < 1e-9 * scale,
+                "at {q:?}: Rapier {rapier} against {ours}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_believed_gravity_and_a_free_fall_step_are_rapiers() {
+        // From rest Rapier's first step accelerates the free arm by
+        // M^-1 (-g): its generalized acceleration, and the velocity it then
+        // has (dt times that), against the model's gravity torques and mass
+        // matrix. 1e-9 relative: round-off of a 6 x 6 solve.
+        for (arm, q) in arms().iter().flat_map(|arm| POSES.map(|q| (arm, q))) {
+            let (mut world, model) = free_arm_at(arm, &q);
+            world.step();
+            let multibody = world.multibody();
+            let in_chain_order = |v: nalgebra::DVectorView<'_, f64>| {
+                nalgebra::DVector::from_iterator(world.dof(), world.joints.iter().map(|j| v[j.dof]))
+            };
+            let acceleration = in_chain_order(multibody.generalized_acceleration());
+            let velocity = in_chain_order(multibody.generalized_velocity());
+            let mass = model.mass_matrix(&q).unwrap();
+            let gravity = model.gravity_torques(&q).unwrap();
+            let expected = -mass.clone().lu().solve(&gravity).expect("M is invertible");
+            let scale = expected.amax();
+            assert!(
+                (&acceleration - &expected).amax() < 1e-9 * scale,
+                "at {q:?}: Rapier's acceleration {acceleration} against {expected}"
+            );
+            let dt = settings().dt_s;
+            assert!(
+                (&velocity - &expected * dt).amax() < 1e-9 * scale * dt,
+                "at {q:?}: Rapier's velocity {velocity} against {}",
+                &expected * dt
+            );
+            // The torques that hold the arm, read back through Rapier's own mass.
+            let held = -(rapier_mass_matrix(&world) * &acceleration);
+            assert!(
+                (&held - &gravity).amax() < 1e-9 * gravity.amax(),
+                "at {q:?}: {held} against {gravity}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_tool_in_the_urdf_is_the_models_payload() {
+        // The tool's inertia read from the URDF and moved into the flange frame
+        // by hand, as `with_payload` takes it, against the model built from the
+        // URDF with the tool.
+        let [(plain, chain), (tooled, tooled_chain)] = <[_; 2]>::try_from(arms()).unwrap();
+        let tool = tooled.link_index("tool").unwrap();
+        let inertial = tooled.links[tool].inertial.clone().unwrap();
+        let in_flange = tooled.joints[tooled.links[tool].parent_joint.unwrap()]
+            .origin
+            .isometry()
+            * inertial.origin.isometry();
+        let payload =
+            servo_dynamics::Inertia::new("tool", inertial.mass, Vector3::zeros(), inertial.inertia)
+                .unwrap()
+                .to_parent(&in_flange);
+        let by_payload = chain
+            .dynamics(&plain, gravity())
+            .unwrap()
+            .with_payload(&payload);
+        let by_urdf = tooled_chain.dynamics(&tooled, gravity()).unwrap();
+        for q in POSES {
+            let (a, b) = (
+                by_payload.mass_matrix(&q).unwrap(),
+                by_urdf.mass_matrix(&q).unwrap(),
+            );
+            assert!((&a - &b).amax() < 1e-12 * a.amax(), "{a} against {b}");
+            let (a, b) = (
+                by_payload.gravity_torques(&q).unwrap(),
+                by_urdf.gravity_torques(&q).unwrap(),
+            );
+            assert!((&a - &b).amax() < 1e-12 * a.amax(), "{a} against {b}");
+        }
     }
 }

@@ -1,0 +1,25 @@
+//! Rigid-body dynamics of serial chains, `M(q) qddot + C(q, qdot) qdot + g(q)
+//! = tau`, for the controllers and certificates that need a believed model of
+//! the arm (the simulator's truth is Rapier's, in `sim`).
+//!
+//! Pure f64 mathematics on nalgebra over `servo_kinematics`' chains: no I/O.
+//! The `robot` crate builds the bodies from a URDF's inertials.
+//!
+//! - [`Inertia`]: mass, centre of mass and rotational inertia, validated,
+//!   moved between frames and summed.
+//! - [`ChainDynamics`]: one body per joint and gravity;
+//!   [`ChainDynamics::inverse_dynamics`] (recursive Newton-Euler),
+//!   [`ChainDynamics::mass_matrix`] (composite rigid bodies),
+//!   [`ChainDynamics::coriolis_matrix`] (with `Mdot - 2 C` skew-symmetric),
+//!   [`ChainDynamics::gravity_torques`]; a payload at the tip
+//!   ([`ChainDynamics::with_payload`]) and believed parameter error
+//!   ([`ChainDynamics::scaled`]).
+
+mod error;
+mod inertia;
+mod model;
+mod spatial;
+
+pub use error::DynamicsError;
+pub use inertia::Inertia;
+pub use model::ChainDynamics;
