@@ -130,7 +130,10 @@ fn the_stepper_refuses_calls_out_of_order() {
 #[test]
 fn a_callers_failure_is_a_controller_fault_with_its_detail_then_the_safe_stop() {
     let sim = load("default", &["duration_s=5.0"]);
-    let mut stepper = sim.stepper("python", Vec::new(), &StopFlag::new()).unwrap();
+    let mut history = History::default();
+    let mut stepper = sim
+        .stepper("python", vec![Box::new(&mut history)], &StopFlag::new())
+        .unwrap();
     for _ in 0..3 {
         stepper.perceive().unwrap();
         stepper
@@ -164,6 +167,12 @@ fn a_callers_failure_is_a_controller_fault_with_its_detail_then_the_safe_stop() 
         safe_stop.time_to_rest_s.is_some(),
         "the arm moving at 2 cm/s comes to rest: {safe_stop:?}"
     );
+    // The promise itself, not the constant that implements it: the safe stop's
+    // last snapshot has every encoder speed under 1e-3 rad/s.
+    let last = history.snapshots.last().expect("snapshots");
+    assert_eq!(last.phase, Phase::SafeStop);
+    let fastest = last.qdot_measured.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(fastest < 1e-3, "still moving at {fastest} rad/s");
 }
 
 #[test]
