@@ -171,7 +171,10 @@ fn a_callers_failure_is_a_controller_fault_with_its_detail_then_the_safe_stop() 
     // last snapshot has every encoder speed under 1e-3 rad/s.
     let last = history.snapshots.last().expect("snapshots");
     assert_eq!(last.phase, Phase::SafeStop);
-    let fastest = last.qdot_measured.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let fastest = last
+        .qdot_measured
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(fastest < 1e-3, "still moving at {fastest} rad/s");
 }
 
