@@ -152,6 +152,7 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
         ("mount-80", args("mount-80", &[]), false),
         ("latency-drops", args("latency-drops", &[]), false),
         ("target-lost", args("target-lost", &[]), false),
+        ("torque-computed", args("torque-computed", &[]), false),
         (
             "default-outliers",
             args("default", &["camera.outlier_probability=0.05"]),
@@ -180,6 +181,8 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     assert_converged(get("large-rotation"), 2.67e-6, 0.00082, None);
     assert_converged(get("mount-80"), 9.6e-6, 0.00255, Some(257.8));
     assert_converged(get("latency-drops"), 0.165e-3, 0.0283, Some(60.93));
+    assert_converged(get("torque-computed"), 0.170e-3, 0.0364, Some(42.08));
+    assert!(f(&get("torque-computed").summary, &["max_torque_ratio"]) > 0.0);
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.

@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
-    /// Print the summary as one JSON object (`servo.run/4`) on stdout, and nothing else.
+    /// Print the summary as one JSON object (`servo.run/5`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
@@ -311,11 +311,15 @@ fn human_summary(
         s.sim_time_s, s.wall_time_s, s.real_time_factor, s.teach_wall_time_s
     ));
     lines.push(match (mode, s.max_joint_speed_ratio, s.min_limit_margin_rad) {
-        (Mode::Dynamic, Some(speed), Some(margin)) => format!(
-            "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad",
+        (Mode::Dynamic | Mode::Torque, Some(speed), Some(margin)) => format!(
+            "  joints: peak speed {:.0}% of the limit commanded, {:.0}% measured; closest approach to a position limit {:.3} rad{}",
             speed.commanded * 100.0,
             speed.measured * 100.0,
-            margin
+            margin,
+            s.max_torque_ratio.map_or(String::new(), |r| format!(
+                "; peak torque {:.0}% of the effort asked",
+                r * 100.0
+            ))
         ),
         _ => "  joints: not simulated (kinematic mode: the flange moves exactly as commanded)"
             .to_owned(),

@@ -56,6 +56,7 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
                 config.controller.name(),
                 match config.mode {
                     servo_sim::scenario::Mode::Dynamic => "dynamic",
+                    servo_sim::scenario::Mode::Torque => "torque",
                     servo_sim::scenario::Mode::Kinematic => "kinematic",
                 }
             )];

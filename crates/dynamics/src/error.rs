@@ -52,4 +52,7 @@ pub enum DynamicsError {
         /// The value given.
         value: f64,
     },
+    /// A tracking gain that is not positive and finite.
+    #[error("tracking gain {0} 1/s: expected finite and > 0")]
+    BadGain(f64),
 }

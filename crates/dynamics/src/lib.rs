@@ -14,12 +14,16 @@
 //!   [`ChainDynamics::gravity_torques`]; a payload at the tip
 //!   ([`ChainDynamics::with_payload`]) and believed parameter error
 //!   ([`ChainDynamics::scaled`]).
+//! - [`ComputedTorque`]: joint-velocity tracking on the believed model, the
+//!   baseline law of the torque interface.
 
 mod error;
 mod inertia;
 mod model;
 mod spatial;
+mod tracking;
 
 pub use error::DynamicsError;
 pub use inertia::Inertia;
 pub use model::ChainDynamics;
+pub use tracking::ComputedTorque;

@@ -261,7 +261,7 @@ impl ChainDynamics {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion};
     use rand::{Rng, SeedableRng};
@@ -273,7 +273,7 @@ mod tests {
     }
 
     /// A random chain of `n` joints (one in four prismatic), random bodies.
-    fn random_model(rng: &mut ChaCha8Rng, n: usize) -> ChainDynamics {
+    pub(crate) fn random_model(rng: &mut ChaCha8Rng, n: usize) -> ChainDynamics {
         let joints = (0..n)
             .map(|i| {
                 let kind = if rng.random_bool(0.25) {
@@ -327,7 +327,7 @@ mod tests {
         .unwrap()
     }
 
-    fn joints(rng: &mut ChaCha8Rng, n: usize, scale: f64) -> Vec<f64> {
+    pub(crate) fn joints(rng: &mut ChaCha8Rng, n: usize, scale: f64) -> Vec<f64> {
         (0..n).map(|_| rng.random_range(-scale..scale)).collect()
     }
 

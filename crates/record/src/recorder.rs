@@ -333,6 +333,7 @@ impl Observer for Recorder {
                 info.controller,
                 match info.config.mode {
                     Mode::Dynamic => "dynamic",
+                    Mode::Torque => "dynamic, torque interface",
                     Mode::Kinematic => "ideal kinematic",
                 }
             ),
@@ -639,7 +640,7 @@ fn log_series_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(),
             "V(t): theorem check (ideal kinematic mode), must stay under the envelope",
             "||z(t)||: theorem check (ideal kinematic mode)",
         ),
-        Mode::Dynamic => (
+        Mode::Dynamic | Mode::Torque => (
             "V(t): indicator only (dynamic mode: arm dynamics are outside Theorem 1)",
             "||z(t)||: indicator only (dynamic mode)",
         ),

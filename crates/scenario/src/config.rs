@@ -60,6 +60,12 @@ pub struct Config {
     pub evaluation: TrueTolerance,
     /// How the plate is lit (rendered mode); `None`: evenly, at its own colour.
     pub lighting: Option<Lighting>,
+    /// The mass the flange carries (the simulated truth); `None`: nothing.
+    pub payload: Option<Payload>,
+    /// The joint-torque law of `mode = "torque"`; `None` in the other modes.
+    pub torque: Option<TorqueControl>,
+    /// The dynamics model a torque law computes with.
+    pub believed_dynamics: BelievedDynamics,
     /// Doubts that do not forbid running (e.g. a gain near its minimum).
     pub warnings: Vec<String>,
 }
@@ -177,6 +183,36 @@ pub struct Lighting {
     /// A light at the camera centre: its strength 1 m away, times the cosine
     /// of the incidence over the squared distance.
     pub camera_light: f64,
+}
+
+/// A point mass fixed to the flange (`[payload]`, or the believed one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// kg, >= 0.
+    pub mass_kg: f64,
+    /// Its place in the flange frame, m.
+    pub offset_m: Vector3<f64>,
+}
+
+/// The joint-torque law of `mode = "torque"` (`[torque]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueControl {
+    /// The law.
+    pub law: crate::schema::TorqueLaw,
+    /// Its joint-velocity tracking gain, 1/s, > 0.
+    pub tracking_gain_per_s: f64,
+}
+
+/// What the user believes of the arm's dynamics (`[dynamics.believed]`):
+/// the URDF's inertials scaled, and a payload.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BelievedDynamics {
+    /// Every link's mass times this, > 0.
+    pub mass_scale: f64,
+    /// Every link's inertia about its centre of mass times this, > 0.
+    pub inertia_scale: f64,
+    /// The believed payload; `None`: none.
+    pub payload: Option<Payload>,
 }
 
 /// Seeded imperfections of a real camera.

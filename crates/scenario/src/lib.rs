@@ -28,14 +28,15 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 pub use config::{
-    CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
-    Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
-    SingularityRule, TagLayout, TargetConfig, TrueTolerance, VisionConfig,
+    BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus,
+    ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement, RobotFiles,
+    ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl, TrueTolerance,
+    VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;
 pub use files::{export, resolve, shipped_dir, shipped_names, shipped_text};
-pub use schema::{FeatureMode, GainsChoice, LawName, Mode, Scenario, GAIN_KEYS};
+pub use schema::{FeatureMode, GainsChoice, LawName, Mode, Scenario, TorqueLaw, GAIN_KEYS};
 
 use files::{directory_of, parse_table, read_with_base};
 

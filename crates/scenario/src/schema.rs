@@ -14,9 +14,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
-    /// Rapier multibody, joint servos, gravity.
+    /// Rapier multibody, joint servos, gravity: the velocity interface.
     #[default]
     Dynamic,
+    /// Rapier multibody, gravity, driven by joint torques (`[torque]`): the
+    /// servos only hold the arm (teach, settle, safe stop).
+    Torque,
     /// The control crate's ideal kinematic loop: the commanded twist integrated
     /// exactly, no arm (DESIGN.md, "Simulation model").
     Kinematic,
@@ -75,6 +78,105 @@ pub struct Scenario {
     /// `[lighting]`: how the plate is lit (rendered mode); evenly without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lighting: Option<LightingSpec>,
+    /// `[payload]`: a mass the flange carries (the simulated truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<PayloadSpec>,
+    /// `[torque]`: the joint-torque law of `mode = "torque"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque: Option<TorqueSpec>,
+    /// `[dynamics]`: what the user believes of the arm's dynamics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<DynamicsSpec>,
+}
+
+/// `[payload]`: a point mass fixed to the flange, part of the simulated arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadSpec {
+    /// Its mass, kg.
+    pub mass_kg: f64,
+    /// Where it sits in the flange frame, m.
+    #[serde(default)]
+    pub offset_m: [f64; 3],
+}
+
+/// `[torque]`: how `mode = "torque"` turns the IK's joint velocities into
+/// joint torques.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorqueSpec {
+    /// The joint-torque law.
+    #[serde(default)]
+    pub law: TorqueLaw,
+    /// Its joint-velocity tracking gain, 1/s.
+    #[serde(default = "default_tracking_gain_per_s")]
+    pub tracking_gain_per_s: f64,
+}
+
+impl Default for TorqueSpec {
+    fn default() -> Self {
+        Self {
+            law: TorqueLaw::default(),
+            tracking_gain_per_s: default_tracking_gain_per_s(),
+        }
+    }
+}
+
+fn default_tracking_gain_per_s() -> f64 {
+    20.0
+}
+
+/// The joint-torque laws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TorqueLaw {
+    /// Computed torque on the IK's joint velocities, on the believed model.
+    #[default]
+    ComputedTorque,
+}
+
+/// `[dynamics]`: the user's beliefs about the arm's dynamics.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsSpec {
+    /// `[dynamics.believed]`: the model a torque law computes with.
+    #[serde(default)]
+    pub believed: BelievedDynamicsSpec,
+}
+
+/// `[dynamics.believed]`: the believed model is the URDF's inertials scaled,
+/// carrying the believed payload; each key defaults to the truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BelievedDynamicsSpec {
+    /// Every link's mass times this.
+    #[serde(default = "one")]
+    pub mass_scale: f64,
+    /// Every link's inertia about its centre of mass times this.
+    #[serde(default = "one")]
+    pub inertia_scale: f64,
+    /// The believed payload's mass, kg (default: `payload.mass_kg`, or 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_mass_kg: Option<f64>,
+    /// The believed payload's offset in the flange frame, m (default:
+    /// `payload.offset_m`, or 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_offset_m: Option<[f64; 3]>,
+}
+
+impl Default for BelievedDynamicsSpec {
+    fn default() -> Self {
+        Self {
+            mass_scale: 1.0,
+            inertia_scale: 1.0,
+            payload_mass_kg: None,
+            payload_offset_m: None,
+        }
+    }
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 fn default_teach_frames() -> usize {

@@ -820,3 +820,64 @@ fn the_settings_a_law_reads_are_those_its_validation_does_not_call_ignored() {
         }
     }
 }
+
+#[test]
+fn torque_payload_and_believed_dynamics_are_checked_and_reach_the_config() {
+    let with = |extra: &[&str]| load_text(&default_text(), extra);
+    for (extra, key) in [
+        ("payload.mass_kg=-1.0", "payload.mass_kg"),
+        ("payload.mass_kg=nan", "payload.mass_kg"),
+        (
+            "dynamics.believed.mass_scale=0.0",
+            "dynamics.believed.mass_scale",
+        ),
+        (
+            "dynamics.believed.inertia_scale=inf",
+            "dynamics.believed.inertia_scale",
+        ),
+        (
+            "dynamics.believed.payload_mass_kg=-2.0",
+            "dynamics.believed.payload_mass_kg",
+        ),
+    ] {
+        let err = with(&[extra]).unwrap_err().to_string();
+        assert!(err.contains(key), "{extra}: {err}");
+    }
+    let torque = "mode=\"torque\"";
+    let err = with(&[torque, "torque.tracking_gain_per_s=0.0"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("torque.tracking_gain_per_s"), "{err}");
+    let err = with(&["torque.tracking_gain_per_s=10.0"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("torque") && err.contains("mode = \"torque\""),
+        "{err}"
+    );
+    let err = with(&[torque, "torque.gain=3.0"]).unwrap_err().to_string();
+    assert!(err.contains("gain"), "an unknown key is named: {err}");
+
+    // The torque law defaults; the believed payload defaults to the true one,
+    // key by key, and the user's statement wins.
+    let config = with(&[
+        torque,
+        "payload.mass_kg=2.0",
+        "payload.offset_m=[0.0, 0.0, 0.1]",
+    ])
+    .unwrap()
+    .config;
+    assert_eq!(config.torque.unwrap().tracking_gain_per_s, 20.0);
+    assert_eq!(config.payload.unwrap().mass_kg, 2.0);
+    let believed = config.believed_dynamics.payload.unwrap();
+    assert_eq!((believed.mass_kg, believed.offset_m.z), (2.0, 0.1));
+    let config = with(&[
+        "payload.mass_kg=2.0",
+        "dynamics.believed.payload_mass_kg=0.0",
+        "dynamics.believed.mass_scale=1.2",
+    ])
+    .unwrap()
+    .config;
+    assert!(config.torque.is_none() && config.believed_dynamics.payload.is_none());
+    assert_eq!(config.believed_dynamics.mass_scale, 1.2);
+}

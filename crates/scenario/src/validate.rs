@@ -20,11 +20,12 @@ use servo_vision::apriltag::{tag_corners, TAG36H11_COUNT};
 use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
-    CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus, ImageFormation,
-    Imperfections, Law, Lighting, PhysicsConfig, Placement, RobotFiles, ServoConfig, ShotNoise,
-    SingularityRule, TagLayout, TargetConfig, TrueTolerance, VisionConfig,
+    BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus,
+    ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement, RobotFiles,
+    ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl, TrueTolerance,
+    VisionConfig,
 };
-use crate::schema::{self, FeatureMode, LawName, MarkerKind, Scenario};
+use crate::schema::{self, FeatureMode, LawName, MarkerKind, Mode, Scenario};
 use crate::{invalid, ScenarioError};
 
 /// Longest servo time budget, `duration_s`: one day of simulated time. Memory
@@ -87,6 +88,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
             "applies to rendered images only; remove the [lighting] table, or set camera.features = \"rendered\"".into()
         },
     )?;
+    let (payload, torque, believed_dynamics) = dynamics(s)?;
     let desired = placement("desired", &s.desired)?;
     let initial = placement("initial", &s.initial)?;
     let mut warnings = Vec::new();
@@ -131,6 +133,9 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         singularity,
         evaluation: evaluation(&s.evaluation)?,
         lighting,
+        payload,
+        torque,
+        believed_dynamics,
         warnings: warnings
             .into_iter()
             .chain(
@@ -435,6 +440,66 @@ fn formation(c: &schema::CameraSpec, period_s: f64) -> Result<ImageFormation, Sc
         defocus,
         corner_illumination: c.corner_illumination,
     })
+}
+
+/// `[payload]`, `[torque]` and `[dynamics.believed]`: masses, offsets and
+/// scales finite (masses >= 0, scales and the gain > 0); `[torque]` only with
+/// `mode = "torque"`, where it defaults; the believed payload defaults to the
+/// true one, key by key.
+fn dynamics(
+    s: &Scenario,
+) -> Result<(Option<Payload>, Option<TorqueControl>, BelievedDynamics), ScenarioError> {
+    let payload = s
+        .payload
+        .as_ref()
+        .map(|p| {
+            non_negative("payload.mass_kg", p.mass_kg)?;
+            finite_all("payload.offset_m", &p.offset_m)?;
+            Ok(Payload {
+                mass_kg: p.mass_kg,
+                offset_m: Vector3::from(p.offset_m),
+            })
+        })
+        .transpose()?;
+    check(
+        "torque",
+        s.torque.is_none() || s.mode == Mode::Torque,
+        || {
+            "applies to mode = \"torque\" only; remove the [torque] table, or set mode = \"torque\""
+                .into()
+        },
+    )?;
+    let torque = (s.mode == Mode::Torque)
+        .then(|| {
+            let t = s.torque.clone().unwrap_or_default();
+            positive("torque.tracking_gain_per_s", t.tracking_gain_per_s)?;
+            Ok(TorqueControl {
+                law: t.law,
+                tracking_gain_per_s: t.tracking_gain_per_s,
+            })
+        })
+        .transpose()?;
+    let believed = s.dynamics.clone().unwrap_or_default().believed;
+    positive("dynamics.believed.mass_scale", believed.mass_scale)?;
+    positive("dynamics.believed.inertia_scale", believed.inertia_scale)?;
+    let mass_kg = believed
+        .payload_mass_kg
+        .or(payload.map(|p| p.mass_kg))
+        .unwrap_or(0.0);
+    non_negative("dynamics.believed.payload_mass_kg", mass_kg)?;
+    let offset = believed
+        .payload_offset_m
+        .unwrap_or(s.payload.as_ref().map_or([0.0; 3], |p| p.offset_m));
+    finite_all("dynamics.believed.payload_offset_m", &offset)?;
+    let believed_dynamics = BelievedDynamics {
+        mass_scale: believed.mass_scale,
+        inertia_scale: believed.inertia_scale,
+        payload: (mass_kg > 0.0).then(|| Payload {
+            mass_kg,
+            offset_m: Vector3::from(offset),
+        }),
+    };
+    Ok((payload, torque, believed_dynamics))
 }
 
 /// `[lighting]`: strengths finite and >= 0, some light, a direction.

@@ -6,10 +6,13 @@
 //!   commanded (the base-frame twist integrated on SE(3) over each physics
 //!   step); no dynamics, no IK, no occlusion.
 //!
+//! - [`torque::TorquePlant`]: the same arm driven by joint torques.
+//!
 //! The arm's pieces live beside it: [`world`] (the Rapier multibody world) and
 //! [`servo`] (the velocity-interface joint servos).
 
 pub mod servo;
+pub mod torque;
 pub mod world;
 
 use nalgebra::{Isometry3, Rotation3, Vector6};
@@ -47,11 +50,27 @@ pub struct JointState {
     pub qdot_commanded: Vec<f64>,
 }
 
-/// A physics step failed: the servos lost the arm.
+/// What stopped a physics step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepFaultKind {
+    /// The servos lost the arm: the joint and its following error.
+    Following(FollowingError),
+    /// At the torque interface, a joint faster than its URDF speed limit.
+    JointSpeed {
+        /// Index of the joint in the chain.
+        joint: usize,
+        /// Its measured |qdot|, rad/s.
+        speed_rad_s: f64,
+        /// Its limit, rad/s.
+        limit_rad_s: f64,
+    },
+}
+
+/// A physics step failed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepFault {
-    /// The joint and its following error.
-    pub error: FollowingError,
+    /// What failed.
+    pub kind: StepFaultKind,
     /// Physics steps completed before it, in this call.
     pub steps_done: usize,
 }
@@ -105,6 +124,12 @@ pub trait Plant: dyn_clone::DynClone {
 
     /// True poses of the simulated robot links, `(robot link index, pose)`.
     fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)>;
+
+    /// The largest |tau_i| / effort_i a torque law asked for so far; `None`
+    /// for a plant without one.
+    fn max_torque_ratio(&self) -> Option<f64> {
+        None
+    }
 }
 
 dyn_clone::clone_trait_object!(Plant);
@@ -182,7 +207,10 @@ impl Plant for ArmPlant {
                 self.servos
                     .step(&self.qdot_command, &q, dt, &mut self.motor_commands)
             {
-                return Err(StepFault { error, steps_done });
+                return Err(StepFault {
+                    kind: StepFaultKind::Following(error),
+                    steps_done,
+                });
             }
             self.world.set_motors(&self.motor_commands);
             self.world.step();

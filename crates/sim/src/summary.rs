@@ -2,6 +2,10 @@
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
 //!
+//! Changes from `servo.run/4`: `max_torque_ratio` (the torque interface's
+//! peak demand on the efforts, `null` in the other modes); `fault.kind`
+//! `joint_speed_limit`.
+//!
 //! Changes from `servo.run/3`: `teach_wall_time_s`, the wall time the run
 //! spent before servoing (preparing, settling, teaching), which
 //! `wall_time_s` leaves out.
@@ -20,7 +24,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/4";
+pub const SCHEMA: &str = "servo.run/5";
 
 /// The summary's fields that time the run rather than describe it: no two
 /// runs share their values, so comparisons of runs leave them out.
@@ -75,6 +79,9 @@ pub enum FaultKind {
     /// A link of the arm reached the plate (parry intersection test of the
     /// link shapes once per tick: the arm has no Rapier contacts).
     Collision,
+    /// At the torque interface, a joint faster than its URDF speed limit.
+    #[serde(rename = "joint_speed_limit")]
+    JointSpeed,
 }
 
 impl FaultKind {
@@ -89,6 +96,7 @@ impl FaultKind {
             FaultKind::Controller => "controller",
             FaultKind::Observer => "observer",
             FaultKind::Collision => "collision",
+            FaultKind::JointSpeed => "joint_speed_limit",
         }
     }
 }
@@ -320,6 +328,10 @@ pub struct RunSummary {
     pub max_joint_speed_ratio: Option<SpeedRatio>,
     /// Closest approach of a joint to a position limit, rad; `null` in kinematic mode.
     pub min_limit_margin_rad: Option<f64>,
+    /// At the torque interface, the largest |tau_i| / effort_i the torque law
+    /// asked for (above 1: the effort limit clamped it); `null` in the other
+    /// modes.
+    pub max_torque_ratio: Option<f64>,
     /// Rejected points and frames, the branch choice.
     pub vision: VisionStatistics,
     /// The robust law's checks; `null` for any other law.

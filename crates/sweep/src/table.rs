@@ -228,6 +228,10 @@ impl Layout {
                 summary(&|s| s["min_limit_margin_rad"].as_f64()),
             ),
             (
+                "max_torque_ratio".to_owned(),
+                summary(&|s| s["max_torque_ratio"].as_f64()),
+            ),
+            (
                 "robust_assumptions_held".to_owned(),
                 Column::Bool(
                     records

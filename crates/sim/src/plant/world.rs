@@ -21,7 +21,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use servo_robot::{JointType, LinkGroups, Robot};
-use servo_scenario::{PhysicsConfig, TargetConfig};
+use servo_scenario::{Payload, PhysicsConfig, TargetConfig};
 
 use crate::convert;
 use crate::sensor::link_shapes::{LinkShapes, ShapeError};
@@ -117,6 +117,14 @@ struct ActuatedJoint {
     link_id: usize,
     dof: usize,
     axis: JointAxis,
+    /// The bodies the joint acts between, for torques applied as equal and
+    /// opposite body torques (or forces, prismatic).
+    parent_body: RigidBodyHandle,
+    child_body: RigidBodyHandle,
+    /// The URDF axis in the child body's frame (the child link's).
+    axis_in_child: Vector3<f64>,
+    /// The URDF effort limit, the motor's force when it holds.
+    effort: f64,
     /// Index into `SpatialVector` coordinates of the joint.
     coordinate: usize,
 }
@@ -189,6 +197,9 @@ impl Clone for ArmWorld {
 impl ArmWorld {
     /// Builds the world. `chain` are the robot joint indices of the actuated
     /// chain from `base` to `tip` (base first), `q0` their initial positions.
+    // Each argument is a separate part of the scenario (robot, chain, start,
+    // plate, physics, payload); a struct of them would be built at one call site.
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         robot: &Robot,
         base: usize,
@@ -197,6 +208,7 @@ impl ArmWorld {
         q0: &[f64],
         plate: &PlateGeometry,
         settings: PhysicsSettings,
+        payload: Option<&Payload>,
     ) -> Result<ArmWorld, WorldError> {
         if q0.len() != chain.len() {
             return Err(WorldError::WrongCount {
@@ -210,7 +222,15 @@ impl ArmWorld {
         physics.integration_parameters.num_solver_iterations = settings.solver_iterations;
 
         let groups = robot.link_groups(base, chain);
-        let bodies = insert_bodies(&mut physics, robot, &groups, base, chain, q0)?;
+        let carried = payload.map(|p| {
+            let (group, tip_in_root) = groups.body_of_link[tip].expect("the tip is below the base");
+            (
+                group,
+                tip_in_root * nalgebra::Point3::from(p.offset_m),
+                p.mass_kg,
+            )
+        });
+        let bodies = insert_bodies(&mut physics, robot, &groups, base, chain, q0, carried)?;
         let joints = insert_chain_joints(&mut physics, robot, chain, &groups, &bodies)?;
 
         let multibody_root = bodies[0].body;
@@ -250,7 +270,7 @@ impl ArmWorld {
     /// The chain joints' damping and friction (URDF `<dynamics>`) on their
     /// multibody coordinates, and the actuated joints' addresses.
     fn attach_joint_dynamics(&mut self, robot: &Robot, joints: Vec<InsertedJoint>) {
-        for (j, child_group, axis, coordinate) in joints {
+        for (j, parent_group, child_group, axis, coordinate, effort) in joints {
             let handle = self.bodies[child_group].body;
             let link = *self
                 .physics
@@ -270,6 +290,13 @@ impl ArmWorld {
                 link_id: link.id,
                 dof,
                 axis,
+                parent_body: self.bodies[parent_group].body,
+                child_body: handle,
+                axis_in_child: robot.joints[j]
+                    .axis
+                    .expect("movable joints have an axis")
+                    .into_inner(),
+                effort,
                 coordinate,
             });
         }
@@ -364,6 +391,45 @@ impl ArmWorld {
         }
     }
 
+    /// Switches the joint motors on (their force up to the URDF effort: the
+    /// velocity servos drive them) or off (no force: joint torques drive the
+    /// arm).
+    pub fn set_motors_on(&mut self, on: bool) {
+        let joints = self.joints.clone();
+        let (multibody, _) = self.multibody_mut();
+        for joint in &joints {
+            let link = multibody.link_mut(joint.link_id).expect("link");
+            let force = if on { joint.effort } else { 0.0 };
+            link.joint.data.set_motor_max_force(joint.axis, force);
+        }
+    }
+
+    /// Applies `torques` (N m, N for a prismatic joint; chain order) over the
+    /// next step, each as equal and opposite torques on the joint's child and
+    /// parent bodies about its axis (a prismatic joint's as forces along it
+    /// through the joint's origin), so that each reaches its own joint's
+    /// coordinate alone. Replaces the previous step's.
+    pub fn apply_joint_torques(&mut self, torques: &[f64]) {
+        for body in self.bodies.iter().map(|b| b.body) {
+            let body = &mut self.physics.bodies[body];
+            body.reset_forces(false);
+            body.reset_torques(false);
+        }
+        for (joint, &torque) in self.joints.iter().zip(torques) {
+            let child = convert::na_pose(self.physics.bodies[joint.child_body].position());
+            let along = convert::vector(&(child.rotation * joint.axis_in_child * torque));
+            let at = convert::vector(&child.translation.vector);
+            let pair = [(joint.child_body, along), (joint.parent_body, -along)];
+            for (body, effect) in pair {
+                let body = &mut self.physics.bodies[body];
+                match joint.axis {
+                    JointAxis::LinX => body.add_force_at_point(effect, at, true),
+                    _ => body.add_torque(effect, true),
+                }
+            }
+        }
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         self.physics.step();
@@ -415,7 +481,8 @@ fn mat3(m: &nalgebra::Matrix3<f64>) -> rapier3d_f64::math::Matrix {
     )
 }
 
-/// One rigid body per link group, with the group's inertials, placed at the
+/// One rigid body per link group, with the group's inertials (and `payload`:
+/// a point mass, kg, at a point of a group's root frame), placed at the
 /// chain's initial positions `q0` (the multibody's forward kinematics is
 /// authoritative after); the base body is fixed.
 fn insert_bodies(
@@ -425,6 +492,7 @@ fn insert_bodies(
     base: usize,
     chain: &[usize],
     q0: &[f64],
+    payload: Option<(usize, nalgebra::Point3<f64>, f64)>,
 ) -> Result<Vec<BodyLinks>, WorldError> {
     let mut all_q = vec![0.0; robot.joints.len()];
     for (&j, &q) in chain.iter().zip(q0) {
@@ -447,6 +515,9 @@ fn insert_bodies(
                 );
                 mass += local.transform_by(&convert::pose(&frame));
             }
+        }
+        if let Some((_, at, kg)) = payload.filter(|(group, _, _)| *group == g) {
+            mass += MassProperties::new(convert::vector(&at.coords), kg, Vector::ZERO);
         }
         let builder = if g == 0 {
             RigidBodyBuilder::fixed()
@@ -472,8 +543,9 @@ fn insert_bodies(
     Ok(bodies)
 }
 
-/// A chain joint as inserted: robot joint, child body, free axis and its coordinate.
-type InsertedJoint = (usize, usize, JointAxis, usize);
+/// A chain joint as inserted: robot joint, parent and child bodies, free axis,
+/// its coordinate and the effort limit.
+type InsertedJoint = (usize, usize, usize, JointAxis, usize, f64);
 
 /// Multibody joints along the chain, each with its motor, effort and limits.
 fn insert_chain_joints(
@@ -535,7 +607,7 @@ fn insert_chain_joints(
                 builder.build(),
             )
             .expect("a tree of bodies joins into one multibody");
-        joints.push((j, child_group, axis, coordinate));
+        joints.push((j, parent_group, child_group, axis, coordinate, effort));
     }
     Ok(joints)
 }
@@ -569,7 +641,17 @@ mod tests {
     fn world_at(robot: &Robot, chain: &servo_robot::RobotChain, q: &[f64]) -> ArmWorld {
         let base = robot.link_index(&chain.base).unwrap();
         let tip = robot.link_index(&chain.tip).unwrap();
-        ArmWorld::build(robot, base, tip, &chain.joints, q, &plate(), settings()).unwrap()
+        ArmWorld::build(
+            robot,
+            base,
+            tip,
+            &chain.joints,
+            q,
+            &plate(),
+            settings(),
+            None,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -614,6 +696,7 @@ mod tests {
             &BENT,
             &through,
             settings(),
+            None,
         )
         .unwrap();
         assert_eq!(world.plate_contact(), Some(index));
@@ -623,8 +706,17 @@ mod tests {
             pose: pose * Isometry3::translation(-0.2125, 0.0, 0.06 + 0.005),
             ..plate()
         };
-        let world =
-            ArmWorld::build(&robot, base, tip, &chain.joints, &BENT, &clear, settings()).unwrap();
+        let world = ArmWorld::build(
+            &robot,
+            base,
+            tip,
+            &chain.joints,
+            &BENT,
+            &clear,
+            settings(),
+            None,
+        )
+        .unwrap();
         assert_eq!(world.plate_contact(), None);
     }
 
@@ -644,8 +736,17 @@ mod tests {
             dt_s: dt,
             ..settings()
         };
-        let mut world =
-            ArmWorld::build(&robot, base, tip, &chain.joints, &q, &plate(), settings).unwrap();
+        let mut world = ArmWorld::build(
+            &robot,
+            base,
+            tip,
+            &chain.joints,
+            &q,
+            &plate(),
+            settings,
+            None,
+        )
+        .unwrap();
         let n = q.len();
         let params = ServoParams {
             stiffness: vec![2e5; n],
@@ -839,18 +940,22 @@ mod tests {
         q: &[f64],
     ) -> (ArmWorld, servo_dynamics::ChainDynamics) {
         let mut world = world_at(robot, chain, q);
+        free_joints(&mut world);
+        let model = chain
+            .dynamics(robot, gravity())
+            .expect("the arm's inertials are physical");
+        (world, model)
+    }
+
+    /// Motors (no force), damping and friction off.
+    fn free_joints(world: &mut ArmWorld) {
+        world.set_motors_on(false);
         let joints = world.joints.clone();
         let (multibody, _) = world.multibody_mut();
         for joint in &joints {
             multibody.damping_mut()[joint.dof] = 0.0;
             multibody.frictions_mut()[joint.dof] = 0.0;
-            let link = multibody.link_mut(joint.link_id).expect("link");
-            link.joint.data.set_motor_max_force(joint.axis, 0.0);
         }
-        let model = chain
-            .dynamics(robot, gravity())
-            .expect("the arm's inertials are physical");
-        (world, model)
     }
 
     /// Configurations of the shipped arm away from its limits.
@@ -949,6 +1054,85 @@ mod tests {
                 by_urdf.gravity_torques(&q).unwrap(),
             );
             assert!((&a - &b).amax() < 1e-12 * a.amax(), "{a} against {b}");
+        }
+    }
+
+    #[test]
+    fn applied_joint_torques_reach_each_joint_alone() {
+        // From rest, torques tau on the free arm accelerate it by
+        // M^-1 (tau - g): each body-torque pair reaches only its own joint's
+        // coordinate. Torques of 1-10 N m, 1e-9 relative as above.
+        let tau = nalgebra::DVector::from_vec(vec![8.0, -10.0, 6.0, 2.5, -1.5, 1.0]);
+        for q in POSES {
+            let (mut world, model) = free_arm_at(&arms()[0], &q);
+            world.apply_joint_torques(tau.as_slice());
+            world.step();
+            let multibody = world.multibody();
+            let acceleration = nalgebra::DVector::from_iterator(
+                world.dof(),
+                world
+                    .joints
+                    .iter()
+                    .map(|j| multibody.generalized_acceleration()[j.dof]),
+            );
+            let mass = model.mass_matrix(&q).unwrap();
+            let expected = mass
+                .lu()
+                .solve(&(&tau - model.gravity_torques(&q).unwrap()))
+                .unwrap();
+            assert!(
+                (&acceleration - &expected).amax() < 1e-9 * expected.amax(),
+                "at {q:?}: {acceleration} against {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_payload_weighs_on_the_simulated_arm_as_on_the_model() {
+        // 3 kg 10 cm beyond the flange: Rapier's free fall from rest against
+        // the model carrying the same point mass.
+        let payload = Payload {
+            mass_kg: 3.0,
+            offset_m: Vector3::new(0.0, 0.02, 0.1),
+        };
+        let (robot, chain) = arm();
+        let base = robot.link_index(&chain.base).unwrap();
+        let tip = robot.link_index(&chain.tip).unwrap();
+        for q in POSES {
+            let mut world = ArmWorld::build(
+                &robot,
+                base,
+                tip,
+                &chain.joints,
+                &q,
+                &plate(),
+                settings(),
+                Some(&payload),
+            )
+            .unwrap();
+            free_joints(&mut world);
+            world.step();
+            let multibody = world.multibody();
+            let acceleration = nalgebra::DVector::from_iterator(
+                world.dof(),
+                world
+                    .joints
+                    .iter()
+                    .map(|j| multibody.generalized_acceleration()[j.dof]),
+            );
+            let model = chain.dynamics(&robot, gravity()).unwrap().with_payload(
+                &servo_dynamics::Inertia::point(payload.mass_kg, payload.offset_m),
+            );
+            let expected = -model
+                .mass_matrix(&q)
+                .unwrap()
+                .lu()
+                .solve(&model.gravity_torques(&q).unwrap())
+                .unwrap();
+            assert!(
+                (&acceleration - &expected).amax() < 1e-9 * expected.amax(),
+                "at {q:?}: {acceleration} against {expected}"
+            );
         }
     }
 }

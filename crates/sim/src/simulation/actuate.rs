@@ -5,7 +5,7 @@
 //! touching the plate at the end of the period is a `collision` fault.
 
 use super::run::Run;
-use crate::plant::{StepFault, StepWatcher};
+use crate::plant::{StepFault, StepFaultKind, StepWatcher};
 use crate::sensor::ExposedInstant;
 use crate::summary::{Fault, FaultKind};
 
@@ -38,15 +38,30 @@ impl Run {
                 }),
             };
         };
-        let joint = &self.sim.chain.chain.joints()[fault.error.joint].name;
-        Err(Fault {
-            kind: FaultKind::FollowingError,
-            time_s: time,
-            detail: format!(
-                "joint `{joint}`: |q_ref - q| = {:.4} rad above {}",
-                fault.error.error_rad,
-                self.sim.config().servo.following_error_rad
-            ),
+        let name = |joint: usize| &self.sim.chain.chain.joints()[joint].name;
+        Err(match fault.kind {
+            StepFaultKind::Following(error) => Fault {
+                kind: FaultKind::FollowingError,
+                time_s: time,
+                detail: format!(
+                    "joint `{}`: |q_ref - q| = {:.4} rad above {}",
+                    name(error.joint),
+                    error.error_rad,
+                    self.sim.config().servo.following_error_rad
+                ),
+            },
+            StepFaultKind::JointSpeed {
+                joint,
+                speed_rad_s,
+                limit_rad_s,
+            } => Fault {
+                kind: FaultKind::JointSpeed,
+                time_s: time,
+                detail: format!(
+                    "joint `{}`: |qdot| = {speed_rad_s:.4} rad/s above its limit {limit_rad_s} rad/s",
+                    name(joint)
+                ),
+            },
         })
     }
 

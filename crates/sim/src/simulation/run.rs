@@ -4,10 +4,12 @@
 
 use nalgebra::Isometry3;
 use servo_control::EndEffectorTwist;
-use servo_scenario::Mode;
+use servo_dynamics::ComputedTorque;
+use servo_scenario::{Mode, TorqueLaw};
 
 use super::error::SimError;
 use super::resolved::Simulation;
+use crate::plant::torque::TorquePlant;
 use crate::plant::{ArmPlant, FlangePlant, Plant};
 use crate::sensor::{self, CameraStream, Delivery, ExposedInstant, Sensor};
 
@@ -44,6 +46,7 @@ impl Run {
         let dt = config.physics.dt_s;
         let plant: Box<dyn Plant + Send> = match config.mode {
             Mode::Dynamic => Box::new(arm_plant(sim)?),
+            Mode::Torque => Box::new(torque_plant(sim)?),
             Mode::Kinematic => Box::new(
                 FlangePlant::new(sim.chain.chain.clone(), &sim.desired_q).map_err(|e| {
                     SimError::Placement {
@@ -87,4 +90,19 @@ impl Run {
 fn arm_plant(sim: &Simulation) -> Result<ArmPlant, SimError> {
     let (world, servos) = sim.arm_at_desired()?;
     Ok(ArmPlant::new(world, servos, sim.resolved_rate()?))
+}
+
+/// The arm at the torque interface: `[torque]`'s law on the believed model.
+fn torque_plant(sim: &Simulation) -> Result<TorquePlant, SimError> {
+    let control = sim
+        .config()
+        .torque
+        .expect("validation gives mode = \"torque\" its [torque] settings");
+    let law = match control.law {
+        TorqueLaw::ComputedTorque => {
+            ComputedTorque::new(sim.believed_dynamics()?, control.tracking_gain_per_s)
+                .expect("validation checks the gain")
+        }
+    };
+    Ok(TorquePlant::new(arm_plant(sim)?, law))
 }

@@ -62,9 +62,29 @@ impl Simulation {
             &self.desired_q,
             &PlateGeometry::of_target(&config.target),
             PhysicsSettings::from_config(&config.physics),
+            config.payload.as_ref(),
         )?;
         let params = ServoParams::from_config(&config.servo, self.chain.chain.joints());
         Ok((world, JointServos::new(params, &self.desired_q)))
+    }
+
+    /// The dynamics model the user believes (`[dynamics.believed]`): the
+    /// chain's bodies from the URDF's inertials, scaled, carrying the believed
+    /// payload, under the scenario's gravity. Never the simulated truth: the
+    /// true `[payload]` reaches it only as the believed one's default.
+    pub fn believed_dynamics(&self) -> Result<servo_dynamics::ChainDynamics, SimError> {
+        let config = self.config();
+        let believed = config.believed_dynamics;
+        let gravity = nalgebra::Vector3::new(0.0, 0.0, -config.physics.gravity_m_s2);
+        let model = self
+            .chain
+            .dynamics(&self.robot, gravity)?
+            .scaled(believed.mass_scale, believed.inertia_scale)
+            .expect("validation checks the scales");
+        Ok(match believed.payload {
+            Some(p) => model.with_payload(&servo_dynamics::Inertia::point(p.mass_kg, p.offset_m)),
+            None => model,
+        })
     }
 
     /// The scenario's resolved-rate IK layer on the chain, with its IK

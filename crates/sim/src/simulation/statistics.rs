@@ -48,7 +48,7 @@ pub(crate) struct RunStatistics {
 impl RunStatistics {
     pub(crate) fn new(sim: &Simulation) -> Self {
         let config = sim.config();
-        let joints = (config.mode == servo_scenario::Mode::Dynamic).then(|| {
+        let joints = (config.mode != servo_scenario::Mode::Kinematic).then(|| {
             sim.chain()
                 .chain
                 .joints()
@@ -293,6 +293,7 @@ impl RunStatistics {
                 measured: self.max_measured_ratio,
             }),
             min_limit_margin_rad: self.joints.as_ref().map(|_| self.min_limit_margin),
+            max_torque_ratio: inputs.max_torque_ratio,
             vision: self.vision,
             robust_law: inputs
                 .checks
@@ -332,4 +333,6 @@ pub(crate) struct SummaryInputs<'a> {
     pub resolution: Option<Resolution>,
     /// The tracker's normal against the true one, deg.
     pub normal_error_deg: Option<f64>,
+    /// The plant's peak torque demand ([`crate::plant::Plant::max_torque_ratio`]).
+    pub max_torque_ratio: Option<f64>,
 }

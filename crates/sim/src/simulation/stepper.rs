@@ -412,6 +412,7 @@ impl<'o> Stepper<'o> {
             rule: &self.run.sim.config().convergence,
             resolution: self.window.resolution(),
             normal_error_deg,
+            max_torque_ratio: self.run.plant.max_torque_ratio(),
         });
         match self.observers.each(|o| o.on_finish(&summary)) {
             Some(message) => Err(SimError::Observer { message }),

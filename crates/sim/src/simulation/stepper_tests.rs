@@ -129,7 +129,17 @@ fn the_stepper_refuses_calls_out_of_order() {
 
 #[test]
 fn a_callers_failure_is_a_controller_fault_with_its_detail_then_the_safe_stop() {
-    let sim = load("default", &["duration_s=5.0"]);
+    // At the velocity interface and at the torque interface, whose safe stop
+    // hands the arm back to the servos' position hold.
+    for mode in ["dynamic", "torque"] {
+        callers_failure_then_safe_stop(&load(
+            "default",
+            &["duration_s=5.0", &format!("mode=\"{mode}\"")],
+        ));
+    }
+}
+
+fn callers_failure_then_safe_stop(sim: &Simulation) {
     let mut history = History::default();
     let mut stepper = sim
         .stepper("python", vec![Box::new(&mut history)], &StopFlag::new())

@@ -20,7 +20,7 @@ use super::error::SimError;
 use super::resolved::Simulation;
 use super::run::Run;
 use super::tick::Taught;
-use crate::plant::StepWatcher;
+use crate::plant::{StepFaultKind, StepWatcher};
 
 /// Gate of the taught average, in robust standard deviations: an inlier of
 /// Gaussian noise is left out with probability exp(-g^2 / 2) = 3.4e-4 (Rayleigh).
@@ -59,11 +59,14 @@ impl Run {
     fn hold_for(&mut self, steps: usize) -> Result<(), SimError> {
         self.plant
             .advance(steps, self.dt, &mut Unwatched)
-            .map_err(|fault| {
-                SimError::Teach(format!(
+            .map_err(|fault| match fault.kind {
+                StepFaultKind::Following(error) => SimError::Teach(format!(
                     "the servos cannot hold the arm still: joint {} strays {:.4} rad from its reference (stiffen servo.stiffness_nm_per_rad or raise servo.following_error_rad)",
-                    fault.error.joint, fault.error.error_rad
-                ))
+                    error.joint, error.error_rad
+                )),
+                StepFaultKind::JointSpeed { .. } => {
+                    unreachable!("a held arm is driven by its servos, not by torques")
+                }
             })
     }
 

@@ -1,0 +1,264 @@
+//! The arm at the torque interface: the resolved-rate IK turns each twist into
+//! desired joint velocities, and at every physics step a joint-torque law
+//! reads the encoders and commands torques on the believed dynamics model,
+//! clamped to the URDF's efforts; the joint motors are off. Holding (the
+//! settle before servoing, the safe stop) is the velocity servos' position
+//! hold, motors on, as in [`super::ArmPlant`].
+
+use nalgebra::{Isometry3, Rotation3};
+use servo_control::EndEffectorTwist;
+use servo_dynamics::ComputedTorque;
+
+use super::{ArmPlant, JointState, Plant, RateResolution, StepFault, StepFaultKind, StepWatcher};
+
+/// The Rapier arm driven by joint torques.
+#[derive(Clone)]
+pub struct TorquePlant {
+    /// The arm, its servos (for holding) and its IK.
+    arm: ArmPlant,
+    law: ComputedTorque,
+    /// Per joint: the URDF effort, N m; and speed limit, rad/s.
+    efforts: Vec<f64>,
+    speed_limits: Vec<f64>,
+    servoing: bool,
+    /// The largest |tau_i| / effort_i the law asked for (before the clamp).
+    max_torque_ratio: f64,
+    torques: Vec<f64>,
+}
+
+impl TorquePlant {
+    /// `arm` driven by `law` once servoing starts; holding until then.
+    pub fn new(arm: ArmPlant, law: ComputedTorque) -> Self {
+        let joints = arm.chain.joints();
+        let efforts = joints
+            .iter()
+            .map(|j| j.limits.effort.unwrap_or(f64::INFINITY))
+            .collect();
+        let speed_limits = joints.iter().map(|j| j.limits.velocity).collect();
+        let dof = joints.len();
+        Self {
+            arm,
+            law,
+            efforts,
+            speed_limits,
+            servoing: false,
+            max_torque_ratio: 0.0,
+            torques: vec![0.0; dof],
+        }
+    }
+
+    /// Back to the servos' position hold at the measured position.
+    fn hand_back(&mut self) {
+        self.servoing = false;
+        self.torques.fill(0.0);
+        self.arm.world.apply_joint_torques(&self.torques);
+        self.arm.world.set_motors_on(true);
+    }
+
+    /// One physics step under the law; a joint faster than its limit is a fault.
+    fn step_torques(&mut self, watcher: &mut dyn StepWatcher) -> Result<(), StepFaultKind> {
+        let q = self.arm.world.positions();
+        let qdot = self.arm.world.velocities();
+        if let Some((joint, speed)) = qdot
+            .iter()
+            .enumerate()
+            .find(|&(i, v)| v.abs() > self.speed_limits[i])
+        {
+            return Err(StepFaultKind::JointSpeed {
+                joint,
+                speed_rad_s: speed.abs(),
+                limit_rad_s: self.speed_limits[joint],
+            });
+        }
+        let rest = vec![0.0; q.len()];
+        let torques = self
+            .law
+            .torques(&q, &qdot, &self.arm.qdot_command, &rest)
+            .expect("encoder readings and IK rates are finite, one per joint");
+        for ((out, tau), effort) in self
+            .torques
+            .iter_mut()
+            .zip(torques.iter())
+            .zip(&self.efforts)
+        {
+            self.max_torque_ratio = self.max_torque_ratio.max(tau.abs() / effort);
+            *out = tau.clamp(-effort, *effort);
+        }
+        self.arm.world.apply_joint_torques(&self.torques);
+        self.arm.world.step();
+        watcher.after_step(&self.arm.world.positions(), &self.arm.world.velocities());
+        Ok(())
+    }
+}
+
+impl Plant for TorquePlant {
+    fn flange_pose(&self) -> Isometry3<f64> {
+        self.arm.flange_pose()
+    }
+
+    fn measured_flange_rotation(&self) -> Rotation3<f64> {
+        self.arm.measured_flange_rotation()
+    }
+
+    fn plate_contact(&self) -> Option<usize> {
+        self.arm.plate_contact()
+    }
+
+    fn resolve_rates(
+        &mut self,
+        twist: &EndEffectorTwist,
+    ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError> {
+        self.arm.resolve_rates(twist)
+    }
+
+    fn advance(
+        &mut self,
+        steps: usize,
+        dt: f64,
+        watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFault> {
+        if !self.servoing {
+            return self.arm.advance(steps, dt, watcher);
+        }
+        for steps_done in 0..steps {
+            self.step_torques(watcher)
+                .map_err(|kind| StepFault { kind, steps_done })?;
+        }
+        Ok(())
+    }
+
+    fn hold(&mut self) {
+        self.hand_back();
+        self.arm.hold();
+    }
+
+    fn start_servoing(&mut self) {
+        self.arm.start_servoing();
+        self.arm.world.set_motors_on(false);
+        self.servoing = true;
+    }
+
+    fn place(&mut self, q: &[f64]) {
+        self.hand_back();
+        self.arm.place(q);
+    }
+
+    fn joint_state(&self) -> Option<JointState> {
+        let mut state = self.arm.joint_state()?;
+        if self.servoing {
+            // No servo reference while torques drive the arm: the measured q.
+            state.q_reference.clone_from(&state.q);
+        }
+        Some(state)
+    }
+
+    fn link_poses(&self) -> Vec<(usize, Isometry3<f64>)> {
+        self.arm.link_poses()
+    }
+
+    fn max_torque_ratio(&self) -> Option<f64> {
+        Some(self.max_torque_ratio)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+    use crate::test_support::load;
+
+    struct Unwatched;
+    impl StepWatcher for Unwatched {
+        fn after_step(&mut self, _q: &[f64], _qdot: &[f64]) {}
+    }
+
+    /// `default`'s arm at the torque interface, at its desired configuration,
+    /// its believed model exact (the scenario states no error).
+    fn plant() -> (TorquePlant, f64) {
+        let sim = load("default", &["mode=\"torque\""]);
+        let (world, servos) = sim.arm_at_desired().unwrap();
+        let arm = ArmPlant::new(world, servos, sim.resolved_rate().unwrap());
+        let gain = sim.config().torque.unwrap().tracking_gain_per_s;
+        let law = ComputedTorque::new(sim.believed_dynamics().unwrap(), gain).unwrap();
+        (TorquePlant::new(arm, law), sim.config().physics.dt_s)
+    }
+
+    fn twist() -> EndEffectorTwist {
+        EndEffectorTwist {
+            linear: Vector3::new(0.03, -0.02, 0.01),
+            angular: Vector3::new(0.0, 0.1, -0.05),
+        }
+    }
+
+    fn tracking_error(plant: &TorquePlant) -> f64 {
+        let state = plant.joint_state().unwrap();
+        state
+            .qdot
+            .iter()
+            .zip(&state.qdot_commanded)
+            .map(|(v, c)| (v - c).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_joints_track_the_ik_rates_at_the_gain() {
+        // From rest onto a twist's joint rates: with an exact model the error
+        // falls as e^(-k t) in the inertia metric; after 5 time constants of
+        // k = 20 /s (0.25 s) it is under 2% of its start (e^-5 = 0.7%, the
+        // rest for the encoders' one-step lag and the URDF's joint damping and
+        // friction, which the model leaves out).
+        let (mut plant, dt) = plant();
+        plant.start_servoing();
+        plant.resolve_rates(&twist()).unwrap();
+        let start = tracking_error(&plant);
+        let steps = (0.25 / dt).round() as usize;
+        plant.advance(steps, dt, &mut Unwatched).unwrap();
+        let end = tracking_error(&plant);
+        assert!(start > 0.01, "a real step: {start} rad/s");
+        assert!(end < 0.02 * start, "{end} rad/s left of {start}");
+        let ratio = plant.max_torque_ratio().unwrap();
+        assert!(ratio > 0.0 && ratio.is_finite(), "{ratio}");
+    }
+
+    #[test]
+    fn a_joint_past_its_speed_limit_is_a_fault_at_that_step() {
+        let (mut plant, dt) = plant();
+        plant.speed_limits.fill(0.02);
+        plant.start_servoing();
+        plant.resolve_rates(&twist()).unwrap();
+        let fault = plant.advance(500, dt, &mut Unwatched).unwrap_err();
+        let StepFaultKind::JointSpeed {
+            joint,
+            speed_rad_s,
+            limit_rad_s,
+        } = fault.kind
+        else {
+            panic!("{fault:?}")
+        };
+        assert!(fault.steps_done < 500 && speed_rad_s > limit_rad_s);
+        assert!(plant.joint_state().unwrap().qdot[joint].abs() > 0.02);
+    }
+
+    #[test]
+    fn holding_hands_the_arm_back_to_the_servos() {
+        // After torques moved it, a hold stops the arm: under 1e-3 rad/s
+        // within a second, the motors on and the torques gone.
+        let (mut plant, dt) = plant();
+        plant.start_servoing();
+        plant.resolve_rates(&twist()).unwrap();
+        plant.advance(100, dt, &mut Unwatched).unwrap();
+        assert!(tracking_error(&plant) < 0.05);
+        plant.hold();
+        plant
+            .advance((1.0 / dt) as usize, dt, &mut Unwatched)
+            .unwrap();
+        let fastest = plant
+            .joint_state()
+            .unwrap()
+            .qdot
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(fastest < 1e-3, "still moving at {fastest} rad/s");
+    }
+}
