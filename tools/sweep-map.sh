@@ -87,8 +87,11 @@ common=(--set "duration_s=$duration" "${map_vary[@]}")
 sweep map-31hz default --runs "$cases_31" --seed 1 "${common[@]}" "${contest[@]}"
 sweep map-125hz default --runs "$cases_125" --seed 2 --set camera.rate_hz=125.0 "${common[@]}" "${contest[@]}"
 sweep map-soft soft-servos --runs "$cases_soft" --seed 3 "${common[@]}" --controller "$certified" "${tuned_only[@]}"
+# The real delay and the delay the certificate assumes, varied apart.
 sweep map-latency default --runs "$cases_latency" --seed 5 "${common[@]}" \
-    --vary 'camera.latency_frames=choice(0,1,2)' --controller "$certified" "${tuned_only[@]}"
+    --vary 'camera.latency_frames=choice(0,1,2)' \
+    --vary 'controller.certify_latency_frames=choice(0,1,2)' \
+    --controller "$certified" "${tuned_only[@]}"
 sweep calibration default --runs "$cases_cal" --seed 4 --set "duration_s=$duration" \
     --set 'vision.believed.distortion=[0.0,0.0,0.0,0.0,0.0]' \
     --vary 'vision.believed.fx_px=choice(800.0,820.0,840.0,860.0,880.0)' \

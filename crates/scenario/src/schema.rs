@@ -472,6 +472,11 @@ pub struct ControllerSpec {
     /// Bound on |m_1*| (reference feature's desired normalized coordinates) for that check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_offset_max: Option<f64>,
+    /// The latency, in camera frames, the robust law's sampled-loop check
+    /// certifies against (default 0): what the user declares, independent of
+    /// the simulated camera's `camera.latency_frames`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certify_latency_frames: Option<usize>,
     /// The baselines' guess of z1*, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z_guess_m: Option<f64>,

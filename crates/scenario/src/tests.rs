@@ -326,10 +326,7 @@ fn certified_gains_replace_inherited_ones_with_the_control_crates_choice() {
         .sampled
         .expect("checked for the scenario's camera");
     assert_eq!(sampled.camera_period_s, certified.config.camera_period_s());
-    assert_eq!(
-        sampled.latency_frames,
-        certified.config.camera.imperfections.latency_frames
-    );
+    assert_eq!(sampled.latency_frames, 0, "no latency declared");
     let expected = servo_control::fastest_certified_gains(&law.config().bounds, &sampled).unwrap();
     assert_eq!(robust_gains(&certified), expected.gains);
     assert_eq!(law.certificate(), &expected.certificate);
@@ -819,6 +816,47 @@ fn the_settings_a_law_reads_are_those_its_validation_does_not_call_ignored() {
             );
         }
     }
+}
+
+#[test]
+fn the_gain_check_certifies_the_declared_latency_not_the_cameras() {
+    // The camera's real latency alone does not reach the check; a declared one
+    // does, with or without a real one.
+    let sampled = |extra: &[&str]| {
+        let loaded = load_text(&default_text(), extra).unwrap();
+        let Law::Robust(law) = &loaded.config.controller.law else {
+            panic!("robust")
+        };
+        law.config().sampled.unwrap().latency_frames
+    };
+    assert_eq!(sampled(&["camera.latency_frames=2"]), 0);
+    assert_eq!(sampled(&["controller.certify_latency_frames=1"]), 1);
+    assert_eq!(
+        sampled(&[
+            "camera.latency_frames=2",
+            "controller.certify_latency_frames=1"
+        ]),
+        1
+    );
+    // default's gains pass a declared 2 frames (just: a warning) but not 4.
+    let warned = load_text(&default_text(), &["controller.certify_latency_frames=2"]).unwrap();
+    assert!(
+        warned
+            .config
+            .warnings
+            .iter()
+            .any(|w| w.contains("sampled loop")),
+        "{:?}",
+        warned.config.warnings
+    );
+    let err = load_text(&default_text(), &["controller.certify_latency_frames=4"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("controller"), "{err}");
+    let err = load_text(&default_text(), &["controller.certify_latency_frames=31"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("controller.certify_latency_frames"), "{err}");
 }
 
 #[test]

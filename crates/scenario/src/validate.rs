@@ -98,7 +98,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         target.features.len(),
         SampledCamera {
             period_s: period,
-            latency_frames: camera.imperfections.latency_frames,
+            latency_frames: certify_latency_frames(&s.controller)?,
         },
         &mut warnings,
     )?;
@@ -948,6 +948,17 @@ fn controller(
     })
 }
 
+/// `controller.certify_latency_frames`: the latency the gain check assumes, as
+/// the user declares it (0 when not), at most `camera.latency_frames`' bound.
+/// Never the simulated camera's latency: that is the truth of the scene.
+fn certify_latency_frames(k: &schema::ControllerSpec) -> Result<usize, ScenarioError> {
+    let frames = k.certify_latency_frames.unwrap_or(0);
+    check("controller.certify_latency_frames", frames <= 30, || {
+        format!("{frames} is out of range; allowed: 0 ..= 30")
+    })?;
+    Ok(frames)
+}
+
 /// The camera the robust law's sampled-loop check is run for.
 #[derive(Debug, Clone, Copy)]
 struct SampledCamera {
@@ -1056,6 +1067,10 @@ fn baseline_depth_guess(
         ("controller.z_min_m", k.z_min_m),
         ("controller.t_max_m", k.t_max_m),
         ("controller.reference_offset_max", k.reference_offset_max),
+        (
+            "controller.certify_latency_frames",
+            k.certify_latency_frames.map(|frames| frames as f64),
+        ),
     ];
     let ignored: Vec<&str> = robust_keys
         .iter()
