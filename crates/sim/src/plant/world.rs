@@ -910,8 +910,10 @@ mod tests {
   </joint>
 "#;
 
-    /// The shipped arm, and the shipped arm carrying [`TOOL`], each with its
-    /// believed model (the tool's from the URDF's inertials).
+    /// The shipped arm, the shipped arm carrying [`TOOL`], and a UR5 with the
+    /// inertial parameters ros-industrial publishes (the robot crate's fixture
+    /// `ur5_inertial.urdf`, which names its sources): rotated inertial frames,
+    /// and a link with mass fixed to the base.
     fn arms() -> Vec<(Robot, servo_robot::RobotChain)> {
         let (robot, chain) = arm();
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../urdf/servo_arm.urdf");
@@ -926,7 +928,16 @@ mod tests {
         )
         .unwrap();
         let tooled_chain = tooled.chain(None, Some("flange")).unwrap();
-        vec![(robot, chain), (tooled, tooled_chain)]
+        let ur5 = Robot::from_file(
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../robot/tests/fixtures/ur5_inertial.urdf"
+            ),
+            &servo_robot::LoadOptions::default(),
+        )
+        .unwrap();
+        let ur5_chain = ur5.chain(None, Some("flange")).unwrap();
+        vec![(robot, chain), (tooled, tooled_chain), (ur5, ur5_chain)]
     }
 
     fn gravity() -> Vector3<f64> {
@@ -1027,7 +1038,7 @@ mod tests {
         // The tool's inertia read from the URDF and moved into the flange frame
         // by hand, as `with_payload` takes it, against the model built from the
         // URDF with the tool.
-        let [(plain, chain), (tooled, tooled_chain)] = <[_; 2]>::try_from(arms()).unwrap();
+        let [(plain, chain), (tooled, tooled_chain), _] = <[_; 3]>::try_from(arms()).unwrap();
         let tool = tooled.link_index("tool").unwrap();
         let inertial = tooled.links[tool].inertial.clone().unwrap();
         let in_flange = tooled.joints[tooled.links[tool].parent_joint.unwrap()]
@@ -1063,8 +1074,8 @@ mod tests {
         // M^-1 (tau - g): each body-torque pair reaches only its own joint's
         // coordinate. Torques of 1-10 N m, 1e-9 relative as above.
         let tau = nalgebra::DVector::from_vec(vec![8.0, -10.0, 6.0, 2.5, -1.5, 1.0]);
-        for q in POSES {
-            let (mut world, model) = free_arm_at(&arms()[0], &q);
+        for (arm, q) in arms().iter().flat_map(|arm| POSES.map(|q| (arm, q))) {
+            let (mut world, model) = free_arm_at(arm, &q);
             world.apply_joint_torques(tau.as_slice());
             world.step();
             let multibody = world.multibody();
