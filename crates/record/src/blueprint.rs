@@ -36,6 +36,10 @@ pub fn default_blueprint() -> Blueprint {
         plot("Joint positions (rad)", paths::JOINTS_Q),
         plot("Joint limit margins (rad)", paths::JOINTS_LIMIT_MARGIN),
         plot(
+            "Joint torques over efforts (torque interface)",
+            paths::JOINTS_TORQUE_RATIO,
+        ),
+        plot(
             "Joint velocities: commanded vs measured (rad/s)",
             paths::JOINTS_QDOT,
         ),

@@ -63,6 +63,8 @@ pub const JOINTS_Q: &str = "joints/q";
 pub const JOINTS_LIMIT_MARGIN: &str = "joints/limit_margin";
 /// Commanded vs measured joint velocity: `joints/qdot/<joint>`.
 pub const JOINTS_QDOT: &str = "joints/qdot";
+/// At the torque interface, the torque asked over the effort: `joints/torque_ratio/<joint>`.
+pub const JOINTS_TORQUE_RATIO: &str = "joints/torque_ratio";
 
 /// Root of the IK plots.
 pub const IK: &str = "ik";

@@ -86,6 +86,7 @@ struct Scene {
     lyapunov_z: ScalarColumn,
     q: Vec<ScalarColumn>,
     limit_margin: Vec<ScalarColumn>,
+    torque_ratio: Vec<ScalarColumn>,
     qdot: Vec<ScalarColumn>,
     manipulability: ScalarColumn,
     ik_scale: ScalarColumn,
@@ -234,6 +235,7 @@ impl Recorder {
             lyapunov_z: ScalarColumn::new(paths::LYAPUNOV_Z, 2),
             q: series(paths::JOINTS_Q, 2),
             limit_margin: series(paths::JOINTS_LIMIT_MARGIN, 1),
+            torque_ratio: series(paths::JOINTS_TORQUE_RATIO, 1),
             qdot: series(paths::JOINTS_QDOT, 2),
             manipulability: ScalarColumn::new(paths::IK_MANIPULABILITY, 1),
             ik_scale: ScalarColumn::new(paths::IK_SCALE, 1),
@@ -422,6 +424,10 @@ impl Scene {
                 column.push(tick, t, &[margin]);
             }
         }
+        // Only the torque interface has torques to draw.
+        for (column, &ratio) in self.torque_ratio.iter_mut().zip(&s.torque_ratios) {
+            column.push(tick, t, &[ratio]);
+        }
         if s.qdot_commanded.len() == joints && s.qdot_measured.len() == joints {
             for (k, column) in self.qdot.iter_mut().enumerate() {
                 column.push(tick, t, &[s.qdot_commanded[k], s.qdot_measured[k]]);
@@ -484,6 +490,7 @@ impl Scene {
             .iter_mut()
             .chain(self.qdot.iter_mut())
             .chain(self.limit_margin.iter_mut())
+            .chain(self.torque_ratio.iter_mut())
         {
             column.flush(stream)?;
         }
@@ -666,6 +673,12 @@ fn log_series_styles(stream: &RecordingStream, info: &RunInfo<'_>) -> Result<(),
             &paths::joint_series(paths::JOINTS_LIMIT_MARGIN, joint),
             &[joint.as_str()],
         )?;
+        if info.config.mode == Mode::Torque {
+            names(
+                &paths::joint_series(paths::JOINTS_TORQUE_RATIO, joint),
+                &[format!("{joint} torque / effort").as_str()],
+            )?;
+        }
         names(
             &paths::joint_series(paths::JOINTS_QDOT, joint),
             &[

@@ -205,3 +205,48 @@ fn zero_decimation_is_refused() {
     .expect("refused");
     assert!(err.to_string().contains("every_n_ticks"), "{err}");
 }
+
+/// At the torque interface each joint's torque over its effort is drawn from
+/// the snapshots, bit for bit; none exceeds the summary's `max_torque_ratio`,
+/// the largest over every physics step. The velocity interface draws none.
+#[test]
+fn the_torque_interface_draws_each_joints_torque_over_its_effort() {
+    let Recorded {
+        simulation,
+        summary,
+        contents,
+        snapshots,
+    } = record(
+        "torque.rrd",
+        &["duration_s=0.5", "mode=\"torque\""],
+        RecordOptions::default(),
+    );
+    let robot = simulation.robot();
+    let tick = paths::TIMELINE_TICK;
+    let mut largest = 0.0f64;
+    for (k, &j) in simulation.chain().joints.iter().enumerate() {
+        let series = paths::joint_series(paths::JOINTS_TORQUE_RATIO, &robot.joints[j].name);
+        let drawn = contents.scalars(&series, tick);
+        assert_eq!(drawn.len(), snapshots.len(), "{series}");
+        for (sample, s) in drawn.iter().zip(&snapshots) {
+            assert_eq!(sample.values, [s.torque_ratios[k]], "{series}");
+            largest = largest.max(s.torque_ratios[k].abs());
+        }
+    }
+    let peak = summary
+        .max_torque_ratio
+        .expect("the torque interface's peak");
+    assert!(largest > 0.0 && largest <= peak, "{largest} against {peak}");
+
+    let velocity = record(
+        "velocity.rrd",
+        &["duration_s=0.5"],
+        RecordOptions::default(),
+    );
+    assert!(velocity.summary.max_torque_ratio.is_none());
+    assert!(!velocity
+        .contents
+        .entity_paths()
+        .iter()
+        .any(|p| p.contains(paths::JOINTS_TORQUE_RATIO)));
+}

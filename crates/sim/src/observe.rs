@@ -154,6 +154,9 @@ pub struct Snapshot {
     pub q_measured: Vec<f64>,
     /// Encoder velocities.
     pub qdot_measured: Vec<f64>,
+    /// At the torque interface, each joint's torque as the law last asked for
+    /// it over its effort (empty otherwise; 0 while the servos hold).
+    pub torque_ratios: Vec<f64>,
     /// Each chain joint's distance to its nearer position limit at
     /// `q_measured` ([`servo_kinematics::JointLimits::margin`]: negative beyond
     /// it, `+inf` without position limits); the summary's

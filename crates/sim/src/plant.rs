@@ -48,6 +48,10 @@ pub struct JointState {
     pub q_reference: Vec<f64>,
     /// The commanded velocities (IK output), rad/s.
     pub qdot_commanded: Vec<f64>,
+    /// At the torque interface, each joint's last torque as the law asked
+    /// for it, over its effort (beyond +-1 the effort clamped it); empty for
+    /// a plant without torques.
+    pub torque_ratios: Vec<f64>,
 }
 
 /// What stopped a physics step.
@@ -240,6 +244,7 @@ impl Plant for ArmPlant {
             qdot: self.world.velocities(),
             q_reference: self.servos.reference().to_vec(),
             qdot_commanded: self.qdot_command.clone(),
+            torque_ratios: Vec::new(),
         })
     }
 

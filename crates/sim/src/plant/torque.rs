@@ -23,6 +23,8 @@ pub struct TorquePlant {
     servoing: bool,
     /// The largest |tau_i| / effort_i the law asked for (before the clamp).
     max_torque_ratio: f64,
+    /// The last step's tau_i / effort_i as asked, and the torques applied.
+    torque_ratios: Vec<f64>,
     torques: Vec<f64>,
 }
 
@@ -43,6 +45,7 @@ impl TorquePlant {
             speed_limits,
             servoing: false,
             max_torque_ratio: 0.0,
+            torque_ratios: vec![0.0; dof],
             torques: vec![0.0; dof],
         }
     }
@@ -51,6 +54,7 @@ impl TorquePlant {
     fn hand_back(&mut self) {
         self.servoing = false;
         self.torques.fill(0.0);
+        self.torque_ratios.fill(0.0);
         self.arm.world.apply_joint_torques(&self.torques);
         self.arm.world.set_motors_on(true);
     }
@@ -75,13 +79,10 @@ impl TorquePlant {
             .law
             .torques(&q, &qdot, &self.arm.qdot_command, &rest)
             .expect("encoder readings and IK rates are finite, one per joint");
-        for ((out, tau), effort) in self
-            .torques
-            .iter_mut()
-            .zip(torques.iter())
-            .zip(&self.efforts)
-        {
-            self.max_torque_ratio = self.max_torque_ratio.max(tau.abs() / effort);
+        let joints = self.torques.iter_mut().zip(&mut self.torque_ratios);
+        for (((out, ratio), tau), effort) in joints.zip(torques.iter()).zip(&self.efforts) {
+            *ratio = tau / effort;
+            self.max_torque_ratio = self.max_torque_ratio.max(ratio.abs());
             *out = tau.clamp(-effort, *effort);
         }
         self.arm.world.apply_joint_torques(&self.torques);
@@ -149,6 +150,7 @@ impl Plant for TorquePlant {
             // No servo reference while torques drive the arm: the measured q.
             state.q_reference.clone_from(&state.q);
         }
+        state.torque_ratios.clone_from(&self.torque_ratios);
         Some(state)
     }
 

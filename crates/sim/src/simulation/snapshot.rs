@@ -55,8 +55,14 @@ impl Run {
             Some(j) => (self.joint_transforms(&j.q), self.limit_margins(&j.q)),
             None => Default::default(),
         };
-        let (qdot_commanded, q_reference, q_measured, qdot_measured) = match joints {
-            Some(j) => (j.qdot_commanded, j.q_reference, j.q, j.qdot),
+        let (qdot_commanded, q_reference, q_measured, qdot_measured, torque_ratios) = match joints {
+            Some(j) => (
+                j.qdot_commanded,
+                j.q_reference,
+                j.q,
+                j.qdot,
+                j.torque_ratios,
+            ),
             None => Default::default(),
         };
         Snapshot {
@@ -82,6 +88,7 @@ impl Run {
             q_reference,
             q_measured,
             qdot_measured,
+            torque_ratios,
             limit_margins,
             lyapunov,
             event,
