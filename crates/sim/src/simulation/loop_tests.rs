@@ -690,3 +690,40 @@ fn the_true_branch_is_not_rejected_for_the_pixels_its_normal_uncertainty_explain
         "the normal held is {normal_error} deg off"
     );
 }
+
+/// The torque interface refuses a prismatic chain joint before anything runs,
+/// naming it (the robot crate's fixture `slider.urdf`, whose middle joint
+/// slides); the velocity interface takes the same robot.
+#[test]
+fn the_torque_interface_refuses_a_prismatic_joint_by_name() {
+    let slider = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../robot/tests/fixtures/slider.urdf"
+    );
+    let overrides = |mode: &str| {
+        [
+            format!("robot.file=\"{slider}\""),
+            "robot.base_link=\"base\"".into(),
+            "robot.tip_link=\"wrist\"".into(),
+            "servo.stiffness_nm_per_rad=[2e5, 2e5, 2e5]".into(),
+            "servo.damping_nms_per_rad=[2e3, 2e3, 2e3]".into(),
+            "servo.max_acceleration_rad_s2=[5.0, 5.0, 5.0]".into(),
+            "desired={joints_rad = [0.3, 0.1, -0.4]}".into(),
+            "initial={joints_rad = [0.35, 0.12, -0.35]}".into(),
+            format!("mode=\"{mode}\""),
+        ]
+    };
+    let sim = Simulation::load("default", &overrides("torque")).unwrap();
+    let err = sim
+        .run_default(&mut [], &StopFlag::new())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("mode") && err.contains("joint `slide` is prismatic"),
+        "{err}"
+    );
+    let velocity = Simulation::load("default", &overrides("dynamic")).unwrap();
+    if let Err(e) = velocity.run_default(&mut [], &StopFlag::new()) {
+        assert!(!e.to_string().contains("prismatic"), "{e}");
+    }
+}

@@ -5,6 +5,7 @@
 use nalgebra::Isometry3;
 use servo_control::EndEffectorTwist;
 use servo_dynamics::ComputedTorque;
+use servo_kinematics::JointKind;
 use servo_scenario::{Mode, TorqueLaw};
 
 use super::error::SimError;
@@ -104,5 +105,15 @@ fn torque_plant(sim: &Simulation) -> Result<TorquePlant, SimError> {
                 .expect("validation checks the gain")
         }
     };
+    let joints = sim.chain.chain.joints();
+    if let Some(joint) = joints.iter().find(|j| j.kind == JointKind::Prismatic) {
+        return Err(SimError::Placement {
+            key: "mode".into(),
+            message: format!(
+                "the torque interface drives revolute joints only, and joint `{}` is prismatic; use mode = \"dynamic\" (the velocity interface) for this robot",
+                joint.name
+            ),
+        });
+    }
     Ok(TorquePlant::new(arm_plant(sim)?, law))
 }
