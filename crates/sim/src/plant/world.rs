@@ -923,16 +923,27 @@ mod tests {
         )
         .unwrap();
         let tooled_chain = tooled.chain(None, Some("flange")).unwrap();
-        let ur5 = Robot::from_file(
-            concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../robot/tests/fixtures/ur5_inertial.urdf"
-            ),
-            &servo_robot::LoadOptions::default(),
-        )
-        .unwrap();
+        let ur5 = robot_fixture("ur5_inertial.urdf");
         let ur5_chain = ur5.chain(None, Some("flange")).unwrap();
         vec![(robot, chain), (tooled, tooled_chain), (ur5, ur5_chain)]
+    }
+
+    /// A robot of the robot crate's test fixtures.
+    fn robot_fixture(name: &str) -> Robot {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../robot/tests/fixtures");
+        Robot::from_file(
+            std::path::Path::new(dir).join(name),
+            &servo_robot::LoadOptions::default(),
+        )
+        .unwrap()
+    }
+
+    /// Rapier's generalized `v` (acceleration or velocity) in chain order.
+    fn in_chain_order(
+        world: &ArmWorld,
+        v: nalgebra::DVectorView<'_, f64>,
+    ) -> nalgebra::DVector<f64> {
+        nalgebra::DVector::from_iterator(world.dof(), world.joints.iter().map(|j| v[j.dof]))
     }
 
     /// Every arm at every pose of [`POSES`], and the robot crate's fixture
@@ -943,14 +954,7 @@ mod tests {
             .into_iter()
             .flat_map(|arm| POSES.map(|q| (arm.clone(), q.to_vec())))
             .collect();
-        let slider = Robot::from_file(
-            concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../robot/tests/fixtures/slider.urdf"
-            ),
-            &servo_robot::LoadOptions::default(),
-        )
-        .unwrap();
+        let slider = robot_fixture("slider.urdf");
         let chain = slider.chain(None, Some("wrist")).unwrap();
         for q in [[0.3, 0.1, -0.4], [-1.0, -0.25, 0.8]] {
             cases.push(((slider.clone(), chain.clone()), q.to_vec()));
@@ -1023,11 +1027,8 @@ mod tests {
             let (mut world, model) = free_arm_at(&arm, &q);
             world.step();
             let multibody = world.multibody();
-            let in_chain_order = |v: nalgebra::DVectorView<'_, f64>| {
-                nalgebra::DVector::from_iterator(world.dof(), world.joints.iter().map(|j| v[j.dof]))
-            };
-            let acceleration = in_chain_order(multibody.generalized_acceleration());
-            let velocity = in_chain_order(multibody.generalized_velocity());
+            let acceleration = in_chain_order(&world, multibody.generalized_acceleration());
+            let velocity = in_chain_order(&world, multibody.generalized_velocity());
             let mass = model.mass_matrix(&q).unwrap();
             let gravity = model.gravity_torques(&q).unwrap();
             let expected = -mass.clone().lu().solve(&gravity).expect("M is invertible");
@@ -1104,13 +1105,7 @@ mod tests {
             world.apply_joint_torques(tau.as_slice());
             world.step();
             let multibody = world.multibody();
-            let acceleration = nalgebra::DVector::from_iterator(
-                world.dof(),
-                world
-                    .joints
-                    .iter()
-                    .map(|j| multibody.generalized_acceleration()[j.dof]),
-            );
+            let acceleration = in_chain_order(&world, multibody.generalized_acceleration());
             let mass = model.mass_matrix(&q).unwrap();
             let expected = mass
                 .lu()
@@ -1149,13 +1144,7 @@ mod tests {
             free_joints(&mut world);
             world.step();
             let multibody = world.multibody();
-            let acceleration = nalgebra::DVector::from_iterator(
-                world.dof(),
-                world
-                    .joints
-                    .iter()
-                    .map(|j| multibody.generalized_acceleration()[j.dof]),
-            );
+            let acceleration = in_chain_order(&world, multibody.generalized_acceleration());
             let model = chain.dynamics(&robot, gravity()).unwrap().with_payload(
                 &servo_dynamics::Inertia::point(payload.mass_kg, payload.offset_m),
             );
