@@ -25,5 +25,5 @@ mod tracking;
 
 pub use error::DynamicsError;
 pub use inertia::Inertia;
-pub use model::ChainDynamics;
+pub use model::{ChainDynamics, RigidBodyTerms};
 pub use tracking::ComputedTorque;

@@ -21,6 +21,17 @@ pub struct ChainDynamics {
     gravity: Vector3<f64>,
 }
 
+/// `M(q)`, `C(q, qdot)` and `g(q)` at one state ([`ChainDynamics::rigid_body_terms`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigidBodyTerms {
+    /// The mass matrix.
+    pub mass: DMatrix<f64>,
+    /// The Coriolis matrix, `Mdot - 2 C` skew-symmetric.
+    pub coriolis: DMatrix<f64>,
+    /// The gravity torques.
+    pub gravity: DVector<f64>,
+}
+
 /// Per joint at some `q`: its moving frame in the previous one, and its motion
 /// axis as a spatial vector of its own frame.
 struct Walk {
@@ -114,6 +125,28 @@ impl ChainDynamics {
         let walk = self.walk(q)?;
         self.check("qdot", qdot)?;
         self.check("qddot", qddot)?;
+        Ok(self.newton_euler(&walk, qdot, qddot))
+    }
+
+    /// `M(q)`, `C(q, qdot)` and `g(q)` from one walk of the chain: what a
+    /// torque law needs every physics step.
+    pub fn rigid_body_terms(
+        &self,
+        q: &[f64],
+        qdot: &[f64],
+    ) -> Result<RigidBodyTerms, DynamicsError> {
+        let walk = self.walk(q)?;
+        self.check("qdot", qdot)?;
+        let rest = vec![0.0; self.chain.dof()];
+        Ok(RigidBodyTerms {
+            mass: self.composite_mass(&walk),
+            coriolis: self.coriolis(&walk, qdot),
+            gravity: self.newton_euler(&walk, &rest, &rest),
+        })
+    }
+
+    /// The recursive Newton-Euler algorithm on a checked walk and rates.
+    fn newton_euler(&self, walk: &Walk, qdot: &[f64], qddot: &[f64]) -> DVector<f64> {
         let n = self.chain.dof();
         let mut forces = Vec::with_capacity(n);
         // Gravity as an upward acceleration of the base: every body feels it.
@@ -135,7 +168,7 @@ impl ChainDynamics {
             torques[i] = walk.axes[i].dot(&transmitted);
             transmitted = transmitted.to_parent(&walk.in_parent[i]);
         }
-        Ok(torques)
+        torques
     }
 
     /// `g(q)`: the torques that hold the chain still at `q`.
@@ -146,7 +179,11 @@ impl ChainDynamics {
 
     /// `M(q)`, symmetric positive definite: the composite rigid-body algorithm.
     pub fn mass_matrix(&self, q: &[f64]) -> Result<DMatrix<f64>, DynamicsError> {
-        let walk = self.walk(q)?;
+        Ok(self.composite_mass(&self.walk(q)?))
+    }
+
+    /// The composite rigid-body algorithm on a checked walk.
+    fn composite_mass(&self, walk: &Walk) -> DMatrix<f64> {
         let n = self.chain.dof();
         // composite[i]: everything joint i moves, in its frame.
         let mut composite = self.bodies.clone();
@@ -165,7 +202,7 @@ impl ChainDynamics {
                 mass[(j, i)] = entry;
             }
         }
-        Ok(mass)
+        mass
     }
 
     /// A Coriolis matrix `C(q, qdot)`: `C qdot` is the velocity part of the
@@ -179,6 +216,11 @@ impl ChainDynamics {
     pub fn coriolis_matrix(&self, q: &[f64], qdot: &[f64]) -> Result<DMatrix<f64>, DynamicsError> {
         let walk = self.walk(q)?;
         self.check("qdot", qdot)?;
+        Ok(self.coriolis(&walk, qdot))
+    }
+
+    /// [`ChainDynamics::coriolis_matrix`] on a checked walk and rates.
+    fn coriolis(&self, walk: &Walk, qdot: &[f64]) -> DMatrix<f64> {
         let n = self.chain.dof();
         // Base-frame quantities of each joint: its pose, axis, the velocity of its
         // body and the rate of its axis.
@@ -217,7 +259,7 @@ impl ChainDynamics {
                 }
             }
         }
-        Ok(coriolis)
+        coriolis
     }
 
     /// Each joint's frame in its parent and axis at `q`, after checking `q`.
@@ -447,6 +489,16 @@ pub(crate) mod tests {
                     g[i]
                 );
             }
+        }
+    }
+
+    #[test]
+    fn one_walk_gives_the_terms_each_method_gives() {
+        for (model, q, qdot, _) in scenes(9) {
+            let terms = model.rigid_body_terms(&q, &qdot).unwrap();
+            assert_eq!(terms.mass, model.mass_matrix(&q).unwrap());
+            assert_eq!(terms.coriolis, model.coriolis_matrix(&q, &qdot).unwrap());
+            assert_eq!(terms.gravity, model.gravity_torques(&q).unwrap());
         }
     }
 

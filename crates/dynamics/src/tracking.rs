@@ -45,9 +45,8 @@ impl ComputedTorque {
         let v_d = DVector::from_column_slice(qdot_desired);
         let a_d = DVector::from_column_slice(qddot_desired);
         let acceleration = a_d - (&v - &v_d) * self.gain_per_s;
-        let mass = self.model.mass_matrix(q)?;
-        let coriolis = self.model.coriolis_matrix(q, qdot)?;
-        Ok(mass * acceleration + coriolis * v_d + self.model.gravity_torques(q)?)
+        let terms = self.model.rigid_body_terms(q, qdot)?;
+        Ok(terms.mass * acceleration + terms.coriolis * v_d + terms.gravity)
     }
 }
 

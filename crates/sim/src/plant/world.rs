@@ -634,19 +634,21 @@ mod tests {
     const BENT: [f64; 6] = [0.3, -1.2, 1.5, -1.9, -FRAC_PI_2, 0.4];
 
     fn world_at(robot: &Robot, chain: &servo_robot::RobotChain, q: &[f64]) -> ArmWorld {
+        world_with(robot, chain, q, &plate(), settings(), None)
+    }
+
+    /// `chain` of `robot` at `q`, before `plate`, carrying `payload`.
+    fn world_with(
+        robot: &Robot,
+        chain: &servo_robot::RobotChain,
+        q: &[f64],
+        plate: &PlateGeometry,
+        settings: PhysicsSettings,
+        payload: Option<&Payload>,
+    ) -> ArmWorld {
         let base = robot.link_index(&chain.base).unwrap();
         let tip = robot.link_index(&chain.tip).unwrap();
-        ArmWorld::build(
-            robot,
-            base,
-            tip,
-            &chain.joints,
-            q,
-            &plate(),
-            settings(),
-            None,
-        )
-        .unwrap()
+        ArmWorld::build(robot, base, tip, &chain.joints, q, plate, settings, payload).unwrap()
     }
 
     #[test]
@@ -668,8 +670,6 @@ mod tests {
     #[test]
     fn a_link_through_the_plate_is_a_plate_contact_and_a_clear_arm_is_not() {
         let (robot, chain) = arm();
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
         let world = world_at(&robot, &chain, &BENT);
         assert_eq!(world.plate_contact(), None);
         // The plate moved onto the upper arm's axis (mid-cylinder): that link touches it.
@@ -683,17 +683,7 @@ mod tests {
             pose: pose * Isometry3::translation(-0.2125, 0.0, 0.0),
             ..plate()
         };
-        let world = ArmWorld::build(
-            &robot,
-            base,
-            tip,
-            &chain.joints,
-            &BENT,
-            &through,
-            settings(),
-            None,
-        )
-        .unwrap();
+        let world = world_with(&robot, &chain, &BENT, &through, settings(), None);
         assert_eq!(world.plate_contact(), Some(index));
         // 0.06 m off the axis along the link's z, the plate (5 mm thick, its face
         // on the far side) clears the cylinder of radius 0.054 m.
@@ -701,17 +691,7 @@ mod tests {
             pose: pose * Isometry3::translation(-0.2125, 0.0, 0.06 + 0.005),
             ..plate()
         };
-        let world = ArmWorld::build(
-            &robot,
-            base,
-            tip,
-            &chain.joints,
-            &BENT,
-            &clear,
-            settings(),
-            None,
-        )
-        .unwrap();
+        let world = world_with(&robot, &chain, &BENT, &clear, settings(), None);
         assert_eq!(world.plate_contact(), None);
     }
 
@@ -724,24 +704,12 @@ mod tests {
         // it lags, the wrist then never started (near-singularity stalled).
         let (robot, chain) = arm();
         let q = [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, 0.2, 0.0];
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
         let dt = 2e-3;
         let settings = PhysicsSettings {
             dt_s: dt,
             ..settings()
         };
-        let mut world = ArmWorld::build(
-            &robot,
-            base,
-            tip,
-            &chain.joints,
-            &q,
-            &plate(),
-            settings,
-            None,
-        )
-        .unwrap();
+        let mut world = world_with(&robot, &chain, &q, &plate(), settings, None);
         let n = q.len();
         let params = ServoParams {
             stiffness: vec![2e5; n],
@@ -1127,20 +1095,8 @@ mod tests {
             offset_m: Vector3::new(0.0, 0.02, 0.1),
         };
         let (robot, chain) = arm();
-        let base = robot.link_index(&chain.base).unwrap();
-        let tip = robot.link_index(&chain.tip).unwrap();
         for q in POSES {
-            let mut world = ArmWorld::build(
-                &robot,
-                base,
-                tip,
-                &chain.joints,
-                &q,
-                &plate(),
-                settings(),
-                Some(&payload),
-            )
-            .unwrap();
+            let mut world = world_with(&robot, &chain, &q, &plate(), settings(), Some(&payload));
             free_joints(&mut world);
             world.step();
             let multibody = world.multibody();
