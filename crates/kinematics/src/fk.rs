@@ -80,6 +80,79 @@ impl SerialChain {
         Ok(tip)
     }
 
+    /// The time derivative `Jdot` of [`SerialChain::jacobian`] for the tip
+    /// origin as the chain moves with `qdot` through `q`, written into
+    /// `rate` (reshaped like `jacobian`'s buffer). With `w_i` the angular
+    /// velocity of joint `i`'s moving frame, `v_i` the velocity of its origin
+    /// and `v` that of the tip: a revolute column's derivative is
+    /// `[(w_i x z_i) x (p - p_i) + z_i x (v - v_i); w_i x z_i]` and a
+    /// prismatic one's `[w_i x z_i; 0]` (the axis turns with the link that
+    /// carries it). The torque laws need `Jdot qdot_d` to differentiate the
+    /// resolved-rate reference.
+    pub fn jacobian_rate(
+        &self,
+        q: &[f64],
+        qdot: &[f64],
+        rate: &mut Matrix6xX<f64>,
+    ) -> Result<(), KinematicsError> {
+        if qdot.len() != self.dof() {
+            return Err(KinematicsError::WrongJointCount {
+                expected: self.dof(),
+                got: qdot.len(),
+            });
+        }
+        if !qdot.iter().all(|v| v.is_finite()) {
+            return Err(KinematicsError::NonFinite {
+                what: "joint velocities",
+            });
+        }
+        if rate.ncols() != self.dof() {
+            *rate = Matrix6xX::zeros(self.dof());
+        }
+        let mut origins = Vec::with_capacity(self.dof());
+        let mut axes = Vec::with_capacity(self.dof());
+        let tip = self.walk(q, |i, frame| {
+            origins.push(frame.translation.vector);
+            axes.push(frame.rotation * self.joints()[i].axis.into_inner());
+        })?;
+        let tip_origin = tip.translation.vector;
+        // One outward pass: the angular velocity of each moving frame and the
+        // velocity of each joint origin, then the tip's.
+        let (mut omega, mut velocity) = (Vector3::zeros(), Vector3::zeros());
+        let mut origin_velocities = Vec::with_capacity(self.dof());
+        let mut frame_omegas = Vec::with_capacity(self.dof());
+        for (i, joint) in self.joints().iter().enumerate() {
+            if i > 0 {
+                velocity += omega.cross(&(origins[i] - origins[i - 1]));
+            }
+            origin_velocities.push(velocity);
+            match joint.kind {
+                JointKind::Revolute => omega += axes[i] * qdot[i],
+                JointKind::Prismatic => velocity += axes[i] * qdot[i],
+            }
+            frame_omegas.push(omega);
+        }
+        let last = origins.last().copied().unwrap_or_else(Vector3::zeros);
+        let tip_velocity = velocity + omega.cross(&(tip_origin - last));
+        for (i, joint) in self.joints().iter().enumerate() {
+            let axis_rate = frame_omegas[i].cross(&axes[i]);
+            let mut column = rate.column_mut(i);
+            match joint.kind {
+                JointKind::Revolute => {
+                    let linear = axis_rate.cross(&(tip_origin - origins[i]))
+                        + axes[i].cross(&(tip_velocity - origin_velocities[i]));
+                    column.fixed_rows_mut::<3>(0).copy_from(&linear);
+                    column.fixed_rows_mut::<3>(3).copy_from(&axis_rate);
+                }
+                JointKind::Prismatic => {
+                    column.fixed_rows_mut::<3>(0).copy_from(&axis_rate);
+                    column.fixed_rows_mut::<3>(3).fill(0.0);
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Checks `q` against the chain: one finite value per joint.
     pub(crate) fn check_positions(&self, q: &[f64]) -> Result<(), KinematicsError> {
         if q.len() != self.dof() {

@@ -185,3 +185,56 @@ fn random_dh_tables_match_the_closed_form_product() {
     // Up to 8 products with prismatic travel of up to pi m: still round-off only.
     assert!(worst.0 < 1e-12 && worst.1 < 1e-12, "{worst:?}");
 }
+
+#[test]
+fn the_jacobian_rate_matches_central_differences_along_the_motion() {
+    // Jdot = (J(q + h qdot) - J(q - h qdot)) / 2h + O(h^2 |J'''| |qdot|^3):
+    // with up to 8 joints, 3.6 m of reach and |qdot| up to 2 the truncation at
+    // h = 1e-5 measures 3.9e-9 at worst (round-off is ~1e-16 / h = 1e-11); a
+    // wrong term is off by O(|qdot|^2 reach), far above the bound.
+    const H: f64 = 1e-5;
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut worst = 0.0f64;
+    let (mut plus, mut minus, mut rate) = (
+        Matrix6xX::zeros(0),
+        Matrix6xX::zeros(0),
+        Matrix6xX::zeros(0),
+    );
+    for _ in 0..500 {
+        let n = rng.random_range(1..9);
+        let chain = random_chain(&mut rng, n);
+        let q = random_q(&mut rng, n, PI);
+        let qdot = random_q(&mut rng, n, 2.0);
+        chain.jacobian_rate(&q, &qdot, &mut rate).unwrap();
+        let step = |sign: f64| -> Vec<f64> {
+            q.iter().zip(&qdot).map(|(p, v)| p + sign * H * v).collect()
+        };
+        chain
+            .jacobian(&step(1.0), &Vector3::zeros(), &mut plus)
+            .unwrap();
+        chain
+            .jacobian(&step(-1.0), &Vector3::zeros(), &mut minus)
+            .unwrap();
+        let difference = (&plus - &minus) / (2.0 * H);
+        worst = worst.max((difference - &rate).amax());
+    }
+    println!("random chains Jdot vs central differences: worst {worst:e}");
+    assert!(worst < 2e-8, "{worst:e}");
+}
+
+#[test]
+fn the_jacobian_rate_checks_its_velocities() {
+    let chain = ur5();
+    let mut rate = Matrix6xX::zeros(6);
+    assert_eq!(
+        chain.jacobian_rate(&[0.0; 6], &[0.0; 5], &mut rate),
+        Err(KinematicsError::WrongJointCount {
+            expected: 6,
+            got: 5
+        })
+    );
+    assert!(matches!(
+        chain.jacobian_rate(&[0.0; 6], &[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0], &mut rate),
+        Err(KinematicsError::NonFinite { .. })
+    ));
+}
