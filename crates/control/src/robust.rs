@@ -600,6 +600,23 @@ impl Robust25D {
     pub fn certificate(&self) -> &Certificate {
         &self.certificate
     }
+
+    /// What a torque law needs to dominate this law's coupling
+    /// (docs/control-backstepping.md): the reference feature's measured depth
+    /// ratio `alpha_1` and `rho'` of (43) at its measured image point and the
+    /// user's bounds, `(alpha_1, rho')`.
+    pub fn coupling(&self, measurement: &Measurement) -> Result<(f64, f64), ControlError> {
+        measurement.check()?;
+        let reference = self.config.reference.select(measurement)?;
+        let bounds = &self.config.bounds;
+        let rho = rho_prime(
+            &reference.normalized,
+            bounds.z_max_m,
+            reference.alpha,
+            bounds.t_max_m,
+        );
+        Ok((reference.alpha, rho))
+    }
 }
 
 impl Controller for Robust25D {

@@ -1,5 +1,6 @@
 //! The crate's errors.
 
+use servo_kinematics::KinematicsError;
 use thiserror::Error;
 
 /// What a dynamics model refuses.
@@ -55,4 +56,34 @@ pub enum DynamicsError {
     /// A tracking gain that is not positive and finite.
     #[error("tracking gain {0} 1/s: expected finite and > 0")]
     BadGain(f64),
+    /// A parameter outside its range.
+    #[error("{what} {value}: expected {expected}")]
+    BadParameter {
+        /// The parameter.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// Its range.
+        expected: &'static str,
+    },
+    /// A coupling damping that does not dominate the coupling it must.
+    #[error(
+        "coupling_damping_s (k_d) = {value_s} s: the backstepping proof needs k_d above \
+         max(1/(4 c_w), 1/(6 c_v)) = {minimum_s} s for the kinematic law's rates; raise it"
+    )]
+    CouplingDampingTooSmall {
+        /// The damping given, s.
+        value_s: f64,
+        /// The least the conditions allow (exclusive), s.
+        minimum_s: f64,
+    },
+    /// A law that needs a square Jacobian on another chain.
+    #[error("the backstepping law needs 6 joints (a square Jacobian); the chain has {joints}")]
+    NotSixJoints {
+        /// The chain's joint count.
+        joints: usize,
+    },
+    /// The kinematics refused an input.
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
 }

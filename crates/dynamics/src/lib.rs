@@ -16,13 +16,21 @@
 //!   ([`ChainDynamics::scaled`]).
 //! - [`ComputedTorque`]: joint-velocity tracking on the believed model, the
 //!   baseline law of the torque interface.
+//! - [`Backstepping`]: integrator backstepping of the robust 2.5D law, with
+//!   its [`TwistRamp`] between camera frames and its gain conditions
+//!   ([`BacksteppingRates`]; docs/control-backstepping.md).
 
+mod backstepping;
 mod error;
 mod inertia;
 mod model;
 mod spatial;
 mod tracking;
 
+pub use backstepping::{
+    Backstepping, BacksteppingGains, BacksteppingRates, BacksteppingTorques, CouplingWeights,
+    TwistRamp,
+};
 pub use error::DynamicsError;
 pub use inertia::Inertia;
 pub use model::{ChainDynamics, RigidBodyTerms};
