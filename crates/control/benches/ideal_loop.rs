@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use servo_control::ideal_loop::{IdealLoop, Perception, Scene, TargetPoint, Timing};
 use servo_control::{
     largest_certified_gains, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, SampledLoop,
+    TwistHold,
 };
 use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
 
@@ -50,6 +51,7 @@ fn build(vision: bool) -> IdealLoop<Robust25D> {
         z_min_m: 0.4,
         reference_offset_max: 0.5,
         latency_frames: 0,
+        hold: TwistHold::ZeroOrder,
     };
     let gains = largest_certified_gains(0.5, 1.1, 0.9, &bounds, Some(&sampled)).unwrap();
     let law = Robust25D::new(RobustConfig {

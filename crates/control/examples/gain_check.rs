@@ -9,7 +9,7 @@
 
 use servo_control::{
     check_gains, delayed_loop_limit, fastest_certified_gains, largest_certified_gains,
-    minimum_k_n1, RobustBounds, RobustGains, SampledLoop,
+    minimum_k_n1, RobustBounds, RobustGains, SampledLoop, TwistHold,
 };
 
 fn main() {
@@ -40,6 +40,7 @@ fn main() {
             z_min_m: z1 / 1.2,
             reference_offset_max: 0.0,
             latency_frames: 0,
+            hold: TwistHold::ZeroOrder,
         };
         for factor in [1.1, 1.5, 2.0, 3.0] {
             // k_v chosen so that c_v = c_w (balanced rates): k_v = k_w (1 - 1/factor).
@@ -76,6 +77,7 @@ fn main() {
         z_min_m: z1 / 1.2,
         reference_offset_max: 0.0,
         latency_frames: 0,
+        hold: TwistHold::ZeroOrder,
     };
     let g = largest_certified_gains(0.5, 1.1, 1.0, &bounds, Some(&s)).expect("certifiable");
     let c = check_gains(&g, &bounds, Some(&s)).expect("accepted");
@@ -113,6 +115,7 @@ fn main() {
                 z_min_m: z1 / 1.2,
                 reference_offset_max: 0.0,
                 latency_frames,
+                hold: TwistHold::ZeroOrder,
             };
             let best = fastest_certified_gains(&bounds, &s).expect("certifiable");
             let (g, c) = (best.gains, &best.certificate);

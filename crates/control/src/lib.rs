@@ -49,8 +49,8 @@ pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, Referen
 pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{
     check_gains, delayed_loop_limit, fastest_certified_gains, largest_certified_gains,
-    minimum_k_n1, Certificate, CertifiedGains, Claim, Coverage, Robust25D, RobustBounds,
-    RobustConfig, RobustGains, SampledLoop, SampledMargins, NOT_MODELLED,
+    minimum_k_n1, ramped_loop_limit, Certificate, CertifiedGains, Claim, Coverage, Robust25D,
+    RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins, TwistHold, NOT_MODELLED,
 };
 
 /// Everything that can go wrong in configuring or running a law.
@@ -90,14 +90,17 @@ pub enum ControlError {
         /// The mount bound it was derived for, degrees.
         theta0_max_deg: f64,
     },
-    /// The sampled-loop heuristic `g T <= cos((theta_0_max + d pi) / (2d + 1))` fails
-    /// (`cos(theta_0_max)` without latency; [`robust::delayed_loop_limit`]).
+    /// The sampled-loop heuristic fails: `g T <= cos((theta_0_max + d pi) / (2d + 1))`
+    /// with a zero-order hold (`cos(theta_0_max)` without latency;
+    /// [`robust::delayed_loop_limit`]), `g T <= tan((pi/2 - theta_0_max) / (2d + 2))`
+    /// with a ramp ([`robust::ramped_loop_limit`]).
     #[error(
         "sampled loop: the {which} loop gain {loop_gain:.4} 1/s times the camera period {camera_period_s:.6} s \
-         is g T = {product:.4}, above the heuristic bound cos((theta_0_max + d pi)/(2d + 1)) = {limit:.6} \
-         (theta_0_max = {theta0_max_deg:.3} deg, latency d = {latency_frames} frames; half the exact stability \
-         limit of the frozen delayed loop); lower the gains or the latency, or use a camera period of at most \
-         {max_period_s:.6} s"
+         is g T = {product:.4}, above the heuristic bound {} = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg, \
+         latency d = {latency_frames} frames{}; half the exact stability limit of the frozen delayed loop); \
+         lower the gains or the latency, or use a camera period of at most {max_period_s:.6} s",
+        .hold.bound_formula(),
+        .hold.note()
     )]
     SampledLoopTooFast {
         /// "translational" or "rotational".
@@ -114,6 +117,8 @@ pub enum ControlError {
         theta0_max_deg: f64,
         /// The latency the bound models, frames.
         latency_frames: usize,
+        /// The hold the bound models.
+        hold: robust::TwistHold,
         /// The longest period these gains allow, s.
         max_period_s: f64,
     },

@@ -45,6 +45,39 @@ pub struct SampledLoop {
     /// computed from it. The twist from the image captured at frame `k` is held over
     /// `[t_(k+d), t_(k+d+1))`; 0 applies it at once.
     pub latency_frames: usize,
+    /// How the plant holds the twist between frames.
+    pub hold: TwistHold,
+}
+
+/// How the twist reaches the plant between camera frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TwistHold {
+    /// Held constant from the frame it is applied at (the velocity interface).
+    #[default]
+    ZeroOrder,
+    /// Ramped linearly over one period from the twist in force to the new one
+    /// (the backstepping law's first-order hold, so that its reference is
+    /// differentiable); [`ramped_loop_limit`].
+    Ramp,
+}
+
+impl TwistHold {
+    /// The heuristic's bound on `g T` for this hold, as a formula.
+    pub fn bound_formula(self) -> &'static str {
+        match self {
+            TwistHold::ZeroOrder => "cos((theta_0_max + d pi)/(2d + 1))",
+            TwistHold::Ramp => "tan((pi/2 - theta_0_max)/(2d + 2))",
+        }
+    }
+
+    /// How a description of the sampled loop names the hold: nothing for
+    /// the zero-order hold every velocity-level law has.
+    pub fn note(self) -> &'static str {
+        match self {
+            TwistHold::ZeroOrder => "",
+            TwistHold::Ramp => ", the twist ramped in over a period",
+        }
+    }
 }
 
 /// The full configuration of [`Robust25D`].
@@ -98,6 +131,8 @@ pub enum Claim {
     Heuristic {
         /// The delay modelled, frames ([`SampledLoop::latency_frames`]).
         latency_frames: usize,
+        /// The hold modelled ([`SampledLoop::hold`]).
+        hold: TwistHold,
     },
     /// Not covered by any check.
     NotCovered,
@@ -136,6 +171,7 @@ impl Coverage {
             continuous_time: Claim::Proof,
             sampled: sampled.map_or(Claim::NotCovered, |s| Claim::Heuristic {
                 latency_frames: s.latency_frames,
+                hold: s.hold,
             }),
             drops: Claim::NotCovered,
             not_modelled: &NOT_MODELLED,
@@ -147,9 +183,13 @@ impl std::fmt::Display for Claim {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Claim::Proof => write!(f, "proof"),
-            Claim::Heuristic { latency_frames } => write!(
+            Claim::Heuristic {
+                latency_frames,
+                hold,
+            } => write!(
                 f,
-                "heuristic ({latency_frames} frames latency, half the exact limit of the frozen linear loop)"
+                "heuristic ({latency_frames} frames latency{}, half the exact limit of the frozen linear loop)",
+                hold.note()
             ),
             Claim::NotCovered => write!(f, "not covered"),
         }
@@ -236,10 +276,37 @@ pub fn delayed_loop_limit(theta_rad: f64, latency_frames: usize) -> f64 {
     2.0 * ((theta_rad + d * std::f64::consts::PI) / (2.0 * d + 1.0)).cos()
 }
 
-/// The sampled-loop heuristic's bound on `g T`: half of [`delayed_loop_limit`] at
-/// `theta_0_max` (the margin policy of [`translational_loop_gain`]).
-fn sampled_bound(theta0_max_rad: f64, latency_frames: usize) -> f64 {
-    0.5 * delayed_loop_limit(theta0_max_rad, latency_frames)
+/// The exact stability limit of `h` in the frozen sampled loop with `d` frames of
+/// delay when each new twist is ramped in over one period ([`TwistHold::Ramp`]):
+/// `e_(k+1) = e_k - h mu (e_(k-d) + e_(k-d-1)) / 2`, for every eigenvalue `mu` of
+/// `R_off^T` and every mount angle `theta_0 <= theta`:
+/// `h* = 2 tan((pi/2 - theta) / (2d + 2))`.
+///
+/// Derivation. The twist applied over `[t_(k+d), t_(k+d+1))` ramps from `u_(k-1)` to
+/// `u_k`, so its integral over the period is `T (u_(k-1) + u_k) / 2`. The
+/// characteristic polynomial is `z^(d+2) - z^(d+1) + h mu (z + 1) / 2`; as for
+/// [`delayed_loop_limit`] the loop is stable for small `h > 0` (roots near 0 and
+/// `1 - h mu`) until a root reaches the unit circle. `z = -1` is never a root, and
+/// `z = e^(i w)` needs `h mu = 2 z^(d+1) (1 - z) / (1 + z) = 2 tan(w/2)
+/// e^(i ((d + 1) w - pi/2))`, so for `w` in `(0, pi)` `h = 2 tan(w/2)` with
+/// `(d + 1) w = pi/2 - theta (mod 2 pi)` for `mu = e^(-i theta)` (`w` in `(pi, 2 pi)`
+/// gives the conjugates). `tan` rises on `(0, pi/2)`, so the least `h` is at
+/// `w = (pi/2 - theta) / (d + 1)`, which is `h*`; it falls as `theta` grows. At
+/// `theta = 0, d = 0` it is 2, as without the ramp; the ramp costs less than a
+/// frame of latency (`2 tan(x / 2) > 2 sin(x / 3)` for `x = pi/2 - theta` in `(0, pi/2]`).
+pub fn ramped_loop_limit(theta_rad: f64, latency_frames: usize) -> f64 {
+    let d = latency_frames as f64;
+    2.0 * ((std::f64::consts::FRAC_PI_2 - theta_rad) / (2.0 * d + 2.0)).tan()
+}
+
+/// The sampled-loop heuristic's bound on `g T`: half the exact limit of the
+/// frozen loop at `theta_0_max` for this hold (the margin policy of
+/// [`translational_loop_gain`]).
+fn sampled_bound(theta0_max_rad: f64, sampled: &SampledLoop) -> f64 {
+    0.5 * match sampled.hold {
+        TwistHold::ZeroOrder => delayed_loop_limit(theta0_max_rad, sampled.latency_frames),
+        TwistHold::Ramp => ramped_loop_limit(theta0_max_rad, sampled.latency_frames),
+    }
 }
 
 /// The translational loop gain of the sampled-loop condition, 1/s:
@@ -361,7 +428,7 @@ pub fn check_gains(
             let g = translational_loop_gain(gains, bounds, s);
             let worst = g.max(gains.k_w);
             let product = worst * s.camera_period_s;
-            let limit = sampled_bound(theta_max, s.latency_frames);
+            let limit = sampled_bound(theta_max, s);
             if product > limit {
                 let which = if g >= gains.k_w {
                     "translational"
@@ -376,6 +443,7 @@ pub fn check_gains(
                     limit,
                     theta0_max_deg: theta_max.to_degrees(),
                     latency_frames: s.latency_frames,
+                    hold: s.hold,
                     max_period_s: limit / worst,
                 });
             }
@@ -439,7 +507,7 @@ pub fn largest_certified_gains(
                 k_n1: minimum_k_n1(1.0, lambda_1) * k_n1_factor,
             };
             let g_per_k = translational_loop_gain(&unit, bounds, s).max(1.0);
-            let limit = sampled_bound(bounds.theta0_max_rad, s.latency_frames);
+            let limit = sampled_bound(bounds.theta0_max_rad, s);
             // 1e-12 below the closed form: its round-off may land an ulp above the bound.
             k_cap.min(fraction * limit / (g_per_k * s.camera_period_s) * (1.0 - 1e-12))
         }
@@ -489,8 +557,7 @@ pub fn fastest_certified_gains(
 ) -> Result<CertifiedGains, ControlError> {
     check_bounds(bounds, Some(sampled))?;
     let lambda_1 = bounds.theta0_max_rad.cos();
-    let budget = sampled_bound(bounds.theta0_max_rad, sampled.latency_frames)
-        / sampled.camera_period_s
+    let budget = sampled_bound(bounds.theta0_max_rad, sampled) / sampled.camera_period_s
         * (1.0 - OPTIMUM_BACKOFF);
     // The coefficients of g, from the formula the check uses.
     let a = translational_loop_gain(

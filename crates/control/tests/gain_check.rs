@@ -9,9 +9,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{
-    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, Claim, ControlError,
-    Controller, Coverage, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains,
-    SampledLoop, NOT_MODELLED,
+    check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, ramped_loop_limit,
+    Claim, ControlError, Controller, Coverage, ReferenceFeature, Robust25D, RobustBounds,
+    RobustConfig, RobustGains, SampledLoop, TwistHold, NOT_MODELLED,
 };
 
 const T_30HZ: f64 = 1.0 / 30.0;
@@ -227,14 +227,15 @@ fn the_rotational_loop_alone_limits_when_the_mount_bound_is_small() {
     assert!((max_period_s - lambda_1 / 30.0).abs() < 1e-15);
 }
 
-/// `ln(|e_N| / |e_(N/2)|)` (each the largest of the last `d + 1` values) of the scalar
-/// delayed recursion `e_(k+1) = e_k - h mu e_(k-d)`, `mu = e^(i theta)`: negative iff it
-/// decays. The state is rescaled as it goes (the logarithm accumulates) so that neither
-/// underflow nor overflow hides the trend.
-fn delayed_recursion_growth(h: f64, theta: f64, d: usize, steps: usize) -> f64 {
+/// `ln(|e_N| / |e_(N/2)|)` (each the largest of the last values) of the scalar
+/// delayed recursion `e_(k+1) = e_k - h mu e_(k-d)`, `mu = e^(i theta)`, or with
+/// `ramp` its ramped form `e_(k+1) = e_k - h mu (e_(k-d) + e_(k-d-1)) / 2`:
+/// negative iff it decays. The state is rescaled as it goes (the logarithm
+/// accumulates) so that neither underflow nor overflow hides the trend.
+fn recursion_growth(h: f64, theta: f64, d: usize, steps: usize, ramp: bool) -> f64 {
     let (c, s) = (theta.cos(), theta.sin());
-    // Complex numbers as (re, im); history e_(k-d) .. e_k, oldest first.
-    let mut history = vec![(1.0f64, 0.0f64); d + 1];
+    // Complex numbers as (re, im); history e_(k-d-1) .. e_k, oldest first.
+    let mut history = vec![(1.0f64, 0.0f64); d + 2];
     let size = |h: &[(f64, f64)]| h.iter().map(|(a, b)| a.hypot(*b)).fold(0.0, f64::max);
     let mut log_size = 0.0;
     let mut half = 0.0;
@@ -249,13 +250,44 @@ fn delayed_recursion_growth(h: f64, theta: f64, d: usize, steps: usize) -> f64 {
         if k == steps / 2 {
             half = log_size;
         }
-        let (er, ei) = history[d];
-        let (dr, di) = history[0];
+        let (er, ei) = history[d + 1];
+        let (dr, di) = if ramp {
+            (
+                0.5 * (history[1].0 + history[0].0),
+                0.5 * (history[1].1 + history[0].1),
+            )
+        } else {
+            history[1]
+        };
         let next = (er - h * (c * dr - s * di), ei - h * (c * di + s * dr));
         history.remove(0);
         history.push(next);
     }
     log_size + size(&history).ln() - half
+}
+
+/// Brute force about `limit`: 2% below it the recursion decays for every mount
+/// angle up to `theta` (both signs), 2% above it grows at `theta`.
+fn assert_exact_limit(limit: f64, theta: f64, d: usize, ramp: bool) {
+    // Slow modes near the limit: enough steps for the dominant root to show.
+    let steps = 400_000;
+    for j in 0..=4 {
+        let theta_0 = theta * f64::from(j) / 4.0;
+        for sign in [1.0, -1.0] {
+            let growth = recursion_growth(0.98 * limit, sign * theta_0, d, steps, ramp);
+            assert!(
+                growth < 0.0,
+                "d = {d}, ramp {ramp}, theta_0 = {:.1} deg: h = 0.98 h* grows by {growth}",
+                sign * theta_0.to_degrees()
+            );
+        }
+    }
+    let growth = recursion_growth(1.02 * limit, theta, d, steps, ramp);
+    assert!(
+        growth > 0.0,
+        "d = {d}, ramp {ramp}, {:.1} deg: h = 1.02 h* decays ({growth})",
+        theta.to_degrees()
+    );
 }
 
 /// The exact limit of [`servo_control::delayed_loop_limit`] against brute-force simulation:
@@ -270,26 +302,57 @@ fn the_delayed_loop_limit_matches_brute_force_simulation() {
             // The closed form's other expression, 2 sin((pi/2 - theta) / (2d + 1)).
             let sine = 2.0 * ((std::f64::consts::FRAC_PI_2 - theta) / (2 * d + 1) as f64).sin();
             assert!((limit - sine).abs() < 1e-14, "d = {d}, {theta_deg} deg");
-            // Slow modes near the limit: enough steps for the dominant root to show.
-            let steps = 400_000;
-            for j in 0..=4 {
-                let theta_0 = theta * f64::from(j) / 4.0;
-                for sign in [1.0, -1.0] {
-                    let growth = delayed_recursion_growth(0.98 * limit, sign * theta_0, d, steps);
-                    assert!(
-                        growth < 0.0,
-                        "d = {d}, bound {theta_deg} deg, theta_0 = {:.1} deg: h = 0.98 h* grows by {growth}",
-                        sign * theta_0.to_degrees()
-                    );
-                }
-            }
-            let growth = delayed_recursion_growth(1.02 * limit, theta, d, steps);
+            assert_exact_limit(limit, theta, d, false);
+        }
+    }
+}
+
+/// The ramped hold's exact limit, [`servo_control::ramped_loop_limit`], the same way;
+/// and it lies between the zero-order hold's limits with `d` and `d + 1` frames.
+#[test]
+fn the_ramped_loop_limit_matches_brute_force_simulation() {
+    for d in 0..=3 {
+        for theta_deg in [0.0, 20.0, 45.0, 70.0, 86.0] {
+            let theta = f64::to_radians(theta_deg);
+            let limit = ramped_loop_limit(theta, d);
+            assert_exact_limit(limit, theta, d, true);
             assert!(
-                growth > 0.0,
-                "d = {d}, {theta_deg} deg: h = 1.02 h* decays ({growth})"
+                limit <= delayed_loop_limit(theta, d) + 1e-15,
+                "d = {d}, {theta_deg} deg"
+            );
+            assert!(
+                limit > delayed_loop_limit(theta, d + 1),
+                "d = {d}, {theta_deg} deg"
             );
         }
     }
+    // The check uses it for a ramped hold, and the certificate says so.
+    let bounds = common::scene_bounds(45f64.to_radians());
+    let sampled = SampledLoop {
+        hold: TwistHold::Ramp,
+        latency_frames: 1,
+        ..common::scene_sampled_loop(T_30HZ)
+    };
+    let gains = largest_certified_gains(100.0, 1.1, 1.0, &bounds, Some(&sampled)).unwrap();
+    let certificate = check_gains(&gains, &bounds, Some(&sampled)).unwrap();
+    let limit = 0.5 * ramped_loop_limit(bounds.theta0_max_rad, 1);
+    assert_eq!(certificate.sampled.unwrap().limit, limit);
+    let coverage = certificate.coverage.to_string();
+    assert!(
+        coverage.contains("1 frames latency, the twist ramped in over a period"),
+        "{coverage}"
+    );
+    let faster = RobustGains {
+        k_v: gains.k_v * 1.01,
+        ..gains
+    };
+    let refusal = check_gains(&faster, &bounds, Some(&sampled))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        refusal.contains("tan((pi/2 - theta_0_max)/(2d + 2))"),
+        "{refusal}"
+    );
 }
 
 /// Without latency the delayed check is today's `max(g, k_w) T <= cos(theta_0_max)`, bit for
@@ -383,7 +446,10 @@ fn latency_tightens_the_check_and_the_certificate_states_its_coverage() {
             c.coverage,
             Coverage {
                 continuous_time: Claim::Proof,
-                sampled: Claim::Heuristic { latency_frames: d },
+                sampled: Claim::Heuristic {
+                    latency_frames: d,
+                    hold: TwistHold::ZeroOrder,
+                },
                 drops: Claim::NotCovered,
                 not_modelled: &NOT_MODELLED,
             }

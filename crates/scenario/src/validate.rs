@@ -1040,6 +1040,7 @@ fn robust_law(
         z_min_m,
         reference_offset_max,
         latency_frames: camera.latency_frames,
+        hold: TwistHold::ZeroOrder,
     };
     if gains.certified {
         Robust25D::certified(bounds, sampled, reference)

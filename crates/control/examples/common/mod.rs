@@ -21,6 +21,7 @@ use servo_control::ideal_loop::{IdealLoop, Perception, Scene, TargetPoint, Timin
 use servo_control::robust::translational_loop_gain;
 use servo_control::{
     Evaluator, ReferenceFeature, Robust25D, RobustBounds, RobustConfig, RobustGains, SampledLoop,
+    TwistHold,
 };
 use servo_vision::{HomographyTracker, Intrinsics, TrackerConfig};
 
@@ -58,6 +59,7 @@ pub fn scene_sampled_loop(period_s: f64) -> SampledLoop {
         z_min_m: Z1_STAR / 1.2,
         reference_offset_max: 0.0,
         latency_frames: 0,
+        hold: TwistHold::ZeroOrder,
     }
 }
 
@@ -287,6 +289,7 @@ fn loop_gain_now(law: &Robust25D, m_norm: f64, alpha: f64) -> f64 {
         z_min_m: Z1_STAR,
         reference_offset_max: m_norm,
         latency_frames: 0,
+        hold: TwistHold::ZeroOrder,
     };
     translational_loop_gain(&c.gains, &bounds, &sampled).max(c.gains.k_w)
 }
