@@ -154,6 +154,16 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
         ("target-lost", args("target-lost", &[]), false),
         ("torque-computed", args("torque-computed", &[]), false),
         (
+            "torque-backstepping",
+            args("torque-backstepping", &[]),
+            false,
+        ),
+        (
+            "torque-backstepping-noise-free",
+            args("torque-backstepping", &noise_free_default),
+            false,
+        ),
+        (
             "default-outliers",
             args("default", &["camera.outlier_probability=0.05"]),
             false,
@@ -183,6 +193,30 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     assert_converged(get("latency-drops"), 0.165e-3, 0.0283, Some(60.93));
     assert_converged(get("torque-computed"), 0.170e-3, 0.0364, Some(42.08));
     assert!(f(&get("torque-computed").summary, &["max_torque_ratio"]) > 0.0);
+    assert_converged(get("torque-backstepping"), 0.152e-3, 0.0193, Some(31.33));
+    assert_converged(
+        get("torque-backstepping-noise-free"),
+        3.21e-6,
+        0.00055,
+        None,
+    );
+    // Noise-free with an exact model, V_total = V + s^T M s / (2 E_0) stays
+    // under V_total(0) e^(-lambda_total t) at every physics step, but for the
+    // sampling: the twist reaches the arm up to two camera periods after the
+    // image it answers (the frame's hold, then the ramp), which lets V_total
+    // lag its envelope by at most e^(2 lambda_total T) (1.016 here; 1.0011
+    // measured).
+    let summary = &get("torque-backstepping-noise-free").summary;
+    let total = &summary["robust_law"]["total_envelope"];
+    let lambda_total = f(summary, &["robust_law", "total_envelope", "lambda_total"]);
+    let allowance = (2.0 * lambda_total * 0.032).exp();
+    let worst = f(summary, &["robust_law", "total_envelope", "worst_ratio"]);
+    assert!(
+        worst <= allowance,
+        "V_total {worst} of its envelope: {total:#}"
+    );
+    assert_eq!(total["ik_damped_steps"], 0, "{total:#}");
+    assert!(f(summary, &["robust_law", "total_envelope", "steps"]) > 20_000.0);
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.

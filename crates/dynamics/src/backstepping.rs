@@ -47,6 +47,11 @@ impl TwistRamp {
         })
     }
 
+    /// The period a ramp lasts, s.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
     /// From time `now_s` on, ramp from the present value to `twist`.
     pub fn retarget(&mut self, now_s: f64, twist: Vector6<f64>) {
         self.from = self.at(now_s).0;
@@ -104,6 +109,11 @@ pub struct BacksteppingGains {
     pub tracking_gain_per_s: f64,
     /// `k_d`: the nonlinear damping of the coupling, s (docs/control-backstepping.md).
     pub coupling_damping_s: f64,
+    /// `E_0`: the energy that counts as one unit of the visual `V` in
+    /// `V_total = V + s^T M s / (2 E_0)`, J. The damping torque is
+    /// `k_d E_0 J^T W J s`; `E_0` sets its size in N m s, which the physics
+    /// rate bounds (docs/control-backstepping.md, "The energy scale").
+    pub energy_scale_j: f64,
 }
 
 /// The certified rates of the backstepping law on top of the kinematic law's
@@ -117,7 +127,7 @@ pub struct BacksteppingRates {
     /// The least `k_d` the conditions allow, `max(1 / (4 c_w), 1 / (6 c_v))`, s.
     pub coupling_damping_min_s: f64,
     /// `min(min(c_w, c_v) / lambda_4, 2 k)`:
-    /// `V_total(t) <= V_total(0) e^(-lambda_total t)`, 1/s.
+    /// `V_total(t) <= V_total(0) e^(-lambda_total t)`, 1/s (whatever `E_0`).
     pub lambda_total: f64,
 }
 
@@ -170,7 +180,7 @@ pub struct BacksteppingTorques {
 ///
 /// `qdot_d = J^-1 u`, `qddot_d = J^-1 (u' - Jdot qdot_d)`, `s = qdot - qdot_d`,
 ///
-/// `tau = M (qddot_d - k s) + C qdot_d + g - k_d J^T W J s`,
+/// `tau = M (qddot_d - k s) + C qdot_d + g - k_d E_0 J^T W J s`,
 /// `W = diag(alpha_1^2 I_3, (1 + rho'^2) I_3)`,
 ///
 /// with `u` the ramped twist and `u'` its rate. The last term is the
@@ -207,6 +217,13 @@ impl Backstepping {
                 what: "coupling damping k_d",
                 value: gains.coupling_damping_s,
                 expected: "finite and >= 0 s",
+            });
+        }
+        if !(gains.energy_scale_j.is_finite() && gains.energy_scale_j > 0.0) {
+            return Err(DynamicsError::BadParameter {
+                what: "energy scale E_0",
+                value: gains.energy_scale_j,
+                expected: "finite and > 0 J",
             });
         }
         Ok(Backstepping {
@@ -266,7 +283,9 @@ impl Backstepping {
         let acceleration = DVector::from_column_slice(&self.qddot_desired) - &s * k;
         let terms = self.model.rigid_body_terms(q, qdot)?;
         let torques = terms.mass * acceleration + terms.coriolis * &qdot_d + terms.gravity
-            - self.jacobian.transpose() * weighted * self.gains.coupling_damping_s;
+            - self.jacobian.transpose()
+                * weighted
+                * (self.gains.coupling_damping_s * self.gains.energy_scale_j);
         Ok(BacksteppingTorques {
             torques,
             qdot_desired: qdot_d,
@@ -316,6 +335,7 @@ mod tests {
         let gains = |k_d| BacksteppingGains {
             tracking_gain_per_s: 20.0,
             coupling_damping_s: k_d,
+            energy_scale_j: 1.0,
         };
         // c_w = 0.1, c_v = 0.2: k_d > max(1/0.4, 1/1.2) = 2.5 s.
         let rates = BacksteppingRates::new(0.1, 0.2, 0.5, &gains(5.0)).unwrap();
@@ -333,6 +353,7 @@ mod tests {
         let slow_tracking = BacksteppingGains {
             tracking_gain_per_s: 0.01,
             coupling_damping_s: 10.0,
+            energy_scale_j: 1.0,
         };
         let rates = BacksteppingRates::new(0.1, 0.2, 0.5, &slow_tracking).unwrap();
         assert!((rates.lambda_total - 0.02).abs() < 1e-15, "2 k binds");

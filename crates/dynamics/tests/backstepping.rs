@@ -236,6 +236,7 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
         &BacksteppingGains {
             tracking_gain_per_s: 1.0,
             coupling_damping_s: f64::MAX,
+            energy_scale_j: 1.0,
         },
     )
     .unwrap()
@@ -243,6 +244,7 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
     let backstepping_gains = BacksteppingGains {
         tracking_gain_per_s: rng.random_range(1.0..40.0),
         coupling_damping_s: minimum * damping_factor * rng.random_range(1.001..3.0),
+        energy_scale_j: 10f64.powf(rng.random_range(-3.0..0.5)),
     };
     let rates = BacksteppingRates::new(
         certificate.c_w,
@@ -262,9 +264,10 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
 
     let j = jacobian(&chain, &q);
     let k_d = backstepping_gains.coupling_damping_s;
+    let e_0 = backstepping_gains.energy_scale_j;
     // Half the states take the tracking error that the coupling favours most
-    // against the damping, s* = Phi^-1 g / (2 k_d) with g_i = V'(J e_i) and
-    // Phi = J^T W J: where Young's inequalities of the proof are tight.
+    // against the damping, s* = E_0 Phi^-1 g / (2 k_d) with g_i = V'(J e_i)
+    // and Phi = J^T W J: where Young's inequalities of the proof are tight.
     let s = if k_d > 0.0 && rng.random_bool(0.5) {
         let j = DMatrix::from_iterator(6, 6, j.iter().copied());
         let g = DVector::from_iterator(
@@ -279,7 +282,7 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
             }
         });
         let phi = j.transpose() * DMatrix::from_diagonal(&w) * &j;
-        phi.lu().solve(&g).unwrap() / (2.0 * k_d)
+        phi.lu().solve(&g).unwrap() * (e_0 / (2.0 * k_d))
     } else {
         DVector::from_fn(6, |_, _| rng.random_range(-0.3..0.3))
     };
@@ -310,8 +313,9 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
     let mass_rate = (model.mass_matrix(&along(&q, &qdot, h)).unwrap()
         - model.mass_matrix(&along(&q, &qdot, -h)).unwrap())
         / (2.0 * h);
-    let v_s = 0.5 * s.dot(&(&mass * &s));
-    let v_s_rate = s.dot(&(&mass * (qddot - reference_rate))) + 0.5 * s.dot(&(mass_rate * &s));
+    let v_s = 0.5 * s.dot(&(&mass * &s)) / e_0;
+    let v_s_rate =
+        (s.dot(&(&mass * (qddot - reference_rate))) + 0.5 * s.dot(&(mass_rate * &s))) / e_0;
     let v_rate = lyapunov_rate(&scene, (j * &qdot).as_slice());
 
     let k = backstepping_gains.tracking_gain_per_s;
@@ -357,7 +361,7 @@ fn without_enough_coupling_damping_the_bound_fails_somewhere() {
 }
 
 /// The coupling lemma of docs/control-backstepping.md at one random state:
-/// `max_s [V'(J s) + s^T tau_d(s)] / (|e_w|^2 / (4 k_d) + |L_v^T e_v|^2 / (2 k_d))`,
+/// `max_s [V'(J s) + s^T tau_d(s) / E_0] / (|e_w|^2 / (4 k_d) + |L_v^T e_v|^2 / (2 k_d))`,
 /// with `tau_d` the law's own damping torque (its torques less those of the
 /// same law without damping). The maximum of the concave quadratic is
 /// `g^T A^-1 g / 4` with `g_i = V'(J e_i)` and `tau_d(s) = -A s`.
@@ -372,6 +376,7 @@ fn coupling_ratio(rng: &mut ChaCha8Rng) -> Option<f64> {
     let (alpha, rho) = law.coupling(&scene.measurement).unwrap();
     let weights = CouplingWeights::new(alpha, rho).unwrap();
     let k_d = rng.random_range(0.1..10.0);
+    let e_0 = 10f64.powf(rng.random_range(-3.0..0.5));
     let damping = Damping::new(1e-3, 0.02).unwrap();
     let mut laws = [k_d, 0.0].map(|coupling_damping_s| {
         Backstepping::new(
@@ -379,6 +384,7 @@ fn coupling_ratio(rng: &mut ChaCha8Rng) -> Option<f64> {
             BacksteppingGains {
                 tracking_gain_per_s: 10.0,
                 coupling_damping_s,
+                energy_scale_j: e_0,
             },
             damping,
         )
@@ -403,7 +409,8 @@ fn coupling_ratio(rng: &mut ChaCha8Rng) -> Option<f64> {
         6,
         j.column_iter().map(|c| lyapunov_rate(&scene, c.as_slice())),
     );
-    let worst = g.dot(&a.lu().solve(&g)?) / 4.0;
+    // In V_total the damping's power counts at 1 / E_0.
+    let worst = g.dot(&a.lu().solve(&g)?) * e_0 / 4.0;
     let y = servo_control::error_system::l_v(&scene.m).transpose() * scene.e_v;
     let allowed = scene.e_w.norm_squared() / (4.0 * k_d) + y.norm_squared() / (2.0 * k_d);
     Some(worst / allowed)

@@ -201,6 +201,19 @@ pub struct TorqueControl {
     pub law: crate::schema::TorqueLaw,
     /// Its joint-velocity tracking gain, 1/s, > 0.
     pub tracking_gain_per_s: f64,
+    /// `law = "backstepping"`: its gains and the rates they certify with the
+    /// robust law's (checked in validation); `None` for computed torque.
+    pub backstepping: Option<BacksteppingControl>,
+}
+
+/// `law = "backstepping"`'s gains (`tracking_gain_per_s`, `coupling_damping_s`)
+/// and the rates they certify on top of the robust law's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BacksteppingControl {
+    /// `k` and `k_d`.
+    pub gains: servo_dynamics::BacksteppingGains,
+    /// `c_w`, `c_v` and `lambda_total` of docs/control-backstepping.md.
+    pub rates: servo_dynamics::BacksteppingRates,
 }
 
 /// What the user believes of the arm's dynamics (`[dynamics.believed]`):

@@ -31,7 +31,7 @@ macro_rules! embed {
 const SCENARIO_DIR: &str = "assets/scenarios";
 
 /// The shipped scenarios, sorted by name (a test checks this list against `assets/scenarios`).
-const SCENARIOS: [Embedded; 13] = [
+const SCENARIOS: [Embedded; 14] = [
     embed!("assets/scenarios/apriltag.toml"),
     embed!("assets/scenarios/calibration-error.toml"),
     embed!("assets/scenarios/default.toml"),
@@ -44,6 +44,7 @@ const SCENARIOS: [Embedded; 13] = [
     embed!("assets/scenarios/rendered.toml"),
     embed!("assets/scenarios/soft-servos.toml"),
     embed!("assets/scenarios/target-lost.toml"),
+    embed!("assets/scenarios/torque-backstepping.toml"),
     embed!("assets/scenarios/torque-computed.toml"),
 ];
 

@@ -28,10 +28,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 pub use config::{
-    BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus,
-    ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement, RobotFiles,
-    ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl, TrueTolerance,
-    VisionConfig,
+    BacksteppingControl, BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule,
+    Defocus, ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement,
+    RobotFiles, ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl,
+    TrueTolerance, VisionConfig,
 };
 pub(crate) use error::invalid;
 pub use error::ScenarioError;

@@ -111,6 +111,14 @@ pub struct TorqueSpec {
     /// Its joint-velocity tracking gain, 1/s.
     #[serde(default = "default_tracking_gain_per_s")]
     pub tracking_gain_per_s: f64,
+    /// `law = "backstepping"`: the nonlinear damping `k_d` of the coupling, s
+    /// (docs/control-backstepping.md); required there, refused elsewhere.
+    #[serde(default)]
+    pub coupling_damping_s: Option<f64>,
+    /// `law = "backstepping"`: the energy `E_0` that counts as one unit of
+    /// the visual Lyapunov function, J; required there, refused elsewhere.
+    #[serde(default)]
+    pub energy_scale_j: Option<f64>,
 }
 
 impl Default for TorqueSpec {
@@ -118,6 +126,8 @@ impl Default for TorqueSpec {
         Self {
             law: TorqueLaw::default(),
             tracking_gain_per_s: default_tracking_gain_per_s(),
+            coupling_damping_s: None,
+            energy_scale_j: None,
         }
     }
 }
@@ -133,6 +143,8 @@ pub enum TorqueLaw {
     /// Computed torque on the IK's joint velocities, on the believed model.
     #[default]
     ComputedTorque,
+    /// Integrator backstepping of the robust law (docs/control-backstepping.md).
+    Backstepping,
 }
 
 /// `[dynamics]`: the user's beliefs about the arm's dynamics.

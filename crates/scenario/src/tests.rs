@@ -919,3 +919,69 @@ fn torque_payload_and_believed_dynamics_are_checked_and_reach_the_config() {
     assert!(config.torque.is_none() && config.believed_dynamics.payload.is_none());
     assert_eq!(config.believed_dynamics.mass_scale, 1.2);
 }
+
+#[test]
+fn the_backstepping_law_needs_the_robust_law_and_a_damping_its_proof_allows() {
+    let with = |extra: &[&str]| load_text(&default_text(), extra);
+    let law = [
+        "mode=\"torque\"",
+        "torque.law=\"backstepping\"",
+        "torque.energy_scale_j=0.002",
+    ];
+    let err = |extra: &[&str]| {
+        let mut all = law.to_vec();
+        all.extend_from_slice(extra);
+        with(&all).unwrap_err().to_string()
+    };
+    // default's gains and bounds: c_w = 0.1237, c_v = 0.2121, so k_d > 2.02 s.
+    let e = err(&[]);
+    assert!(
+        e.contains("torque.coupling_damping_s") && e.contains("required"),
+        "{e}"
+    );
+    let e = err(&["torque.coupling_damping_s=2.0"]);
+    assert!(
+        e.contains("torque.coupling_damping_s") && e.contains("2.02"),
+        "the least the proof allows is named: {e}"
+    );
+    let e = err(&["torque.coupling_damping_s=5.0", "torque.energy_scale_j=0.0"]);
+    assert!(e.contains("torque.energy_scale_j"), "{e}");
+    let e = err(&[
+        "torque.coupling_damping_s=5.0",
+        "controller.name=\"classic\"",
+        "controller.z_guess_m=0.45",
+    ]);
+    assert!(e.contains("torque.law") && e.contains("robust"), "{e}");
+    for key in ["torque.coupling_damping_s=5.0", "torque.energy_scale_j=0.1"] {
+        let e = with(&["mode=\"torque\"", key]).unwrap_err().to_string();
+        assert!(
+            e.contains("backstepping"),
+            "{key} with computed torque: {e}"
+        );
+    }
+
+    // Accepted: the rates of the proof reach the config, and the robust law's
+    // sampled-loop check models the ramp.
+    let mut all = law.to_vec();
+    all.push("torque.coupling_damping_s=10.0");
+    let config = with(&all).unwrap().config;
+    let rates = config.torque.unwrap().backstepping.unwrap().rates;
+    assert!(
+        (rates.coupling_damping_min_s - 2.0211).abs() < 1e-3,
+        "{rates:?}"
+    );
+    assert!((rates.c_w - (0.12374 - 0.025)).abs() < 1e-4, "{rates:?}");
+    let Law::Robust(robust) = &config.controller.law else {
+        panic!("robust")
+    };
+    let sampled = robust.config().sampled.unwrap();
+    assert_eq!(sampled.hold, servo_control::TwistHold::Ramp);
+    let velocity = with(&[]).unwrap().config;
+    let Law::Robust(robust) = &velocity.controller.law else {
+        panic!("robust")
+    };
+    assert_eq!(
+        robust.config().sampled.unwrap().hold,
+        servo_control::TwistHold::ZeroOrder
+    );
+}

@@ -13,19 +13,20 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
 use servo_control::{
     Classic25D, Ibvs, InteractionAt, Pbvs, ReferenceFeature, Robust25D, RobustBounds, RobustConfig,
-    RobustGains, SampledLoop,
+    RobustGains, SampledLoop, TwistHold,
 };
+use servo_dynamics::{BacksteppingGains, BacksteppingRates};
 use servo_kinematics::Damping;
 use servo_vision::apriltag::{tag_corners, TAG36H11_COUNT};
 use servo_vision::{CameraModel, Distortion, Intrinsics, PALETTE};
 
 use crate::config::{
-    BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule, Defocus,
-    ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement, RobotFiles,
-    ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl, TrueTolerance,
-    VisionConfig,
+    BacksteppingControl, BelievedDynamics, CameraConfig, Config, ControllerConfig, ConvergenceRule,
+    Defocus, ImageFormation, Imperfections, Law, Lighting, Payload, PhysicsConfig, Placement,
+    RobotFiles, ServoConfig, ShotNoise, SingularityRule, TagLayout, TargetConfig, TorqueControl,
+    TrueTolerance, VisionConfig,
 };
-use crate::schema::{self, FeatureMode, LawName, MarkerKind, Mode, Scenario};
+use crate::schema::{self, FeatureMode, LawName, MarkerKind, Mode, Scenario, TorqueLaw};
 use crate::{invalid, ScenarioError};
 
 /// Longest servo time budget, `duration_s`: one day of simulated time. Memory
@@ -99,9 +100,17 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
         SampledCamera {
             period_s: period,
             latency_frames: certify_latency_frames(&s.controller)?,
+            hold: if torque.is_some_and(|t| t.law == TorqueLaw::Backstepping) {
+                TwistHold::Ramp
+            } else {
+                TwistHold::ZeroOrder
+            },
         },
         &mut warnings,
     )?;
+    let torque = torque
+        .map(|t| backstepping(s, t, &controller.law))
+        .transpose()?;
     let validation = controller.law.controller().validate().map_err(|e| {
         invalid(
             &format!("controller ({})", controller.name()),
@@ -473,9 +482,18 @@ fn dynamics(
         .then(|| {
             let t = s.torque.clone().unwrap_or_default();
             positive("torque.tracking_gain_per_s", t.tracking_gain_per_s)?;
+            for (key, given) in [
+                ("torque.coupling_damping_s", t.coupling_damping_s.is_some()),
+                ("torque.energy_scale_j", t.energy_scale_j.is_some()),
+            ] {
+                check(key, !given || t.law == TorqueLaw::Backstepping, || {
+                    "applies to law = \"backstepping\" only; remove it".into()
+                })?;
+            }
             Ok(TorqueControl {
                 law: t.law,
                 tracking_gain_per_s: t.tracking_gain_per_s,
+                backstepping: None,
             })
         })
         .transpose()?;
@@ -500,6 +518,59 @@ fn dynamics(
         }),
     };
     Ok((payload, torque, believed_dynamics))
+}
+
+/// `law = "backstepping"`: the robust law's own extension, so it needs that
+/// law; `coupling_damping_s` given and above the least its proof allows for
+/// the robust law's certified rates (docs/control-backstepping.md).
+fn backstepping(
+    s: &Scenario,
+    torque: TorqueControl,
+    law: &Law,
+) -> Result<TorqueControl, ScenarioError> {
+    if torque.law != TorqueLaw::Backstepping {
+        return Ok(torque);
+    }
+    let Law::Robust(robust) = law else {
+        return Err(invalid(
+            "torque.law",
+            "\"backstepping\" extends the robust law and needs controller.name = \"robust\"; \
+             use law = \"computed-torque\" with the other laws",
+        ));
+    };
+    let spec = s.torque.as_ref();
+    let k_d = spec.and_then(|t| t.coupling_damping_s).ok_or_else(|| {
+        invalid(
+            "torque.coupling_damping_s",
+            "is required by law = \"backstepping\"; allowed: a number of seconds above \
+             max(1/(4 c_w), 1/(6 c_v)) of the robust law's certificate",
+        )
+    })?;
+    let e_0 = spec.and_then(|t| t.energy_scale_j).ok_or_else(|| {
+        invalid(
+            "torque.energy_scale_j",
+            "is required by law = \"backstepping\"; allowed: a number of joules > 0 \
+             (docs/control-backstepping.md, \"The energy scale\")",
+        )
+    })?;
+    positive("torque.energy_scale_j", e_0)?;
+    let gains = BacksteppingGains {
+        tracking_gain_per_s: torque.tracking_gain_per_s,
+        coupling_damping_s: k_d,
+        energy_scale_j: e_0,
+    };
+    let certificate = robust.certificate();
+    let rates = BacksteppingRates::new(
+        certificate.c_w,
+        certificate.c_v,
+        certificate.lambda_4,
+        &gains,
+    )
+    .map_err(|e| invalid("torque.coupling_damping_s", e.to_string()))?;
+    Ok(TorqueControl {
+        backstepping: Some(BacksteppingControl { gains, rates }),
+        ..torque
+    })
 }
 
 /// `[lighting]`: strengths finite and >= 0, some light, a direction.
@@ -964,6 +1035,8 @@ fn certify_latency_frames(k: &schema::ControllerSpec) -> Result<usize, ScenarioE
 struct SampledCamera {
     period_s: f64,
     latency_frames: usize,
+    /// A ramp under the backstepping law, else a zero-order hold.
+    hold: TwistHold,
 }
 
 /// Gains as the scenario gives them; with `controller.gains = "certified"`
@@ -1040,7 +1113,7 @@ fn robust_law(
         z_min_m,
         reference_offset_max,
         latency_frames: camera.latency_frames,
-        hold: TwistHold::ZeroOrder,
+        hold: camera.hold,
     };
     if gains.certified {
         Robust25D::certified(bounds, sampled, reference)

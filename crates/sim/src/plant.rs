@@ -17,6 +17,7 @@ pub mod world;
 
 use nalgebra::{Isometry3, Rotation3, Vector6};
 use servo_control::EndEffectorTwist;
+use servo_dynamics::CouplingWeights;
 use servo_kinematics::{LimitedBy, ResolvedRate, SerialChain};
 
 use servo::{FollowingError, JointServos, MotorCommand};
@@ -83,6 +84,17 @@ pub struct StepFault {
 pub trait StepWatcher {
     /// Called after each physics step with the measured positions and velocities.
     fn after_step(&mut self, q: &[f64], qdot: &[f64]);
+
+    /// Called after each physics step under the backstepping law, after
+    /// [`StepWatcher::after_step`], with the true flange pose and the
+    /// tracking energy on the true inertias: what the envelope of `V_total`
+    /// is judged on. Evaluation only; the law never sees either.
+    fn after_backstepping_step(
+        &mut self,
+        _flange: &Isometry3<f64>,
+        _step: &torque::BacksteppingStep,
+    ) {
+    }
 }
 
 /// The loop's view of the thing it moves. A clone is the same plant in the
@@ -134,6 +146,11 @@ pub trait Plant: dyn_clone::DynClone {
     fn max_torque_ratio(&self) -> Option<f64> {
         None
     }
+
+    /// The robust law's coupling weights at the latest measurement, for a
+    /// torque law that dominates that coupling (backstepping); a plant whose
+    /// law does not use them has nothing to do with them.
+    fn measured_coupling(&mut self, _weights: CouplingWeights) {}
 }
 
 dyn_clone::clone_trait_object!(Plant);

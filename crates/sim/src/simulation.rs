@@ -69,6 +69,7 @@ mod stepper_tests;
 mod stop_flag;
 mod teach;
 mod tick;
+mod total_envelope;
 mod view;
 
 pub use convergence::ConvergenceWindow;

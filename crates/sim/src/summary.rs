@@ -1,6 +1,10 @@
-//! The run summary, `servo.run/4`: what a run ends with, as a user's test or
+//! The run summary, `servo.run/6`: what a run ends with, as a user's test or
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
+//!
+//! Changes from `servo.run/5`: `robust_law.total_envelope` (the
+//! backstepping law's `V_total` against its envelope at every physics step);
+//! `robust_law.certificate.sampled_loop` names a ramped hold.
 //!
 //! Changes from `servo.run/4`: `max_torque_ratio` (the torque interface's
 //! peak demand on the efforts, `null` in the other modes); `fault.kind`
@@ -24,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/5";
+pub const SCHEMA: &str = "servo.run/6";
 
 /// The summary's fields that time the run rather than describe it: no two
 /// runs share their values, so comparisons of runs leave them out.
@@ -238,6 +242,22 @@ pub struct EnvelopeCheck {
     pub worst_ratio: f64,
 }
 
+/// The backstepping law's envelope against the true `V_total` at every
+/// physics step (docs/control-backstepping.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TotalEnvelopeCheck {
+    /// The true `lambda_total` (with the true mount angle and depth), 1/s.
+    pub lambda_total: f64,
+    /// max over the physics steps of `V_total(t) / (V_total(0) exp(-lambda_total t))`;
+    /// at most 1 when the continuous-time bound held.
+    pub worst_ratio: f64,
+    /// Physics steps judged.
+    pub steps: u64,
+    /// Of those, the steps where the law's IK was damped (near a
+    /// singularity): outside the proof's case.
+    pub ik_damped_steps: u64,
+}
+
 /// What the robust law's gain check covered.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CertificateCoverage {
@@ -264,6 +284,10 @@ pub struct RobustLawChecks {
     pub envelope: Option<EnvelopeCheck>,
     /// Why there is no envelope, when there is none.
     pub envelope_absent: Option<String>,
+    /// At the torque interface under `law = "backstepping"`, its envelope of
+    /// `V_total` at every physics step; `null` otherwise, or when an
+    /// assumption failed.
+    pub total_envelope: Option<TotalEnvelopeCheck>,
     /// The gain certificate and what it covers.
     pub certificate: CertificateCoverage,
 }

@@ -1,36 +1,84 @@
-//! The arm at the torque interface: the resolved-rate IK turns each twist into
-//! desired joint velocities, and at every physics step a joint-torque law
+//! The arm at the torque interface: at every physics step a joint-torque law
 //! reads the encoders and commands torques on the believed dynamics model,
-//! clamped to the URDF's efforts; the joint motors are off. Holding (the
-//! settle before servoing, the safe stop) is the velocity servos' position
-//! hold, motors on, as in [`super::ArmPlant`].
+//! clamped to the URDF's efforts; the joint motors are off. Computed torque
+//! tracks the resolved-rate IK's joint velocities for each twist; the
+//! backstepping law ramps the twist in over each camera period and resolves
+//! it itself, every step (docs/control-backstepping.md). Holding (the settle
+//! before servoing, the safe stop) is the velocity servos' position hold,
+//! motors on, as in [`super::ArmPlant`].
 
-use nalgebra::{Isometry3, Rotation3};
+use nalgebra::{DVector, Isometry3, Rotation3, Vector6};
 use servo_control::EndEffectorTwist;
-use servo_dynamics::ComputedTorque;
+use servo_dynamics::{Backstepping, ChainDynamics, ComputedTorque, CouplingWeights, TwistRamp};
 
 use super::{ArmPlant, JointState, Plant, RateResolution, StepFault, StepFaultKind, StepWatcher};
+
+/// A joint-torque law with what it keeps between steps.
+#[derive(Clone)]
+pub enum JointTorqueLaw {
+    /// Computed torque on the IK's joint rates of each twist.
+    Computed(ComputedTorque),
+    /// Backstepping of the robust law on the ramped twist.
+    Backstepping(BacksteppingState),
+}
+
+/// The backstepping law, its ramp and the weights of the last measurement.
+#[derive(Clone)]
+pub struct BacksteppingState {
+    law: Backstepping,
+    ramp: TwistRamp,
+    /// `None` until the first measurement: the twist is zero until then.
+    weights: Option<CouplingWeights>,
+    /// The true model, for the evaluation's tracking energy only.
+    truth: ChainDynamics,
+}
+
+impl BacksteppingState {
+    /// `law` with its twist ramped over `camera_period_s`; `truth` (the
+    /// simulated arm's own inertias) scores the run and never reaches the law.
+    pub fn new(law: Backstepping, camera_period_s: f64, truth: ChainDynamics) -> Self {
+        Self {
+            law,
+            ramp: TwistRamp::new(camera_period_s).expect("the camera period is validated > 0"),
+            weights: None,
+            truth,
+        }
+    }
+}
+
+/// What the evaluation learns of one backstepping step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BacksteppingStep {
+    /// `s^T M s / 2` on the true inertias, J.
+    pub tracking_energy_j: f64,
+    /// The law's IK was damped (near a singularity): outside the proof's case.
+    pub ik_damped: bool,
+}
 
 /// The Rapier arm driven by joint torques.
 #[derive(Clone)]
 pub struct TorquePlant {
     /// The arm, its servos (for holding) and its IK.
     arm: ArmPlant,
-    law: ComputedTorque,
+    law: JointTorqueLaw,
     /// Per joint: the URDF effort, N m; and speed limit, rad/s.
     efforts: Vec<f64>,
     speed_limits: Vec<f64>,
     servoing: bool,
+    /// Servo time since servoing started, s.
+    clock_s: f64,
     /// The largest |tau_i| / effort_i the law asked for (before the clamp).
     max_torque_ratio: f64,
     /// The last step's tau_i / effort_i as asked, and the torques applied.
     torque_ratios: Vec<f64>,
     torques: Vec<f64>,
+    /// The joint velocities the backstepping law tracked at the last step.
+    qdot_reference: Vec<f64>,
 }
 
 impl TorquePlant {
     /// `arm` driven by `law` once servoing starts; holding until then.
-    pub fn new(arm: ArmPlant, law: ComputedTorque) -> Self {
+    pub fn new(arm: ArmPlant, law: JointTorqueLaw) -> Self {
         let joints = arm.chain.joints();
         let efforts = joints
             .iter()
@@ -44,9 +92,11 @@ impl TorquePlant {
             efforts,
             speed_limits,
             servoing: false,
+            clock_s: 0.0,
             max_torque_ratio: 0.0,
             torque_ratios: vec![0.0; dof],
             torques: vec![0.0; dof],
+            qdot_reference: vec![0.0; dof],
         }
     }
 
@@ -59,8 +109,47 @@ impl TorquePlant {
         self.arm.world.set_motors_on(true);
     }
 
+    /// The law's torques at the measured state, and the joint velocities it tracks.
+    fn law_torques(&mut self, q: &[f64], qdot: &[f64]) -> (DVector<f64>, Option<BacksteppingStep>) {
+        const FINITE: &str = "encoder readings, twists and IK rates are finite, one per joint";
+        match &mut self.law {
+            JointTorqueLaw::Computed(law) => {
+                let rest = vec![0.0; q.len()];
+                let torques = law
+                    .torques(q, qdot, &self.arm.qdot_command, &rest)
+                    .expect(FINITE);
+                (torques, None)
+            }
+            JointTorqueLaw::Backstepping(state) => {
+                // Before the first measurement the twist is zero, and these
+                // weights only damp s the more.
+                let weights = state
+                    .weights
+                    .unwrap_or(CouplingWeights::new(1.0, 0.0).expect("valid weights"));
+                let (twist, rate) = state.ramp.at(self.clock_s);
+                let out = state
+                    .law
+                    .torques(q, qdot, &twist, &rate, &weights)
+                    .expect(FINITE);
+                self.qdot_reference
+                    .copy_from_slice(out.qdot_desired.as_slice());
+                let s = DVector::from_column_slice(qdot) - &out.qdot_desired;
+                let mass = state.truth.mass_matrix(q).expect(FINITE);
+                let evaluation = BacksteppingStep {
+                    tracking_energy_j: 0.5 * s.dot(&(mass * &s)),
+                    ik_damped: out.ik_damping > 0.0,
+                };
+                (out.torques, Some(evaluation))
+            }
+        }
+    }
+
     /// One physics step under the law; a joint faster than its limit is a fault.
-    fn step_torques(&mut self, watcher: &mut dyn StepWatcher) -> Result<(), StepFaultKind> {
+    fn step_torques(
+        &mut self,
+        dt: f64,
+        watcher: &mut dyn StepWatcher,
+    ) -> Result<(), StepFaultKind> {
         let q = self.arm.world.positions();
         let qdot = self.arm.world.velocities();
         if let Some((joint, speed)) = qdot
@@ -74,11 +163,7 @@ impl TorquePlant {
                 limit_rad_s: self.speed_limits[joint],
             });
         }
-        let rest = vec![0.0; q.len()];
-        let torques = self
-            .law
-            .torques(&q, &qdot, &self.arm.qdot_command, &rest)
-            .expect("encoder readings and IK rates are finite, one per joint");
+        let (torques, evaluation) = self.law_torques(&q, &qdot);
         let joints = self.torques.iter_mut().zip(&mut self.torque_ratios);
         for (((out, ratio), tau), effort) in joints.zip(torques.iter()).zip(&self.efforts) {
             *ratio = tau / effort;
@@ -87,7 +172,13 @@ impl TorquePlant {
         }
         self.arm.world.apply_joint_torques(&self.torques);
         self.arm.world.step();
+        self.clock_s += dt;
         watcher.after_step(&self.arm.world.positions(), &self.arm.world.velocities());
+        if let Some(step) = evaluation {
+            // The energy of the state the torques were computed at, the pose
+            // one physics step later: the envelope check's allowance.
+            watcher.after_backstepping_step(&self.arm.flange_pose(), &step);
+        }
         Ok(())
     }
 }
@@ -109,6 +200,16 @@ impl Plant for TorquePlant {
         &mut self,
         twist: &EndEffectorTwist,
     ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError> {
+        if let JointTorqueLaw::Backstepping(state) = &mut self.law {
+            if self.servoing {
+                let (v, w) = (twist.linear, twist.angular);
+                state
+                    .ramp
+                    .retarget(self.clock_s, Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z));
+            }
+        }
+        // The IK's report (singularity, limits) for every law; computed
+        // torque also tracks its rates.
         self.arm.resolve_rates(twist)
     }
 
@@ -122,7 +223,7 @@ impl Plant for TorquePlant {
             return self.arm.advance(steps, dt, watcher);
         }
         for steps_done in 0..steps {
-            self.step_torques(watcher)
+            self.step_torques(dt, watcher)
                 .map_err(|kind| StepFault { kind, steps_done })?;
         }
         Ok(())
@@ -137,6 +238,10 @@ impl Plant for TorquePlant {
         self.arm.start_servoing();
         self.arm.world.set_motors_on(false);
         self.servoing = true;
+        if let JointTorqueLaw::Backstepping(state) = &mut self.law {
+            // From rest: the first twist ramps in from zero.
+            state.ramp = TwistRamp::new(state.ramp.period_s()).expect("a valid period");
+        }
     }
 
     fn place(&mut self, q: &[f64]) {
@@ -149,6 +254,10 @@ impl Plant for TorquePlant {
         if self.servoing {
             // No servo reference while torques drive the arm: the measured q.
             state.q_reference.clone_from(&state.q);
+            if let JointTorqueLaw::Backstepping(_) = self.law {
+                // The law resolves the ramped twist itself at every step.
+                state.qdot_commanded.clone_from(&self.qdot_reference);
+            }
         }
         state.torque_ratios.clone_from(&self.torque_ratios);
         Some(state)
@@ -160,6 +269,12 @@ impl Plant for TorquePlant {
 
     fn max_torque_ratio(&self) -> Option<f64> {
         Some(self.max_torque_ratio)
+    }
+
+    fn measured_coupling(&mut self, weights: CouplingWeights) {
+        if let JointTorqueLaw::Backstepping(state) = &mut self.law {
+            state.weights = Some(weights);
+        }
     }
 }
 
@@ -183,7 +298,10 @@ mod tests {
         let arm = ArmPlant::new(world, servos, sim.resolved_rate().unwrap());
         let gain = sim.config().torque.unwrap().tracking_gain_per_s;
         let law = ComputedTorque::new(sim.believed_dynamics().unwrap(), gain).unwrap();
-        (TorquePlant::new(arm, law), sim.config().physics.dt_s)
+        (
+            TorquePlant::new(arm, JointTorqueLaw::Computed(law)),
+            sim.config().physics.dt_s,
+        )
     }
 
     fn twist() -> EndEffectorTwist {

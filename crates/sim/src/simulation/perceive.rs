@@ -6,6 +6,8 @@
 //! frames in a row make it a fault.
 
 use servo_control::{Perceived, Perceiver, PerceptionError};
+use servo_dynamics::CouplingWeights;
+use servo_scenario::Law;
 use servo_vision::VisionError;
 
 use super::run::Run;
@@ -89,8 +91,21 @@ impl Run {
     }
 
     /// Hands vision's estimate to the camera, for a camera that predicts the
-    /// next frame from it (the rendered camera's expected marker areas).
+    /// next frame from it (the rendered camera's expected marker areas), and
+    /// the robust law's coupling weights at this measurement to the plant,
+    /// for a torque law that dominates that coupling. A measurement the law
+    /// cannot weigh (its reference feature unseen) leaves the last weights:
+    /// the law refuses the same measurement, and the run stops on it.
     pub(crate) fn feed_back(&mut self, perceived: &Perceived) {
         self.sensor.estimated(&perceived.measurement.motion);
+        if let Law::Robust(law) = &self.sim.config().controller.law {
+            let weights = law
+                .coupling(&perceived.measurement)
+                .ok()
+                .and_then(|(alpha, rho)| CouplingWeights::new(alpha, rho).ok());
+            if let Some(weights) = weights {
+                self.plant.measured_coupling(weights);
+            }
+        }
     }
 }

@@ -4,13 +4,13 @@
 
 use nalgebra::Isometry3;
 use servo_control::EndEffectorTwist;
-use servo_dynamics::ComputedTorque;
+use servo_dynamics::{Backstepping, ComputedTorque};
 use servo_kinematics::JointKind;
 use servo_scenario::{Mode, TorqueLaw};
 
 use super::error::SimError;
 use super::resolved::Simulation;
-use crate::plant::torque::TorquePlant;
+use crate::plant::torque::{BacksteppingState, JointTorqueLaw, TorquePlant};
 use crate::plant::{ArmPlant, FlangePlant, Plant};
 use crate::sensor::{self, CameraStream, Delivery, ExposedInstant, Sensor};
 
@@ -100,9 +100,28 @@ fn torque_plant(sim: &Simulation) -> Result<TorquePlant, SimError> {
         .torque
         .expect("validation gives mode = \"torque\" its [torque] settings");
     let law = match control.law {
-        TorqueLaw::ComputedTorque => {
+        TorqueLaw::ComputedTorque => JointTorqueLaw::Computed(
             ComputedTorque::new(sim.believed_dynamics()?, control.tracking_gain_per_s)
-                .expect("validation checks the gain")
+                .expect("validation checks the gain"),
+        ),
+        TorqueLaw::Backstepping => {
+            let gains = control
+                .backstepping
+                .expect("validation gives the backstepping law its gains")
+                .gains;
+            let config = sim.config();
+            let law =
+                Backstepping::new(sim.believed_dynamics()?, gains, config.ik).map_err(|e| {
+                    SimError::Placement {
+                        key: "torque.law".into(),
+                        message: e.to_string(),
+                    }
+                })?;
+            JointTorqueLaw::Backstepping(BacksteppingState::new(
+                law,
+                config.camera_period_s(),
+                sim.true_dynamics()?,
+            ))
         }
     };
     let joints = sim.chain.chain.joints();

@@ -73,18 +73,25 @@ impl Simulation {
     /// payload, under the scenario's gravity. Never the simulated truth: the
     /// true `[payload]` reaches it only as the believed one's default.
     pub fn believed_dynamics(&self) -> Result<servo_dynamics::ChainDynamics, SimError> {
-        let config = self.config();
-        let believed = config.believed_dynamics;
-        let gravity = nalgebra::Vector3::new(0.0, 0.0, -config.physics.gravity_m_s2);
+        let believed = self.config().believed_dynamics;
         let model = self
-            .chain
-            .dynamics(&self.robot, gravity)?
+            .urdf_dynamics()?
             .scaled(believed.mass_scale, believed.inertia_scale)
             .expect("validation checks the scales");
-        Ok(match believed.payload {
-            Some(p) => model.with_payload(&servo_dynamics::Inertia::point(p.mass_kg, p.offset_m)),
-            None => model,
-        })
+        Ok(with_payload(model, believed.payload))
+    }
+
+    /// The simulated arm's own dynamics: the URDF's inertials and the
+    /// scenario's `[payload]`. For evaluation (the backstepping envelope's
+    /// tracking energy); no law receives it.
+    pub(crate) fn true_dynamics(&self) -> Result<servo_dynamics::ChainDynamics, SimError> {
+        Ok(with_payload(self.urdf_dynamics()?, self.config().payload))
+    }
+
+    /// The URDF's inertials on the chain under the scenario's gravity.
+    fn urdf_dynamics(&self) -> Result<servo_dynamics::ChainDynamics, SimError> {
+        let gravity = nalgebra::Vector3::new(0.0, 0.0, -self.config().physics.gravity_m_s2);
+        Ok(self.chain.dynamics(&self.robot, gravity)?)
     }
 
     /// The scenario's resolved-rate IK layer on the chain, with its IK
@@ -206,4 +213,15 @@ fn middle_of_limits(chain: &RobotChain) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// `model` with the point-mass `payload` at its tip, if any.
+fn with_payload(
+    model: servo_dynamics::ChainDynamics,
+    payload: Option<servo_scenario::Payload>,
+) -> servo_dynamics::ChainDynamics {
+    match payload {
+        Some(p) => model.with_payload(&servo_dynamics::Inertia::point(p.mass_kg, p.offset_m)),
+        None => model,
+    }
 }

@@ -13,8 +13,8 @@ use crate::observe::Snapshot;
 use crate::plant::StepWatcher;
 use crate::summary::{
     AssumptionsHeld, CertificateCoverage, ConvergenceRuleReport, EnvelopeCheck, Fault, PoseError,
-    RobustLawChecks, RunSummary, SafeStop, SpeedRatio, StopReason, TrueCheck, VisionStatistics,
-    WindowError, SCHEMA,
+    RobustLawChecks, RunSummary, SafeStop, SpeedRatio, StopReason, TotalEnvelopeCheck, TrueCheck,
+    VisionStatistics, WindowError, SCHEMA,
 };
 
 /// Length of the window `final_error_window` averages over, s.
@@ -204,6 +204,7 @@ impl RunStatistics {
         checks: &RobustChecks,
         evaluator: &Evaluator,
         drop_probability: f64,
+        total_envelope: Option<TotalEnvelopeCheck>,
     ) -> RobustLawChecks {
         let assumptions = self.assumptions.unwrap_or(AssumptionsHeld {
             theta_0_within_bound: false,
@@ -231,6 +232,7 @@ impl RunStatistics {
             assumptions,
             envelope,
             envelope_absent,
+            total_envelope,
             certificate: CertificateCoverage {
                 lambda_0: c.lambda_0,
                 continuous_time: c.coverage.continuous_time.to_string(),
@@ -295,10 +297,14 @@ impl RunStatistics {
             min_limit_margin_rad: self.joints.as_ref().map(|_| self.min_limit_margin),
             max_torque_ratio: inputs.max_torque_ratio,
             vision: self.vision,
-            robust_law: inputs
-                .checks
-                .as_ref()
-                .map(|c| self.robust_law_checks(c, inputs.evaluator, inputs.drop_probability)),
+            robust_law: inputs.checks.as_ref().map(|c| {
+                self.robust_law_checks(
+                    c,
+                    inputs.evaluator,
+                    inputs.drop_probability,
+                    inputs.total_envelope,
+                )
+            }),
             recording: None,
         }
     }
@@ -335,4 +341,6 @@ pub(crate) struct SummaryInputs<'a> {
     pub normal_error_deg: Option<f64>,
     /// The plant's peak torque demand ([`crate::plant::Plant::max_torque_ratio`]).
     pub max_torque_ratio: Option<f64>,
+    /// The backstepping law's envelope check, under that law.
+    pub total_envelope: Option<TotalEnvelopeCheck>,
 }

@@ -21,7 +21,10 @@ use super::statistics::{RunStatistics, SummaryInputs};
 use super::stop_flag::StopFlag;
 use super::teach::SharedTeach;
 use super::tick::{BeforePhysics, Command, Taught, TickRecord, Verdict, Vision};
+use super::total_envelope::TotalEnvelope;
 use crate::observe::{LyapunovSample, Observer, RunInfo, Snapshot, TickEvent};
+use crate::plant::torque::BacksteppingStep;
+use crate::plant::StepWatcher;
 use crate::summary::{PoseError, RunSummary, SafeStop, StopReason};
 
 /// What a controller may see of one frame: nothing true.
@@ -79,6 +82,26 @@ impl TruthModel {
     }
 }
 
+/// What watches the physics steps of a period: the run's statistics, and
+/// under the backstepping law its envelope on the truth of the taught scene.
+struct PhysicsWatch<'a> {
+    stats: &'a mut RunStatistics,
+    total: Option<(&'a mut TotalEnvelope, &'a TruthModel, &'a Isometry3<f64>)>,
+}
+
+impl StepWatcher for PhysicsWatch<'_> {
+    fn after_step(&mut self, q: &[f64], qdot: &[f64]) {
+        self.stats.after_step(q, qdot);
+    }
+
+    fn after_backstepping_step(&mut self, flange: &Isometry3<f64>, step: &BacksteppingStep) {
+        if let Some((envelope, truth, taught)) = &mut self.total {
+            let camera = flange * truth.mount;
+            envelope.observe(truth.at(&camera, taught).lyapunov(), step);
+        }
+    }
+}
+
 /// A run after teaching, stepped one camera frame at a time.
 ///
 /// # Example
@@ -112,6 +135,8 @@ pub struct Stepper<'o> {
     evaluator: Evaluator,
     truth: TruthModel,
     checks: Option<RobustChecks>,
+    /// Under the backstepping law, its envelope judged at every physics step.
+    total_envelope: Option<TotalEnvelope>,
     observers: ObserverSet<'o>,
     controller: String,
     window: ConvergenceWindow,
@@ -182,6 +207,10 @@ impl<'o> Stepper<'o> {
             ),
             None => Evaluator::without_envelope(),
         };
+        let total_envelope = checks.as_ref().and_then(|c| {
+            let gains = config.torque?.backstepping?.gains;
+            TotalEnvelope::new(c, &gains, evaluator.envelope(), config.physics.dt_s)
+        });
         let mut observers = ObserverSet::new(observers);
         let info = RunInfo {
             scenario: sim.scenario(),
@@ -209,6 +238,7 @@ impl<'o> Stepper<'o> {
             evaluator,
             truth,
             checks,
+            total_envelope,
             observers,
             controller: controller.to_owned(),
             window,
@@ -330,7 +360,14 @@ impl<'o> Stepper<'o> {
         // Not after the stop: the final state is the one measured.
         let verdict = match before {
             Verdict::Running => {
-                let physics = self.run.actuate(t_frame, &mut self.stats);
+                let mut watch = PhysicsWatch {
+                    stats: &mut self.stats,
+                    total: self
+                        .total_envelope
+                        .as_mut()
+                        .map(|envelope| (envelope, &self.truth, &self.taught.pose)),
+                };
+                let physics = self.run.actuate(t_frame, &mut watch);
                 self.time = match &physics {
                     Ok(time) => *time,
                     Err(fault) => fault.time_s,
@@ -413,6 +450,7 @@ impl<'o> Stepper<'o> {
             resolution: self.window.resolution(),
             normal_error_deg,
             max_torque_ratio: self.run.plant.max_torque_ratio(),
+            total_envelope: self.total_envelope.as_ref().map(TotalEnvelope::check),
         });
         match self.observers.each(|o| o.on_finish(&summary)) {
             Some(message) => Err(SimError::Observer { message }),

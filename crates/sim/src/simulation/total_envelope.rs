@@ -1,0 +1,72 @@
+//! The backstepping law's envelope, judged on the truth at every physics step:
+//! `V_total = V + s^T M s / 2` (docs/control-backstepping.md) against
+//! `V_total(0) e^(-lambda_total t)` with the true mount angle and desired
+//! depth. Evaluation only: nothing here reaches the law.
+
+use servo_control::robust::decay_coefficients;
+use servo_control::Envelope;
+use servo_dynamics::{BacksteppingGains, BacksteppingRates};
+
+use super::law_checks::RobustChecks;
+use crate::plant::torque::BacksteppingStep;
+use crate::summary::TotalEnvelopeCheck;
+
+/// `V_total` over a run, step by step.
+#[derive(Debug, Clone)]
+pub(crate) struct TotalEnvelope {
+    lambda_total: f64,
+    dt: f64,
+    /// `V_total` at the first step, and the steps since.
+    start: Option<f64>,
+    steps: u64,
+    worst_ratio: f64,
+    ik_damped_steps: u64,
+}
+
+impl TotalEnvelope {
+    /// The envelope for the robust law's `checks` and the backstepping `gains`
+    /// at the true constants `envelope` (none when the law's assumptions fail
+    /// or the true constants give no decay: then nothing is promised), over
+    /// physics steps of `dt`.
+    pub(crate) fn new(
+        checks: &RobustChecks,
+        gains: &BacksteppingGains,
+        envelope: Option<&Envelope>,
+        dt: f64,
+    ) -> Option<TotalEnvelope> {
+        let envelope = envelope?;
+        let (c_w, c_v) = decay_coefficients(&checks.gains, envelope.lambda_1);
+        let rates = BacksteppingRates::new(c_w, c_v, envelope.lambda_4, gains).ok()?;
+        Some(TotalEnvelope {
+            lambda_total: rates.lambda_total,
+            dt,
+            start: None,
+            steps: 0,
+            worst_ratio: 0.0,
+            ik_damped_steps: 0,
+        })
+    }
+
+    /// One physics step: the true `V` of the pose after it and the step's
+    /// tracking energy.
+    pub(crate) fn observe(&mut self, lyapunov: f64, step: &BacksteppingStep) {
+        let total = lyapunov + step.tracking_energy_j;
+        let start = *self.start.get_or_insert(total);
+        let t = self.steps as f64 * self.dt;
+        self.steps += 1;
+        self.worst_ratio = self
+            .worst_ratio
+            .max(total / (start * (-self.lambda_total * t).exp()));
+        self.ik_damped_steps += u64::from(step.ik_damped);
+    }
+
+    /// What the summary reports.
+    pub(crate) fn check(&self) -> TotalEnvelopeCheck {
+        TotalEnvelopeCheck {
+            lambda_total: self.lambda_total,
+            worst_ratio: self.worst_ratio,
+            steps: self.steps,
+            ik_damped_steps: self.ik_damped_steps,
+        }
+    }
+}
