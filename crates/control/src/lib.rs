@@ -96,11 +96,9 @@ pub enum ControlError {
     /// with a ramp ([`robust::ramped_loop_limit`]).
     #[error(
         "sampled loop: the {which} loop gain {loop_gain:.4} 1/s times the camera period {camera_period_s:.6} s \
-         is g T = {product:.4}, above the heuristic bound {} = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg, \
-         latency d = {latency_frames} frames{}; half the exact stability limit of the frozen delayed loop); \
-         lower the gains or the latency, or use a camera period of at most {max_period_s:.6} s",
-        .hold.bound_formula(),
-        .hold.note()
+         is g T = {product:.4}, above the heuristic bound {bound} = {limit:.6} (theta_0_max = {theta0_max_deg:.3} deg, \
+         latency d = {latency_frames} frames{hold}; half the exact stability limit of the frozen delayed loop); \
+         lower the gains or the latency, or use a camera period of at most {max_period_s:.6} s"
     )]
     SampledLoopTooFast {
         /// "translational" or "rotational".
@@ -117,8 +115,10 @@ pub enum ControlError {
         theta0_max_deg: f64,
         /// The latency the bound models, frames.
         latency_frames: usize,
-        /// The hold the bound models.
-        hold: robust::TwistHold,
+        /// The bound's formula for the hold modelled (`TwistHold::bound_formula`).
+        bound: &'static str,
+        /// How the hold is named (`TwistHold::note`).
+        hold: &'static str,
         /// The longest period these gains allow, s.
         max_period_s: f64,
     },

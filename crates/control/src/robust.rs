@@ -443,7 +443,8 @@ pub fn check_gains(
                     limit,
                     theta0_max_deg: theta_max.to_degrees(),
                     latency_frames: s.latency_frames,
-                    hold: s.hold,
+                    bound: s.hold.bound_formula(),
+                    hold: s.hold.note(),
                     max_period_s: limit / worst,
                 });
             }

@@ -55,26 +55,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
     check("name", !s.name.trim().is_empty(), || {
         "is empty; allowed: a non-empty name".into()
     })?;
-    check(
-        "duration_s",
-        s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S,
-        || {
-            format!(
-                "{} is out of range; allowed: 0 < duration_s <= {MAX_DURATION_S} s (one day; split a longer study into runs)",
-                s.duration_s
-            )
-        },
-    )?;
-    check(
-        "teach_frames",
-        (1..=MAX_TEACH_FRAMES).contains(&s.teach_frames),
-        || {
-            format!(
-                "{} is out of range; allowed: 1 ..= {MAX_TEACH_FRAMES} (300 or more averages the noise out)",
-                s.teach_frames
-            )
-        },
-    )?;
+    run_length(s)?;
     let physics = physics(&s.physics)?;
     let camera = camera(&s.camera, &s.physics)?;
     let target = target(&s.target)?;
@@ -449,6 +430,30 @@ fn formation(c: &schema::CameraSpec, period_s: f64) -> Result<ImageFormation, Sc
         defocus,
         corner_illumination: c.corner_illumination,
     })
+}
+
+/// `duration_s` and `teach_frames` within their bounds.
+fn run_length(s: &Scenario) -> Result<(), ScenarioError> {
+    check(
+        "duration_s",
+        s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S,
+        || {
+            format!(
+                "{} is out of range; allowed: 0 < duration_s <= {MAX_DURATION_S} s (one day; split a longer study into runs)",
+                s.duration_s
+            )
+        },
+    )?;
+    check(
+        "teach_frames",
+        (1..=MAX_TEACH_FRAMES).contains(&s.teach_frames),
+        || {
+            format!(
+                "{} is out of range; allowed: 1 ..= {MAX_TEACH_FRAMES} (300 or more averages the noise out)",
+                s.teach_frames
+            )
+        },
+    )
 }
 
 /// `[payload]`, `[torque]` and `[dynamics.believed]`: masses, offsets and

@@ -80,6 +80,16 @@ pub struct StepFault {
     pub steps_done: usize,
 }
 
+/// What the evaluation learns of one step of the backstepping law
+/// ([`torque::TorquePlant`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BacksteppingStep {
+    /// `s^T M s / 2` on the true inertias, J.
+    pub tracking_energy_j: f64,
+    /// The law's IK was damped (near a singularity): outside the proof's case.
+    pub ik_damped: bool,
+}
+
 /// Watches every physics step's measured joints (statistics of a run).
 pub trait StepWatcher {
     /// Called after each physics step with the measured positions and velocities.
@@ -89,12 +99,7 @@ pub trait StepWatcher {
     /// [`StepWatcher::after_step`], with the true flange pose and the
     /// tracking energy on the true inertias: what the envelope of `V_total`
     /// is judged on. Evaluation only; the law never sees either.
-    fn after_backstepping_step(
-        &mut self,
-        _flange: &Isometry3<f64>,
-        _step: &torque::BacksteppingStep,
-    ) {
-    }
+    fn after_backstepping_step(&mut self, _flange: &Isometry3<f64>, _step: &BacksteppingStep) {}
 }
 
 /// The loop's view of the thing it moves. A clone is the same plant in the

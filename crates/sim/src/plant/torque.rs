@@ -11,7 +11,10 @@ use nalgebra::{DVector, Isometry3, Rotation3, Vector6};
 use servo_control::EndEffectorTwist;
 use servo_dynamics::{Backstepping, ChainDynamics, ComputedTorque, CouplingWeights, TwistRamp};
 
-use super::{ArmPlant, JointState, Plant, RateResolution, StepFault, StepFaultKind, StepWatcher};
+use super::{
+    ArmPlant, BacksteppingStep, JointState, Plant, RateResolution, StepFault, StepFaultKind,
+    StepWatcher,
+};
 
 /// A joint-torque law with what it keeps between steps.
 #[derive(Clone)]
@@ -19,7 +22,7 @@ pub enum JointTorqueLaw {
     /// Computed torque on the IK's joint rates of each twist.
     Computed(ComputedTorque),
     /// Backstepping of the robust law on the ramped twist.
-    Backstepping(BacksteppingState),
+    Backstepping(Box<BacksteppingState>),
 }
 
 /// The backstepping law, its ramp and the weights of the last measurement.
@@ -44,15 +47,6 @@ impl BacksteppingState {
             truth,
         }
     }
-}
-
-/// What the evaluation learns of one backstepping step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BacksteppingStep {
-    /// `s^T M s / 2` on the true inertias, J.
-    pub tracking_energy_j: f64,
-    /// The law's IK was damped (near a singularity): outside the proof's case.
-    pub ik_damped: bool,
 }
 
 /// The Rapier arm driven by joint torques.

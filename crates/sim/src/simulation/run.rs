@@ -117,11 +117,11 @@ fn torque_plant(sim: &Simulation) -> Result<TorquePlant, SimError> {
                         message: e.to_string(),
                     }
                 })?;
-            JointTorqueLaw::Backstepping(BacksteppingState::new(
+            JointTorqueLaw::Backstepping(Box::new(BacksteppingState::new(
                 law,
                 config.camera_period_s(),
                 sim.true_dynamics()?,
-            ))
+            )))
         }
     };
     let joints = sim.chain.chain.joints();

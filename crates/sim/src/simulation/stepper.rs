@@ -23,8 +23,7 @@ use super::teach::SharedTeach;
 use super::tick::{BeforePhysics, Command, Taught, TickRecord, Verdict, Vision};
 use super::total_envelope::TotalEnvelope;
 use crate::observe::{LyapunovSample, Observer, RunInfo, Snapshot, TickEvent};
-use crate::plant::torque::BacksteppingStep;
-use crate::plant::StepWatcher;
+use crate::plant::{BacksteppingStep, StepWatcher};
 use crate::summary::{PoseError, RunSummary, SafeStop, StopReason};
 
 /// What a controller may see of one frame: nothing true.

@@ -8,7 +8,7 @@ use servo_control::Envelope;
 use servo_dynamics::{BacksteppingGains, BacksteppingRates};
 
 use super::law_checks::RobustChecks;
-use crate::plant::torque::BacksteppingStep;
+use crate::plant::BacksteppingStep;
 use crate::summary::TotalEnvelopeCheck;
 
 /// `V_total` over a run, step by step.
