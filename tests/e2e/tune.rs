@@ -210,6 +210,22 @@ fn keys_the_law_lacks_ranges_the_check_refuses_and_bad_settings_are_bad_input() 
             && e.contains("controller.k_v, controller.k_w, controller.z_guess_m"),
         "{e}"
     );
+    // A `[torque]` gain is a setting only of the torque law the episodes run
+    // under: none at the velocity interface, and computed torque has no k_d.
+    let e = with(&[(4, "torque.tracking_gain_per_s=5..50")], &[]);
+    assert!(e.contains("not a setting of the `ibvs` law, which"), "{e}");
+    let e = with(
+        &[
+            (2, "robust,mode=\"torque\",torque.law=\"computed-torque\""),
+            (4, "torque.coupling_damping_s=2..20"),
+        ],
+        &[],
+    );
+    assert!(
+        e.contains("under the torque law `computed-torque`")
+            && e.contains("torque.tracking_gain_per_s"),
+        "{e}"
+    );
     // The robust law's gain check refuses every candidate of these ranges.
     let e = with(
         &[

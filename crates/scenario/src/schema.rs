@@ -147,6 +147,35 @@ pub enum TorqueLaw {
     Backstepping,
 }
 
+impl TorqueLaw {
+    /// The `[torque]` numbers this law reads (what `servo tune` may search).
+    pub fn numeric_settings(self) -> &'static [&'static str] {
+        match self {
+            TorqueLaw::ComputedTorque => &["torque.tracking_gain_per_s"],
+            TorqueLaw::Backstepping => &[
+                "torque.tracking_gain_per_s",
+                "torque.coupling_damping_s",
+                "torque.energy_scale_j",
+            ],
+        }
+    }
+
+    /// The `torque.law` value that names it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TorqueLaw::ComputedTorque => "computed-torque",
+            TorqueLaw::Backstepping => "backstepping",
+        }
+    }
+
+    /// The law a `torque.law` value names.
+    pub fn from_name(name: &str) -> Option<TorqueLaw> {
+        [TorqueLaw::ComputedTorque, TorqueLaw::Backstepping]
+            .into_iter()
+            .find(|law| law.as_str() == name)
+    }
+}
+
 /// `[dynamics]`: the user's beliefs about the arm's dynamics.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use servo_batch::{plan_of, Progress, SweepRun};
-use servo_scenario::LawName;
+use servo_scenario::{LawName, TorqueLaw};
 use servo_sim::{SimError, StopFlag};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{ControllerVariant, Expr, Record, Vary};
@@ -92,7 +92,7 @@ impl Tuning {
                     LawName::names().join(", ")
                 ))
             })?;
-        let ranges = ranges(&spec.tune, law, &variant)?;
+        let ranges = ranges(&spec.tune, law, torque_law(&spec, &variant), &variant)?;
         let varies = spec
             .vary
             .iter()
@@ -420,8 +420,11 @@ impl Tuning {
             }
         }
         for (key, value) in self.gains_of(winner) {
-            let key = key.strip_prefix("controller.").unwrap_or(&key);
-            controller.push(format!("{key} = {value:?}"));
+            match key.strip_prefix("controller.") {
+                Some(own) => controller.push(format!("{own} = {value:?}")),
+                // A dotted key before the first table: `torque.k = 1.0`.
+                None => elsewhere.push(format!("{key} = {value:?}")),
+            }
         }
         for line in elsewhere {
             text.push_str(&line);
@@ -438,13 +441,34 @@ impl Tuning {
     }
 }
 
-/// The `--tune` ranges, each a numeric setting of `law`, none given twice
-/// and none the `--controller` spec already sets.
+/// The torque law the episodes run under, if any: the `--controller` spec's
+/// `torque.law`, else the scenario's (with the `--set` overrides).
+fn torque_law(spec: &TuneSpec, variant: &ControllerVariant) -> Option<TorqueLaw> {
+    let set = variant.settings.iter().find(|(key, _)| key == "torque.law");
+    match set {
+        Some((_, Expr::Literal(toml::Value::String(name)))) => TorqueLaw::from_name(name),
+        Some(_) => None,
+        None => servo_scenario::load(&spec.scenario, &spec.set)
+            .ok()
+            .and_then(|loaded| loaded.config.torque.map(|t| t.law)),
+    }
+}
+
+/// The `--tune` ranges, each a numeric setting of `law` (or of the
+/// `torque_law` the episodes run under), none given twice and none the
+/// `--controller` spec already sets.
 fn ranges(
     texts: &[String],
     law: LawName,
+    torque_law: Option<TorqueLaw>,
     variant: &ControllerVariant,
 ) -> Result<Vec<TuneRange>, TuneError> {
+    let settings: Vec<&str> = law
+        .numeric_settings()
+        .iter()
+        .chain(torque_law.map_or(&[][..], TorqueLaw::numeric_settings))
+        .copied()
+        .collect();
     if texts.is_empty() {
         return Err(TuneError::Search(
             "nothing to tune: give at least one --tune KEY=LO..HI (e.g. controller.k_v=0.05..2)"
@@ -458,11 +482,15 @@ fn ranges(
             arg: text.clone(),
             message,
         };
-        if !law.numeric_settings().contains(&range.key.as_str()) {
+        if !settings.contains(&range.key.as_str()) {
             return Err(fail(format!(
-                "`{}` is not a setting of the `{law}` law, which reads {}",
+                "`{}` is not a setting of the `{law}` law{}, which reads {}",
                 range.key,
-                law.numeric_settings().join(", ")
+                torque_law.map_or(String::new(), |t| format!(
+                    " under the torque law `{}`",
+                    t.as_str()
+                )),
+                settings.join(", ")
             )));
         }
         if ranges.iter().any(|r| r.key == range.key) {
