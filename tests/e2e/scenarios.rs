@@ -164,6 +164,12 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
             false,
         ),
         (
+            "torque-inertia-error",
+            args("torque-inertia-error", &[]),
+            false,
+        ),
+        ("torque-payload", args("torque-payload", &[]), false),
+        (
             "default-outliers",
             args("default", &["camera.outlier_probability=0.05"]),
             false,
@@ -216,7 +222,34 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
         "V_total {worst} of its envelope: {total:#}"
     );
     assert_eq!(total["ik_damped_steps"], 0, "{total:#}");
+    assert_eq!(total["model_exact"], true, "{total:#}");
+    assert_eq!(total["within_efforts"], true, "{total:#}");
     assert!(f(summary, &["robust_law", "total_envelope", "steps"]) > 20_000.0);
+    // Link inertias believed 30% high with twice the visual gains: the torques
+    // change, the outcome does not.
+    assert_converged(get("torque-inertia-error"), 0.376e-3, 0.0423, Some(31.94));
+    let inertia = &get("torque-inertia-error").summary;
+    assert!(f(inertia, &["max_torque_ratio"]) > 0.6);
+    assert_eq!(
+        inertia["robust_law"]["total_envelope"]["model_exact"], false,
+        "the summary says the proof's exact model is not given: {inertia:#}"
+    );
+    // An unknown 3 kg payload: the arm falls past a joint's speed limit within
+    // two camera frames, and the safe stop brings it to rest.
+    let payload = &get("torque-payload");
+    assert_eq!(
+        payload.summary["fault"]["kind"], "joint_speed_limit",
+        "{:#}",
+        payload.summary
+    );
+    assert_near(
+        "torque-payload",
+        "fault time (s)",
+        f(&payload.summary, &["fault", "time_s"]),
+        0.06,
+    );
+    assert!(f(&payload.summary, &["safe_stop", "time_to_rest_s"]) < 0.1);
+    assert_eq!(payload.exit, Some(1));
 
     // With 0.3 px noise the 120 deg start converges under default's stop keys,
     // with no oracle for the first frame's branch.

@@ -31,7 +31,7 @@ macro_rules! embed {
 const SCENARIO_DIR: &str = "assets/scenarios";
 
 /// The shipped scenarios, sorted by name (a test checks this list against `assets/scenarios`).
-const SCENARIOS: [Embedded; 14] = [
+const SCENARIOS: [Embedded; 16] = [
     embed!("assets/scenarios/apriltag.toml"),
     embed!("assets/scenarios/calibration-error.toml"),
     embed!("assets/scenarios/default.toml"),
@@ -46,6 +46,8 @@ const SCENARIOS: [Embedded; 14] = [
     embed!("assets/scenarios/target-lost.toml"),
     embed!("assets/scenarios/torque-backstepping.toml"),
     embed!("assets/scenarios/torque-computed.toml"),
+    embed!("assets/scenarios/torque-inertia-error.toml"),
+    embed!("assets/scenarios/torque-payload.toml"),
 ];
 
 /// What the shipped scenarios refer to: the arm (its URDF references no mesh

@@ -256,6 +256,11 @@ pub struct TotalEnvelopeCheck {
     /// Of those, the steps where the law's IK was damped (near a
     /// singularity): outside the proof's case.
     pub ik_damped_steps: u64,
+    /// The proof's premise that the believed model is the truth: no
+    /// `[dynamics.believed]` scale, and the believed payload the true one.
+    pub model_exact: bool,
+    /// The proof's premise that no torque was clamped: `max_torque_ratio <= 1`.
+    pub within_efforts: bool,
 }
 
 /// What the robust law's gain check covered.

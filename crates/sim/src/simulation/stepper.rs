@@ -208,7 +208,17 @@ impl<'o> Stepper<'o> {
         };
         let total_envelope = checks.as_ref().and_then(|c| {
             let gains = config.torque?.backstepping?.gains;
-            TotalEnvelope::new(c, &gains, evaluator.envelope(), config.physics.dt_s)
+            let believed = config.believed_dynamics;
+            let model_exact = believed.mass_scale == 1.0
+                && believed.inertia_scale == 1.0
+                && believed.payload == config.payload;
+            TotalEnvelope::new(
+                c,
+                &gains,
+                evaluator.envelope(),
+                config.physics.dt_s,
+                model_exact,
+            )
         });
         let mut observers = ObserverSet::new(observers);
         let info = RunInfo {
@@ -449,7 +459,10 @@ impl<'o> Stepper<'o> {
             resolution: self.window.resolution(),
             normal_error_deg,
             max_torque_ratio: self.run.plant.max_torque_ratio(),
-            total_envelope: self.total_envelope.as_ref().map(TotalEnvelope::check),
+            total_envelope: self
+                .total_envelope
+                .as_ref()
+                .map(|e| e.check(self.run.plant.max_torque_ratio())),
         });
         match self.observers.each(|o| o.on_finish(&summary)) {
             Some(message) => Err(SimError::Observer { message }),

@@ -21,18 +21,21 @@ pub(crate) struct TotalEnvelope {
     steps: u64,
     worst_ratio: f64,
     ik_damped_steps: u64,
+    model_exact: bool,
 }
 
 impl TotalEnvelope {
     /// The envelope for the robust law's `checks` and the backstepping `gains`
     /// at the true constants `envelope` (none when the law's assumptions fail
     /// or the true constants give no decay: then nothing is promised), over
-    /// physics steps of `dt`.
+    /// physics steps of `dt`; `model_exact` says whether the believed
+    /// dynamics are the truth (the proof's premise, judged by the simulator).
     pub(crate) fn new(
         checks: &RobustChecks,
         gains: &BacksteppingGains,
         envelope: Option<&Envelope>,
         dt: f64,
+        model_exact: bool,
     ) -> Option<TotalEnvelope> {
         let envelope = envelope?;
         let (c_w, c_v) = decay_coefficients(&checks.gains, envelope.lambda_1);
@@ -44,6 +47,7 @@ impl TotalEnvelope {
             steps: 0,
             worst_ratio: 0.0,
             ik_damped_steps: 0,
+            model_exact,
         })
     }
 
@@ -60,13 +64,15 @@ impl TotalEnvelope {
         self.ik_damped_steps += u64::from(step.ik_damped);
     }
 
-    /// What the summary reports.
-    pub(crate) fn check(&self) -> TotalEnvelopeCheck {
+    /// What the summary reports, with the plant's peak torque demand.
+    pub(crate) fn check(&self, max_torque_ratio: Option<f64>) -> TotalEnvelopeCheck {
         TotalEnvelopeCheck {
             lambda_total: self.lambda_total,
             worst_ratio: self.worst_ratio,
             steps: self.steps,
             ik_damped_steps: self.ik_damped_steps,
+            model_exact: self.model_exact,
+            within_efforts: max_torque_ratio.is_some_and(|r| r <= 1.0),
         }
     }
 }
