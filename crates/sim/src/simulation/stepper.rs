@@ -206,20 +206,9 @@ impl<'o> Stepper<'o> {
             ),
             None => Evaluator::without_envelope(),
         };
-        let total_envelope = checks.as_ref().and_then(|c| {
-            let gains = config.torque?.backstepping?.gains;
-            let believed = config.believed_dynamics;
-            let model_exact = believed.mass_scale == 1.0
-                && believed.inertia_scale == 1.0
-                && believed.payload == config.payload;
-            TotalEnvelope::new(
-                c,
-                &gains,
-                evaluator.envelope(),
-                config.physics.dt_s,
-                model_exact,
-            )
-        });
+        let total_envelope = checks
+            .as_ref()
+            .and_then(|c| TotalEnvelope::of_run(config, c, evaluator.envelope()));
         let mut observers = ObserverSet::new(observers);
         let info = RunInfo {
             scenario: sim.scenario(),

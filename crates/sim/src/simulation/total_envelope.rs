@@ -6,6 +6,7 @@
 use servo_control::robust::decay_coefficients;
 use servo_control::Envelope;
 use servo_dynamics::{BacksteppingGains, BacksteppingRates};
+use servo_scenario::Config;
 
 use super::law_checks::RobustChecks;
 use crate::plant::BacksteppingStep;
@@ -25,12 +26,28 @@ pub(crate) struct TotalEnvelope {
 }
 
 impl TotalEnvelope {
+    /// The envelope of a run of `config` under the backstepping law, with
+    /// the robust law's `checks` and the true constants `envelope`; `None`
+    /// under any other law.
+    pub(crate) fn of_run(
+        config: &Config,
+        checks: &RobustChecks,
+        envelope: Option<&Envelope>,
+    ) -> Option<TotalEnvelope> {
+        let gains = config.torque?.backstepping?.gains;
+        let believed = config.believed_dynamics;
+        let model_exact = believed.mass_scale == 1.0
+            && believed.inertia_scale == 1.0
+            && believed.payload == config.payload;
+        TotalEnvelope::new(checks, &gains, envelope, config.physics.dt_s, model_exact)
+    }
+
     /// The envelope for the robust law's `checks` and the backstepping `gains`
     /// at the true constants `envelope` (none when the law's assumptions fail
     /// or the true constants give no decay: then nothing is promised), over
     /// physics steps of `dt`; `model_exact` says whether the believed
     /// dynamics are the truth (the proof's premise, judged by the simulator).
-    pub(crate) fn new(
+    fn new(
         checks: &RobustChecks,
         gains: &BacksteppingGains,
         envelope: Option<&Envelope>,
