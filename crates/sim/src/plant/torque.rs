@@ -194,17 +194,20 @@ impl Plant for TorquePlant {
         &mut self,
         twist: &EndEffectorTwist,
     ) -> Result<Option<RateResolution>, servo_kinematics::KinematicsError> {
-        if let JointTorqueLaw::Backstepping(state) = &mut self.law {
-            if self.servoing {
-                let (v, w) = (twist.linear, twist.angular);
-                state
-                    .ramp
-                    .retarget(self.clock_s, Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z));
-            }
-        }
         // The IK's report (singularity, limits) for every law; computed
-        // torque also tracks its rates.
-        self.arm.resolve_rates(twist)
+        // torque tracks its rates.
+        let resolution = self.arm.resolve_rates(twist)?;
+        if let (JointTorqueLaw::Backstepping(state), true) = (&mut self.law, self.servoing) {
+            // The IK's uniform scale keeps the joint speeds within their
+            // limits over the period; a positive scale of the twist slows
+            // the visual loop's decrease but keeps its sign.
+            let scale = resolution.map_or(1.0, |r| r.scale);
+            let (v, w) = (twist.linear * scale, twist.angular * scale);
+            state
+                .ramp
+                .retarget(self.clock_s, Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z));
+        }
+        Ok(resolution)
     }
 
     fn advance(
@@ -298,6 +301,22 @@ mod tests {
         )
     }
 
+    /// `torque-backstepping`'s arm under its law, at its desired configuration.
+    fn backstepping_plant() -> (TorquePlant, f64) {
+        let sim = load("torque-backstepping", &[]);
+        let (world, servos) = sim.arm_at_desired().unwrap();
+        let arm = ArmPlant::new(world, servos, sim.resolved_rate().unwrap());
+        let config = sim.config();
+        let gains = config.torque.unwrap().backstepping.unwrap().gains;
+        let law = Backstepping::new(sim.believed_dynamics().unwrap(), gains, config.ik).unwrap();
+        let state =
+            BacksteppingState::new(law, config.camera_period_s(), sim.true_dynamics().unwrap());
+        (
+            TorquePlant::new(arm, JointTorqueLaw::Backstepping(Box::new(state))),
+            config.physics.dt_s,
+        )
+    }
+
     fn twist() -> EndEffectorTwist {
         EndEffectorTwist {
             linear: Vector3::new(0.03, -0.02, 0.01),
@@ -352,6 +371,49 @@ mod tests {
         };
         assert!(fault.steps_done < 500 && speed_rad_s > limit_rad_s);
         assert!(plant.joint_state().unwrap().qdot[joint].abs() > 0.02);
+    }
+
+    #[test]
+    fn the_backstepping_law_ramps_in_the_ik_s_scaled_twist_and_keeps_the_speed_limits() {
+        // Forty times the test twist asks for more than the joints' 3.14 rad/s:
+        // the IK scales it, the law ramps the scaled twist in over the period
+        // and tracks it, and no joint passes its limit.
+        let (mut plant, dt) = backstepping_plant();
+        plant.start_servoing();
+        plant.measured_coupling(CouplingWeights::new(1.0, 0.7).unwrap());
+        let fast = EndEffectorTwist {
+            linear: twist().linear * 40.0,
+            angular: twist().angular * 40.0,
+        };
+        let rates = plant.resolve_rates(&fast).unwrap().unwrap();
+        assert!(
+            rates.scale < 0.5,
+            "the IK scales the twist: {}",
+            rates.scale
+        );
+        let steps = (0.032 / dt).round() as usize;
+        plant.advance(steps / 2, dt, &mut Unwatched).unwrap();
+        let halfway = plant.joint_state().unwrap().qdot_commanded;
+        plant.advance(3 * steps, dt, &mut Unwatched).unwrap();
+        let state = plant.joint_state().unwrap();
+        let ratio = |v: &[f64]| {
+            v.iter()
+                .zip(&plant.speed_limits)
+                .map(|(v, l)| v.abs() / l)
+                .fold(0.0, f64::max)
+        };
+        // Half way up the ramp (the reference of the last step taken, at
+        // 7 of 16 steps), that share of the top, less the arm's motion since;
+        // at its end the scaled twist's rates, within the limits.
+        let top = ratio(&state.qdot_commanded);
+        let share = (steps / 2 - 1) as f64 / steps as f64;
+        assert!(
+            (ratio(&halfway) / top - share).abs() < 0.02,
+            "{} of {top}",
+            ratio(&halfway)
+        );
+        assert!(top > 0.5 && top <= 1.0, "{top}");
+        assert!(ratio(&state.qdot) <= 1.0, "measured {}", ratio(&state.qdot));
     }
 
     #[test]
