@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The torque-interface table of docs/sweep-torque.md (issue 21, item 5): the
-# velocity interface, computed torque and the robust law's backstepping, each
+# velocity interface, computed torque and the robust law's backstepping (the
+# torque laws also with integral action, L = 10 /s), each
 # tuned by `servo tune` with the same budget on the nominal arm, then judged
 # by the true pose on held-out cases against believed-model error (masses and
 # inertias scaled 1.0, 1.1, 1.3) and a payload the model does not know (0, 1,
@@ -36,14 +37,18 @@ timed() {
 [ -s "$dir/timing.md" ] || printf '| part | finished | wall time of this invocation |\n| --- | --- | --- |\n' >"$dir/timing.md"
 
 vary=(--vary 'mount=rotation(0,45)' --vary 'initial.camera=rotation(0,15)')
-laws=(velocity computed-torque backstepping)
+laws=(velocity computed-torque backstepping computed-torque-integral backstepping-integral)
+integral='torque.integral_gain_per_s=10.0'
 declare -A spec=(
     [velocity]='velocity:robust'
     [computed-torque]='computed-torque:robust,mode="torque",torque.law="computed-torque"'
     [backstepping]='backstepping:robust,mode="torque",torque.law="backstepping",torque.energy_scale_j=0.002'
+    [computed-torque-integral]="computed-torque-integral:robust,mode=\"torque\",torque.law=\"computed-torque\",$integral"
+    [backstepping-integral]="backstepping-integral:robust,mode=\"torque\",torque.law=\"backstepping\",torque.energy_scale_j=0.002,$integral"
 )
 gains=(--tune controller.k_v=0.05..3 --tune controller.k_w=0.05..3 --tune controller.k_n1=1..100)
-declare -A extra=([backstepping]="torque.coupling_damping_s=2..200")
+declare -A extra=([backstepping]="torque.coupling_damping_s=2..200"
+    [backstepping-integral]="torque.coupling_damping_s=2..200")
 
 for law in "${laws[@]}"; do
     ranges=("${gains[@]}")

@@ -248,7 +248,8 @@ impl Backstepping {
     }
 
     /// The torques at the measured `q`, `qdot` for the twist `twist` (base
-    /// frame, `[v; w]` of the tip origin) whose rate is `twist_rate`.
+    /// frame, `[v; w]` of the tip origin) whose rate is `twist_rate`:
+    /// [`Backstepping::reference`], then [`Backstepping::tracking_torques`].
     pub fn torques(
         &mut self,
         q: &[f64],
@@ -257,6 +258,26 @@ impl Backstepping {
         twist_rate: &Vector6<f64>,
         weights: &CouplingWeights,
     ) -> Result<BacksteppingTorques, DynamicsError> {
+        let (qdot_desired, qddot_desired, ik_damping) =
+            self.reference(q, qdot, twist, twist_rate)?;
+        let torques = self.tracking_torques(q, qdot, &qdot_desired, &qddot_desired, weights)?;
+        Ok(BacksteppingTorques {
+            torques,
+            qdot_desired,
+            ik_damping,
+        })
+    }
+
+    /// `(qdot_d, qddot_d, lambda)`: the reference of `twist` at the measured
+    /// `q`, its exact rate along the measured `qdot` for the twist's rate,
+    /// and the DLS damping used (0: `J` inverted exactly).
+    pub fn reference(
+        &mut self,
+        q: &[f64],
+        qdot: &[f64],
+        twist: &Vector6<f64>,
+        twist_rate: &Vector6<f64>,
+    ) -> Result<(DVector<f64>, DVector<f64>, f64), DynamicsError> {
         let chain = self.model.chain();
         chain.jacobian(q, &nalgebra::Vector3::zeros(), &mut self.jacobian)?;
         chain.jacobian_rate(q, qdot, &mut self.jacobian_rate)?;
@@ -270,7 +291,26 @@ impl Backstepping {
             &self.damping,
             &mut self.qddot_desired,
         )?;
-        let s = DVector::from_column_slice(qdot) - &qdot_d;
+        Ok((
+            qdot_d,
+            DVector::from_column_slice(&self.qddot_desired),
+            report.lambda,
+        ))
+    }
+
+    /// The torques that track `qdot_r` (rate `qddot_r`) with the coupling
+    /// damping: `M (qddot_r - k s) + C qdot_r + g - k_d E_0 J^T W J s`,
+    /// `s = qdot - qdot_r`, with `J` of the last [`Backstepping::reference`]
+    /// (at the same `q`).
+    pub fn tracking_torques(
+        &mut self,
+        q: &[f64],
+        qdot: &[f64],
+        qdot_reference: &DVector<f64>,
+        qddot_reference: &DVector<f64>,
+        weights: &CouplingWeights,
+    ) -> Result<DVector<f64>, DynamicsError> {
+        let s = DVector::from_column_slice(qdot) - qdot_reference;
         let mut weighted = &self.jacobian * &s;
         let (linear, angular) = (
             weights.alpha * weights.alpha,
@@ -280,17 +320,14 @@ impl Backstepping {
             *w *= if i < 3 { linear } else { angular };
         }
         let k = self.gains.tracking_gain_per_s;
-        let acceleration = DVector::from_column_slice(&self.qddot_desired) - &s * k;
+        let acceleration = qddot_reference - &s * k;
         let terms = self.model.rigid_body_terms(q, qdot)?;
-        let torques = terms.mass * acceleration + terms.coriolis * &qdot_d + terms.gravity
-            - self.jacobian.transpose()
-                * weighted
-                * (self.gains.coupling_damping_s * self.gains.energy_scale_j);
-        Ok(BacksteppingTorques {
-            torques,
-            qdot_desired: qdot_d,
-            ik_damping: report.lambda,
-        })
+        Ok(
+            terms.mass * acceleration + terms.coriolis * qdot_reference + terms.gravity
+                - self.jacobian.transpose()
+                    * weighted
+                    * (self.gains.coupling_damping_s * self.gains.energy_scale_j),
+        )
     }
 }
 

@@ -34,4 +34,4 @@ pub use backstepping::{
 pub use error::DynamicsError;
 pub use inertia::Inertia;
 pub use model::{ChainDynamics, RigidBodyTerms};
-pub use tracking::ComputedTorque;
+pub use tracking::{ComputedTorque, IntegralReference};

@@ -201,6 +201,8 @@ pub struct TorqueControl {
     pub law: crate::schema::TorqueLaw,
     /// Its joint-velocity tracking gain, 1/s, > 0.
     pub tracking_gain_per_s: f64,
+    /// Integral action on the joint-velocity reference, 1/s, >= 0 (0: none).
+    pub integral_gain_per_s: f64,
     /// `law = "backstepping"`: its gains and the rates they certify with the
     /// robust law's (checked in validation); `None` for computed torque.
     pub backstepping: Option<BacksteppingControl>,

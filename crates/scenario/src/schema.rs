@@ -111,6 +111,10 @@ pub struct TorqueSpec {
     /// Its joint-velocity tracking gain, 1/s.
     #[serde(default = "default_tracking_gain_per_s")]
     pub tracking_gain_per_s: f64,
+    /// Integral action on the joint-velocity reference, 1/s (default 0: none;
+    /// the backstepping proof covers 0 only).
+    #[serde(default)]
+    pub integral_gain_per_s: f64,
     /// `law = "backstepping"`: the nonlinear damping `k_d` of the coupling, s
     /// (docs/control-backstepping.md); required there, refused elsewhere.
     #[serde(default)]
@@ -126,6 +130,7 @@ impl Default for TorqueSpec {
         Self {
             law: TorqueLaw::default(),
             tracking_gain_per_s: default_tracking_gain_per_s(),
+            integral_gain_per_s: 0.0,
             coupling_damping_s: None,
             energy_scale_j: None,
         }
@@ -151,9 +156,12 @@ impl TorqueLaw {
     /// The `[torque]` numbers this law reads (what `servo tune` may search).
     pub fn numeric_settings(self) -> &'static [&'static str] {
         match self {
-            TorqueLaw::ComputedTorque => &["torque.tracking_gain_per_s"],
+            TorqueLaw::ComputedTorque => {
+                &["torque.tracking_gain_per_s", "torque.integral_gain_per_s"]
+            }
             TorqueLaw::Backstepping => &[
                 "torque.tracking_gain_per_s",
+                "torque.integral_gain_per_s",
                 "torque.coupling_damping_s",
                 "torque.energy_scale_j",
             ],

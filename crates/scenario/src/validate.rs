@@ -487,6 +487,7 @@ fn dynamics(
         .then(|| {
             let t = s.torque.clone().unwrap_or_default();
             positive("torque.tracking_gain_per_s", t.tracking_gain_per_s)?;
+            non_negative("torque.integral_gain_per_s", t.integral_gain_per_s)?;
             for (key, given) in [
                 ("torque.coupling_damping_s", t.coupling_damping_s.is_some()),
                 ("torque.energy_scale_j", t.energy_scale_j.is_some()),
@@ -498,6 +499,7 @@ fn dynamics(
             Ok(TorqueControl {
                 law: t.law,
                 tracking_gain_per_s: t.tracking_gain_per_s,
+                integral_gain_per_s: t.integral_gain_per_s,
                 backstepping: None,
             })
         })

@@ -261,6 +261,9 @@ pub struct TotalEnvelopeCheck {
     pub model_exact: bool,
     /// The proof's premise that no torque was clamped: `max_torque_ratio <= 1`.
     pub within_efforts: bool,
+    /// The proof's premise that the law ran without integral action
+    /// (`torque.integral_gain_per_s = 0`).
+    pub without_integral_action: bool,
 }
 
 /// What the robust law's gain check covered.

@@ -9,7 +9,9 @@
 
 use nalgebra::{DVector, Isometry3, Rotation3, Vector6};
 use servo_control::EndEffectorTwist;
-use servo_dynamics::{Backstepping, ChainDynamics, ComputedTorque, CouplingWeights, TwistRamp};
+use servo_dynamics::{
+    Backstepping, ChainDynamics, ComputedTorque, CouplingWeights, IntegralReference, TwistRamp,
+};
 
 use super::{
     ArmPlant, BacksteppingStep, JointState, Plant, RateResolution, StepFault, StepFaultKind,
@@ -55,6 +57,8 @@ pub struct TorquePlant {
     /// The arm, its servos (for holding) and its IK.
     arm: ArmPlant,
     law: JointTorqueLaw,
+    /// Integral action on the law's joint-velocity reference (gain 0: none).
+    integral: IntegralReference,
     /// Per joint: the URDF effort, N m; and speed limit, rad/s.
     efforts: Vec<f64>,
     speed_limits: Vec<f64>,
@@ -71,8 +75,9 @@ pub struct TorquePlant {
 }
 
 impl TorquePlant {
-    /// `arm` driven by `law` once servoing starts; holding until then.
-    pub fn new(arm: ArmPlant, law: JointTorqueLaw) -> Self {
+    /// `arm` driven by `law` with `integral` action once servoing starts;
+    /// holding until then.
+    pub fn new(arm: ArmPlant, law: JointTorqueLaw, integral: IntegralReference) -> Self {
         let joints = arm.chain.joints();
         let efforts = joints
             .iter()
@@ -83,6 +88,7 @@ impl TorquePlant {
         Self {
             arm,
             law,
+            integral,
             efforts,
             speed_limits,
             servoing: false,
@@ -103,15 +109,25 @@ impl TorquePlant {
         self.arm.world.set_motors_on(true);
     }
 
-    /// The law's torques at the measured state, and the joint velocities it tracks.
-    fn law_torques(&mut self, q: &[f64], qdot: &[f64]) -> (DVector<f64>, Option<BacksteppingStep>) {
+    /// The law's torques at the measured state, and for the evaluation what
+    /// the backstepping law's step was; `q_d` moves on with the reference.
+    fn law_torques(
+        &mut self,
+        q: &[f64],
+        qdot: &[f64],
+        dt: f64,
+    ) -> (DVector<f64>, Option<BacksteppingStep>) {
         const FINITE: &str = "encoder readings, twists and IK rates are finite, one per joint";
         match &mut self.law {
             JointTorqueLaw::Computed(law) => {
-                let rest = vec![0.0; q.len()];
+                let qdot_d = DVector::from_column_slice(&self.arm.qdot_command);
+                let (v_r, a_r) = self
+                    .integral
+                    .shape(q, qdot, &qdot_d, &DVector::zeros(q.len()));
                 let torques = law
-                    .torques(q, qdot, &self.arm.qdot_command, &rest)
+                    .torques(q, qdot, v_r.as_slice(), a_r.as_slice())
                     .expect(FINITE);
+                self.integral.advance(qdot_d.as_slice(), dt);
                 (torques, None)
             }
             JointTorqueLaw::Backstepping(state) => {
@@ -121,19 +137,22 @@ impl TorquePlant {
                     .weights
                     .unwrap_or(CouplingWeights::new(1.0, 0.0).expect("valid weights"));
                 let (twist, rate) = state.ramp.at(self.clock_s);
-                let out = state
+                let (qdot_d, qddot_d, ik_damping) =
+                    state.law.reference(q, qdot, &twist, &rate).expect(FINITE);
+                let (v_r, a_r) = self.integral.shape(q, qdot, &qdot_d, &qddot_d);
+                let torques = state
                     .law
-                    .torques(q, qdot, &twist, &rate, &weights)
+                    .tracking_torques(q, qdot, &v_r, &a_r, &weights)
                     .expect(FINITE);
-                self.qdot_reference
-                    .copy_from_slice(out.qdot_desired.as_slice());
-                let s = DVector::from_column_slice(qdot) - &out.qdot_desired;
+                self.qdot_reference.copy_from_slice(qdot_d.as_slice());
+                self.integral.advance(qdot_d.as_slice(), dt);
+                let s = DVector::from_column_slice(qdot) - &qdot_d;
                 let mass = state.truth.mass_matrix(q).expect(FINITE);
                 let evaluation = BacksteppingStep {
                     tracking_energy_j: 0.5 * s.dot(&(mass * &s)),
-                    ik_damped: out.ik_damping > 0.0,
+                    ik_damped: ik_damping > 0.0,
                 };
-                (out.torques, Some(evaluation))
+                (torques, Some(evaluation))
             }
         }
     }
@@ -157,7 +176,7 @@ impl TorquePlant {
                 limit_rad_s: self.speed_limits[joint],
             });
         }
-        let (torques, evaluation) = self.law_torques(&q, &qdot);
+        let (torques, evaluation) = self.law_torques(&q, &qdot, dt);
         let joints = self.torques.iter_mut().zip(&mut self.torque_ratios);
         for (((out, ratio), tau), effort) in joints.zip(torques.iter()).zip(&self.efforts) {
             *ratio = tau / effort;
@@ -235,6 +254,7 @@ impl Plant for TorquePlant {
         self.arm.start_servoing();
         self.arm.world.set_motors_on(false);
         self.servoing = true;
+        self.integral.reset(&self.arm.world.positions());
         if let JointTorqueLaw::Backstepping(state) = &mut self.law {
             // From rest: the first twist ramps in from zero.
             state.ramp = TwistRamp::new(state.ramp.period_s()).expect("a valid period");
@@ -296,7 +316,11 @@ mod tests {
         let gain = sim.config().torque.unwrap().tracking_gain_per_s;
         let law = ComputedTorque::new(sim.believed_dynamics().unwrap(), gain).unwrap();
         (
-            TorquePlant::new(arm, JointTorqueLaw::Computed(law)),
+            TorquePlant::new(
+                arm,
+                JointTorqueLaw::Computed(law),
+                IntegralReference::new(0.0, 6).unwrap(),
+            ),
             sim.config().physics.dt_s,
         )
     }
@@ -312,7 +336,11 @@ mod tests {
         let state =
             BacksteppingState::new(law, config.camera_period_s(), sim.true_dynamics().unwrap());
         (
-            TorquePlant::new(arm, JointTorqueLaw::Backstepping(Box::new(state))),
+            TorquePlant::new(
+                arm,
+                JointTorqueLaw::Backstepping(Box::new(state)),
+                IntegralReference::new(0.0, 6).unwrap(),
+            ),
             config.physics.dt_s,
         )
     }

@@ -4,7 +4,7 @@
 
 use nalgebra::Isometry3;
 use servo_control::EndEffectorTwist;
-use servo_dynamics::{Backstepping, ComputedTorque};
+use servo_dynamics::{Backstepping, ComputedTorque, IntegralReference};
 use servo_kinematics::JointKind;
 use servo_scenario::{Mode, TorqueLaw};
 
@@ -134,5 +134,7 @@ fn torque_plant(sim: &Simulation) -> Result<TorquePlant, SimError> {
             ),
         });
     }
-    Ok(TorquePlant::new(arm_plant(sim)?, law))
+    let integral = IntegralReference::new(control.integral_gain_per_s, joints.len())
+        .expect("validation checks the gain");
+    Ok(TorquePlant::new(arm_plant(sim)?, law, integral))
 }

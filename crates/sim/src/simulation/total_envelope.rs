@@ -23,6 +23,7 @@ pub(crate) struct TotalEnvelope {
     worst_ratio: f64,
     ik_damped_steps: u64,
     model_exact: bool,
+    without_integral_action: bool,
 }
 
 impl TotalEnvelope {
@@ -34,12 +35,16 @@ impl TotalEnvelope {
         checks: &RobustChecks,
         envelope: Option<&Envelope>,
     ) -> Option<TotalEnvelope> {
-        let gains = config.torque?.backstepping?.gains;
+        let torque = config.torque?;
+        let gains = torque.backstepping?.gains;
         let believed = config.believed_dynamics;
         let model_exact = believed.mass_scale == 1.0
             && believed.inertia_scale == 1.0
             && believed.payload == config.payload;
-        TotalEnvelope::new(checks, &gains, envelope, config.physics.dt_s, model_exact)
+        let mut total =
+            TotalEnvelope::new(checks, &gains, envelope, config.physics.dt_s, model_exact)?;
+        total.without_integral_action = torque.integral_gain_per_s == 0.0;
+        Some(total)
     }
 
     /// The envelope for the robust law's `checks` and the backstepping `gains`
@@ -65,6 +70,7 @@ impl TotalEnvelope {
             worst_ratio: 0.0,
             ik_damped_steps: 0,
             model_exact,
+            without_integral_action: true,
         })
     }
 
@@ -90,6 +96,7 @@ impl TotalEnvelope {
             ik_damped_steps: self.ik_damped_steps,
             model_exact: self.model_exact,
             within_efforts: max_torque_ratio.is_some_and(|r| r <= 1.0),
+            without_integral_action: self.without_integral_action,
         }
     }
 }
