@@ -893,6 +893,10 @@ fn torque_payload_and_believed_dynamics_are_checked_and_reach_the_config() {
         err.contains("torque") && err.contains("mode = \"torque\""),
         "{err}"
     );
+    let err = with(&[torque, "torque.integral_gain_per_s=-1.0"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("torque.integral_gain_per_s"), "{err}");
     let err = with(&[torque, "torque.gain=3.0"]).unwrap_err().to_string();
     assert!(err.contains("gain"), "an unknown key is named: {err}");
 
@@ -906,6 +910,7 @@ fn torque_payload_and_believed_dynamics_are_checked_and_reach_the_config() {
     .unwrap()
     .config;
     assert_eq!(config.torque.unwrap().tracking_gain_per_s, 20.0);
+    assert_eq!(config.torque.unwrap().integral_gain_per_s, 0.0, "none unless stated");
     assert_eq!(config.payload.unwrap().mass_kg, 2.0);
     let believed = config.believed_dynamics.payload.unwrap();
     assert_eq!((believed.mass_kg, believed.offset_m.z), (2.0, 0.1));
