@@ -910,7 +910,11 @@ fn torque_payload_and_believed_dynamics_are_checked_and_reach_the_config() {
     .unwrap()
     .config;
     assert_eq!(config.torque.unwrap().tracking_gain_per_s, 20.0);
-    assert_eq!(config.torque.unwrap().integral_gain_per_s, 0.0, "none unless stated");
+    assert_eq!(
+        config.torque.unwrap().integral_gain_per_s,
+        0.0,
+        "none unless stated"
+    );
     assert_eq!(config.payload.unwrap().mass_kg, 2.0);
     let believed = config.believed_dynamics.payload.unwrap();
     assert_eq!((believed.mass_kg, believed.offset_m.z), (2.0, 0.1));
