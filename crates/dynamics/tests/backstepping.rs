@@ -326,21 +326,27 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
     Some((v_rate + v_s_rate - bound) / scale)
 }
 
+/// The largest of `count` draws of `sample` that fall in the proof's case.
+fn largest(seed: u64, count: usize, mut sample: impl FnMut(&mut ChaCha8Rng) -> Option<f64>) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut tried, mut largest) = (0, f64::NEG_INFINITY);
+    while tried < count {
+        if let Some(value) = sample(&mut rng) {
+            tried += 1;
+            largest = largest.max(value);
+        }
+    }
+    largest
+}
+
 #[test]
 fn the_total_lyapunov_rate_obeys_its_bound_on_random_states() {
     // The central differences of the reference and of M along the motion
     // carry h^2 |qdot|^3 (1e-11 at h = 1e-7, |qdot| <= 20) and 1e-16 / h of
     // round-off: ~1e-9 of the scale. Half the states sit where the proof's
     // Young inequalities are tight, so the largest margin comes near zero.
-    let mut rng = ChaCha8Rng::seed_from_u64(31);
-    let (mut tried, mut worst) = (0, f64::NEG_INFINITY);
-    while tried < 2000 {
-        if let Some(m) = margin(&mut rng, 1.0) {
-            tried += 1;
-            worst = worst.max(m);
-        }
-    }
-    println!("worst (V_total' - bound) / scale over {tried} states: {worst:e}");
+    let worst = largest(31, 2000, |rng| margin(rng, 1.0));
+    println!("worst (V_total' - bound) / scale over 2000 states: {worst:e}");
     assert!(worst < 1e-6, "{worst:e}");
 }
 
@@ -348,14 +354,7 @@ fn the_total_lyapunov_rate_obeys_its_bound_on_random_states() {
 fn without_enough_coupling_damping_the_bound_fails_somewhere() {
     // Without the coupling damping (k_d = 0) the coupling of s is not
     // dominated, and random states find where the rate exceeds the bound.
-    let mut rng = ChaCha8Rng::seed_from_u64(32);
-    let (mut tried, mut worst) = (0, f64::NEG_INFINITY);
-    while tried < 2000 {
-        if let Some(m) = margin(&mut rng, 0.0) {
-            tried += 1;
-            worst = worst.max(m);
-        }
-    }
+    let worst = largest(32, 2000, |rng| margin(rng, 0.0));
     println!("worst without damping: {worst:e}");
     assert!(worst > 1e-3, "{worst:e}");
 }
@@ -422,15 +421,8 @@ fn the_coupling_damping_dominates_the_coupling_and_no_more_than_needed() {
     // the reference feature's coupling lines up with the mount and the
     // offset, so over random states the ratio must stay under 1 (up to
     // round-off in solving A) and come close to it.
-    let mut rng = ChaCha8Rng::seed_from_u64(33);
-    let (mut tried, mut largest) = (0, 0.0f64);
-    while tried < 3000 {
-        if let Some(ratio) = coupling_ratio(&mut rng) {
-            tried += 1;
-            largest = largest.max(ratio);
-        }
-    }
-    println!("largest coupling ratio over {tried} states: {largest}");
+    let largest = largest(33, 3000, coupling_ratio);
+    println!("largest coupling ratio over 3000 states: {largest}");
     assert!(largest <= 1.0 + 1e-9, "{largest}");
     assert!(largest > 0.8, "the lemma's bound is loose: {largest}");
 }
