@@ -28,16 +28,8 @@ cases_latency=${CASES_LATENCY:-200} cases_cal=${CASES_CAL:-400}
 duration=${DURATION:-300} docs=${DOCS:-docs} assets=${ASSETS:-assets/tuned}
 mkdir -p "$dir" "$assets"
 
-# Runs "$@" and appends its wall time to timing.md, under the part's name $1.
-timed() {
-    local name=$1 start
-    shift
-    start=$(date +%s)
-    echo "== $name: started $(date +%T)"
-    "$@"
-    printf '| %s | %s | %d s |\n' "$name" "$(date -u +%FT%TZ)" $(($(date +%s) - start)) >>"$dir/timing.md"
-}
-[ -s "$dir/timing.md" ] || printf '| part | finished | wall time of this invocation |\n| --- | --- | --- |\n' >"$dir/timing.md"
+# shellcheck source=tools/timing.sh
+. tools/timing.sh
 
 map_vary=(--vary 'mount=rotation(0,89)' --vary 'initial.camera=rotation(0,15)'
     --vary 'controller.z_guess_m=uniform(0.35,0.6)')

@@ -26,15 +26,8 @@ budget=${BUDGET:-200} candidates=${CANDIDATES:-8} tune_holdout=${TUNE_HOLDOUT:-1
 cases=${CASES:-200} docs=${DOCS:-docs/sweep-torque}
 mkdir -p "$dir" "$docs"
 
-timed() {
-    local name=$1 start
-    shift
-    start=$(date +%s)
-    echo "== $name: started $(date +%T)"
-    "$@"
-    printf '| %s | %s | %d s |\n' "$name" "$(date -u +%FT%TZ)" $(($(date +%s) - start)) >>"$dir/timing.md"
-}
-[ -s "$dir/timing.md" ] || printf '| part | finished | wall time of this invocation |\n| --- | --- | --- |\n' >"$dir/timing.md"
+# shellcheck source=tools/timing.sh
+. tools/timing.sh
 
 vary=(--vary 'mount=rotation(0,45)' --vary 'initial.camera=rotation(0,15)')
 laws=(velocity computed-torque backstepping computed-torque-integral backstepping-integral)

@@ -217,9 +217,21 @@ fn lyapunov_rate(scene: &Scene, twist: &[f64]) -> f64 {
     scene.e_w.dot(&e_w_rate) + scene.z1_star * scene.e_v.dot(&e_v_rate)
 }
 
-/// `(V_total' - bound) / scale` at one random state, or `None` for a state
-/// outside the proof's case (the point behind the camera, a damped Jacobian).
-fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
+/// One random state of the whole loop: an arm at `q`, the robust law, the
+/// scene it measures, its twist `u` and coupling weights `alpha_1`, `rho'`.
+struct Case {
+    model: ChainDynamics,
+    chain: SerialChain,
+    q: Vec<f64>,
+    law: Robust25D,
+    scene: Scene,
+    u: Vector6<f64>,
+    alpha: f64,
+    rho: f64,
+}
+
+/// A random [`Case`], or `None` when the reference point is behind the camera.
+fn case(rng: &mut ChaCha8Rng) -> Option<Case> {
     let model = random_arm(rng);
     let chain = model.chain().clone();
     let q: Vec<f64> = (0..6).map(|_| rng.random_range(-3.0..3.0)).collect();
@@ -228,6 +240,31 @@ fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
     let twist = law.compute(&scene.measurement).unwrap();
     let u = Vector6::from_iterator(twist.linear.iter().chain(twist.angular.iter()).copied());
     let (alpha, rho) = law.coupling(&scene.measurement).unwrap();
+    Some(Case {
+        model,
+        chain,
+        q,
+        law,
+        scene,
+        u,
+        alpha,
+        rho,
+    })
+}
+
+/// `(V_total' - bound) / scale` at one random state, or `None` for a state
+/// outside the proof's case (the point behind the camera, a damped Jacobian).
+fn margin(rng: &mut ChaCha8Rng, damping_factor: f64) -> Option<f64> {
+    let Case {
+        model,
+        chain,
+        q,
+        law,
+        scene,
+        u,
+        alpha,
+        rho,
+    } = case(rng)?;
     let certificate = law.certificate();
     let minimum = BacksteppingRates::new(
         certificate.c_w,
@@ -365,14 +402,16 @@ fn without_enough_coupling_damping_the_bound_fails_somewhere() {
 /// same law without damping). The maximum of the concave quadratic is
 /// `g^T A^-1 g / 4` with `g_i = V'(J e_i)` and `tau_d(s) = -A s`.
 fn coupling_ratio(rng: &mut ChaCha8Rng) -> Option<f64> {
-    let model = random_arm(rng);
-    let chain = model.chain().clone();
-    let q: Vec<f64> = (0..6).map(|_| rng.random_range(-3.0..3.0)).collect();
-    let (mut law, bounds) = robust_law(rng);
-    let scene = scene(rng, &chain, &q, &bounds)?;
-    let twist = law.compute(&scene.measurement).unwrap();
-    let u = Vector6::from_iterator(twist.linear.iter().chain(twist.angular.iter()).copied());
-    let (alpha, rho) = law.coupling(&scene.measurement).unwrap();
+    let Case {
+        model,
+        chain,
+        q,
+        law: _,
+        scene,
+        u,
+        alpha,
+        rho,
+    } = case(rng)?;
     let weights = CouplingWeights::new(alpha, rho).unwrap();
     let k_d = rng.random_range(0.1..10.0);
     let e_0 = 10f64.powf(rng.random_range(-3.0..0.5));
