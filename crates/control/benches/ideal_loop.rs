@@ -52,6 +52,7 @@ fn build(vision: bool) -> IdealLoop<Robust25D> {
         reference_offset_max: 0.5,
         latency_frames: 0,
         hold: TwistHold::ZeroOrder,
+        servos: None,
     };
     let gains = largest_certified_gains(0.5, 1.1, 0.9, &bounds, Some(&sampled)).unwrap();
     let law = Robust25D::new(RobustConfig {

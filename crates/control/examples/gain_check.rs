@@ -41,6 +41,7 @@ fn main() {
             reference_offset_max: 0.0,
             latency_frames: 0,
             hold: TwistHold::ZeroOrder,
+            servos: None,
         };
         for factor in [1.1, 1.5, 2.0, 3.0] {
             // k_v chosen so that c_v = c_w (balanced rates): k_v = k_w (1 - 1/factor).
@@ -78,6 +79,7 @@ fn main() {
         reference_offset_max: 0.0,
         latency_frames: 0,
         hold: TwistHold::ZeroOrder,
+        servos: None,
     };
     let g = largest_certified_gains(0.5, 1.1, 1.0, &bounds, Some(&s)).expect("certifiable");
     let c = check_gains(&g, &bounds, Some(&s)).expect("accepted");
@@ -116,6 +118,7 @@ fn main() {
                 reference_offset_max: 0.0,
                 latency_frames,
                 hold: TwistHold::ZeroOrder,
+                servos: None,
             };
             let best = fastest_certified_gains(&bounds, &s).expect("certifiable");
             let (g, c) = (best.gains, &best.certificate);

@@ -18,7 +18,7 @@
 //! - [`error_system`]: `rotation_error` (17), `translation_error` (21)-(24), `l_v` (30),
 //!   `l_vw` (31), `l_w` (32)-(33), `f_bound` (41), `rho` (43), `rho_prime`, `open_loop_rates` (28)-(29).
 //! - [`Robust25D`] (39)-(42) with [`RobustConfig`] = [`RobustGains`] + [`RobustBounds`] +
-//!   optional [`SampledLoop`] (camera period, latency); [`check_gains`] /
+//!   optional [`SampledLoop`] (camera period, latency, the [`actuator`]'s servos); [`check_gains`] /
 //!   [`largest_certified_gains`] / [`fastest_certified_gains`] return a [`Certificate`] (lambda_0, convergence time,
 //!   margins, [`Coverage`]: what is proven, what heuristic, what not covered, warnings)
 //!   or a typed refusal.
@@ -33,6 +33,7 @@
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they reject NaN too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod actuator;
 pub mod baselines;
 pub mod controller;
 pub mod error_system;
@@ -42,6 +43,10 @@ pub mod measurement;
 pub mod perception;
 pub mod robust;
 
+pub use actuator::{
+    displacement_weights, mixed_loop_limit, servo_loop_limit, soft_start_frames, ServoActuator,
+    ServoResponse, SoftStart,
+};
 pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
 pub use controller::{Controller, Validation};
 pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
@@ -50,7 +55,8 @@ pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{
     check_gains, delayed_loop_limit, fastest_certified_gains, largest_certified_gains,
     minimum_k_n1, ramped_loop_limit, Certificate, CertifiedGains, Claim, Coverage, Robust25D,
-    RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins, TwistHold, NOT_MODELLED,
+    RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins, ServoClaim, ServoMargins,
+    TwistHold, NOT_MODELLED, NOT_MODELLED_WITH_SERVOS, RATE_FRACTION,
 };
 
 /// Everything that can go wrong in configuring or running a law.

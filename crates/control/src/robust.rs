@@ -3,6 +3,7 @@
 
 use nalgebra::Vector2;
 
+use crate::actuator::{servo_loop_limit, soft_start_frames, ServoActuator};
 use crate::controller::{Controller, Validation};
 use crate::error_system::{f_bound, l_v, rho_prime, rotation_error, translation_error};
 use crate::measurement::{EndEffectorTwist, Measurement, ReferenceFeature};
@@ -47,6 +48,9 @@ pub struct SampledLoop {
     pub latency_frames: usize,
     /// How the plant holds the twist between frames.
     pub hold: TwistHold,
+    /// The joint servos between the twist and the arm, when the plant has
+    /// them (the velocity interface); `None` takes the twist as the camera's.
+    pub servos: Option<ServoActuator>,
 }
 
 /// How the twist reaches the plant between camera frames.
@@ -138,8 +142,33 @@ pub enum Claim {
     NotCovered,
 }
 
+/// How the servos of a velocity interface are covered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ServoClaim {
+    /// No servo model was given (a kinematic or a torque plant, or a
+    /// continuous-time study): [`NOT_MODELLED`] names them.
+    NotModelled,
+    /// A heuristic, not a proof: half the exact stability limit of the frozen
+    /// sampled loop with the servos' response (the rate limit ramping each
+    /// step over at most `limiter_fraction` of a frame, the PD's transient),
+    /// the loop gain below the rate bound, and a soft start.
+    Heuristic {
+        /// `max(g, k_w) / min_i(a_i / v_i)`.
+        limiter_fraction: f64,
+        /// The slowest joint's PD lag `I / D`, s.
+        lag_s: f64,
+        /// Frames of the soft start.
+        soft_start_frames: usize,
+    },
+    /// Modelled, and the gains or the plant leave the model.
+    NotCovered {
+        /// Why.
+        reason: &'static str,
+    },
+}
+
 /// What a [`Certificate`] covers, so that a summary can say it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coverage {
     /// The continuous-time loop: always [`Claim::Proof`].
     pub continuous_time: Claim,
@@ -149,8 +178,11 @@ pub struct Coverage {
     /// Dropped frames (the last twist held): always [`Claim::NotCovered`]. A hold can
     /// last arbitrarily long with a positive probability, so no gain bounds it.
     pub drops: Claim,
-    /// Effects of a real loop the check does not model at all ([`NOT_MODELLED`]):
-    /// the certificate promises nothing about them.
+    /// The joint servos ([`SampledLoop::servos`]).
+    pub servos: ServoClaim,
+    /// Effects of a real loop the check does not model at all ([`NOT_MODELLED`],
+    /// or [`NOT_MODELLED_WITH_SERVOS`] when the servos are modelled): the
+    /// certificate promises nothing about them.
     pub not_modelled: &'static [&'static str],
 }
 
@@ -165,8 +197,21 @@ pub const NOT_MODELLED: [&str; 4] = [
     "pixel noise",
 ];
 
+/// What the check leaves out when it models the servos ([`ServoClaim`]): the
+/// IK's uniform scaling to the speed limits (a gain below 1 that the frozen
+/// loop does not see), its damping near singularities, the Jacobian's change
+/// along the path (the rate bound takes the joint command as the twist's image
+/// under a fixed Jacobian), the field of view and pixel noise.
+pub const NOT_MODELLED_WITH_SERVOS: [&str; 5] = [
+    "joint speed limits (the IK's uniform scaling)",
+    "the IK's damping near singularities",
+    "the Jacobian's change along the path",
+    "the field of view",
+    "pixel noise",
+];
+
 impl Coverage {
-    fn new(sampled: Option<&SampledLoop>) -> Self {
+    fn new(sampled: Option<&SampledLoop>, servos: ServoClaim) -> Self {
         Self {
             continuous_time: Claim::Proof,
             sampled: sampled.map_or(Claim::NotCovered, |s| Claim::Heuristic {
@@ -174,7 +219,31 @@ impl Coverage {
                 hold: s.hold,
             }),
             drops: Claim::NotCovered,
-            not_modelled: &NOT_MODELLED,
+            servos,
+            not_modelled: if servos == ServoClaim::NotModelled {
+                &NOT_MODELLED
+            } else {
+                &NOT_MODELLED_WITH_SERVOS
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for ServoClaim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServoClaim::NotModelled => write!(f, "not modelled"),
+            ServoClaim::Heuristic {
+                limiter_fraction,
+                lag_s,
+                soft_start_frames,
+            } => write!(
+                f,
+                "heuristic (the rate limit ramps each step over at most {:.0}% of a frame, PD lag {:.2} ms, soft start over {soft_start_frames} frames; half the exact limit of the frozen linear loop)",
+                100.0 * limiter_fraction,
+                1e3 * lag_s
+            ),
+            ServoClaim::NotCovered { reason } => write!(f, "not covered ({reason})"),
         }
     }
 }
@@ -200,10 +269,11 @@ impl std::fmt::Display for Coverage {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "continuous time: {}; sampled loop: {}; dropped frames: {}; not modelled: {}",
+            "continuous time: {}; sampled loop: {}; dropped frames: {}; servos: {}; not modelled: {}",
             self.continuous_time,
             self.sampled,
             self.drops,
+            self.servos,
             self.not_modelled.join(", ")
         )
     }
@@ -221,6 +291,90 @@ pub struct SampledMargins {
     pub limit: f64,
     /// `max(g, k_w) T / limit`: must not exceed 1.
     pub utilization: f64,
+    /// The servos' part, when [`SampledLoop::servos`] is given.
+    pub servos: Option<ServoMargins>,
+}
+
+/// The servos' part of the sampled-loop heuristic ([`ServoClaim`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServoMargins {
+    /// `min_i a_i / v_i`, 1/s.
+    pub rate_bound_per_s: f64,
+    /// `beta = max(g, k_w) / rate_bound`: the share of a frame over which the
+    /// rate limit ramps a step (the model needs `beta <= 1`).
+    pub limiter_fraction: f64,
+    /// Half the exact limit of the frozen loop with the servos' response, on
+    /// `max(g, k_w) T` ([`servo_loop_limit`]).
+    pub limit: f64,
+    /// `max(g, k_w) T / limit`.
+    pub utilization: f64,
+    /// The soft start these gains need ([`soft_start_frames`]); `None` when
+    /// the loop gain is at or above the rate bound.
+    pub soft_start_frames: Option<usize>,
+}
+
+/// The largest share of the servos' rate bound that certified gains use: the
+/// margin kept in hand, as the sampled loop keeps half its limit.
+pub const RATE_FRACTION: f64 = 0.5;
+
+/// The servos' half-limit on `max(g, k_w) T` with the rate limit ramping a
+/// step over up to `beta` of a frame ([`servo_loop_limit`]).
+fn servo_bound(
+    theta0_max_rad: f64,
+    sampled: &SampledLoop,
+    servos: &ServoActuator,
+    beta: f64,
+) -> f64 {
+    0.5 * servo_loop_limit(
+        theta0_max_rad,
+        sampled.latency_frames,
+        sampled.hold,
+        beta,
+        &servos.response,
+        sampled.camera_period_s,
+    )
+}
+
+/// The servos' margins at loop gain `worst` = `max(g, k_w)`, and their claim.
+fn servo_margins(
+    theta0_max_rad: f64,
+    sampled: &SampledLoop,
+    servos: &ServoActuator,
+    worst: f64,
+) -> (ServoMargins, ServoClaim) {
+    let beta = worst / servos.rate_bound_per_s;
+    let limit = servo_bound(theta0_max_rad, sampled, servos, beta.min(1.0));
+    let utilization = worst * sampled.camera_period_s / limit;
+    let frames = soft_start_frames(servos.rate_bound_per_s, worst, sampled.camera_period_s);
+    let claim = if beta >= 1.0 {
+        ServoClaim::NotCovered {
+            reason: "the loop gain is at or above the servos' rate bound min a_i / v_i, so their acceleration limits act",
+        }
+    } else if utilization > 1.0 {
+        ServoClaim::NotCovered {
+            reason: "the loop gain times the period is above half the exact limit of the frozen loop with the servos' response",
+        }
+    } else if !servos.soft_start {
+        ServoClaim::NotCovered {
+            reason: "no soft start: the first command steps past the acceleration limits",
+        }
+    } else {
+        ServoClaim::Heuristic {
+            limiter_fraction: beta,
+            lag_s: servos.response.lag_s(),
+            soft_start_frames: frames.expect("beta < 1"),
+        }
+    };
+    (
+        ServoMargins {
+            rate_bound_per_s: servos.rate_bound_per_s,
+            limiter_fraction: beta,
+            limit,
+            utilization,
+            soft_start_frames: frames,
+        },
+        claim,
+    )
 }
 
 /// Fraction of a limit above which the check warns.
@@ -422,6 +576,7 @@ pub fn check_gains(
             gains.k_n1, k_n1_min
         ));
     }
+    let mut servo_claim = ServoClaim::NotModelled;
     let sampled_margins = match sampled {
         None => None,
         Some(s) => {
@@ -453,11 +608,17 @@ pub fn check_gains(
                     "sampled loop: g T = {product:.4} is within 10% of its heuristic bound {limit:.4}"
                 ));
             }
+            let servos = s.servos.map(|servos| {
+                let (margins, claim) = servo_margins(theta_max, s, &servos, worst);
+                servo_claim = claim;
+                margins
+            });
             Some(SampledMargins {
                 translational_loop_gain: g,
                 rotational_loop_gain: gains.k_w,
                 limit,
                 utilization: product / limit,
+                servos,
             })
         }
     };
@@ -473,7 +634,7 @@ pub fn check_gains(
         lambda_0,
         convergence_time_s: 1e6f64.ln() / lambda_0,
         sampled: sampled_margins,
-        coverage: Coverage::new(sampled),
+        coverage: Coverage::new(sampled, servo_claim),
         warnings,
     })
 }
@@ -539,6 +700,13 @@ const OPTIMUM_BACKOFF: f64 = 1e-9;
 /// sampled-loop heuristic accepts for these bounds and this camera (period, `z_min`,
 /// reference offset, latency), with their certificate. Issue 14, item 6.
 ///
+/// With [`SampledLoop::servos`] the budget `G` below is also at most the
+/// servos' half-limit with the rate limit ramping up to half a frame, over
+/// `T`, and [`RATE_FRACTION`] of their rate bound: so `beta <= 1/2`, a soft
+/// start exists, and the servos are covered ([`ServoClaim::Heuristic`]); the
+/// servos' limit is the least over ramp shares up to `beta`, so it does not
+/// fall as `beta` does and the check at the gains' own `beta` passes too.
+///
 /// Derivation. With `G = bound / T` (the bound of [`check_gains`]) the constraints
 /// are `a k_v + b k_n1 k_w^2 <= G` (`g` of [`translational_loop_gain`] is linear in
 /// `k_v` and in `k_n1 k_w^2`: `a = 1/(3 f^2 z_min)`, `b = rho'^2 / (3 f z_min)`) and
@@ -558,8 +726,14 @@ pub fn fastest_certified_gains(
 ) -> Result<CertifiedGains, ControlError> {
     check_bounds(bounds, Some(sampled))?;
     let lambda_1 = bounds.theta0_max_rad.cos();
-    let budget = sampled_bound(bounds.theta0_max_rad, sampled) / sampled.camera_period_s
-        * (1.0 - OPTIMUM_BACKOFF);
+    let mut budget = sampled_bound(bounds.theta0_max_rad, sampled) / sampled.camera_period_s;
+    if let Some(servos) = &sampled.servos {
+        let servo_limit = servo_bound(bounds.theta0_max_rad, sampled, servos, RATE_FRACTION);
+        budget = budget
+            .min(servo_limit / sampled.camera_period_s)
+            .min(RATE_FRACTION * servos.rate_bound_per_s);
+    }
+    let budget = budget * (1.0 - OPTIMUM_BACKOFF);
     // The coefficients of g, from the formula the check uses.
     let a = translational_loop_gain(
         &RobustGains {

@@ -11,7 +11,7 @@ use servo_control::ideal_loop::{IdealLoop, Perception, Timing};
 use servo_control::{
     check_gains, delayed_loop_limit, largest_certified_gains, minimum_k_n1, ramped_loop_limit,
     Claim, ControlError, Controller, Coverage, ReferenceFeature, Robust25D, RobustBounds,
-    RobustConfig, RobustGains, SampledLoop, TwistHold, NOT_MODELLED,
+    RobustConfig, RobustGains, SampledLoop, ServoClaim, TwistHold, NOT_MODELLED,
 };
 
 const T_30HZ: f64 = 1.0 / 30.0;
@@ -417,6 +417,7 @@ fn latency_tightens_the_check_and_the_certificate_states_its_coverage() {
             continuous_time: Claim::Proof,
             sampled: Claim::NotCovered,
             drops: Claim::NotCovered,
+            servos: ServoClaim::NotModelled,
             not_modelled: &NOT_MODELLED,
         }
     );
@@ -451,6 +452,7 @@ fn latency_tightens_the_check_and_the_certificate_states_its_coverage() {
                     hold: TwistHold::ZeroOrder,
                 },
                 drops: Claim::NotCovered,
+                servos: ServoClaim::NotModelled,
                 not_modelled: &NOT_MODELLED,
             }
         );
@@ -475,7 +477,7 @@ fn latency_tightens_the_check_and_the_certificate_states_its_coverage() {
             .coverage
             .to_string(),
         "continuous time: proof; sampled loop: heuristic (3 frames latency, half the exact limit of \
-         the frozen linear loop); dropped frames: not covered; not modelled: servo lag, joint speed and \
+         the frozen linear loop); dropped frames: not covered; servos: not modelled; not modelled: servo lag, joint speed and \
          acceleration limits, the field of view, pixel noise"
     );
 }

@@ -1121,6 +1121,7 @@ fn robust_law(
         reference_offset_max,
         latency_frames: camera.latency_frames,
         hold: camera.hold,
+        servos: None,
     };
     if gains.certified {
         Robust25D::certified(bounds, sampled, reference)

@@ -60,6 +60,7 @@ pub fn scene_sampled_loop(period_s: f64) -> SampledLoop {
         reference_offset_max: 0.0,
         latency_frames: 0,
         hold: TwistHold::ZeroOrder,
+        servos: None,
     }
 }
 
@@ -290,6 +291,7 @@ fn loop_gain_now(law: &Robust25D, m_norm: f64, alpha: f64) -> f64 {
         reference_offset_max: m_norm,
         latency_frames: 0,
         hold: TwistHold::ZeroOrder,
+        servos: None,
     };
     translational_loop_gain(&c.gains, &bounds, &sampled).max(c.gains.k_w)
 }
