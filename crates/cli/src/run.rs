@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
-    /// Print the summary as one JSON object (`servo.run/6`) on stdout, and nothing else.
+    /// Print the summary as one JSON object (`servo.run/7`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).
@@ -365,10 +365,11 @@ fn human_summary(
                 (None, None) => {}
             }
             line.push_str(&format!(
-                "\n  gain check: continuous time {}; sampled loop {}; dropped frames {}; not modelled, so not certified: {}",
+                "\n  gain check: continuous time {}; sampled loop {}; dropped frames {}; servos {}; not modelled, so not certified: {}",
                 checks.certificate.continuous_time,
                 checks.certificate.sampled_loop,
                 checks.certificate.drops,
+                checks.certificate.servos,
                 checks.certificate.not_modelled.join(", ")
             ));
             line
@@ -414,7 +415,7 @@ fn certified_gains(config: &servo_sim::scenario::Config) -> Option<String> {
     };
     let gains = law.config().gains;
     config.controller.certified_gains.then(|| format!(
-        "  gains: certified (the fastest certified decay for this bound and camera): k_v = {:.6}, k_w = {:.6}, k_n1 = {:.6}",
+        "  gains: certified (the fastest certified decay for this bound, camera and, at the velocity interface, servos): k_v = {:.6}, k_w = {:.6}, k_n1 = {:.6}",
         gains.k_v, gains.k_w, gains.k_n1
     ))
 }

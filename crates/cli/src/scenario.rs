@@ -60,6 +60,18 @@ pub fn run(args: ScenarioArgs) -> anyhow::Result<Outcome> {
                     servo_sim::scenario::Mode::Kinematic => "kinematic",
                 }
             )];
+            if let servo_sim::scenario::Law::Robust(law) = &config.controller.law {
+                let gains = law.config().gains;
+                lines.push(format!(
+                    "  robust law: k_v = {:.6}, k_w = {:.6}, k_n1 = {:.6} ({}), lambda_0 = {:.6} /s\n  gain check: {}",
+                    gains.k_v,
+                    gains.k_w,
+                    gains.k_n1,
+                    if config.controller.certified_gains { "certified" } else { "given" },
+                    law.certificate().lambda_0,
+                    law.certificate().coverage
+                ));
+            }
             lines.extend(config.warnings.iter().map(|w| format!("  warning: {w}")));
             print_line(lines.join("\n"))?;
         }

@@ -15,7 +15,36 @@
 
 use nalgebra::{Complex, Matrix5, Vector5};
 
-use crate::robust::TwistHold;
+/// How the twist reaches the plant between camera frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TwistHold {
+    /// Held constant from the frame it is applied at (the velocity interface).
+    #[default]
+    ZeroOrder,
+    /// Ramped linearly over one period from the twist in force to the new one
+    /// (the backstepping law's first-order hold, so that its reference is
+    /// differentiable); [`crate::ramped_loop_limit`].
+    Ramp,
+}
+
+impl TwistHold {
+    /// The heuristic's bound on `g T` for this hold, as a formula.
+    pub fn bound_formula(self) -> &'static str {
+        match self {
+            TwistHold::ZeroOrder => "cos((theta_0_max + d pi)/(2d + 1))",
+            TwistHold::Ramp => "tan((pi/2 - theta_0_max)/(2d + 2))",
+        }
+    }
+
+    /// How a description of the sampled loop names the hold: nothing for
+    /// the zero-order hold every velocity-level law has.
+    pub fn note(self) -> &'static str {
+        match self {
+            TwistHold::ZeroOrder => "",
+            TwistHold::Ramp => ", the twist ramped in over a period",
+        }
+    }
+}
 
 /// One joint servo's linear response: the PD on the reference position and
 /// velocity, driving the link.

@@ -45,7 +45,7 @@ pub mod robust;
 
 pub use actuator::{
     displacement_weights, mixed_loop_limit, servo_loop_limit, soft_start_frames, ServoActuator,
-    ServoResponse, SoftStart,
+    ServoResponse, SoftStart, TwistHold,
 };
 pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
 pub use controller::{Controller, Validation};
@@ -56,7 +56,7 @@ pub use robust::{
     check_gains, delayed_loop_limit, fastest_certified_gains, largest_certified_gains,
     minimum_k_n1, ramped_loop_limit, Certificate, CertifiedGains, Claim, Coverage, Robust25D,
     RobustBounds, RobustConfig, RobustGains, SampledLoop, SampledMargins, ServoClaim, ServoMargins,
-    TwistHold, NOT_MODELLED, NOT_MODELLED_WITH_SERVOS, RATE_FRACTION,
+    NOT_MODELLED, NOT_MODELLED_WITH_SERVOS, RATE_FRACTION,
 };
 
 /// Everything that can go wrong in configuring or running a law.

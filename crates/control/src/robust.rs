@@ -3,7 +3,7 @@
 
 use nalgebra::Vector2;
 
-use crate::actuator::{servo_loop_limit, soft_start_frames, ServoActuator};
+use crate::actuator::{servo_loop_limit, soft_start_frames, ServoActuator, TwistHold};
 use crate::controller::{Controller, Validation};
 use crate::error_system::{f_bound, l_v, rho_prime, rotation_error, translation_error};
 use crate::measurement::{EndEffectorTwist, Measurement, ReferenceFeature};
@@ -51,37 +51,6 @@ pub struct SampledLoop {
     /// The joint servos between the twist and the arm, when the plant has
     /// them (the velocity interface); `None` takes the twist as the camera's.
     pub servos: Option<ServoActuator>,
-}
-
-/// How the twist reaches the plant between camera frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum TwistHold {
-    /// Held constant from the frame it is applied at (the velocity interface).
-    #[default]
-    ZeroOrder,
-    /// Ramped linearly over one period from the twist in force to the new one
-    /// (the backstepping law's first-order hold, so that its reference is
-    /// differentiable); [`ramped_loop_limit`].
-    Ramp,
-}
-
-impl TwistHold {
-    /// The heuristic's bound on `g T` for this hold, as a formula.
-    pub fn bound_formula(self) -> &'static str {
-        match self {
-            TwistHold::ZeroOrder => "cos((theta_0_max + d pi)/(2d + 1))",
-            TwistHold::Ramp => "tan((pi/2 - theta_0_max)/(2d + 2))",
-        }
-    }
-
-    /// How a description of the sampled loop names the hold: nothing for
-    /// the zero-order hold every velocity-level law has.
-    pub fn note(self) -> &'static str {
-        match self {
-            TwistHold::ZeroOrder => "",
-            TwistHold::Ramp => ", the twist ramped in over a period",
-        }
-    }
 }
 
 /// The full configuration of [`Robust25D`].

@@ -17,8 +17,8 @@ use servo_control::{
 };
 
 /// The shipped arm's servos (`[servo]` of `default`: K = 2e5, D = 2e3) on a
-/// 1.2 kg m^2 link, the shoulder's order at the taught pose; the wrist's
-/// acceleration limit over its speed limit (10 / 6.28: the rate bound 1.59 /s).
+/// 1.2 kg m^2 link, the shoulder's order at the taught pose; the shoulder's
+/// acceleration limit over its speed limit (5 / pi: the rate bound 1.59 /s).
 fn shipped_servos(soft_start: bool) -> ServoActuator {
     ServoActuator {
         response: ServoResponse {
@@ -26,7 +26,7 @@ fn shipped_servos(soft_start: bool) -> ServoActuator {
             stiffness: 2e5,
             damping: 2e3,
         },
-        rate_bound_per_s: 5.0 / 3.14,
+        rate_bound_per_s: 5.0 / std::f64::consts::PI,
         soft_start,
     }
 }

@@ -132,7 +132,7 @@ pub fn validate(scenario: &Scenario, base_dir: &Path) -> Result<Config, Scenario
                 validation
                     .warnings
                     .into_iter()
-                    .map(|w| format!("controller ({law}): {w}")),
+                    .map(|w| controller_warning(law, &w)),
             )
             .collect(),
     })
@@ -942,6 +942,11 @@ fn placement(key: &str, p: &schema::Placement) -> Result<Placement, ScenarioErro
             "gives neither `joints_rad` nor `camera`; allowed: exactly one of them",
         )),
     }
+}
+
+/// A law's own warning (its gain check's) as the configuration lists it.
+pub fn controller_warning(law: LawName, warning: &str) -> String {
+    format!("controller ({law}): {warning}")
 }
 
 /// The law and its settings. Keys of another law are not an error (a variant

@@ -152,6 +152,12 @@ pub trait Plant: dyn_clone::DynClone {
         None
     }
 
+    /// How the velocity servos tracked the commands so far; `None` for a
+    /// plant whose commands do not go through them while servoing.
+    fn servo_activity(&self) -> Option<servo::ServoActivity> {
+        None
+    }
+
     /// The robust law's coupling weights at the latest measurement, for a
     /// torque law that dominates that coupling (backstepping); a plant whose
     /// law does not use them has nothing to do with them.
@@ -243,6 +249,10 @@ impl Plant for ArmPlant {
             watcher.after_step(&self.world.positions(), &self.world.velocities());
         }
         Ok(())
+    }
+
+    fn servo_activity(&self) -> Option<servo::ServoActivity> {
+        Some(self.servos.activity())
     }
 
     fn hold(&mut self) {

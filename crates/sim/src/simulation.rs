@@ -46,6 +46,7 @@ mod actuate;
 #[cfg(test)]
 mod camera_tests;
 mod capture;
+mod certify;
 mod command;
 mod convergence;
 mod drive;

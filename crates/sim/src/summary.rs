@@ -1,4 +1,4 @@
-//! The run summary, `servo.run/6`: what a run ends with, as a user's test or
+//! The run summary, `servo.run/7`: what a run ends with, as a user's test or
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
 //!
@@ -28,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/6";
+pub const SCHEMA: &str = "servo.run/7";
 
 /// The summary's fields that time the run rather than describe it: no two
 /// runs share their values, so comparisons of runs leave them out.
@@ -266,6 +266,22 @@ pub struct TotalEnvelopeCheck {
     pub without_integral_action: bool,
 }
 
+/// How the command reached the joints: the IK's scaling and the servos'
+/// acceleration limit (the premises of the servos' certificate, counted).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Actuation {
+    /// Servo ticks the IK resolved a twist on.
+    pub ticks: u64,
+    /// Of them, ticks where the IK scaled the joint velocities down (a speed
+    /// or position limit over the period: `scale < 1`).
+    pub ik_scaled_ticks: u64,
+    /// Physics steps the velocity servos tracked a command; `null` at the
+    /// torque interface, whose servos only hold.
+    pub servo_steps: Option<u64>,
+    /// Of them, steps whose command change the servos' acceleration limit cut.
+    pub rate_limited_steps: Option<u64>,
+}
+
 /// What the robust law's gain check covered.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CertificateCoverage {
@@ -277,8 +293,14 @@ pub struct CertificateCoverage {
     pub sampled_loop: String,
     /// Whether frame drops are covered (the hold on a drop is unbounded).
     pub drops: String,
-    /// What the check does not model at all, so does not certify: servo lag,
-    /// joint speed and acceleration limits, the field of view, pixel noise.
+    /// Whether the joint servos are covered: "not modelled" without them (the
+    /// kinematic and torque interfaces), a heuristic with the share of a frame
+    /// the rate limit ramps, the PD's lag and the soft start, or why not.
+    pub servos: String,
+    /// What the check does not model at all, so does not certify: without the
+    /// servos, servo lag, joint speed and acceleration limits, the field of
+    /// view, pixel noise; with them, the IK's speed scaling and damping, the
+    /// Jacobian's change, the field of view, pixel noise.
     pub not_modelled: Vec<String>,
 }
 
@@ -364,6 +386,9 @@ pub struct RunSummary {
     /// asked for (above 1: the effort limit clamped it); `null` in the other
     /// modes.
     pub max_torque_ratio: Option<f64>,
+    /// How the command reached the joints (the IK's scaling, the servos'
+    /// rate limit); `null` for the kinematic plant.
+    pub actuation: Option<Actuation>,
     /// Rejected points and frames, the branch choice.
     pub vision: VisionStatistics,
     /// The robust law's checks; `null` for any other law.

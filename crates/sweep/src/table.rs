@@ -232,6 +232,14 @@ impl Layout {
                 summary(&|s| s["max_torque_ratio"].as_f64()),
             ),
             (
+                "ik_scaled_tick_share".to_owned(),
+                summary(&|s| share(&s["actuation"], "ik_scaled_ticks", "ticks")),
+            ),
+            (
+                "rate_limited_step_share".to_owned(),
+                summary(&|s| share(&s["actuation"], "rate_limited_steps", "servo_steps")),
+            ),
+            (
                 "robust_assumptions_held".to_owned(),
                 Column::Bool(
                     records
@@ -413,4 +421,11 @@ pub fn numeric_params(records: &[Record]) -> BTreeMap<String, Vec<Option<f64>>> 
         }
     }
     out
+}
+
+/// `part / whole` of two counts in a summary's block; `None` when either is
+/// absent or `whole` is 0.
+fn share(block: &Value, part: &str, whole: &str) -> Option<f64> {
+    let whole = block[whole].as_u64().filter(|&w| w > 0)?;
+    Some(block[part].as_u64()? as f64 / whole as f64)
 }

@@ -91,6 +91,17 @@ pub struct JointServos {
     /// The measured q of the previous step (the joints' own advance, for the anti-windup).
     previous_q: Vec<f64>,
     holding: bool,
+    activity: ServoActivity,
+}
+
+/// How often the servos tracked a command, and how often their acceleration
+/// limit shaped it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ServoActivity {
+    /// Physics steps out of a hold (tracking a command).
+    pub steps: u64,
+    /// Of them, steps whose command change the acceleration limit cut.
+    pub rate_limited_steps: u64,
 }
 
 impl JointServos {
@@ -103,7 +114,13 @@ impl JointServos {
             reference_velocity: vec![0.0; n],
             previous_q: q.to_vec(),
             holding: true,
+            activity: ServoActivity::default(),
         }
+    }
+
+    /// Steps tracked and steps rate-limited so far.
+    pub fn activity(&self) -> ServoActivity {
+        self.activity
     }
 
     /// Restarts the reference at the measured `q`, at rest.
@@ -161,6 +178,11 @@ impl JointServos {
         let excess = (0..n)
             .map(|i| (desired(i) - self.reference_velocity[i]).abs() / (p.max_acceleration[i] * dt))
             .fold(1.0, f64::max);
+        if !holding {
+            self.activity.steps += 1;
+            // The limit binds when the change exceeds a step's worth (beyond round-off).
+            self.activity.rate_limited_steps += u64::from(excess > 1.0 + 1e-9);
+        }
         let mut worst: Option<FollowingError> = None;
         for i in 0..n {
             let mut velocity =

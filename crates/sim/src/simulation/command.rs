@@ -1,8 +1,10 @@
 //! Command: what the controller answered becomes the twist in force, or a
 //! fault. A twist that is not finite, or an error, is a fault; a frame without
-//! a measurement holds the twist in force.
+//! a measurement holds the twist in force. Over the first frames a soft start
+//! scales the twist (`Simulation::soft_start`: certified gains at the
+//! velocity interface; one frame, no scaling, otherwise).
 
-use servo_control::ControlError;
+use servo_control::{ControlError, EndEffectorTwist};
 
 use super::run::Run;
 use super::tick::Command;
@@ -23,7 +25,12 @@ impl Run {
         };
         match command {
             Command::Twist(twist) if twist.is_finite() => {
-                self.twist = twist;
+                let scale = self.soft_start.factor(self.commanded_frames);
+                self.commanded_frames += 1;
+                self.twist = EndEffectorTwist {
+                    linear: twist.linear * scale,
+                    angular: twist.angular * scale,
+                };
                 Ok(())
             }
             Command::Twist(_) => Err(fault(

@@ -3,7 +3,7 @@
 //! hand each other are in `tick.rs`.
 
 use nalgebra::Isometry3;
-use servo_control::EndEffectorTwist;
+use servo_control::{EndEffectorTwist, SoftStart};
 use servo_dynamics::{Backstepping, ComputedTorque, IntegralReference};
 use servo_kinematics::JointKind;
 use servo_scenario::{Mode, TorqueLaw};
@@ -31,6 +31,10 @@ pub(crate) struct Run {
     pub period: f64,
     /// The twist in force (held on a dropped or rejected frame).
     pub twist: EndEffectorTwist,
+    /// The soft start the certificate requires (`command.rs`).
+    pub soft_start: SoftStart,
+    /// Twists the controller has answered so far (the soft start's clock).
+    pub commanded_frames: usize,
     /// Since when sigma_min has been below the singularity threshold.
     pub singular_since: Option<f64>,
     /// Consecutive frames the tracker rejected.
@@ -71,6 +75,8 @@ impl Run {
             steps_per_frame,
             period: steps_per_frame as f64 * dt,
             twist: EndEffectorTwist::default(),
+            soft_start: sim.soft_start(),
+            commanded_frames: 0,
             singular_since: None,
             rejected_in_a_row: 0,
             // Less a nanosecond's share: 8 ms of 2 ms steps are 4 steps, not 5.

@@ -14,7 +14,8 @@ use crate::plant::servo::{JointServos, ServoParams};
 use crate::plant::world::{ArmWorld, PhysicsSettings, PlateGeometry};
 
 impl Simulation {
-    /// Resolves a loaded scenario: robot file, chain, servo arrays, placements.
+    /// Resolves a loaded scenario: robot file, chain, servo arrays, placements,
+    /// and the robust law's gain check with the servos (`certify.rs`).
     pub fn new(loaded: LoadedScenario) -> Result<Simulation, SimError> {
         let config = &loaded.config;
         let mut options = LoadOptions::from_env().with_meshes(MeshLoading::Required);
@@ -38,7 +39,7 @@ impl Simulation {
         let desired_q = resolve_placement(config, &chain, "desired", &config.desired, None)?;
         let initial_q =
             resolve_placement(config, &chain, "initial", &config.initial, Some(&desired_q))?;
-        Ok(Simulation {
+        let mut simulation = Simulation {
             loaded: std::sync::Arc::new(loaded),
             robot: std::sync::Arc::new(robot),
             chain,
@@ -46,7 +47,9 @@ impl Simulation {
             tip,
             desired_q,
             initial_q,
-        })
+        };
+        simulation.check_gains_with_servos()?;
+        Ok(simulation)
     }
 
     /// The scenario's arm world (its robot, target plate and physics) at the

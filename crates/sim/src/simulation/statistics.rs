@@ -12,9 +12,9 @@ use super::resolved::Simulation;
 use crate::observe::Snapshot;
 use crate::plant::StepWatcher;
 use crate::summary::{
-    AssumptionsHeld, CertificateCoverage, ConvergenceRuleReport, EnvelopeCheck, Fault, PoseError,
-    RobustLawChecks, RunSummary, SafeStop, SpeedRatio, StopReason, TotalEnvelopeCheck, TrueCheck,
-    VisionStatistics, WindowError, SCHEMA,
+    Actuation, AssumptionsHeld, CertificateCoverage, ConvergenceRuleReport, EnvelopeCheck, Fault,
+    PoseError, RobustLawChecks, RunSummary, SafeStop, SpeedRatio, StopReason, TotalEnvelopeCheck,
+    TrueCheck, VisionStatistics, WindowError, SCHEMA,
 };
 
 /// Length of the window `final_error_window` averages over, s.
@@ -33,6 +33,8 @@ pub(crate) struct RunStatistics {
     joints: Option<Vec<JointLimits>>,
     max_commanded_ratio: f64,
     max_measured_ratio: f64,
+    ik_ticks: u64,
+    ik_scaled_ticks: u64,
     min_limit_margin: f64,
     recent_errors: VecDeque<(f64, PoseError)>,
     /// `[evaluation]`: scores the truth, steers nothing.
@@ -64,6 +66,8 @@ impl RunStatistics {
             joints,
             max_commanded_ratio: 0.0,
             max_measured_ratio: 0.0,
+            ik_ticks: 0,
+            ik_scaled_ticks: 0,
             min_limit_margin: f64::INFINITY,
             recent_errors: VecDeque::new(),
             tolerance: config.evaluation,
@@ -131,6 +135,10 @@ impl RunStatistics {
             .is_some_and(|(old, _)| t - old > FINAL_WINDOW_S + TIME_SLACK_S)
         {
             self.recent_errors.pop_front();
+        }
+        if let Some(ik) = &snapshot.ik {
+            self.ik_ticks += 1;
+            self.ik_scaled_ticks += u64::from(ik.scale < 1.0);
         }
         if let Some(joints) = &self.joints {
             for (qd, limits) in snapshot.qdot_commanded.iter().zip(joints) {
@@ -242,6 +250,7 @@ impl RunStatistics {
                 } else {
                     format!("{} (none occur in this scenario)", c.coverage.drops)
                 },
+                servos: c.coverage.servos.to_string(),
                 not_modelled: c
                     .coverage
                     .not_modelled
@@ -296,6 +305,12 @@ impl RunStatistics {
             }),
             min_limit_margin_rad: self.joints.as_ref().map(|_| self.min_limit_margin),
             max_torque_ratio: inputs.max_torque_ratio,
+            actuation: self.joints.as_ref().map(|_| Actuation {
+                ticks: self.ik_ticks,
+                ik_scaled_ticks: self.ik_scaled_ticks,
+                servo_steps: inputs.servo_activity.map(|a| a.steps),
+                rate_limited_steps: inputs.servo_activity.map(|a| a.rate_limited_steps),
+            }),
             vision: self.vision,
             robust_law: inputs.checks.as_ref().map(|c| {
                 self.robust_law_checks(
@@ -341,6 +356,8 @@ pub(crate) struct SummaryInputs<'a> {
     pub normal_error_deg: Option<f64>,
     /// The plant's peak torque demand ([`crate::plant::Plant::max_torque_ratio`]).
     pub max_torque_ratio: Option<f64>,
+    /// The velocity servos' activity ([`crate::plant::Plant::servo_activity`]).
+    pub servo_activity: Option<crate::plant::servo::ServoActivity>,
     /// The backstepping law's envelope check, under that law.
     pub total_envelope: Option<TotalEnvelopeCheck>,
 }

@@ -448,6 +448,7 @@ impl<'o> Stepper<'o> {
             resolution: self.window.resolution(),
             normal_error_deg,
             max_torque_ratio: self.run.plant.max_torque_ratio(),
+            servo_activity: self.run.plant.servo_activity(),
             total_envelope: self
                 .total_envelope
                 .as_ref()
