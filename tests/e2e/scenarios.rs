@@ -151,6 +151,7 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
         ("near-singularity", args("near-singularity", &[]), true),
         ("mount-80", args("mount-80", &[]), false),
         ("latency-drops", args("latency-drops", &[]), false),
+        ("certified", args("certified", &[]), false),
         ("target-lost", args("target-lost", &[]), false),
         ("torque-computed", args("torque-computed", &[]), false),
         (
@@ -197,6 +198,23 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     assert_converged(get("large-rotation"), 2.67e-6, 0.00082, None);
     assert_converged(get("mount-80"), 9.6e-6, 0.00255, Some(257.8));
     assert_converged(get("latency-drops"), 0.165e-3, 0.0283, Some(60.93));
+    // Certified with the servos in the check: slow gains, started softly, and
+    // the certificate's premises hold in the run: the IK never scales the
+    // joint speeds, and the servos' acceleration limit cuts 1 of 68 080
+    // steps (24 without the soft start, tried on three seeds); V stays
+    // within 1% of its envelope above the tolerance's V_floor (at most 1.01
+    // over 95 cases of docs/research/actuator-certificate.md's 31.25 Hz sweep).
+    let certified = get("certified");
+    assert_converged(certified, 0.174e-3, 0.0282, Some(136.16));
+    let summary = &certified.summary;
+    assert_eq!(summary["true_check"]["converged"], true, "{summary:#}");
+    let servos = summary["robust_law"]["certificate"]["servos"].as_str().unwrap();
+    assert!(servos.starts_with("heuristic ("), "{servos}");
+    assert!(servos.contains("soft start over 40 frames"), "{servos}");
+    assert_eq!(summary["actuation"]["ik_scaled_ticks"], 0, "{summary:#}");
+    assert!(f(summary, &["actuation", "rate_limited_steps"]) <= 5.0, "{summary:#}");
+    assert!(f(summary, &["actuation", "servo_steps"]) > 60_000.0);
+    assert!(f(summary, &["robust_law", "envelope", "worst_ratio_above_floor"]) <= 1.02);
     assert_converged(get("torque-computed"), 0.170e-3, 0.0364, Some(42.08));
     assert!(f(&get("torque-computed").summary, &["max_torque_ratio"]) > 0.0);
     assert_converged(get("torque-backstepping"), 0.152e-3, 0.0193, Some(31.33));

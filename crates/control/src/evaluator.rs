@@ -72,6 +72,14 @@ impl Truth {
         0.5 * e_w.norm_squared() + 0.5 * self.z1_star() * e_v.norm_squared()
     }
 
+    /// `V` of (53) at a pose error of `translation_m` and `rotation_rad`, to
+    /// first order (`||e_v|| = translation / z_1*`, `||e_w||` the angle):
+    /// `rotation^2 / 2 + translation^2 / (2 z_1*)`. A tolerance's `V`: below
+    /// it a run is within the tolerance, near enough.
+    pub fn lyapunov_at_error(&self, translation_m: f64, rotation_rad: f64) -> f64 {
+        0.5 * rotation_rad * rotation_rad + 0.5 * translation_m * translation_m / self.z1_star()
+    }
+
     /// `||z||` of (50).
     pub fn z_norm(&self) -> f64 {
         let (e_w, e_v) = self.errors();

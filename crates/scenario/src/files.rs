@@ -31,9 +31,10 @@ macro_rules! embed {
 const SCENARIO_DIR: &str = "assets/scenarios";
 
 /// The shipped scenarios, sorted by name (a test checks this list against `assets/scenarios`).
-const SCENARIOS: [Embedded; 16] = [
+const SCENARIOS: [Embedded; 17] = [
     embed!("assets/scenarios/apriltag.toml"),
     embed!("assets/scenarios/calibration-error.toml"),
+    embed!("assets/scenarios/certified.toml"),
     embed!("assets/scenarios/default.toml"),
     embed!("assets/scenarios/large-rotation.toml"),
     embed!("assets/scenarios/latency-drops.toml"),

@@ -47,6 +47,8 @@ mod actuate;
 mod camera_tests;
 mod capture;
 mod certify;
+#[cfg(test)]
+mod certify_tests;
 mod command;
 mod convergence;
 mod drive;

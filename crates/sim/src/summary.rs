@@ -240,6 +240,12 @@ pub struct EnvelopeCheck {
     /// max over the run of V(t) / (V(0) exp(-lambda_0 t)); at most 1 when the
     /// continuous-time bound held for this sampled, noisy run.
     pub worst_ratio: f64,
+    /// `V_floor`: `V` at the `[evaluation]` tolerance, to first order
+    /// (`rotation^2 / 2 + translation^2 / (2 z_1*)`, true `z_1*`): below it
+    /// the run is within the tolerance and noise, not the law, sets `V`.
+    pub lyapunov_floor: f64,
+    /// `worst_ratio` over the ticks with `V(t) > V_floor` only.
+    pub worst_ratio_above_floor: f64,
 }
 
 /// The backstepping law's envelope against the true `V_total` at every

@@ -260,6 +260,10 @@ impl Layout {
                 summary(&|s| s["robust_law"]["envelope"]["worst_ratio"].as_f64()),
             ),
             (
+                "envelope_worst_ratio_above_floor".to_owned(),
+                summary(&|s| s["robust_law"]["envelope"]["worst_ratio_above_floor"].as_f64()),
+            ),
+            (
                 "wall_time_s".to_owned(),
                 summary(&|s| s["wall_time_s"].as_f64()),
             ),

@@ -44,6 +44,8 @@ pub(crate) struct RunStatistics {
     converged_at: Option<f64>,
     vision: VisionStatistics,
     envelope_worst_ratio: f64,
+    envelope_worst_ratio_above_floor: f64,
+    lyapunov_floor: f64,
     assumptions: Option<AssumptionsHeld>,
 }
 
@@ -80,6 +82,8 @@ impl RunStatistics {
                 branch_revisions: 0,
             },
             envelope_worst_ratio: 0.0,
+            envelope_worst_ratio_above_floor: 0.0,
+            lyapunov_floor: 0.0,
             assumptions: None,
         }
     }
@@ -117,8 +121,15 @@ impl RunStatistics {
         }
     }
 
-    /// Takes a servo tick's snapshot and the evaluator's view of it.
-    pub(crate) fn observe(&mut self, snapshot: &Snapshot, evaluation: &Evaluation) {
+    /// Takes a servo tick's snapshot, the evaluator's view of it, and `V` at
+    /// the `[evaluation]` tolerance (`Truth::lyapunov_at_error`).
+    pub(crate) fn observe(
+        &mut self,
+        snapshot: &Snapshot,
+        evaluation: &Evaluation,
+        lyapunov_floor: f64,
+    ) {
+        self.lyapunov_floor = lyapunov_floor;
         let t = snapshot.time_s;
         self.recent_errors.push_back((t, snapshot.true_error));
         if self.within(
@@ -147,9 +158,12 @@ impl RunStatistics {
         }
         if let Some(envelope) = evaluation.lyapunov_envelope {
             if envelope > 0.0 {
-                self.envelope_worst_ratio = self
-                    .envelope_worst_ratio
-                    .max(evaluation.lyapunov / envelope);
+                let ratio = evaluation.lyapunov / envelope;
+                self.envelope_worst_ratio = self.envelope_worst_ratio.max(ratio);
+                if evaluation.lyapunov > lyapunov_floor {
+                    self.envelope_worst_ratio_above_floor =
+                        self.envelope_worst_ratio_above_floor.max(ratio);
+                }
             }
         }
         if let Some(a) = &evaluation.assumptions {
@@ -224,6 +238,8 @@ impl RunStatistics {
                 Some(EnvelopeCheck {
                     lambda_0: e.lambda_0,
                     worst_ratio: self.envelope_worst_ratio,
+                    lyapunov_floor: self.lyapunov_floor,
+                    worst_ratio_above_floor: self.envelope_worst_ratio_above_floor,
                 }),
                 None,
             ),

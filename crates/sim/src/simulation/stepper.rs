@@ -374,10 +374,11 @@ impl<'o> Stepper<'o> {
             }
             stopped => stopped,
         };
-        let evaluation = self.evaluator.observe(
-            self.time,
-            &self.truth.at(&self.run.camera_pose(), &self.taught.pose),
-        );
+        let truth = self.truth.at(&self.run.camera_pose(), &self.taught.pose);
+        let evaluation = self.evaluator.observe(self.time, &truth);
+        let tolerance = self.run.sim.config().evaluation;
+        let lyapunov_floor =
+            truth.lyapunov_at_error(tolerance.translation_m, tolerance.rotation_deg.to_radians());
         let event = match &verdict {
             Verdict::Stopped(reason, fault) => Some(TickEvent::Stopped(*reason, fault.clone())),
             Verdict::Running => None,
@@ -390,7 +391,7 @@ impl<'o> Stepper<'o> {
             lyapunov_sample(&evaluation),
             event,
         );
-        self.stats.observe(&snapshot, &evaluation);
+        self.stats.observe(&snapshot, &evaluation, lyapunov_floor);
         let failure = self.observers.each(|o| o.on_tick(&snapshot));
         self.verdict = judge::after_observers(verdict, failure, self.time);
         self.snapshot = Some(snapshot);
