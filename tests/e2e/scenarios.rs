@@ -208,13 +208,23 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     assert_converged(certified, 0.174e-3, 0.0282, Some(136.16));
     let summary = &certified.summary;
     assert_eq!(summary["true_check"]["converged"], true, "{summary:#}");
-    let servos = summary["robust_law"]["certificate"]["servos"].as_str().unwrap();
+    let servos = summary["robust_law"]["certificate"]["servos"]
+        .as_str()
+        .unwrap();
     assert!(servos.starts_with("heuristic ("), "{servos}");
     assert!(servos.contains("soft start over 40 frames"), "{servos}");
     assert_eq!(summary["actuation"]["ik_scaled_ticks"], 0, "{summary:#}");
-    assert!(f(summary, &["actuation", "rate_limited_steps"]) <= 5.0, "{summary:#}");
+    assert!(
+        f(summary, &["actuation", "rate_limited_steps"]) <= 5.0,
+        "{summary:#}"
+    );
     assert!(f(summary, &["actuation", "servo_steps"]) > 60_000.0);
-    assert!(f(summary, &["robust_law", "envelope", "worst_ratio_above_floor"]) <= 1.02);
+    assert!(
+        f(
+            summary,
+            &["robust_law", "envelope", "worst_ratio_above_floor"]
+        ) <= 1.02
+    );
     assert_converged(get("torque-computed"), 0.170e-3, 0.0364, Some(42.08));
     assert!(f(&get("torque-computed").summary, &["max_torque_ratio"]) > 0.0);
     assert_converged(get("torque-backstepping"), 0.152e-3, 0.0193, Some(31.33));
