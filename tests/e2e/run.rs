@@ -248,6 +248,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         "max_joint_speed_ratio",
         "min_limit_margin_rad",
         "max_torque_ratio",
+        "actuation",
         "vision",
         "robust_law",
         "recording",

@@ -58,7 +58,18 @@
 //! [`MAX_NORMAL_STANDARD_ERROR_DEG`] for either branch, the criterion that forms
 //! the hypotheses: near the goal, where both branches give the same `H`) is
 //! therefore left out of the evidence; otherwise a camera holding at the goal
-//! would eventually cross any bound. A false normal that the data cannot tell
+//! would eventually cross any bound. A frame that does observe it still adds
+//! the walk: with `P` the projector onto a fit's 6 residual directions, the
+//! cost difference of pure noise is `e^T (P_leader - P_rival) e`, whose
+//! variance in nats is `6 - tr(P_leader P_rival)`. A fast camera on a slow loop
+//! repeats nearly the same view for many frames, and the walk then crosses
+//! Wald's bound before the pixels decide (a 125 Hz camera on certified gains
+//! confirmed a normal 22 deg off in 17 of 95 runs, and the loop, reading its
+//! motion through it, converged to a quarter of the true error). So the
+//! decision also waits for `|Lambda|` to clear a time-uniform bound on that
+//! walk at the same `alpha`: Robbins' normal mixture over its accumulated
+//! variance (`Evidence::threshold`); a union bound keeps a wrong decision
+//! within `2 alpha`. A false normal that the data cannot tell
 //! apart (a straight approach, see `DESIGN.md`) adds little to `Lambda`: the
 //! hypotheses then stay tentative, both explaining the frames. `sigma^2`
 //! is the configured noise variance, or the better branch's residual variance
@@ -71,8 +82,8 @@ use servo_geometry::{log_rotation, vector_angle};
 
 use crate::decomposition::{decompose, euclidean_homography, Decomposition};
 use crate::fit::{
-    gated_fit, masked_cost, masked_normal_standard_error, GateSettings, GateWork, NormalBelief,
-    MAX_FIT_ITERATIONS,
+    absorbed_in_common, gated_fit, masked_cost, masked_normal_standard_error, GateSettings,
+    GateWork, NormalBelief, MAX_FIT_ITERATIONS,
 };
 use crate::homography::{
     estimate_homography, refined_homography, transfer, validate_with_known_source,
@@ -237,6 +248,9 @@ struct Evidence {
     rival_cost: f64,
     /// `sum_k (2 n_k - 6)`, `n_k` the frame's common inliers.
     freedom: usize,
+    /// `sum_k (6 - tr(P_leader P_rival))`: the variance, in nats^2, of the
+    /// random walk the two fits' own motions add to `Lambda`.
+    nuisance_variance: f64,
 }
 
 impl Evidence {
@@ -254,7 +268,23 @@ impl Evidence {
     fn log_likelihood_ratio(&self, noise2: f64) -> f64 {
         self.difference / (2.0 * self.variance(noise2))
     }
+
+    /// The bound `|Lambda|` must reach: Wald's `ln(1 / alpha)` for the
+    /// pixels' evidence plus a time-uniform bound at the same `alpha` on the
+    /// nuisance walk, Robbins' normal mixture
+    /// `sqrt((V + rho) ln((V + rho) / (rho alpha^2)))` with `V` its variance
+    /// so far and `rho` = [`NUISANCE_MIXTURE_VARIANCE`].
+    fn threshold(&self) -> f64 {
+        let v = self.nuisance_variance + NUISANCE_MIXTURE_VARIANCE;
+        let walk =
+            (v * (v / NUISANCE_MIXTURE_VARIANCE).ln() + 2.0 * v * decision_threshold()).sqrt();
+        decision_threshold() + walk
+    }
 }
+
+/// `rho` of [`Evidence::threshold`]'s mixture bound (nats^2): the variance at
+/// which the bound is tightest, about one frame's walk.
+const NUISANCE_MIXTURE_VARIANCE: f64 = 1.0;
 
 /// Two branches and the evidence between them.
 #[derive(Debug, Clone, PartialEq)]
@@ -808,7 +838,7 @@ impl HomographyTracker {
             inliers,
         );
         let ratio = evidence.log_likelihood_ratio(self.config.noise_px.powi(2));
-        let threshold = decision_threshold();
+        let threshold = evidence.threshold();
         let scratch = &*scratch;
         Ok(if ratio >= threshold {
             let (branch, iterations) = self.settle(leader, leader_moved, scratch, inliers, spent);
@@ -918,6 +948,15 @@ impl HomographyTracker {
         };
         let mut evidence = *evidence;
         if freedom > 0 && observes(leader) && observes(rival) {
+            let in_common = absorbed_in_common(
+                desired,
+                common_inliers,
+                (&leader.normal, &(leader.rotation, leader.x_h)),
+                (&rival.normal, &(rival.rotation, rival.x_h)),
+                &metric,
+            )
+            .unwrap_or(0.0);
+            evidence.nuisance_variance += (6.0 - in_common).max(0.0);
             evidence.difference += rival_cost - leader_cost;
             evidence.leader_cost += leader_cost;
             evidence.rival_cost += rival_cost;

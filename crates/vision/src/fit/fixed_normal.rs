@@ -81,6 +81,33 @@ pub fn fixed_normal_information(
     information.to_matrix()
 }
 
+/// `tr(P_a P_b)`, with `P` the orthogonal projector onto the span of one
+/// fixed-normal fit's 6 residual Jacobian columns over the points of `mask`
+/// (in the metric's units): how much of the noise two fits absorb in common.
+/// `tr(A_a^-1 X A_b^-1 X^T)` with `A = J^T J` and `X = J_a^T J_b`; 6 when
+/// the spans agree, 0 when they are orthogonal; `None` when either `A` is
+/// singular.
+pub(crate) fn absorbed_in_common(
+    desired: &[Vector2<f64>],
+    mask: &[bool],
+    (normal_a, state_a): (&Unit<Vector3<f64>>, &MotionState),
+    (normal_b, state_b): (&Unit<Vector3<f64>>, &MotionState),
+    metric: &Matrix2<f64>,
+) -> Option<f64> {
+    let (mut a, mut b, mut cross) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
+    for (m, _) in desired.iter().zip(mask).filter(|(_, &keep)| keep) {
+        let ja = Projection::of(m, normal_a, &state_a.0, &state_a.1, metric).jacobian();
+        let jb = Projection::of(m, normal_b, &state_b.0, &state_b.1, metric).jacobian();
+        for (ra, rb) in ja.iter().zip(&jb) {
+            a += ra * ra.transpose();
+            b += rb * rb.transpose();
+            cross += ra * rb.transpose();
+        }
+    }
+    let (a_inv, b_inv) = (a.try_inverse()?, b.try_inverse()?);
+    Some((a_inv * cross * b_inv * cross.transpose()).trace())
+}
+
 /// `sum |L r_i|^2` over the points of `mask` at a motion.
 pub(crate) fn masked_cost(
     desired: &[Vector2<f64>],
@@ -280,6 +307,65 @@ mod tests {
             // Noise-free with the true normal: the truth to round-off.
             assert!(servo_geometry::rotation_angle_between(&fit.rotation, &scene.rotation) < 1e-10);
             assert!((fit.x_h - scene.x_h()).norm() < 1e-10);
+        }
+    }
+    #[test]
+    fn the_noise_two_fits_absorb_in_common_is_the_trace_of_their_projectors() {
+        use nalgebra::DMatrix;
+        let mut rng = ChaCha8Rng::seed_from_u64(82);
+        for _ in 0..100 {
+            let scene = random_scene(&mut rng, &SceneConfig::with_points(8));
+            let desired = image_plane(View::Desired, &scene.desired_normalized()).unwrap();
+            let metric = scene.intrinsics.pixel_metric();
+            let own = (scene.rotation, scene.x_h());
+            // A rival: another normal and motion, as the false branch has.
+            let other_normal =
+                Unit::new_normalize(scene.normal.into_inner() + Vector3::new(0.3, -0.2, 0.1));
+            let other = (
+                Rotation3::new(Vector3::new(0.02, 0.01, -0.03)) * own.0,
+                own.1 * 1.3,
+            );
+            let mask: Vec<bool> = (0..desired.len()).map(|k| k != 3).collect();
+            // The projectors built explicitly from the stacked Jacobians.
+            let projector = |normal: &Unit<Vector3<f64>>, state: &MotionState| {
+                let mut rows = Vec::new();
+                for (m, _) in desired.iter().zip(&mask).filter(|(_, &keep)| keep) {
+                    let (_, jacobian) = fixed_normal_point(m, normal, &state.0, &state.1, &metric);
+                    rows.push(jacobian.row(0).into_owned());
+                    rows.push(jacobian.row(1).into_owned());
+                }
+                let j = DMatrix::from_fn(rows.len(), 6, |r, c| rows[r][c]);
+                let inverse = (j.transpose() * &j).try_inverse().unwrap();
+                &j * inverse * j.transpose()
+            };
+            let (pa, pb) = (
+                projector(&scene.normal, &own),
+                projector(&other_normal, &other),
+            );
+            let explicit = (&pa * &pb).trace();
+            let computed = absorbed_in_common(
+                &desired,
+                &mask,
+                (&scene.normal, &own),
+                (&other_normal, &other),
+                &metric,
+            )
+            .unwrap();
+            assert!(
+                (computed - explicit).abs() < 1e-8,
+                "{computed} vs {explicit}"
+            );
+            assert!(computed > 0.0 && computed < 6.0);
+            // A fit shares all of its own span.
+            let same = absorbed_in_common(
+                &desired,
+                &mask,
+                (&scene.normal, &own),
+                (&scene.normal, &own),
+                &metric,
+            )
+            .unwrap();
+            assert!((same - 6.0).abs() < 1e-9, "{same}");
         }
     }
 }

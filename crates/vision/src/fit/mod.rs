@@ -27,6 +27,6 @@ pub use free_normal::normal_standard_error;
 pub use gate::MIN_INLIERS;
 
 pub(crate) use belief::NormalBelief;
-pub(crate) use fixed_normal::masked_cost;
+pub(crate) use fixed_normal::{absorbed_in_common, masked_cost};
 pub(crate) use free_normal::masked_normal_standard_error;
 pub(crate) use gate::{gated_fit, GateSettings, GateWork};

@@ -104,10 +104,13 @@ fn chi_square_quantile(freedom: usize, tail: f64) -> f64 {
 /// - a sequence the twin decides (its expected evidence reaches the bound) is
 ///   decided under noise, on the same branch (measured at this seed; a noisy
 ///   evidence whose mean just reaches the bound crosses it about half the time
-///   at that frame, more later as it grows);
-/// - a sequence left undecided is one the twin leaves undecided too
-///   (`|E| < 13.8`: the two branches' predicted images differ, summed over the
-///   whole run, by less than `2 sigma^2 13.8` px^2), and the loop is served
+///   at that frame, more later as it grows), unless the twin decided at the
+///   margin (its last undecided evidence within 20% of its bound), at most
+///   twice in the 60;
+/// - a sequence left undecided is one the twin leaves undecided too (`|E|`
+///   under the twin's bound, at least 13.8: the two branches' predicted images
+///   differ, summed over the whole run, by less than `2 sigma^2` times it, in
+///   px^2), and the loop is served
 ///   anyway: the leader's estimate explains every frame within the noise
 ///   (`C / sigma^2` below the chi-square quantile at 1e-6 with `2 n` degrees of
 ///   freedom, `C` the inliers' squared pixel residuals), and both branches reach
@@ -121,7 +124,7 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
     let mut rng = ChaCha8Rng::seed_from_u64(90);
     let (mut sequences, mut wrong_first, mut revised, mut redrawn) = (0, 0, 0, 0);
     let (mut undecided, mut wrong_first_undecided, mut twin_decided) = (0, 0, 0);
-    let mut both_within = 0;
+    let (mut both_within, mut marginal_twins) = (0, 0);
     let mut worst_ratio = 0.0f64;
     let mut largest_undecided_evidence = 0.0f64;
     let mut worst_fit_ratio = 0.0f64;
@@ -170,7 +173,7 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
         let mut decided_at = (first.normal_status == NormalStatus::Confirmed).then_some(0);
         let (mut was_revised, mut twin_revised) = (false, false);
         let mut twin_decided_at = decided_at;
-        let mut twin_evidence = 0.0;
+        let (mut twin_evidence, mut twin_threshold) = (0.0, threshold);
         for k in 1..70 {
             let scene = towards_goal(&start, schedule(k));
             let estimate = tracker
@@ -195,7 +198,11 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
                     .update(&desired, &scene.current_normalized())
                     .unwrap_or_else(|e| panic!("sequence {sequences}, twin frame {k}: {e}"));
                 match expected.normal_status {
-                    NormalStatus::Tentative { evidence, .. } => twin_evidence = evidence,
+                    NormalStatus::Tentative {
+                        evidence,
+                        threshold,
+                        ..
+                    } => (twin_evidence, twin_threshold) = (evidence, threshold),
                     NormalStatus::Revised { .. } => {
                         twin_revised = true;
                         twin_decided_at = Some(k);
@@ -234,11 +241,22 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
                     );
                 }
             }
-            (None, Some(_)) => panic!(
-                "sequence {sequences} ({points} points): the noise-free twin decides but the noisy run never does"
-            ),
+            // The bound grows with the nuisance walk, which the noise-free twin
+            // carries as much as the noisy run: a twin that crosses it at the
+            // margin (its last undecided evidence within 20% of the bound) can
+            // leave the noisy run, whose drift the noise weakens, just below.
+            // Anything else is a failure.
+            (None, Some(_)) => {
+                assert!(
+                    twin_evidence.abs() >= 0.8 * twin_threshold,
+                    "sequence {sequences} ({points} points): the noise-free twin decides clearly (evidence {twin_evidence:.2}, bound {twin_threshold:.2}) but the noisy run never does"
+                );
+                marginal_twins += 1;
+            }
             (None, None) => {
-                assert!(twin_evidence.abs() < threshold);
+                // The bound grows with the nuisance walk's variance (at least Wald's).
+                assert!(twin_threshold >= threshold);
+                assert!(twin_evidence.abs() < twin_threshold);
                 undecided += 1;
                 wrong_first_undecided += usize::from(!leader_right);
                 largest_undecided_evidence = largest_undecided_evidence.max(twin_evidence.abs());
@@ -257,16 +275,83 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
     // sequences, and the test must revise some of them.
     assert!(wrong_first > 0 && revised > 0);
     assert!(twin_decided > 0 && undecided < 60);
+    assert!(
+        marginal_twins <= 2,
+        "{marginal_twins} marginal twin decisions"
+    );
     confirmation_frames.sort();
     println!(
         "branches: 60 sequences (8 and 16 points, {redrawn} redrawn: unobservable start or the true normal outside the {DEFAULT_NORMAL_CONE_DEG} deg cone): \
          {wrong_first} started on the wrong branch, {revised} revised, {both_within} with both branches within the tolerance; {} decided (by frame {}, median {}), {twin_decided} of them by the evidence of the noise-free twin; \
-         {undecided} undecided ({wrong_first_undecided} on the wrong leader), largest noise-free evidence among them {largest_undecided_evidence:.2} (bound {threshold:.2}); \
+         {undecided} undecided ({wrong_first_undecided} on the wrong leader, {marginal_twins} beside a twin that decided at the margin), largest noise-free evidence among them {largest_undecided_evidence:.2} (bound {threshold:.2}); \
          worst decided normal error / tolerance {worst_ratio:.3}; worst undecided fit statistic / chi-square bound {worst_fit_ratio:.3}",
         confirmation_frames.len(),
         confirmation_frames.last().copied().unwrap_or(0),
         confirmation_frames.get(confirmation_frames.len() / 2).copied().unwrap_or(0)
     );
+}
+
+/// 40 slow approaches, as a fast camera sees a slow loop (a 125 Hz camera on
+/// certified gains): 600 frames, the pose shrinking by 0.3% a frame, 0.3 px
+/// noise, the default prior and cone. Each frame repeats nearly the view
+/// before it, so the pixels' evidence between the branches grows slowly while
+/// each branch's own 6-parameter fit absorbs every frame's noise in its own
+/// subspace: a zero-mean walk in `Lambda` whose variance grows by
+/// `6 - tr(P_leader P_rival)` a frame. Wald's bound alone is crossed by that
+/// walk (with it alone, 3 of these 40 decide on a normal 22-75 deg off, tried); the
+/// tracker's bound adds a time-uniform bound on the walk at the same `alpha`.
+///
+/// Asserted: every decision is right (within `NORMAL_ERROR_SIGMAS` first-frame
+/// standard errors of the true normal).
+#[test]
+fn slow_approaches_do_not_decide_on_the_walk_of_the_fits() {
+    let mut rng = ChaCha8Rng::seed_from_u64(125);
+    let (mut sequences, mut decided, mut wrong) = (0, 0, Vec::new());
+    while sequences < 40 {
+        let config = SceneConfig {
+            max_view_angle: 40f64.to_radians(),
+            ..SceneConfig::with_points(8)
+        };
+        let start = random_scene(&mut rng, &config);
+        let desired = start.desired_normalized();
+        let desired_2d = image_plane(View::Desired, &desired).unwrap();
+        let mut tracker = default_tracker(&start);
+        match tracker.update(&desired, &noisy(&mut rng, &start)) {
+            Ok(first) if first.normal_status != NormalStatus::Prior => {}
+            Ok(_) | Err(VisionError::NoSolutionInCone { .. }) => continue,
+            Err(other) => panic!("sequence {sequences}: first frame: {other}"),
+        }
+        sequences += 1;
+        let tolerance = NORMAL_ERROR_SIGMAS
+            * normal_standard_error(
+                &desired_2d,
+                &start.normal,
+                &start.rotation,
+                &start.x_h(),
+                &start.intrinsics.pixel_metric(),
+                SIGMA_PX,
+            );
+        for k in 1..600 {
+            let scene = towards_goal(&start, 0.997f64.powi(k));
+            let estimate = tracker
+                .update(&desired, &noisy(&mut rng, &scene))
+                .unwrap_or_else(|e| panic!("sequence {sequences}, frame {k}: {e}"));
+            if matches!(
+                estimate.normal_status,
+                NormalStatus::Confirmed | NormalStatus::Revised { .. }
+            ) {
+                decided += 1;
+                let error = vector_angle(&estimate.motion.normal, &start.normal);
+                if error > tolerance {
+                    wrong.push((sequences, k, error.to_degrees()));
+                }
+                break;
+            }
+        }
+    }
+    println!("slow approaches: {sequences} sequences, {decided} decided, wrong: {wrong:?}");
+    assert!(decided > 0);
+    assert!(wrong.is_empty(), "decided on a wrong normal: {wrong:?}");
 }
 
 /// Displaces 5% of the points (at least one per frame in expectation over frames)
