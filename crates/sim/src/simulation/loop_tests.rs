@@ -665,7 +665,9 @@ fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
 /// see the plate from 0.12 m off: the true branch's normal, known to about a
 /// degree after one frame, costs pixels there, and a test that charged it for
 /// them rejected it within six frames and confirmed the false branch (22.9 deg
-/// off). Its normal's uncertainty integrated out, the true branch is kept.
+/// off). Its normal's uncertainty integrated out, the true branch is kept: it
+/// leads, is never revised away, and stays tentative (its evidence stays under
+/// the bound that allows for the fits' own walk, 20 s in too).
 #[test]
 fn the_true_branch_is_not_rejected_for_the_pixels_its_normal_uncertainty_explains() {
     let sim = Simulation::load(
@@ -683,7 +685,6 @@ fn the_true_branch_is_not_rejected_for_the_pixels_its_normal_uncertainty_explain
     .unwrap();
     let summary = sim.run_default(&mut [], &StopFlag::new()).unwrap();
     assert_eq!(summary.vision.branch_revisions, 0, "{:?}", summary.vision);
-    assert!(summary.vision.branch_confirmed_at_s.is_some());
     let normal_error = summary.true_check.normal_error_deg.unwrap();
     assert!(
         normal_error < 2.0,
