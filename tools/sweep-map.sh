@@ -7,7 +7,8 @@
 #     budget of training episodes; the tuned layers are copied to assets/tuned/;
 #  2. the held-out map: CASES_31 cases at 31.25 Hz and CASES_125 at 125 Hz
 #     (seeds no tuning used), every law tuned and untuned side by side, with
-#     the certified robust law (untuned) for reference;
+#     the certified robust law (untuned, with the mount's own bound and with
+#     robust-45's) for reference;
 #  3. soft-servos, the latency sweep and the calibration table with the tuned
 #     gains, at the map's duration;
 #  4. the reports, sweep.json and episodes.parquet of each into docs/.
@@ -34,6 +35,9 @@ mkdir -p "$dir" "$assets"
 map_vary=(--vary 'mount=rotation(0,89)' --vary 'initial.camera=rotation(0,15)'
     --vary 'controller.z_guess_m=uniform(0.35,0.6)')
 certified='robust-certified:robust,controller.gains="certified",controller.theta_0_max_deg=ref(mount.angle_deg)+0.5'
+# The certified gains at robust-45's bound: issue 21's velocity-level targets
+# compare them with the tuned robust-45 on the same cases.
+certified_45='robust-certified-45:robust,controller.gains="certified",controller.theta_0_max_deg=45.0'
 # label, untuned spec, tuned keys and ranges
 laws=(robust-45 robust-oracle classic ibvs pbvs)
 declare -A spec=(
@@ -68,7 +72,7 @@ chosen = [f"controller.{k}={v!r}" for k, v in gains.items() if k.startswith("k_"
 print(f"{label}-tuned:{rest}," + ",".join(chosen))
 EOF
 }
-contest=(--controller "$certified")
+contest=(--controller "$certified" --controller "$certified_45")
 for law in "${laws[@]}"; do contest+=(--controller "${spec[$law]}" --controller "$(tuned "$law")"); done
 tuned_only=()
 for law in "${laws[@]}"; do tuned_only+=(--controller "$(tuned "$law")"); done
@@ -78,12 +82,13 @@ sweep() { local name=$1; shift; timed "sweep $name" $servo sweep "$@" --out "$di
 common=(--set "duration_s=$duration" "${map_vary[@]}")
 sweep map-31hz default --runs "$cases_31" --seed 1 "${common[@]}" "${contest[@]}"
 sweep map-125hz default --runs "$cases_125" --seed 2 --set camera.rate_hz=125.0 "${common[@]}" "${contest[@]}"
-sweep map-soft soft-servos --runs "$cases_soft" --seed 3 "${common[@]}" --controller "$certified" "${tuned_only[@]}"
+sweep map-soft soft-servos --runs "$cases_soft" --seed 3 "${common[@]}" --controller "$certified" \
+    --controller "$certified_45" "${tuned_only[@]}"
 # The real delay and the delay the certificate assumes, varied apart.
 sweep map-latency default --runs "$cases_latency" --seed 5 "${common[@]}" \
     --vary 'camera.latency_frames=choice(0,1,2)' \
     --vary 'controller.certify_latency_frames=choice(0,1,2)' \
-    --controller "$certified" "${tuned_only[@]}"
+    --controller "$certified" --controller "$certified_45" "${tuned_only[@]}"
 sweep calibration default --runs "$cases_cal" --seed 4 --set "duration_s=$duration" \
     --set 'vision.believed.distortion=[0.0,0.0,0.0,0.0,0.0]' \
     --vary 'vision.believed.fx_px=choice(800.0,820.0,840.0,860.0,880.0)' \
