@@ -344,7 +344,11 @@ impl Law {
 /// The law and the feature playing O_1.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerConfig {
-    /// The law.
+    /// The law, its gain check run for the camera. At the velocity interface
+    /// the simulator checks the robust law again with the joint servos, which
+    /// need the robot, and chooses `gains = "certified"` there
+    /// (`servo_sim`'s `Simulation::new`): read a run's law from its
+    /// `Simulation`, not from here.
     pub law: Law,
     /// The reference feature (the law's, and the perceiver's).
     pub reference: ReferenceFeature,
