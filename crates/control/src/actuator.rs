@@ -284,10 +284,13 @@ const SHARE_STEPS: usize = 8;
 
 /// The exact limit of the frozen loop with the servos' response when the rate
 /// limit ramps each step over any share of a frame up to `limiter_fraction`:
-/// the least [`mixed_loop_limit`] over shares `beta k / 8`, `k = 0..=8`. The
-/// share varies from frame to frame with the command's change, and the limit
-/// is not monotone in it (a little mixing raises it at small angles), so the
-/// least over the range is the one that holds for all of them.
+/// the least [`mixed_loop_limit`] over shares `beta k / 8`, `k = 0..=8`, with
+/// the PD of `servo` and without one. The share varies from frame to frame
+/// with the command's change, and the joints' inertias lie between none and
+/// the slowest joint's; the limit is not monotone in either (a little mixing
+/// raises it at small angles, lowers it at large ones), so the least over
+/// both ends of the range is the one that holds for all of them (tested on
+/// finer grids of shares and inertias).
 pub fn servo_loop_limit(
     theta_rad: f64,
     latency_frames: usize,
@@ -298,10 +301,11 @@ pub fn servo_loop_limit(
 ) -> f64 {
     let beta = limiter_fraction.clamp(0.0, 1.0);
     (0..=SHARE_STEPS)
-        .map(|k| {
+        .flat_map(|k| {
             let share = beta * k as f64 / SHARE_STEPS as f64;
-            let weights = displacement_weights(hold, share, Some(servo), period_s);
-            mixed_loop_limit(theta_rad, latency_frames, &weights)
+            [Some(servo), None]
+                .map(|pd| displacement_weights(hold, share, pd, period_s))
+                .map(|weights| mixed_loop_limit(theta_rad, latency_frames, &weights))
         })
         .fold(f64::INFINITY, f64::min)
 }

@@ -371,3 +371,44 @@ fn certified_gains_with_servos_are_covered_and_given_ones_are_judged() {
         judged.coverage
     );
 }
+
+#[test]
+fn the_servos_limit_holds_for_every_link_lighter_than_the_slowest() {
+    // `ServoActuator::of_joints` keeps the slowest joint's PD; the other
+    // joints' links are lighter (the shipped table gives every joint one PD),
+    // and the limit is not monotone in the inertia (it rises with it at 0 deg,
+    // falls at 45 and 80), so the servos' limit takes the least of the
+    // slowest PD and none: every lighter link's limit is at least that.
+    for period in [1.0 / 31.25, 1.0 / 125.0] {
+        for theta_deg in [0.0f64, 45.0, 80.0] {
+            let theta = theta_deg.to_radians();
+            let pd = |inertia: f64| ServoResponse {
+                inertia,
+                stiffness: 2e5,
+                damping: 2e3,
+            };
+            let held = servo_loop_limit(
+                theta,
+                0,
+                TwistHold::ZeroOrder,
+                RATE_FRACTION,
+                &pd(4.0),
+                period,
+            );
+            for inertia in [0.01, 0.1, 0.3, 0.5, 1.0, 2.0, 3.0, 4.0] {
+                let lighter = servo_loop_limit(
+                    theta,
+                    0,
+                    TwistHold::ZeroOrder,
+                    RATE_FRACTION,
+                    &pd(inertia),
+                    period,
+                );
+                assert!(
+                    lighter >= held * (1.0 - 1e-9),
+                    "T {period} theta {theta_deg} I {inertia}: {lighter} below {held}"
+                );
+            }
+        }
+    }
+}
