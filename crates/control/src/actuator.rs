@@ -1,6 +1,6 @@
 //! The velocity servos between the commanded and the measured joint velocity,
 //! as the robust law's sampled-loop heuristic models them (issue 21, item 2;
-//! docs/control-gains.md, "The servos in the check").
+//! docs/control-servos.md).
 //!
 //! A servo integrates its commanded joint velocity into a reference whose
 //! acceleration is limited to `a_i`, and a PD (`K`, `D`) drives the link
