@@ -1,10 +1,11 @@
 //! The robust law's gain check with the joint servos (issue 21, item 2;
 //! docs/control-servos.md). At the velocity interface the servos stand
-//! between the twist and the arm, and their model needs the robot: the speed limits of the URDF, the believed link inertia,
-//! and the `[servo]` table. So the check that includes them runs here, where
-//! the robot is loaded, and `gains = "certified"` is resolved here for this
-//! mode (the scenario layer's camera-only resolution stays for the
-//! kinematic and torque interfaces, which have no servos).
+//! between the twist and the arm, and their model needs the robot: the speed
+//! limits of the URDF, the believed link inertia, and the `[servo]` table. So
+//! the check that includes them runs here, where the robot is loaded, and
+//! `gains = "certified"` is resolved here for this mode (the scenario layer's
+//! camera-only resolution stays for the kinematic and torque interfaces,
+//! which have no servos).
 
 use std::sync::Arc;
 
