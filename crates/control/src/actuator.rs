@@ -13,6 +13,8 @@
 //! and the ones before it ([`displacement_weights`]), and the frozen sampled
 //! loop with those weights has an exact stability limit ([`mixed_loop_limit`]).
 
+use std::f64::consts::{PI, TAU};
+
 use nalgebra::{Complex, Matrix5, Vector5};
 
 /// How the twist reaches the plant between camera frames.
@@ -137,6 +139,12 @@ pub fn soft_start_frames(rate_bound_per_s: f64, loop_gain: f64, period_s: f64) -
     (slack > 0.0).then(|| (1.0 / (period_s * slack) - 1e-9).ceil().max(1.0) as usize)
 }
 
+/// The share of a command's displacement that the PD may still owe when its
+/// transient is cut: a soft servo (`soft-servos`: 3 /s of decay) would
+/// otherwise carry a thousand weights at 125 Hz, each costing the limit's
+/// search a term at every point.
+pub const TAIL_TOLERANCE: f64 = 1e-7;
+
 /// Longest tail of the PD's transient followed, frames.
 const MAX_TAIL_FRAMES: usize = 4000;
 
@@ -151,7 +159,9 @@ const MAX_TAIL_FRAMES: usize = 4000;
 /// a zero-order hold ramped over `beta T` (`[1]` at `beta = 0`), `[1/2, 1/2]`
 /// for the ramp. With one, the reference and the PD's response are
 /// integrated exactly (a matrix exponential per segment of constant
-/// reference acceleration) until the transient is below `1e-12` of the command.
+/// reference acceleration) until the transient is below [`TAIL_TOLERANCE`] of
+/// the command, the rest of it added to the last weight (so the limit is
+/// right to about that fraction).
 pub fn displacement_weights(
     hold: TwistHold,
     limiter_fraction: f64,
@@ -196,7 +206,8 @@ pub fn displacement_weights(
         run_to(&mut x, &mut t, frame as f64 * period_s);
         weights.push((x[2] - q_at_frame) / period_s);
         q_at_frame = x[2];
-        let settled = (x[0] - x[2]).abs() < 1e-12 * period_s && x[3].abs() < 1e-12;
+        let settled =
+            (x[0] - x[2]).abs() < TAIL_TOLERANCE * period_s && x[3].abs() < TAIL_TOLERANCE;
         if t >= profile.end() - profile.tolerance && settled {
             break;
         }
@@ -279,12 +290,13 @@ impl Profile {
     }
 }
 
-/// Ramp shares at which [`servo_loop_limit`] evaluates the loop.
-const SHARE_STEPS: usize = 8;
+/// Ramp shares at which [`servo_loop_limit`] evaluates the loop: `k / 16`.
+const SHARE_STEPS: usize = 16;
 
 /// The exact limit of the frozen loop with the servos' response when the rate
 /// limit ramps each step over any share of a frame up to `limiter_fraction`:
-/// the least [`mixed_loop_limit`] over shares `beta k / 8`, `k = 0..=8`, with
+/// the least [`mixed_loop_limit`] over the shares `k / 16` up to `beta`
+/// rounded up onto that grid, with
 /// the PD of `servo` and without one. The share varies from frame to frame
 /// with the command's change, and the joints' inertias lie between none and
 /// the slowest joint's; the limit is not monotone in either (a little mixing
@@ -300,9 +312,12 @@ pub fn servo_loop_limit(
     period_s: f64,
 ) -> f64 {
     let beta = limiter_fraction.clamp(0.0, 1.0);
-    (0..=SHARE_STEPS)
-        .flat_map(|k| {
-            let share = beta * k as f64 / SHARE_STEPS as f64;
+    // A fixed grid of shares up to `beta` rounded up onto it: a larger `beta`
+    // only adds shares, so the limit never rises with `beta`.
+    let top = (beta * SHARE_STEPS as f64 - 1e-9).ceil().max(0.0) as usize;
+    (0..=top)
+        .map(|k| k as f64 / SHARE_STEPS as f64)
+        .flat_map(|share| {
             [Some(servo), None]
                 .map(|pd| displacement_weights(hold, share, pd, period_s))
                 .map(|weights| mixed_loop_limit(theta_rad, latency_frames, &weights))
@@ -320,7 +335,7 @@ fn hold_weights(hold: TwistHold, beta: f64) -> Vec<f64> {
 }
 
 /// Grid points per unit of the polynomial's degree on the unit circle.
-const GRID_PER_DEGREE: usize = 512;
+const GRID_PER_DEGREE: usize = 64;
 
 /// The exact stability limit of `h` in the frozen sampled loop
 /// `e_(k+1) = e_k - h mu sum_j w_j e_(k-d-j)` for every eigenvalue `mu` of
@@ -349,49 +364,63 @@ pub fn mixed_loop_limit(theta_rad: f64, latency_frames: usize, weights: &[f64]) 
         }
         z.powu(m as u32) * (Complex::new(1.0, 0.0) - z) / sum
     };
-    let in_range = |f: Complex<f64>| (0.0..=theta_rad).contains(&f.arg());
-    let count = GRID_PER_DEGREE * (m + 2);
-    let step = std::f64::consts::TAU / count as f64;
-    let samples: Vec<(f64, Complex<f64>)> = (1..count)
-        .map(|i| {
-            let w = i as f64 * step;
-            (w, boundary(w))
-        })
-        .collect();
+    let wrap = |angle: f64| (angle + PI).rem_euclid(TAU) - PI;
+    let in_range = |phase: f64| phase.rem_euclid(TAU) <= theta_rad;
+    // The grid runs from just after 0 to just before 2 pi, where |F| -> 0 and
+    // the crossings of a bound near 90 deg lie; the phase of F is unwrapped
+    // along it (it turns by less than pi between neighbours: F's phase grows
+    // about m + n per radian).
+    let count = GRID_PER_DEGREE * (m + n + 2);
+    let (first, last) = (1e-9, TAU - 1e-9);
+    let mut samples: Vec<(f64, Complex<f64>, f64)> = Vec::with_capacity(count);
+    for i in 0..count {
+        let w = first + (last - first) * i as f64 / (count - 1) as f64;
+        let f = boundary(w);
+        let phase = match samples.last() {
+            Some(&(_, previous, unwrapped)) => unwrapped + wrap(f.arg() - previous.arg()),
+            None => f.arg(),
+        };
+        samples.push((w, f, phase));
+    }
     let mut best = f64::INFINITY;
     for pair in samples.windows(2) {
-        let ((wa, fa), (wb, fb)) = (pair[0], pair[1]);
+        let ((wa, fa, pa), (wb, fb, pb)) = (pair[0], pair[1]);
         if !(fa.norm().is_finite() && fb.norm().is_finite()) {
             continue;
         }
-        // Crossings of either end of the range (not the branch cut at pi).
+        if in_range(pa) {
+            best = best.min(fa.norm());
+        }
+        // Crossings of either end of the range, `end + 2 pi k`, by bisection
+        // on the phase unwrapped from the interval's start.
+        let (low, high) = (pa.min(pb), pa.max(pb));
         for end in [0.0, theta_rad] {
-            let (sa, sb) = (fa.arg() - end, fb.arg() - end);
-            if sa.abs() < 1.0 && sb.abs() < 1.0 && sa * sb <= 0.0 {
+            let mut level = end + TAU * ((low - end) / TAU).ceil();
+            while level <= high {
+                let phase_at = |w: f64| pa + wrap(boundary(w).arg() - fa.arg());
+                let rising = pb > pa;
                 let (mut lo, mut hi) = (wa, wb);
-                for _ in 0..80 {
+                for _ in 0..60 {
                     let mid = 0.5 * (lo + hi);
-                    if (boundary(mid).arg() - end) * sa <= 0.0 {
-                        hi = mid;
-                    } else {
+                    if (phase_at(mid) < level) == rising {
                         lo = mid;
+                    } else {
+                        hi = mid;
                     }
                 }
                 best = best.min(boundary(0.5 * (lo + hi)).norm());
+                level += TAU;
             }
-        }
-        if in_range(fa) {
-            best = best.min(fa.norm());
         }
     }
     // Interior minima of |F| inside the range, refined between the grid's neighbours.
     for triple in samples.windows(3) {
-        let (w0, f1, w2) = (triple[0].0, triple[1].1, triple[2].0);
+        let (w0, (_, f1, p1), w2) = (triple[0].0, triple[1], triple[2].0);
         let (n0, n1, n2) = (triple[0].1.norm(), f1.norm(), triple[2].1.norm());
-        if in_range(f1) && n1 <= n0 && n1 <= n2 {
+        if in_range(p1) && n1 <= n0 && n1 <= n2 {
             let w = golden_minimum(|w| boundary(w).norm(), w0, w2);
             let f = boundary(w);
-            if in_range(f) {
+            if in_range(f.arg()) {
                 best = best.min(f.norm());
             }
         }
@@ -399,8 +428,9 @@ pub fn mixed_loop_limit(theta_rad: f64, latency_frames: usize, weights: &[f64]) 
     best
 }
 
-/// The minimum of a unimodal `f` on `[lo, hi]`, by golden section.
-fn golden_minimum(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+/// The minimum of a unimodal `f` on `[lo, hi]`, by golden section (100
+/// steps: the bracket shrinks by 0.618^100, below round-off).
+pub(crate) fn golden_minimum(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
     let ratio = 0.5 * (5f64.sqrt() - 1.0);
     for _ in 0..100 {
         let (x1, x2) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));

@@ -3,7 +3,9 @@
 
 use nalgebra::Vector2;
 
-use crate::actuator::{servo_loop_limit, soft_start_frames, ServoActuator, TwistHold};
+use crate::actuator::{
+    golden_minimum, servo_loop_limit, soft_start_frames, ServoActuator, TwistHold,
+};
 use crate::controller::{Controller, Validation};
 use crate::error_system::{f_bound, l_v, rho_prime, rotation_error, translation_error};
 use crate::measurement::{EndEffectorTwist, Measurement, ReferenceFeature};
@@ -273,10 +275,11 @@ pub struct ServoMargins {
     /// rate limit ramps a step (the model needs `beta <= 1`).
     pub limiter_fraction: f64,
     /// Half the exact limit of the frozen loop with the servos' response, on
-    /// `max(g, k_w) T` ([`servo_loop_limit`]).
-    pub limit: f64,
+    /// `max(g, k_w) T` ([`servo_loop_limit`]); `None` when `beta >= 1`, where
+    /// the model does not apply.
+    pub limit: Option<f64>,
     /// `max(g, k_w) T / limit`.
-    pub utilization: f64,
+    pub utilization: Option<f64>,
     /// The soft start these gains need ([`soft_start_frames`]); `None` when
     /// the loop gain is at or above the rate bound.
     pub soft_start_frames: Option<usize>,
@@ -312,14 +315,15 @@ fn servo_margins(
     worst: f64,
 ) -> (ServoMargins, ServoClaim) {
     let beta = worst / servos.rate_bound_per_s;
-    let limit = servo_bound(theta0_max_rad, sampled, servos, beta.min(1.0));
-    let utilization = worst * sampled.camera_period_s / limit;
+    // Past the rate bound the model does not apply: no limit to compare with.
+    let limit = (beta < 1.0).then(|| servo_bound(theta0_max_rad, sampled, servos, beta));
+    let utilization = limit.map(|limit| worst * sampled.camera_period_s / limit);
     let frames = soft_start_frames(servos.rate_bound_per_s, worst, sampled.camera_period_s);
     let claim = if beta >= 1.0 {
         ServoClaim::NotCovered {
             reason: "the loop gain is at or above the servos' rate bound min a_i / v_i, so their acceleration limits act",
         }
-    } else if utilization > 1.0 {
+    } else if utilization.is_some_and(|u| u > 1.0) {
         ServoClaim::NotCovered {
             reason: "the loop gain times the period is above half the exact limit of the frozen loop with the servos' response",
         }
@@ -672,9 +676,9 @@ const OPTIMUM_BACKOFF: f64 = 1e-9;
 /// With [`SampledLoop::servos`] the budget `G` below is also at most the
 /// servos' half-limit with the rate limit ramping up to half a frame, over
 /// `T`, and [`RATE_FRACTION`] of their rate bound: so `beta <= 1/2`, a soft
-/// start exists, and the servos are covered ([`ServoClaim::Heuristic`]); the
-/// servos' limit is the least over ramp shares up to `beta`, so it does not
-/// fall as `beta` does and the check at the gains' own `beta` passes too.
+/// start exists, and the servos are covered ([`ServoClaim::Heuristic`]): the
+/// check at the gains' own `beta <= 1/2` evaluates the servos' limit on a
+/// subset of the budget's ramp shares ([`servo_loop_limit`]), so it passes.
 ///
 /// Derivation. With `G = bound / T` (the bound of [`check_gains`]) the constraints
 /// are `a k_v + b k_n1 k_w^2 <= G` (`g` of [`translational_loop_gain`] is linear in
@@ -694,7 +698,6 @@ pub fn fastest_certified_gains(
     sampled: &SampledLoop,
 ) -> Result<CertifiedGains, ControlError> {
     check_bounds(bounds, Some(sampled))?;
-    let lambda_1 = bounds.theta0_max_rad.cos();
     let mut budget = sampled_bound(bounds.theta0_max_rad, sampled) / sampled.camera_period_s;
     if let Some(servos) = &sampled.servos {
         let servo_limit = servo_bound(bounds.theta0_max_rad, sampled, servos, RATE_FRACTION);
@@ -702,7 +705,15 @@ pub fn fastest_certified_gains(
             .min(servo_limit / sampled.camera_period_s)
             .min(RATE_FRACTION * servos.rate_bound_per_s);
     }
-    let budget = budget * (1.0 - OPTIMUM_BACKOFF);
+    let gains = fastest_within(budget * (1.0 - OPTIMUM_BACKOFF), bounds, sampled);
+    let certificate = check_gains(&gains, bounds, Some(sampled))?;
+    Ok(CertifiedGains { gains, certificate })
+}
+
+/// The gains with the fastest `lambda_0` whose loop gains stay within
+/// `budget` (1/s): [`fastest_certified_gains`]'s optimization.
+fn fastest_within(budget: f64, bounds: &RobustBounds, sampled: &SampledLoop) -> RobustGains {
+    let lambda_1 = bounds.theta0_max_rad.cos();
     // The coefficients of g, from the formula the check uses.
     let a = translational_loop_gain(
         &RobustGains {
@@ -737,25 +748,12 @@ pub fn fastest_certified_gains(
         }
     };
     let rate = |k_w: f64| lambda_1 * k_w - least_u(k_w);
-    let (mut lo, mut hi) = (0.0, budget);
-    let ratio = 0.5 * (5f64.sqrt() - 1.0);
-    while hi - lo > 1e-13 * budget {
-        let (x1, x2) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
-        if rate(x1) < rate(x2) {
-            lo = x1;
-        } else {
-            hi = x2;
-        }
-    }
-    let k_w = 0.5 * (lo + hi);
-    let u = least_u(k_w);
-    let gains = RobustGains {
+    let k_w = golden_minimum(|k_w| -rate(k_w), 0.0, budget);
+    RobustGains {
         k_v: rate(k_w) / lambda_1,
         k_w,
-        k_n1: 1.0 / (4.0 * lambda_1 * u),
-    };
-    let certificate = check_gains(&gains, bounds, Some(sampled))?;
-    Ok(CertifiedGains { gains, certificate })
+        k_n1: 1.0 / (4.0 * lambda_1 * least_u(k_w)),
+    }
 }
 
 /// The robust 2.5D visual servo law, eqs. (39)-(42):

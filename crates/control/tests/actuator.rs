@@ -34,7 +34,7 @@ fn shipped_servos(soft_start: bool) -> ServoActuator {
 #[test]
 fn the_mixed_limit_is_both_closed_forms() {
     for d in 0..6 {
-        for theta_deg in [0.0, 10.0, 30.0, 45.0, 60.0, 80.0, 89.0] {
+        for theta_deg in [0.0, 10.0, 30.0, 45.0, 60.0, 80.0, 89.0, 89.5] {
             let theta = f64::to_radians(theta_deg);
             let zoh = mixed_loop_limit(theta, d, &[1.0]);
             let ramp = mixed_loop_limit(theta, d, &[0.5, 0.5]);
@@ -80,13 +80,29 @@ fn spectral_radius(h: f64, phi: f64, d: usize, weights: &[f64]) -> f64 {
 #[test]
 fn the_mixed_limit_is_where_brute_force_loses_stability() {
     let mut rng = ChaCha8Rng::seed_from_u64(21);
-    for case in 0..60 {
-        let n = rng.random_range(1..=4);
-        let raw: Vec<f64> = (0..n).map(|_| rng.random_range(0.05..1.0)).collect();
-        let total: f64 = raw.iter().sum();
-        let weights: Vec<f64> = raw.iter().map(|w| w / total).collect();
+    // An underdamped servo's weights, with their negative tail.
+    let underdamped = ServoResponse {
+        inertia: 8.0,
+        stiffness: 2e5,
+        damping: 1e3,
+    };
+    for case in 0..80 {
+        let weights: Vec<f64> = if case < 60 {
+            let n = rng.random_range(1..=4);
+            let raw: Vec<f64> = (0..n).map(|_| rng.random_range(0.05..1.0)).collect();
+            let total: f64 = raw.iter().sum();
+            raw.iter().map(|w| w / total).collect()
+        } else {
+            let hold = if case % 2 == 0 {
+                TwistHold::ZeroOrder
+            } else {
+                TwistHold::Ramp
+            };
+            let share = rng.random_range(0.0..1.0);
+            displacement_weights(hold, share, Some(&underdamped), 1.0 / 125.0)
+        };
         let d = rng.random_range(0..=3);
-        let theta = rng.random_range(0.0..85f64).to_radians();
+        let theta = rng.random_range(0.0..89.5f64).to_radians();
         let limit = mixed_loop_limit(theta, d, &weights);
         assert!(limit.is_finite() && limit > 0.0, "case {case}: {limit}");
         // Below the limit every admissible mount is stable (a grid of angles);
@@ -314,7 +330,7 @@ fn certified_gains_with_servos_are_covered_and_given_ones_are_judged() {
             worst <= RATE_FRACTION * servo.rate_bound_per_s * (1.0 + 1e-9),
             "T {period}: {worst}"
         );
-        assert!(servo.utilization <= 1.0 && margins.utilization <= 1.0);
+        assert!(servo.utilization.is_some_and(|u| u <= 1.0) && margins.utilization <= 1.0);
         assert!(slow.certificate.lambda_0 < fast.certificate.lambda_0);
         let frames = soft_start_frames(servo.rate_bound_per_s, worst, period).unwrap();
         assert_eq!(servo.soft_start_frames, Some(frames));
@@ -349,6 +365,45 @@ fn certified_gains_with_servos_are_covered_and_given_ones_are_judged() {
             "{}",
             judged.coverage
         );
+    }
+    // Where the servos' limit binds (a bound near 90 deg, latency), the
+    // certified gains pass their own check too.
+    // `soft-servos`' PD (100 times softer) with fast acceleration limits: the
+    // servos' half-limit binds there, not the rate bound.
+    let soft = ServoActuator {
+        response: ServoResponse {
+            inertia: 1.2,
+            stiffness: 2e3,
+            damping: 20.0,
+        },
+        rate_bound_per_s: 1000.0 / std::f64::consts::PI,
+        soft_start: true,
+    };
+    for theta_deg in [0.0f64, 30.0, 70.0, 85.0, 89.0, 89.5] {
+        for (d, servos) in [
+            (0, shipped_servos(true)),
+            (2, shipped_servos(true)),
+            (0, soft),
+            (1, soft),
+        ] {
+            for period in [1.0 / 31.25, 1.0 / 125.0] {
+                let bounds = common::scene_bounds(theta_deg.to_radians());
+                let sampled = SampledLoop {
+                    latency_frames: d,
+                    servos: Some(servos),
+                    ..common::scene_sampled_loop(period)
+                };
+                let certified = fastest_certified_gains(&bounds, &sampled).unwrap();
+                assert!(
+                    matches!(
+                        certified.certificate.coverage.servos,
+                        ServoClaim::Heuristic { .. }
+                    ),
+                    "{theta_deg} deg, d {d}, T {period}: {}",
+                    certified.certificate.coverage
+                );
+            }
+        }
     }
     // `default`'s own gains (k_v = k_w = 0.3, k_n1 = 5) are judged, not refused.
     let gains = RobustGains {
