@@ -202,8 +202,10 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     // the certificate's premises hold in the run: the IK never scales the
     // joint speeds, and the servos' acceleration limit cuts 1 of 68 080
     // steps (24 without the soft start, tried on three seeds); V stays
-    // within 1% of its envelope above the tolerance's V_floor (at most 1.01
-    // over 95 cases of docs/research/actuator-certificate.md's 31.25 Hz sweep).
+    // within 2% of its envelope above the tolerance's V_floor (1.0095 here,
+    // at most 1.012 over the 95 cases of each camera rate in
+    // docs/research/actuator-certificate.md: noise moves the true pose between
+    // frames, which the check does not model).
     let certified = get("certified");
     assert_converged(certified, 0.174e-3, 0.0282, Some(136.16));
     let summary = &certified.summary;

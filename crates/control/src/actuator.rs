@@ -145,6 +145,10 @@ pub fn soft_start_frames(rate_bound_per_s: f64, loop_gain: f64, period_s: f64) -
 /// search a term at every point.
 pub const TAIL_TOLERANCE: f64 = 1e-7;
 
+/// A ramp over less of a frame than this is a step (a shorter one would
+/// divide by nearly nothing).
+const MIN_RAMP_SHARE: f64 = 1e-9;
+
 /// Longest tail of the PD's transient followed, frames.
 const MAX_TAIL_FRAMES: usize = 4000;
 
@@ -241,7 +245,9 @@ impl Profile {
                     (period_s, 2.0 * period_s, -1.0 / period_s),
                 ],
             ),
-            TwistHold::ZeroOrder if beta == 0.0 => (vec![(0.0, 1.0), (period_s, -1.0)], vec![]),
+            TwistHold::ZeroOrder if beta <= MIN_RAMP_SHARE => {
+                (vec![(0.0, 1.0), (period_s, -1.0)], vec![])
+            }
             TwistHold::ZeroOrder => {
                 let ramp = beta * period_s;
                 (
@@ -329,7 +335,7 @@ pub fn servo_loop_limit(
 fn hold_weights(hold: TwistHold, beta: f64) -> Vec<f64> {
     match hold {
         TwistHold::Ramp => vec![0.5, 0.5],
-        TwistHold::ZeroOrder if beta == 0.0 => vec![1.0],
+        TwistHold::ZeroOrder if beta <= MIN_RAMP_SHARE => vec![1.0],
         TwistHold::ZeroOrder => vec![1.0 - 0.5 * beta, 0.5 * beta],
     }
 }

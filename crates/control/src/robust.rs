@@ -170,13 +170,18 @@ pub const NOT_MODELLED: [&str; 4] = [
 
 /// What the check leaves out when it models the servos ([`ServoClaim`]): the
 /// IK's uniform scaling to the speed limits (a gain below 1 that the frozen
-/// loop does not see), its damping near singularities, the Jacobian's change
-/// along the path (the rate bound takes the joint command as the twist's image
-/// under a fixed Jacobian), the field of view and pixel noise.
-pub const NOT_MODELLED_WITH_SERVOS: [&str; 5] = [
+/// loop does not see), its damping near singularities, the Jacobian's and
+/// the link inertias' change along the path (the rate bound takes the joint
+/// command as the twist's image under a fixed Jacobian; the inertia is read at
+/// the taught and start configurations), the coupling between joints through
+/// the mass matrix, gravity and the motors' effort limits (the servo model is
+/// one decoupled link per joint), the field of view and pixel noise.
+pub const NOT_MODELLED_WITH_SERVOS: [&str; 7] = [
     "joint speed limits (the IK's uniform scaling)",
     "the IK's damping near singularities",
-    "the Jacobian's change along the path",
+    "the Jacobian's and the inertias' change along the path",
+    "the joints' coupling through the mass matrix",
+    "gravity and the effort limits",
     "the field of view",
     "pixel noise",
 ];

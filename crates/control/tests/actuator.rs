@@ -17,7 +17,8 @@ use servo_control::{
 };
 
 /// The shipped arm's servos (`[servo]` of `default`: K = 2e5, D = 2e3) on a
-/// 1.2 kg m^2 link, the shoulder's order at the taught pose; the shoulder's
+/// 1.2 kg m^2 link (the shipped arm's slowest joint reads 2.9 kg m^2, a lag of
+/// 1.46 ms: this fixture is a lighter one of the same order); the shoulder's
 /// acceleration limit over its speed limit (5 / pi: the rate bound 1.59 /s).
 fn shipped_servos(soft_start: bool) -> ServoActuator {
     ServoActuator {
@@ -279,6 +280,7 @@ fn the_servos_limit_holds_for_every_ramp_share_up_to_its_own() {
 #[test]
 fn a_soft_start_keeps_every_step_within_the_acceleration_limit() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut tightest = 0.0f64;
     for _ in 0..2000 {
         let period = rng.random_range(0.001..0.05);
         let (a, v): (f64, f64) = (rng.random_range(1.0..50.0), rng.random_range(0.5..6.0));
@@ -286,24 +288,25 @@ fn a_soft_start_keeps_every_step_within_the_acceleration_limit() {
         let g = rng.random_range(0.0..0.99) * rate_bound.min(1.0 / period);
         let frames = soft_start_frames(rate_bound, g, period).expect("g below the bound");
         let start = SoftStart { frames };
-        // The worst command the linearized loop gives: at the speed limit,
-        // changing by g T of it each frame (either sign).
+        // The worst command the linearized loop gives: rising by g T v each
+        // frame to reach the speed limit as the ramp ends, so that both terms
+        // of the bound act at once (either sign).
         let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let rise = g * period * v;
         let mut previous = 0.0;
-        let mut command = v;
+        let mut worst = 0.0f64;
         for k in 0..frames + 20 {
+            let command = sign * (v - rise * (frames - 1 - k.min(frames - 1)) as f64).max(0.0);
             let sent = start.factor(k) * command;
-            assert!(
-                (sent - previous).abs() <= a * period * (1.0 + 1e-12),
-                "frame {k} of {frames}: step {} above a T = {}",
-                (sent - previous).abs(),
-                a * period
-            );
+            worst = worst.max((sent - previous).abs() / (a * period));
             previous = sent;
-            command += sign * g * period * v;
-            command = command.clamp(-v, v);
         }
+        assert!(worst <= 1.0 + 1e-12, "a step {worst} times a T");
+        tightest = tightest.max(worst);
     }
+    // The bound is tight: some draw comes within 5% of a T (a soft start of
+    // ceil(1 / (T r)) frames, which leaves out g, steps past it).
+    assert!(tightest > 0.95, "{tightest}");
     assert_eq!(soft_start_frames(1.0, 1.0, 0.01), None);
     assert_eq!(SoftStart { frames: 4 }.factor(0), 0.25);
     assert_eq!(SoftStart { frames: 4 }.factor(3), 1.0);

@@ -284,7 +284,9 @@ pub struct Actuation {
     /// Physics steps the velocity servos tracked a command; `null` at the
     /// torque interface, whose servos only hold.
     pub servo_steps: Option<u64>,
-    /// Of them, steps whose command change the servos' acceleration limit cut.
+    /// Of them, steps whose command change the servos' acceleration limit cut:
+    /// how often it acted (the servos' model lets it ramp a step over up to
+    /// `beta` of a frame), not a count of broken premises.
     pub rate_limited_steps: Option<u64>,
 }
 
@@ -305,8 +307,10 @@ pub struct CertificateCoverage {
     pub servos: String,
     /// What the check does not model at all, so does not certify: without the
     /// servos, servo lag, joint speed and acceleration limits, the field of
-    /// view, pixel noise; with them, the IK's speed scaling and damping, the
-    /// Jacobian's change, the field of view, pixel noise.
+    /// view, pixel noise; with them, `servo_control::NOT_MODELLED_WITH_SERVOS`
+    /// (the IK's speed scaling and damping, the Jacobian's and inertias'
+    /// change, the joints' coupling, gravity and effort limits, the field of
+    /// view, pixel noise).
     pub not_modelled: Vec<String>,
 }
 

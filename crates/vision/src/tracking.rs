@@ -59,17 +59,20 @@
 //! the hypotheses: near the goal, where both branches give the same `H`) is
 //! therefore left out of the evidence; otherwise a camera holding at the goal
 //! would eventually cross any bound. A frame that does observe it still adds
-//! the walk: with `P` the projector onto a fit's 6 residual directions, the
+//! the walk: with `P` the projector onto the span of a fit's 6 Jacobian
+//! columns, the
 //! cost difference of pure noise is `e^T (P_leader - P_rival) e`, whose
 //! variance in nats is `6 - tr(P_leader P_rival)`. A fast camera on a slow loop
 //! repeats nearly the same view for many frames, and the walk then crosses
 //! Wald's bound before the pixels decide (a 125 Hz camera on certified gains
-//! confirmed a normal 22 deg off in 17 of 95 runs, and the loop, reading its
-//! motion through it, converged to a quarter of the true error). So the
-//! decision also waits for `|Lambda|` to clear a time-uniform bound on that
-//! walk at the same `alpha`: Robbins' normal mixture over its accumulated
-//! variance (`Evidence::threshold`); a union bound keeps a wrong decision
-//! within `2 alpha`. A false normal that the data cannot tell
+//! revised to a false normal, more than 5 deg off, in 17 of 95 runs, 22 deg in
+//! the case followed, and the loop, reading its motion through it, converged
+//! to a quarter of the true error). So the decision also waits for `|Lambda|`
+//! to clear a bound on that walk at the same `alpha`: Robbins' normal mixture
+//! over its accumulated variance (`Evidence::threshold`), time-uniform for
+//! Gaussian increments; these are quadratic forms of Gaussian noise
+//! (sub-exponential), so the bound is an approximation, and a union bound
+//! keeps a wrong decision within about `2 alpha`. A false normal that the data cannot tell
 //! apart (a straight approach, see `DESIGN.md`) adds little to `Lambda`: the
 //! hypotheses then stay tentative, both explaining the frames. `sigma^2`
 //! is the configured noise variance, or the better branch's residual variance
@@ -282,8 +285,9 @@ impl Evidence {
     }
 }
 
-/// `rho` of [`Evidence::threshold`]'s mixture bound (nats^2): the variance at
-/// which the bound is tightest, about one frame's walk.
+/// `rho` of [`Evidence::threshold`]'s mixture bound (nats^2), about one
+/// frame's walk: it sets where the bound comes closest to the oracle
+/// `sqrt(2 V ln(1 / alpha))` (at `V` of some tens of `rho` at this `alpha`).
 const NUISANCE_MIXTURE_VARIANCE: f64 = 1.0;
 
 /// Two branches and the evidence between them.

@@ -666,8 +666,8 @@ fn the_truths_verdict_judges_the_final_window_and_never_reaches_the_loop() {
 /// degree after one frame, costs pixels there, and a test that charged it for
 /// them rejected it within six frames and confirmed the false branch (22.9 deg
 /// off). Its normal's uncertainty integrated out, the true branch is kept: it
-/// leads, is never revised away, and stays tentative (its evidence stays under
-/// the bound that allows for the fits' own walk, 20 s in too).
+/// leads and is never revised away (it stays tentative: its evidence stays
+/// under the bound that allows for the fits' own walk, measured 20 s in too).
 #[test]
 fn the_true_branch_is_not_rejected_for_the_pixels_its_normal_uncertainty_explains() {
     let sim = Simulation::load(

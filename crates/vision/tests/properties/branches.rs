@@ -350,7 +350,8 @@ fn slow_approaches_do_not_decide_on_the_walk_of_the_fits() {
         }
     }
     println!("slow approaches: {sequences} sequences, {decided} decided, wrong: {wrong:?}");
-    assert!(decided > 0);
+    // The bound still lets most of them decide (27 of 40 at this seed).
+    assert!(decided >= 20, "{decided} decided");
     assert!(wrong.is_empty(), "decided on a wrong normal: {wrong:?}");
 }
 
