@@ -11,8 +11,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use servo_control::{
     check_gains, delayed_loop_limit, displacement_weights, fastest_certified_gains,
-    mixed_loop_limit, ramped_loop_limit, servo_loop_limit, soft_start_frames, RobustGains,
-    SampledLoop, ServoActuator, ServoClaim, ServoResponse, SoftStart, TwistHold,
+    mixed_loop_limit, ramped_loop_limit, servo_loop_limit, soft_start_frames, Certificate,
+    RobustGains, SampledLoop, ServoActuator, ServoClaim, ServoResponse, SoftStart, TwistHold,
     NOT_MODELLED_WITH_SERVOS, RATE_FRACTION,
 };
 
@@ -352,22 +352,14 @@ fn certified_gains_with_servos_are_covered_and_given_ones_are_judged() {
         );
         // The camera-only optimum leaves the servos' model: above their rate bound.
         let judged = check_gains(&fast.gains, &bounds, Some(&with_servos)).unwrap();
-        assert!(
-            matches!(judged.coverage.servos, ServoClaim::NotCovered { reason } if reason.contains("rate bound")),
-            "{}",
-            judged.coverage
-        );
+        assert_not_covered(&judged, "rate bound");
         // The certified gains without the plant's soft start are not covered.
         let unshaped = SampledLoop {
             servos: Some(shipped_servos(false)),
             ..camera_only
         };
         let judged = check_gains(&slow.gains, &bounds, Some(&unshaped)).unwrap();
-        assert!(
-            matches!(judged.coverage.servos, ServoClaim::NotCovered { reason } if reason.contains("soft start")),
-            "{}",
-            judged.coverage
-        );
+        assert_not_covered(&judged, "soft start");
     }
     // Where the servos' limit binds (a bound near 90 deg, latency), the
     // certified gains pass their own check too.
@@ -423,11 +415,7 @@ fn certified_gains_with_servos_are_covered_and_given_ones_are_judged() {
         }),
     )
     .unwrap();
-    assert!(
-        matches!(judged.coverage.servos, ServoClaim::NotCovered { .. }),
-        "{}",
-        judged.coverage
-    );
+    assert_not_covered(&judged, "rate bound");
 }
 
 #[test]
@@ -469,4 +457,13 @@ fn the_servos_limit_holds_for_every_link_lighter_than_the_slowest() {
             }
         }
     }
+}
+
+/// The certificate says the servos are not covered, for a reason naming `why`.
+fn assert_not_covered(certificate: &Certificate, why: &str) {
+    assert!(
+        matches!(certificate.coverage.servos, ServoClaim::NotCovered { reason } if reason.contains(why)),
+        "{}",
+        certificate.coverage
+    );
 }

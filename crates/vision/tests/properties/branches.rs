@@ -39,6 +39,21 @@ fn default_tracker(scene: &Scene) -> HomographyTracker {
     .unwrap()
 }
 
+/// How far a decided normal may be from the truth: NORMAL_ERROR_SIGMAS
+/// standard errors of the first frame's geometry (it only sharpens with more
+/// frames), rad.
+fn decision_tolerance(start: &Scene, desired_2d: &[Vector2<f64>]) -> f64 {
+    NORMAL_ERROR_SIGMAS
+        * normal_standard_error(
+            desired_2d,
+            &start.normal,
+            &start.rotation,
+            &start.x_h(),
+            &start.intrinsics.pixel_metric(),
+            SIGMA_PX,
+        )
+}
+
 /// 70 frames: the pose shrinks geometrically to the goal by frame 60, then sits there.
 fn schedule(k: i32) -> f64 {
     if k < 60 {
@@ -151,17 +166,7 @@ fn sequences_decide_the_branch_when_the_data_can_and_decide_right() {
         };
         sequences += 1;
         let mut twin = tracker.clone();
-        // A decided normal is within NORMAL_ERROR_SIGMAS standard errors of the
-        // first frame's geometry (it only sharpens with more frames).
-        let standard_error = normal_standard_error(
-            &desired_2d,
-            &start.normal,
-            &start.rotation,
-            &start.x_h(),
-            &start.intrinsics.pixel_metric(),
-            SIGMA_PX,
-        );
-        let tolerance = NORMAL_ERROR_SIGMAS * standard_error;
+        let tolerance = decision_tolerance(&start, &desired_2d);
         let leader_right = vector_angle(&first.motion.normal, &start.normal) <= tolerance;
         if let NormalStatus::Tentative { rival, .. } = &first.normal_status {
             // Both within the tolerance (a start near the observability limit):
@@ -322,15 +327,7 @@ fn slow_approaches_do_not_decide_on_the_walk_of_the_fits() {
             Err(other) => panic!("sequence {sequences}: first frame: {other}"),
         }
         sequences += 1;
-        let tolerance = NORMAL_ERROR_SIGMAS
-            * normal_standard_error(
-                &desired_2d,
-                &start.normal,
-                &start.rotation,
-                &start.x_h(),
-                &start.intrinsics.pixel_metric(),
-                SIGMA_PX,
-            );
+        let tolerance = decision_tolerance(&start, &desired_2d);
         for k in 1..600 {
             let scene = towards_goal(&start, 0.997f64.powi(k));
             let estimate = tracker
