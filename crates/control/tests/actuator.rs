@@ -244,7 +244,7 @@ fn the_servos_limit_holds_for_every_ramp_share_up_to_its_own() {
     // The certified search sets its budget at beta = RATE_FRACTION and the
     // check then runs at the gains' own beta <= RATE_FRACTION: the limit over
     // shares up to beta must not fall as beta does, and must be the least of
-    // the limits at every share in the range (here on a grid 4 times finer,
+    // the limits at every share in the range (here on a grid twice as fine as its 16 shares,
     // to 0.5%: the limit is smooth in the share).
     let servo = shipped_servos(true).response;
     for period in [1.0 / 31.25, 1.0 / 125.0] {
