@@ -224,7 +224,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     assert_eq!(csv.lines().count() - 1, 189);
     let _ = std::fs::remove_dir_all(&dir);
 
-    // The schema `servo.run/7`: exactly these keys, in this order on stdout.
+    // The schema `servo.run/8`: exactly these keys, in this order on stdout.
     let expected = [
         "schema",
         "scenario",
@@ -270,7 +270,7 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
         positions.windows(2).all(|w| w[0] < w[1]),
         "keys out of order: {text}"
     );
-    assert_eq!(a["schema"], "servo.run/7");
+    assert_eq!(a["schema"], "servo.run/8");
     assert_eq!(a["overrides"]["duration_s"], 6.0);
 }
 

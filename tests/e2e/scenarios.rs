@@ -202,10 +202,10 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     // the certificate's premises hold in the run: the IK never scales the
     // joint speeds, and the servos' acceleration limit cuts 1 of 68 080
     // steps (24 without the soft start, tried on three seeds); V stays
-    // within 2% of its envelope above the tolerance's V_floor (1.0095 here,
-    // at most 1.012 over the 95 cases of each camera rate in
-    // docs/research/actuator-certificate.md: noise moves the true pose between
-    // frames, which the check does not model).
+    // under its envelope timed by the loop (the dead time and the soft
+    // start's ramp: `servo_control::LoopTiming`) at every tick, the ratio 1
+    // at the first; against Theorem 1's untimed `V(0) e^(-lambda_0 t)` it
+    // was 1.0095.
     let certified = get("certified");
     assert_converged(certified, 0.174e-3, 0.0282, Some(136.16));
     let summary = &certified.summary;
@@ -225,7 +225,8 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
         f(
             summary,
             &["robust_law", "envelope", "worst_ratio_above_floor"]
-        ) <= 1.02
+        ) <= 1.0,
+        "{summary:#}"
     );
     assert_converged(get("torque-computed"), 0.170e-3, 0.0364, Some(42.08));
     assert!(f(&get("torque-computed").summary, &["max_torque_ratio"]) > 0.0);

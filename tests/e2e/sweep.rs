@@ -195,11 +195,13 @@ fn three_shards_explicit_slurm_and_kubernetes_merge_into_the_unsharded_run() {
     assert!(String::from_utf8_lossy(&output.stdout).contains("18 of 18 episodes"));
     assert_eq!(by_id(records(&merged)), expected);
 
-    // The report reads the shards together.
+    // The report reads the shards together, and pairs two laws case by case
+    // (the score's duration from the sweep's scenario and its --sets).
     let report = base.join("report");
     let mut args = vec!["report".to_owned()];
     args.extend(dirs);
     args.extend(["--out".to_owned(), report.display().to_string()]);
+    args.extend(["--pair".to_owned(), "robust,ibvs".to_owned()]);
     run_ok(&args, &[]);
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("18 of 18 episodes finished."), "{md}");
@@ -207,6 +209,8 @@ fn three_shards_explicit_slurm_and_kubernetes_merge_into_the_unsharded_run() {
         md.contains("\nrobust | 9 |") && md.contains("\nibvs | 9 |"),
         "{md}"
     );
+    assert!(md.contains("## Paired comparisons"), "{md}");
+    assert!(md.contains("\nrobust | ibvs | 9 | "), "{md}");
     for png in [
         "converged_vs_angle.png",
         "time_to_converge_vs_angle.png",

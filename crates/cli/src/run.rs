@@ -22,7 +22,7 @@ pub struct RunArgs {
     /// Override a key: a dotted TOML path and a TOML value, e.g. `--set camera.noise_px=0.0`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
-    /// Print the summary as one JSON object (`servo.run/7`) on stdout, and nothing else.
+    /// Print the summary as one JSON object (`servo.run/8`) on stdout, and nothing else.
     #[arg(long)]
     pub json: bool,
     /// Write `summary.json` and `trajectory.csv` into this directory (created if needed).

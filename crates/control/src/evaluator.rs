@@ -8,6 +8,7 @@
 use nalgebra::{Isometry3, Point3, Rotation3, Vector2, Vector3};
 use servo_geometry::rotation_angle;
 
+use crate::actuator::SoftStart;
 use crate::error_system::{rotation_error, translation_error};
 use crate::robust::{decay_coefficients, lambda_3, lambda_4, RobustBounds, RobustGains};
 
@@ -171,11 +172,12 @@ pub struct Evaluation {
     pub time_s: f64,
     /// `V(t)` of (53).
     pub lyapunov: f64,
-    /// `V(0) exp(-lambda_0 t)` (eq. 61), when an envelope is known.
+    /// `V(0) exp(-lambda_0 tau(t))` (eq. 61, `tau` the loop's
+    /// [`LoopTiming::decay_time`]), when an envelope is known.
     pub lyapunov_envelope: Option<f64>,
     /// `||z(t)||` of (50).
     pub z_norm: f64,
-    /// `sqrt(lambda_4 / lambda_3) ||z(0)|| exp(-lambda_0 t / 2)` (DESIGN.md, the (48)/(62)
+    /// `sqrt(lambda_4 / lambda_3) ||z(0)|| exp(-lambda_0 tau(t) / 2)` (DESIGN.md, the (48)/(62)
     /// note: the printed exponent lacks the factor 1/2).
     pub z_envelope: Option<f64>,
     /// True camera position error, m.
@@ -186,11 +188,71 @@ pub struct Evaluation {
     pub assumptions: Option<Assumptions>,
 }
 
+/// When a sampled loop's commands reach the camera, which Theorem 1's
+/// continuous-time envelope does not know: its decay acts only once the
+/// first command has, and at the soft start's share of the twist while it
+/// ramps. So a sampled run's envelope is `V(0) exp(-lambda_0 tau(t))`, with
+/// `tau(t)` [`LoopTiming::decay_time`] (docs/control-servos.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopTiming {
+    /// The camera period `T`, s.
+    pub period_s: f64,
+    /// From the first image to when its command has acted in full, s:
+    /// `(latency_frames + 1) T` and the servos' lag.
+    pub dead_time_s: f64,
+    /// The ramp of the twist over the first frames of servoing.
+    pub soft_start: SoftStart,
+}
+
+impl LoopTiming {
+    /// Theorem 1's own case: the twist acts at once and in full.
+    pub const CONTINUOUS: Self = Self {
+        period_s: 0.0,
+        dead_time_s: 0.0,
+        soft_start: SoftStart { frames: 1 },
+    };
+
+    /// A sampled loop of period `period_s` whose images reach the command
+    /// `latency_frames` late, through servos of lag `servo_lag_s`.
+    pub fn sampled(
+        period_s: f64,
+        latency_frames: usize,
+        servo_lag_s: f64,
+        soft_start: SoftStart,
+    ) -> Self {
+        Self {
+            period_s,
+            dead_time_s: (latency_frames + 1) as f64 * period_s + servo_lag_s,
+            soft_start,
+        }
+    }
+
+    /// `tau(t) = integral from 0 to t - dead time of s`, where `s` is the
+    /// soft start's share of the twist on each frame: with `V' <= -lambda_0 s V`
+    /// while the ramp scales the twist by `s`, `V(t) <= V(0) exp(-lambda_0 tau(t))`.
+    pub fn decay_time(&self, t: f64) -> f64 {
+        let acting = (t - self.dead_time_s).max(0.0);
+        let frames = self.soft_start.frames;
+        if frames <= 1 || self.period_s <= 0.0 {
+            return acting;
+        }
+        let n = frames as f64;
+        let ramp_s = n * self.period_s;
+        if acting >= ramp_s {
+            // Frames k = 0..N-1 of the ramp act at (k + 1) / N: T (N + 1) / 2 in all.
+            return acting - ramp_s + 0.5 * (n + 1.0) * self.period_s;
+        }
+        let k = (acting / self.period_s).floor();
+        self.period_s * k * (k + 1.0) / (2.0 * n) + (acting - k * self.period_s) * (k + 1.0) / n
+    }
+}
+
 /// Follows one run: remembers `V(0)`, `||z(0)||` and the start time at the first
 /// observation and evaluates every later instant against the envelopes.
 #[derive(Debug, Clone)]
 pub struct Evaluator {
     envelope: Option<Envelope>,
+    timing: LoopTiming,
     /// The law's bounds and its premises in the scene at construction.
     bounds: Option<(RobustBounds, Assumptions)>,
     start: Option<(f64, f64, f64)>,
@@ -201,6 +263,7 @@ impl Evaluator {
     pub fn without_envelope() -> Self {
         Self {
             envelope: None,
+            timing: LoopTiming::CONTINUOUS,
             bounds: None,
             start: None,
         }
@@ -221,9 +284,21 @@ impl Evaluator {
         };
         Self {
             envelope,
+            timing: LoopTiming::CONTINUOUS,
             bounds: Some((*bounds, assumptions)),
             start: None,
         }
+    }
+
+    /// The same evaluator for a sampled loop of this timing: its envelopes
+    /// decay over [`LoopTiming::decay_time`] instead of `t`.
+    pub fn with_timing(self, timing: LoopTiming) -> Self {
+        Self { timing, ..self }
+    }
+
+    /// The loop timing the envelopes assume.
+    pub fn timing(&self) -> &LoopTiming {
+        &self.timing
     }
 
     /// The law's premises in the scene the evaluator was built on; `None` for a law
@@ -243,10 +318,11 @@ impl Evaluator {
         let z_norm = truth.z_norm();
         let (t0, v0, z0) = *self.start.get_or_insert((time_s, lyapunov, z_norm));
         let t = time_s - t0;
-        let lyapunov_envelope = self.envelope.map(|e| v0 * (-e.lambda_0 * t).exp());
+        let tau = self.timing.decay_time(t);
+        let lyapunov_envelope = self.envelope.map(|e| v0 * (-e.lambda_0 * tau).exp());
         let z_envelope = self
             .envelope
-            .map(|e| (e.lambda_4 / e.lambda_3).sqrt() * z0 * (-0.5 * e.lambda_0 * t).exp());
+            .map(|e| (e.lambda_4 / e.lambda_3).sqrt() * z0 * (-0.5 * e.lambda_0 * tau).exp());
         let assumptions = self.bounds.map(|(b, _)| Assumptions::check(&b, truth));
         Evaluation {
             time_s: t,
@@ -258,5 +334,63 @@ impl Evaluator {
             rotation_error_rad: truth.rotation_error_rad(),
             assumptions,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// The ramp's share of the twist at `t` after the first command acted.
+    fn share(timing: &LoopTiming, t: f64) -> f64 {
+        timing
+            .soft_start
+            .factor((t / timing.period_s).floor() as usize)
+    }
+
+    /// `decay_time` is the integral of the soft start's share from when the
+    /// first command acted: against a midpoint sum on 200 000 points (its
+    /// error at most `t / 200 000`, the share's jumps adding up to below 1)
+    /// over random periods, ramps, dead times and instants in and past the ramp.
+    #[test]
+    fn the_decay_time_integrates_the_soft_start_after_the_dead_time() {
+        let mut rng = ChaCha8Rng::seed_from_u64(61);
+        for _ in 0..300 {
+            let timing = LoopTiming::sampled(
+                rng.random_range(1e-3..0.1),
+                rng.random_range(0..4),
+                rng.random_range(0.0..0.01),
+                SoftStart {
+                    frames: rng.random_range(1..200),
+                },
+            );
+            let ramp = timing.soft_start.frames as f64 * timing.period_s;
+            let t = rng.random_range(0.0..(timing.dead_time_s + 1.5 * ramp + 0.1));
+            let acting = (t - timing.dead_time_s).max(0.0);
+            let steps = 200_000;
+            let h = acting / steps as f64;
+            let sum: f64 = (0..steps)
+                .map(|i| share(&timing, (i as f64 + 0.5) * h) * h)
+                .sum();
+            let tau = timing.decay_time(t);
+            assert!(
+                (tau - sum).abs() <= acting / steps as f64 + 1e-12,
+                "{timing:?} at t = {t}: {tau} against {sum}"
+            );
+        }
+    }
+
+    /// Without a ramp the decay runs at full rate from the dead time on; the
+    /// continuous case is Theorem 1's `t` itself.
+    #[test]
+    fn without_a_ramp_the_decay_time_is_the_time_after_the_dead_time() {
+        let timing = LoopTiming::sampled(0.032, 2, 0.0015, SoftStart { frames: 1 });
+        assert!((timing.dead_time_s - (3.0 * 0.032 + 0.0015)).abs() < 1e-15);
+        assert_eq!(timing.decay_time(0.05), 0.0);
+        assert!((timing.decay_time(1.0) - (1.0 - timing.dead_time_s)).abs() < 1e-12);
+        assert_eq!(LoopTiming::CONTINUOUS.decay_time(2.5), 2.5);
     }
 }

@@ -49,7 +49,7 @@ pub use actuator::{
 };
 pub use baselines::{Classic25D, Ibvs, InteractionAt, Pbvs};
 pub use controller::{Controller, Validation};
-pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, Truth};
+pub use evaluator::{Assumptions, Envelope, Evaluation, Evaluator, LoopTiming, Truth};
 pub use measurement::{EndEffectorTwist, FeatureObservation, Measurement, ReferenceFeature};
 pub use perception::{Perceived, Perceiver, PerceptionError, TaughtFeature};
 pub use robust::{

@@ -1,4 +1,4 @@
-//! The run summary, `servo.run/7`: what a run ends with, as a user's test or
+//! The run summary, `servo.run/8`: what a run ends with, as a user's test or
 //! `servo run --json` sees it. Every time counts from the start of servoing.
 //! DESIGN.md, "The run summary", documents every field.
 //!
@@ -28,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Schema tag of [`RunSummary`].
-pub const SCHEMA: &str = "servo.run/7";
+pub const SCHEMA: &str = "servo.run/8";
 
 /// The summary's fields that time the run rather than describe it: no two
 /// runs share their values, so comparisons of runs leave them out.
@@ -232,13 +232,21 @@ impl AssumptionsHeld {
     }
 }
 
-/// The Lyapunov envelope of Theorem 1 against the true V(t).
+/// The Lyapunov envelope of Theorem 1 against the true V(t), for the run's
+/// sampled loop: `V(0) exp(-lambda_0 tau(t))`, where `tau` starts once the
+/// first command has acted and runs at the soft start's share of the twist
+/// while it ramps (`servo_control::LoopTiming`, docs/control-servos.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EnvelopeCheck {
     /// The true lambda_0 (with the true mount angle and depth), 1/s.
     pub lambda_0: f64,
-    /// max over the run of V(t) / (V(0) exp(-lambda_0 t)); at most 1 when the
-    /// continuous-time bound held for this sampled, noisy run.
+    /// The loop's dead time: `(camera.latency_frames + 1) T` and the
+    /// modelled servos' lag, s.
+    pub dead_time_s: f64,
+    /// The soft start's frames (1: none).
+    pub soft_start_frames: usize,
+    /// max over the run of V(t) / (V(0) exp(-lambda_0 tau(t))); at most 1 when
+    /// the bound held for this sampled, noisy run.
     pub worst_ratio: f64,
     /// `V_floor`: `V` at the `[evaluation]` tolerance, to first order
     /// (`rotation^2 / 2 + translation^2 / (2 z_1*)`, true `z_1*`): below it

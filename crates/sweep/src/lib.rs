@@ -11,6 +11,8 @@
 //! - [`ids`]: sets of episode ids, one bit an id;
 //! - [`table`] and [`parquet`]: typed columns, one row an episode, the
 //!   Parquet file written from `episodes.jsonl` read line by line;
+//! - [`objective`] and [`comparison`]: the score every law is tuned by, and
+//!   two controllers compared case by case (McNemar, paired differences);
 //! - [`report`]: Markdown tables with Wilson intervals and PNG plots.
 //!
 //! Simulator-free: it runs nothing; `servo-batch` runs the episodes it plans.
@@ -18,9 +20,11 @@
 #![warn(missing_docs)]
 
 pub mod bins;
+pub mod comparison;
 pub mod dist;
 pub mod ids;
 pub mod lock;
+pub mod objective;
 pub mod paired;
 pub mod parquet;
 pub mod plan;

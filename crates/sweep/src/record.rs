@@ -17,7 +17,7 @@ pub struct Record {
     /// The episode: id, case, controller, its parameters and overrides.
     #[serde(flatten)]
     pub episode: Episode,
-    /// Its `servo run --json` summary (`servo.run/7`); `None` when its scenario was refused.
+    /// Its `servo run --json` summary (`servo.run/8`); `None` when its scenario was refused.
     pub summary: Option<serde_json::Value>,
     /// Why its scenario was refused (a sampled value out of range, gains the check refuses).
     pub error: Option<String>,

@@ -9,6 +9,7 @@ use std::path::Path;
 use servo_geometry::statistics::quantile;
 
 use crate::bins::{rate_with_interval, Bins, MAX_BINS};
+use crate::comparison::Comparison;
 use crate::record::Record;
 use crate::store::Manifest;
 use crate::table::{numeric_params, Outcome};
@@ -114,18 +115,118 @@ pub struct Cross {
 impl Cross {
     /// Parses `ROWS,COLUMNS`.
     pub fn parse(text: &str) -> Result<Cross, String> {
-        match text.split_once(',') {
-            Some((rows, columns)) if !rows.trim().is_empty() && !columns.trim().is_empty() => {
-                Ok(Cross {
-                    rows: rows.trim().to_owned(),
-                    columns: columns.trim().to_owned(),
-                })
-            }
-            _ => Err(format!(
-                "`{text}`: expected two varied parameters, ROWS,COLUMNS (e.g. `vision.believed.fx_px,camera.distortion.0`)"
-            )),
-        }
+        let (rows, columns) = two_names(
+            text,
+            "two varied parameters, ROWS,COLUMNS (e.g. `vision.believed.fx_px,camera.distortion.0`)",
+        )?;
+        Ok(Cross { rows, columns })
     }
+}
+
+/// Two controllers of the sweep compared case by case, asked for by `servo
+/// report --pair FIRST,SECOND` ([`Comparison`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Pair {
+    /// The first controller's label.
+    pub first: String,
+    /// The second controller's label.
+    pub second: String,
+}
+
+impl Pair {
+    /// Parses `FIRST,SECOND`.
+    pub fn parse(text: &str) -> Result<Pair, String> {
+        let (first, second) = two_names(
+            text,
+            "two controller labels of the sweep, FIRST,SECOND (e.g. `robust-45-tuned,classic-tuned`)",
+        )?;
+        Ok(Pair { first, second })
+    }
+}
+
+/// `A,B` with neither empty, or an error saying what was `expected`.
+fn two_names(text: &str, expected: &str) -> Result<(String, String), String> {
+    match text.split_once(',') {
+        Some((a, b)) if !a.trim().is_empty() && !b.trim().is_empty() => {
+            Ok((a.trim().to_owned(), b.trim().to_owned()))
+        }
+        _ => Err(format!("`{text}`: expected {expected}")),
+    }
+}
+
+/// What a report adds to its per-controller and per-bin tables.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReportOptions {
+    /// Two-way tables of two varied parameters.
+    pub crosses: Vec<Cross>,
+    /// Paired comparisons of two controllers.
+    pub pairs: Vec<Pair>,
+    /// The sweep's `duration_s`, which the paired score charges a failure
+    /// twice of ([`crate::objective`]); needed with `pairs`.
+    pub duration_s: Option<f64>,
+}
+
+/// The paired comparisons' section: per pair, the truly converged rates, the
+/// objective's successes by McNemar's test and its score's paired difference.
+fn pairs_section(
+    md: &mut String,
+    records: &[Record],
+    controllers: &[String],
+    options: &ReportOptions,
+) -> Result<(), SweepError> {
+    if options.pairs.is_empty() {
+        return Ok(());
+    }
+    let duration_s = options.duration_s.ok_or_else(|| SweepError::Report {
+        message: "--pair needs the sweep's duration_s (the score charges a failure twice it)"
+            .into(),
+    })?;
+    let _ = writeln!(
+        md,
+        "
+## Paired comparisons
+
+Each pair on the cases both controllers ran. A success is a run declared and truly converged; McNemar's exact test compares the successes of the discordant cases; the score is the objective `servo tune` tunes by (the time to converge on a success, else {} s, twice `duration_s`), second minus first, with its 95% interval (normal approximation).
+
+first | second | cases | truly converged, first / second | successes, first / second | only first / only second | McNemar p | score difference (s) [95% CI]
+--- | --- | --- | --- | --- | --- | --- | ---",
+        2.0 * duration_s
+    );
+    for pair in &options.pairs {
+        for label in [&pair.first, &pair.second] {
+            if !controllers.contains(label) {
+                return Err(SweepError::Report {
+                    message: format!(
+                        "--pair {},{}: `{label}` is not a controller of this sweep; its controllers are {}",
+                        pair.first,
+                        pair.second,
+                        controllers.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", ")
+                    ),
+                });
+            }
+        }
+        let c = Comparison::of(records, &pair.first, &pair.second, duration_s);
+        let rate = |k: u64| rate_with_interval(k, c.first.runs, 0);
+        let d = &c.score_difference;
+        let _ = writeln!(
+            md,
+            "{} | {} | {} | {} / {} | {} / {} | {} / {} | {:.3} | {:+.1} [{:+.1}, {:+.1}]",
+            pair.first,
+            pair.second,
+            c.first.runs,
+            rate(c.first.true_converged),
+            rate(c.second.true_converged),
+            rate(c.first.successes),
+            rate(c.second.successes),
+            c.only_first,
+            c.only_second,
+            c.mcnemar_p,
+            d.mean,
+            d.low,
+            d.high
+        );
+    }
+    Ok(())
 }
 
 /// One cell of a cross table: `converged% (truly converged%) of runs, median
@@ -150,15 +251,16 @@ fn cross_cell(group: &Group) -> String {
     )
 }
 
-/// Writes `REPORT_DIR/report.md` and the plots; returns the Markdown. Each of
-/// `crosses` adds a two-way table; a parameter it names must be a numeric
-/// parameter of the sweep (an error lists them).
+/// Writes `REPORT_DIR/report.md` and the plots; returns the Markdown. Each
+/// of `options.crosses` adds a two-way table (a parameter it names must be a
+/// numeric parameter of the sweep: an error lists them), and
+/// `options.pairs` a paired comparison (of controllers of the sweep).
 pub fn write(
     out: &Path,
     manifest: &Manifest,
     sources: &[std::path::PathBuf],
     records: &[Record],
-    crosses: &[Cross],
+    options: &ReportOptions,
 ) -> Result<String, SweepError> {
     std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
         path: out.to_path_buf(),
@@ -222,6 +324,7 @@ pub fn write(
         );
         let _ = writeln!(md, "{c} | {}", group.row());
     }
+    pairs_section(&mut md, records, &controllers, options)?;
     for (key, values) in &params {
         let present: Vec<f64> = values.iter().flatten().copied().collect();
         let Some(bins) = Bins::of(&present, MAX_BINS) else {
@@ -250,7 +353,7 @@ pub fn write(
             }
         }
     }
-    for cross in crosses {
+    for cross in &options.crosses {
         let bins_of = |key: &str| {
             let values = params.get(key).ok_or_else(|| SweepError::Report {
                 message: format!(
@@ -391,7 +494,11 @@ mod tests {
         }))
         .unwrap();
         let cross = Cross::parse("vision.believed.fx_px, camera.distortion.0").unwrap();
-        let md = write(&dir, &manifest, &[], &records, &[cross]).unwrap();
+        let options = ReportOptions {
+            crosses: vec![cross],
+            ..ReportOptions::default()
+        };
+        let md = write(&dir, &manifest, &[], &records, &options).unwrap();
         let _ = std::fs::remove_dir_all(&dir);
         let table = md.split("against `camera.distortion.0`").nth(1).unwrap();
         let robust = table.split("\nibvs\n").next().unwrap();
@@ -424,7 +531,11 @@ mod tests {
             "{md}"
         );
         let unknown = Cross::parse("camera.fx_px,camera.distortion.0").unwrap();
-        let error = write(&dir, &manifest, &[], &records, &[unknown])
+        let options = ReportOptions {
+            crosses: vec![unknown],
+            ..ReportOptions::default()
+        };
+        let error = write(&dir, &manifest, &[], &records, &options)
             .unwrap_err()
             .to_string();
         assert!(
@@ -433,6 +544,78 @@ mod tests {
         );
         assert!(error.contains("`vision.believed.fx_px`"), "{error}");
         assert!(Cross::parse("camera.fx_px").is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `--pair` compares two controllers on their shared cases, and names an
+    /// unknown label or a missing duration.
+    #[test]
+    fn a_pair_compares_two_controllers_case_by_case() {
+        // Cases 0-2 for both; "robust" succeeds on 0 and 1, "ibvs" on 0 only.
+        let records: Vec<Record> = [
+            (0, "robust", true),
+            (1, "robust", true),
+            (2, "robust", false),
+            (0, "ibvs", true),
+            (1, "ibvs", false),
+            (2, "ibvs", false),
+        ]
+        .into_iter()
+        .enumerate()
+        .map(|(id, (case, c, ok))| {
+            let mut r = episode(0, c, 800.0, 0.0, ok);
+            r.episode.id = id as u64;
+            r.episode.case = case;
+            r
+        })
+        .collect();
+        let dir = std::env::temp_dir().join(format!("servo-sweep-pair-{}", std::process::id()));
+        let manifest: Manifest = serde_json::from_value(serde_json::json!({
+            "schema": crate::store::MANIFEST_SCHEMA, "servo_version": "0.1.0",
+            "scenario": "default", "runs": 3, "seed": 1, "set": [], "vary": [],
+            "controllers": ["robust", "ibvs"], "shard": null,
+        }))
+        .unwrap();
+        let options = |first: &str, duration_s: Option<f64>| ReportOptions {
+            pairs: vec![Pair::parse(&format!("{first},ibvs")).unwrap()],
+            duration_s,
+            ..ReportOptions::default()
+        };
+        let md = write(
+            &dir,
+            &manifest,
+            &[],
+            &records,
+            &options("robust", Some(50.0)),
+        )
+        .unwrap();
+        // Scores robust 10, 10, 100; ibvs 10, 100, 100: differences 0, 90, 0.
+        assert!(
+            md.contains("\nrobust | ibvs | 3 | 67% [21, 94] / 33% [6, 79] | 67% [21, 94] / 33% [6, 79] | 1 / 0 | 1.000 | +30.0 ["),
+            "{md}"
+        );
+        let unknown = write(
+            &dir,
+            &manifest,
+            &[],
+            &records,
+            &options("classic", Some(50.0)),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            unknown.contains("`classic` is not a controller of this sweep"),
+            "{unknown}"
+        );
+        assert!(unknown.contains("`robust`, `ibvs`"), "{unknown}");
+        let undated = write(&dir, &manifest, &[], &records, &options("robust", None))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            undated.contains("--pair needs the sweep's duration_s"),
+            "{undated}"
+        );
+        assert!(Pair::parse("robust").is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

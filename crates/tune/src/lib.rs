@@ -4,8 +4,8 @@
 //! - [`TuneRange`]: `--tune KEY=LO..HI`, searched on a log scale;
 //! - [`search`]: successive halving over a Latin hypercube of candidates, every
 //!   candidate of a rung on the same cases (common random numbers);
-//! - [`objective`]: the score every law is tuned by, from the true-pose
-//!   verdict (evaluation, never the loop's);
+//! - `servo_sweep::objective`: the score every law is tuned by, from the
+//!   true-pose verdict (evaluation, never the loop's);
 //! - [`Tuning`]: a tune directory opened (or resumed) and run: the training
 //!   episodes are a sweep (`DIR/training/`, one controller variant a
 //!   candidate), the chosen gains are written as a scenario layer
@@ -18,7 +18,6 @@
 
 #![warn(missing_docs)]
 
-pub mod objective;
 mod range;
 mod report;
 pub mod search;

@@ -8,10 +8,10 @@ use std::fmt::Write as _;
 use serde::Serialize;
 use servo_geometry::statistics::quantile;
 use servo_sweep::bins::rate_with_interval;
-use servo_sweep::paired::{mcnemar_p, PairedDifference};
+use servo_sweep::comparison::Comparison;
+use servo_sweep::objective::episode_score;
 use servo_sweep::Record;
 
-use crate::objective::{episode_score, succeeded};
 use crate::search::Schedule;
 use crate::spec::{command_line, TuneSpec};
 
@@ -65,111 +65,6 @@ pub(crate) struct RungTrace {
     pub(crate) rung: usize,
     pub(crate) cases: u64,
     pub(crate) scores: Vec<CandidateScore>,
-}
-
-/// One gain set on the held-out cases.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Arm {
-    /// `untuned` or `tuned`.
-    pub label: String,
-    /// Cases.
-    pub runs: u64,
-    /// Declared converged (the measured verdict).
-    pub converged: u64,
-    /// Truly converged (`true_check`).
-    pub true_converged: u64,
-    /// Declared converged, not truly.
-    pub declared_but_wrong: u64,
-    /// Declared and truly converged: the objective's successes.
-    pub successes: u64,
-    /// Times to converge of the successes, s.
-    pub times_s: Vec<f64>,
-    /// Mean score over the cases, s.
-    pub mean_score_s: f64,
-}
-
-/// The tuned against the untuned gains, case by case on the held-out cases.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Comparison {
-    /// The untuned gains.
-    pub untuned: Arm,
-    /// The tuned gains.
-    pub tuned: Arm,
-    /// Cases the tuned gains succeeded on and the untuned did not.
-    pub only_tuned: u64,
-    /// Cases the untuned gains succeeded on and the tuned did not.
-    pub only_untuned: u64,
-    /// McNemar's exact p-value of the successes.
-    pub mcnemar_p: f64,
-    /// The score, tuned minus untuned, paired by case, s.
-    pub score_difference: PairedDifference,
-}
-
-impl Comparison {
-    /// The comparison of a held-out sweep's records (`untuned` and `tuned`
-    /// variants of each case).
-    pub fn of(records: &[Record], duration_s: f64) -> Comparison {
-        let mut by_case: BTreeMap<u64, [Option<&Record>; 2]> = BTreeMap::new();
-        for r in records {
-            let slot = usize::from(r.episode.controller == "tuned");
-            by_case.entry(r.episode.case).or_default()[slot] = Some(r);
-        }
-        let pairs: Vec<[&Record; 2]> = by_case
-            .values()
-            .filter_map(|[u, t]| Some([(*u)?, (*t)?]))
-            .collect();
-        let arm = |label: &str, slot: usize| {
-            let mine: Vec<&Record> = pairs.iter().map(|p| p[slot]).collect();
-            let count = |f: &dyn Fn(&Record) -> bool| mine.iter().filter(|r| f(r)).count() as u64;
-            let flag = |r: &Record, key: &str| {
-                r.summary
-                    .as_ref()
-                    .is_some_and(|s| s.pointer(key) == Some(&serde_json::Value::Bool(true)))
-            };
-            Arm {
-                label: label.to_owned(),
-                runs: mine.len() as u64,
-                converged: count(&|r| flag(r, "/converged")),
-                true_converged: count(&|r| flag(r, "/true_check/converged")),
-                declared_but_wrong: count(&|r| flag(r, "/true_check/declared_but_wrong")),
-                successes: count(&|r| succeeded(r)),
-                times_s: mine
-                    .iter()
-                    .filter(|r| succeeded(r))
-                    .filter_map(|r| r.summary.as_ref()?["time_to_converge_s"].as_f64())
-                    .collect(),
-                mean_score_s: mine
-                    .iter()
-                    .map(|r| episode_score(r, duration_s))
-                    .sum::<f64>()
-                    / mine.len().max(1) as f64,
-            }
-        };
-        let only = |first: usize| {
-            pairs
-                .iter()
-                .filter(|p| succeeded(p[first]) && !succeeded(p[1 - first]))
-                .count() as u64
-        };
-        let (only_tuned, only_untuned) = (only(1), only(0));
-        let differences: Vec<f64> = pairs
-            .iter()
-            .map(|p| episode_score(p[1], duration_s) - episode_score(p[0], duration_s))
-            .collect();
-        Comparison {
-            untuned: arm("untuned", 0),
-            tuned: arm("tuned", 1),
-            only_tuned,
-            only_untuned,
-            mcnemar_p: mcnemar_p(only_tuned, only_untuned),
-            score_difference: PairedDifference::of(&differences).unwrap_or(PairedDifference {
-                pairs: 0,
-                mean: f64::NAN,
-                low: f64::NAN,
-                high: f64::NAN,
-            }),
-        }
-    }
 }
 
 /// What `report.md` is made of.
@@ -240,9 +135,9 @@ pub(crate) fn markdown(inputs: &Inputs) -> String {
     let _ = writeln!(
         md,
         "## Held-out check\n\n{} cases of seed {} (no training case). Rates with Wilson 95% intervals; times over the successes (declared and truly converged).\n\ngains | runs | converged | truly converged | declared but wrong | successes | time p50 / p90 (s) | mean score (s)\n--- | --- | --- | --- | --- | --- | --- | ---",
-        h.tuned.runs, spec.holdout_seed
+        h.second.runs, spec.holdout_seed
     );
-    for arm in [&h.untuned, &h.tuned] {
+    for arm in [&h.first, &h.second] {
         let rate = |k: u64| rate_with_interval(k, arm.runs, 1);
         let p = |q: f64| quantile(&arm.times_s, q).map_or("-".to_owned(), |t| format!("{t:.2}"));
         let _ = writeln!(
@@ -263,8 +158,8 @@ pub(crate) fn markdown(inputs: &Inputs) -> String {
     let _ = writeln!(
         md,
         "\nPaired, case by case: successes only with the tuned gains {}, only with the untuned {} (McNemar exact p = {:.4}). Score, tuned minus untuned: {:.3} s, 95% interval [{:.3}, {:.3}] over {} pairs (normal approximation){}.",
-        h.only_tuned,
-        h.only_untuned,
+        h.only_second,
+        h.only_first,
         h.mcnemar_p,
         d.mean,
         d.low,

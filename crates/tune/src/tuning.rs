@@ -11,11 +11,12 @@ use std::path::{Path, PathBuf};
 use servo_batch::{plan_of, Progress, SweepRun};
 use servo_scenario::{LawName, TorqueLaw};
 use servo_sim::{SimError, StopFlag};
+use servo_sweep::comparison::Comparison;
+use servo_sweep::objective::{episode_score, varied_duration};
 use servo_sweep::store::{Manifest, MANIFEST_SCHEMA};
 use servo_sweep::{ControllerVariant, Expr, Record, Vary};
 
-use crate::objective::episode_score;
-use crate::report::{self, Comparison, RungTrace};
+use crate::report::{self, RungTrace};
 use crate::search::{best, latin_hypercube, Schedule};
 use crate::spec::{command_line, TuneSpec};
 use crate::{TuneError, TuneRange};
@@ -40,7 +41,8 @@ pub struct TuneOutcome {
     pub chosen: Option<BTreeMap<String, f64>>,
     /// Its training score, s.
     pub training_score_s: Option<f64>,
-    /// The held-out comparison, once complete.
+    /// The held-out comparison (`first` the untuned gains, `second` the
+    /// tuned), once complete.
     pub holdout: Option<Comparison>,
     /// `tuned.toml`, once written.
     pub tuned: Option<PathBuf>,
@@ -98,10 +100,7 @@ impl Tuning {
             .iter()
             .map(|v| Vary::parse(v))
             .collect::<Result<Vec<_>, _>>()?;
-        if let Some(vary) = varies
-            .iter()
-            .find(|v| v.written_keys().iter().any(|k| k == "duration_s"))
-        {
+        if let Some(vary) = varied_duration(&varies) {
             return Err(TuneError::Search(format!(
                 "--vary {}: the objective charges a failure twice duration_s, so every case must share one duration; set it with --set duration_s=...",
                 vary.text
@@ -346,7 +345,12 @@ impl Tuning {
             manifest.episodes(),
         )?
         .collect::<Result<_, _>>()?;
-        Ok(Some(Comparison::of(&records, self.duration_s)))
+        Ok(Some(Comparison::of(
+            &records,
+            "untuned",
+            "tuned",
+            self.duration_s,
+        )))
     }
 
     /// `candidates.jsonl`: one line a candidate and rung, rewritten whole

@@ -9,7 +9,7 @@
 
 use std::sync::Arc;
 
-use servo_control::{Robust25D, RobustConfig, ServoActuator, ServoResponse, SoftStart};
+use servo_control::{LoopTiming, Robust25D, RobustConfig, ServoActuator, ServoResponse, SoftStart};
 use servo_scenario::validate::controller_warning;
 use servo_scenario::{Law, LawName, Mode};
 
@@ -131,5 +131,26 @@ impl Simulation {
         SoftStart {
             frames: frames.unwrap_or(1),
         }
+    }
+
+    /// The timing of this run's loop, which the envelope of the true `V(t)`
+    /// needs (`LoopTiming`): the camera's period and real latency, the
+    /// modelled servos' lag, and the soft start.
+    pub(crate) fn loop_timing(&self, period_s: f64) -> LoopTiming {
+        let config = self.config();
+        let servo_lag_s = match &config.controller.law {
+            Law::Robust(law) => law
+                .config()
+                .sampled
+                .and_then(|s| s.servos)
+                .map_or(0.0, |servos| servos.response.lag_s()),
+            _ => 0.0,
+        };
+        LoopTiming::sampled(
+            period_s,
+            config.camera.imperfections.latency_frames,
+            servo_lag_s,
+            self.soft_start(),
+        )
     }
 }

@@ -237,6 +237,8 @@ impl RunStatistics {
             Some(e) => (
                 Some(EnvelopeCheck {
                     lambda_0: e.lambda_0,
+                    dead_time_s: evaluator.timing().dead_time_s,
+                    soft_start_frames: evaluator.timing().soft_start.frames,
                     worst_ratio: self.envelope_worst_ratio,
                     lyapunov_floor: self.lyapunov_floor,
                     worst_ratio_above_floor: self.envelope_worst_ratio_above_floor,

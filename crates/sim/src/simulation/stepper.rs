@@ -203,7 +203,8 @@ impl<'o> Stepper<'o> {
                 &c.gains,
                 &c.bounds,
                 &truth.at(&run.camera_pose(), &taught.pose),
-            ),
+            )
+            .with_timing(sim.loop_timing(run.period)),
             None => Evaluator::without_envelope(),
         };
         let total_envelope = checks

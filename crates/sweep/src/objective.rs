@@ -5,7 +5,7 @@
 //! failure on that case. The truth judges here, after the run: scoring is
 //! evaluation, and nothing of it reaches the loop.
 
-use servo_sweep::Record;
+use crate::{Record, Vary};
 
 /// Whether a record is a success of the objective: declared converged and
 /// truly converged.
@@ -29,13 +29,21 @@ pub fn episode_score(record: &Record, duration_s: f64) -> f64 {
     }
 }
 
+/// The `--vary` that writes `duration_s`, if any: the score charges a
+/// failure twice one duration, so every case of a sweep must share it.
+pub fn varied_duration(varies: &[Vary]) -> Option<&Vary> {
+    varies
+        .iter()
+        .find(|v| v.written_keys().iter().any(|k| k == "duration_s"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn record(summary: Option<serde_json::Value>) -> Record {
         Record {
-            episode: servo_sweep::Episode {
+            episode: crate::Episode {
                 id: 0,
                 case: 0,
                 controller: "c00".into(),
