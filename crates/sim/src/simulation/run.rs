@@ -88,6 +88,17 @@ impl Run {
         })
     }
 
+    /// This run (taught, not yet servoing) continued for `sim`, whose scene
+    /// is this run's and whose controller may differ: what the controller
+    /// decides, the soft start, is `sim`'s.
+    pub(crate) fn for_controller_of(self, sim: &Simulation) -> Run {
+        Run {
+            sim: sim.clone(),
+            soft_start: sim.soft_start(),
+            ..self
+        }
+    }
+
     /// The true camera pose.
     pub(crate) fn camera_pose(&self) -> Isometry3<f64> {
         self.plant.flange_pose() * self.sim.config().mount

@@ -126,9 +126,7 @@ impl SharedTeach {
     pub(crate) fn run_of(&mut self, sim: &Simulation) -> Result<(Run, Taught), SimError> {
         if let Some((run, taught)) = &self.kept {
             if same_scene(run.sim.config(), sim.config()) {
-                let mut run = run.clone();
-                run.sim = sim.clone();
-                return Ok((run, taught.clone()));
+                return Ok((run.clone().for_controller_of(sim), taught.clone()));
             }
         }
         let mut run = Run::prepare(sim)?;
@@ -206,6 +204,18 @@ mod tests {
             1,
             "robust starts from classic's teach"
         );
+    }
+
+    /// The certified gains soft-start their twist; a law taught after them
+    /// must not inherit the ramp (before, every law of a map case after the
+    /// certified one ran with its 40-frame soft start).
+    #[test]
+    fn a_law_started_from_a_certified_laws_teach_keeps_its_own_start() {
+        let certified = load("default", &with_law(&["controller.gains=\"certified\""]));
+        let given = load("default", &with_law(&[]));
+        assert!(certified.soft_start().frames > 1 && given.soft_start().frames == 1);
+        assert_eq!(teaches_sharing(&certified, &given), 1);
+        assert_eq!(teaches_sharing(&given, &certified), 1);
     }
 
     #[test]
