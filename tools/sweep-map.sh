@@ -18,7 +18,7 @@
 # Env: SERVO (default `cargo run --release --quiet --`), and for a smoke run
 # BUDGET (2000), CANDIDATES (16), TUNE_HOLDOUT (200), CASES_31 (1000),
 # CASES_125 (500), CASES_SOFT (200), CASES_LATENCY (200), CASES_CAL (400),
-# DURATION (300), DOCS (docs), ASSETS (assets/tuned).
+# DURATION (300), TEACH (3000), DOCS (docs), ASSETS (assets/tuned).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 servo=${SERVO:-cargo run --release --quiet --}
@@ -34,6 +34,11 @@ mkdir -p "$dir" "$assets"
 
 map_vary=(--vary 'mount=rotation(0,89)' --vary 'initial.camera=rotation(0,15)'
     --vary 'controller.z_guess_m=uniform(0.35,0.6)')
+# The taught image averages TEACH frames (`default`: 300): its noise is a bias
+# of the whole run and the larger part of what the measured convergence rule
+# can resolve (DESIGN.md, "The convergence rule"); 3000 frames let the rule
+# confirm most of the truly converged runs (docs/sweep-map.md, "Settings").
+teach=(--set "teach_frames=${TEACH:-3000}")
 certified='robust-certified:robust,controller.gains="certified",controller.theta_0_max_deg=ref(mount.angle_deg)+0.5'
 # The certified gains at robust-45's bound: issue 21's velocity-level targets
 # compare them with the tuned robust-45 on the same cases.
@@ -56,7 +61,7 @@ for law in "${laws[@]}"; do
     ranges=("${gains[@]}")
     [ -z "${k_n1[$law]:-}" ] || ranges+=(--tune "${k_n1[$law]}")
     timed "tune $law" $servo tune default --controller "${spec[$law]}" "${ranges[@]}" \
-        --set "duration_s=$duration" "${map_vary[@]}" --budget "$budget" \
+        --set "duration_s=$duration" "${teach[@]}" "${map_vary[@]}" --budget "$budget" \
         --candidates "$candidates" --seed 101 --holdout "$tune_holdout" --out "$dir/tune-$law"
     cp "$dir/tune-$law/tuned.toml" "$assets/$law.toml"
     cp "$dir/tune-$law/report.md" "$assets/$law-report.md"
@@ -79,7 +84,7 @@ for law in "${laws[@]}"; do tuned_only+=(--controller "$(tuned "$law")"); done
 
 # 2-3. The held-out sweeps.
 sweep() { local name=$1; shift; timed "sweep $name" $servo sweep "$@" --out "$dir/$name"; }
-common=(--set "duration_s=$duration" "${map_vary[@]}")
+common=(--set "duration_s=$duration" "${teach[@]}" "${map_vary[@]}")
 sweep map-31hz default --runs "$cases_31" --seed 1 "${common[@]}" "${contest[@]}"
 sweep map-125hz default --runs "$cases_125" --seed 2 --set camera.rate_hz=125.0 "${common[@]}" "${contest[@]}"
 sweep map-soft soft-servos --runs "$cases_soft" --seed 3 "${common[@]}" --controller "$certified" \
@@ -89,7 +94,7 @@ sweep map-latency default --runs "$cases_latency" --seed 5 "${common[@]}" \
     --vary 'camera.latency_frames=choice(0,1,2)' \
     --vary 'controller.certify_latency_frames=choice(0,1,2)' \
     --controller "$certified" --controller "$certified_45" "${tuned_only[@]}"
-sweep calibration default --runs "$cases_cal" --seed 4 --set "duration_s=$duration" \
+sweep calibration default --runs "$cases_cal" --seed 4 --set "duration_s=$duration" "${teach[@]}" \
     --set 'vision.believed.distortion=[0.0,0.0,0.0,0.0,0.0]' \
     --vary 'vision.believed.fx_px=choice(800.0,820.0,840.0,860.0,880.0)' \
     --vary 'vision.believed.fy_px=ref(vision.believed.fx_px)' \
@@ -105,9 +110,18 @@ report() {
     $servo report "$dir/$name" --out "$out" "$@"
     cp "$dir/$name/sweep.json" "$dir/$name/episodes.parquet" "$out/"
 }
-report map-31hz "$docs/sweep-map-31hz"
-report map-125hz "$docs/sweep-map-125hz"
-report map-soft "$docs/sweep-map-soft"
-report map-latency "$docs/sweep-map-latency"
-report calibration "$docs/sweep-calibration" --cross vision.believed.fx_px,camera.distortion.0
+# Paired comparisons, case by case: each tuned law against robust-45 tuned,
+# and the certified gains against it; on the held-out maps also each law
+# tuned against untuned.
+between=()
+for law in robust-oracle classic ibvs pbvs; do between+=(--pair "robust-45-tuned,$law-tuned"); done
+between+=(--pair robust-45-tuned,robust-certified-45 --pair robust-oracle-tuned,robust-certified)
+untuned=()
+for law in "${laws[@]}"; do untuned+=(--pair "$law,$law-tuned"); done
+report map-31hz "$docs/sweep-map-31hz" "${between[@]}" "${untuned[@]}"
+report map-125hz "$docs/sweep-map-125hz" "${between[@]}" "${untuned[@]}"
+report map-soft "$docs/sweep-map-soft" "${between[@]}"
+report map-latency "$docs/sweep-map-latency" "${between[@]}"
+report calibration "$docs/sweep-calibration" --cross vision.believed.fx_px,camera.distortion.0 \
+    "${between[@]:0:8}"
 cp "$dir/timing.md" "$docs/sweep-map-timing.md"
