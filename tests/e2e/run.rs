@@ -222,6 +222,22 @@ fn same_scenario_and_seed_give_identical_summaries_and_out_writes_both_files() {
     }
     // One row per camera frame: 6 s at 31.25 Hz is 188 ticks (0 ..= 187.5 rounded up).
     assert_eq!(csv.lines().count() - 1, 189);
+    // The robust law's true V(t) and its envelope: equal at the first tick
+    // (the envelope starts at V(0)), the envelope never rising after it.
+    let names: Vec<&str> = header.split(',').collect();
+    let at = |name: &str| names.iter().position(|h| *h == name).unwrap();
+    let (v, envelope) = (at("lyapunov"), at("lyapunov_envelope"));
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let row: Vec<&str> = l.split(',').collect();
+            (row[v].parse().unwrap(), row[envelope].parse().unwrap())
+        })
+        .collect();
+    assert_eq!(rows[0].0, rows[0].1, "{:?}", rows[0]);
+    assert!(rows[0].0 > 0.0);
+    assert!(rows.windows(2).all(|w| w[1].1 <= w[0].1), "{rows:?}");
     let _ = std::fs::remove_dir_all(&dir);
 
     // The schema `servo.run/8`: exactly these keys, in this order on stdout.

@@ -192,7 +192,7 @@ fn shipped_scenarios_reach_the_outcomes_the_readme_prints() {
     let get = |label: &str| runs.iter().find(|r| r.label == label).expect("ran");
 
     // The README's scenario table, figure by figure.
-    assert_converged(get("default"), 0.465e-3, 0.057, Some(40.83));
+    assert_converged(get("default"), 0.453e-3, 0.0552, Some(40.74));
     assert_converged(get("default-noise-free"), 3.37e-6, 0.00055, None);
     assert_converged(get("paper-ideal"), 3.47e-11, 7.0e-9, None);
     assert_converged(get("large-rotation"), 2.67e-6, 0.00082, None);

@@ -115,7 +115,7 @@ fn outcomes(variant: &Variant) -> (f64, f64) {
     drive(&mut world, &mut servos, dt, 1.0, |_| vec![0.0; n]);
     // The hold error at rest: the last step's |q_ref - q| after the settle.
     let hold = drive(&mut world, &mut servos, dt, dt, |_| vec![0.0; n]);
-    servos.restart(&world.positions());
+    servos.release(&world.positions());
     let following = drive(&mut world, &mut servos, dt, 1.5, |t| {
         vec![if t < 0.5 { 0.3 } else { 0.0 }; n]
     });

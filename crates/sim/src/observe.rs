@@ -223,7 +223,8 @@ impl Observer for History {
 }
 
 /// Writes `trajectory.csv`: time; true and measured errors; q, qdot commanded
-/// and measured; the twist; the IK's scale, sigma_min and damping. One row per tick.
+/// and measured; the twist; the IK's scale, sigma_min and damping; the true
+/// `V(t)` and its envelope (the robust law's, empty otherwise). One row per tick.
 /// A write error stops the run at that tick (an `observer` fault).
 pub struct CsvTrajectory<W: std::io::Write> {
     out: W,
@@ -264,6 +265,7 @@ impl<W: std::io::Write> CsvTrajectory<W> {
             }
             header.push_str(",v_x_m_s,v_y_m_s,v_z_m_s,w_x_rad_s,w_y_rad_s,w_z_rad_s");
             header.push_str(",ik_scale,ik_sigma_min,ik_damping");
+            header.push_str(",lyapunov,lyapunov_envelope");
             writeln!(self.out, "{header}")?;
             self.header_written = true;
         }
@@ -301,6 +303,12 @@ impl<W: std::io::Write> CsvTrajectory<W> {
                 let _ = write!(row, ",{},{},{}", ik.scale, ik.sigma_min, ik.damping);
             }
             None => row.push_str(",,,"),
+        }
+        match &s.lyapunov {
+            Some(l) => {
+                let _ = write!(row, ",{},{}", l.v, l.v_envelope);
+            }
+            None => row.push_str(",,"),
         }
         writeln!(self.out, "{row}")
     }

@@ -134,7 +134,7 @@ pub trait Plant: dyn_clone::DynClone {
     /// still (the flange); later commands are ignored.
     fn hold(&mut self);
 
-    /// Servoing starts: the servos follow commands from the measured position.
+    /// Servoing starts: the servos follow commands from where they hold the arm.
     fn start_servoing(&mut self);
 
     /// Places the plant at joint positions `q`, at rest, held there.
@@ -261,7 +261,7 @@ impl Plant for ArmPlant {
     }
 
     fn start_servoing(&mut self) {
-        self.servos.restart(&self.world.positions());
+        self.servos.release(&self.world.positions());
     }
 
     fn place(&mut self, q: &[f64]) {

@@ -123,9 +123,13 @@ impl JointServos {
         self.activity
     }
 
-    /// Restarts the reference at the measured `q`, at rest.
-    pub fn restart(&mut self, q: &[f64]) {
-        self.reference.copy_from_slice(q);
+    /// Leaves the hold and tracks commands from the reference held so far,
+    /// at rest: the spring keeps the offset it holds the arm against gravity
+    /// with, so the arm does not sag when servoing starts (restarting at the
+    /// measured `q` would drop that offset: on `default` at 125 Hz the
+    /// shoulder then moved at 0.03 rad/s over the first frames, raising V
+    /// before any command acted).
+    pub fn release(&mut self, q: &[f64]) {
         self.reference_velocity.fill(0.0);
         self.previous_q.copy_from_slice(q);
         self.holding = false;
@@ -245,7 +249,7 @@ mod tests {
     fn reference_starts_at_measured_q_and_is_rate_limited() {
         let q = [0.3, -0.2];
         let mut servos = JointServos::new(params(), &q);
-        servos.restart(&q);
+        servos.release(&q);
         let mut commands = Vec::new();
         servos.step(&[1.0, -1.0], &q, 1e-3, &mut commands);
         // The motor gets the reference at the start of the step: the measured q.
@@ -261,7 +265,7 @@ mod tests {
     fn acceleration_limit_keeps_the_direction_of_the_joint_velocity() {
         let q = [0.0, 0.0];
         let mut servos = JointServos::new(params(), &q);
-        servos.restart(&q);
+        servos.release(&q);
         let mut commands = Vec::new();
         // Joint 0 is asked for 4x joint 1's speed: both ramp together, at 10 rad/s^2 and 2.5 rad/s^2.
         for k in 1..=100 {
@@ -278,7 +282,7 @@ mod tests {
     fn reference_never_leaves_the_limits() {
         let q = [0.99, 0.49];
         let mut servos = JointServos::new(params(), &q);
-        servos.restart(&q);
+        servos.release(&q);
         let mut commands = Vec::new();
         let mut qm = q;
         for _ in 0..2000 {
@@ -295,7 +299,7 @@ mod tests {
     fn a_blocked_joints_reference_stays_within_the_efforts_lead_of_it() {
         let q = [0.0, 0.0];
         let mut servos = JointServos::new(params(), &q);
-        servos.restart(&q);
+        servos.release(&q);
         let mut commands = Vec::new();
         // The joint does not move at all: the reference runs ahead until the
         // spring force k (q_ref - q) reaches the effort, after a lead of effort / k;
@@ -328,7 +332,7 @@ mod tests {
         let reference = [0.0, 0.0];
         let mut q = [-4e-4, -4e-4];
         let mut servos = JointServos::new(params(), &reference);
-        servos.restart(&reference);
+        servos.release(&reference);
         let mut commands = Vec::new();
         let steps = 500;
         for _ in 0..steps {
@@ -350,7 +354,7 @@ mod tests {
     #[test]
     fn following_error_is_reported_for_the_worst_joint() {
         let mut servos = JointServos::new(params(), &[0.0, 0.0]);
-        servos.restart(&[0.0, 0.0]);
+        servos.release(&[0.0, 0.0]);
         let mut commands = Vec::new();
         let fault = servos.step(&[0.0, 0.0], &[0.06, -0.2], 1e-3, &mut commands);
         assert_eq!(
@@ -369,7 +373,7 @@ mod tests {
     #[test]
     fn holding_ignores_commands_and_keeps_the_measured_q() {
         let mut servos = JointServos::new(params(), &[0.0, 0.0]);
-        servos.restart(&[0.0, 0.0]);
+        servos.release(&[0.0, 0.0]);
         servos.hold(&[0.2, 0.1]);
         let mut commands = Vec::new();
         for _ in 0..100 {

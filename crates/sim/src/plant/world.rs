@@ -721,7 +721,7 @@ mod tests {
             following_error: 0.05,
         };
         let mut servos = JointServos::new(params, &q);
-        servos.restart(&q);
+        servos.release(&q);
         let mut commands = Vec::new();
         let mut drive = |world: &mut ArmWorld, qdot: &[f64], steps: usize| {
             for _ in 0..steps {

@@ -157,4 +157,29 @@ mod tests {
             "the camera moved meanwhile"
         );
     }
+
+    /// Servoing starts where the servos held the arm: taught and settled at
+    /// the start, a zero twist leaves it still. Restarting the reference at
+    /// the measured position dropped the spring's offset against gravity, and
+    /// the shoulder sagged at 0.03 rad/s over the first frames (tried).
+    #[test]
+    fn servoing_starts_from_the_held_arm_without_a_sag() {
+        let sim = crate::test_support::load("default", &[]);
+        let mut run = Run::prepare(&sim).unwrap();
+        run.teach().unwrap();
+        let still = run.plant.joint_state().unwrap().qdot;
+        assert!(still.iter().all(|v| v.abs() < 1e-6), "{still:?}");
+        run.plant.start_servoing();
+        run.plant
+            .resolve_rates(&EndEffectorTwist::default())
+            .unwrap();
+        let mut fastest = 0.0f64;
+        for frame in 0..5 {
+            run.actuate(frame as f64 * run.period, &mut Unwatched)
+                .unwrap();
+            let qdot = run.plant.joint_state().unwrap().qdot;
+            fastest = qdot.iter().fold(fastest, |m, v| m.max(v.abs()));
+        }
+        assert!(fastest < 1e-5, "the arm moved at {fastest} rad/s");
+    }
 }
