@@ -129,7 +129,7 @@ def honest_rule(runs_by_controller, before):
             ok = ok and ratio <= 1.2
         print(
             f"| {name} | {n} | {percent(measured / n)}% | {percent(truly / n)}% | {gap:+.1f} "
-            f"| {wrong} ({percent(upper)}%) | {median:.1f} | {before_cell} | {verdict(ok)} |"
+            f"| {wrong} ({100 * upper:.2f}%) | {median:.1f} | {before_cell} | {verdict(ok)} |"
         )
 
 
